@@ -1,0 +1,18 @@
+"""camcal: geometric camera calibration."""
+
+from camcal import errors, models
+from camcal.camera import Camera
+from camcal.geometry import Pose, so3
+from camcal.linear import compose_projection
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Camera",
+    "Pose",
+    "compose_projection",
+    "errors",
+    "models",
+    "so3",
+    "__version__",
+]

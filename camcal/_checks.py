@@ -1,0 +1,56 @@
+"""Input validation shared by the public entry points (shapes, finiteness)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from camcal.errors import InputError
+
+
+def as_points(a, dim: int, name: str, allow_nan: bool = False) -> np.ndarray:
+    """Return ``a`` as a float64 array of shape ``(..., dim)``.
+
+    Raises
+    ------
+    InputError
+        If ``a`` is not numeric, its last axis is not ``dim`` long, or it holds NaN/inf
+        (unless ``allow_nan``).
+    """
+    try:
+        arr = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a numeric array of shape (..., {dim}): {exc}") from None
+    if arr.ndim == 0 or arr.shape[-1] != dim:
+        raise InputError(
+            f"{name} must have shape (..., {dim}) (one {dim}-vector per row), got shape {arr.shape}"
+        )
+    if not allow_nan and not np.all(np.isfinite(arr)):
+        bad = int(np.count_nonzero(~np.isfinite(arr).all(axis=-1)))
+        raise InputError(f"{name} holds NaN or inf in {bad} point(s); remove or fix them first")
+    return arr
+
+
+def as_vector(a, n: int | None, name: str) -> np.ndarray:
+    """Return ``a`` as a finite float64 vector, of length ``n`` when given."""
+    try:
+        arr = np.asarray(a, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a numeric vector: {exc}") from None
+    if n is not None and arr.size != n:
+        raise InputError(f"{name} must have {n} elements, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} holds NaN or inf: {arr}")
+    return arr
+
+
+def as_matrix(a, shape: tuple[int, int], name: str) -> np.ndarray:
+    """Return ``a`` as a finite float64 matrix of the given shape."""
+    try:
+        arr = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a numeric {shape[0]}x{shape[1]} matrix: {exc}") from None
+    if arr.shape != shape:
+        raise InputError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} holds NaN or inf")
+    return arr

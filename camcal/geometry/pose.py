@@ -1,0 +1,119 @@
+"""Rigid transforms named destination-from-source (``cam_from_world``).
+
+A :class:`Pose` ``b_from_a`` maps points expressed in frame ``a`` into frame ``b``:
+``X_b = R X_a + t``. Composition reads right to left like the names:
+``cam_from_world = cam_from_rig @ rig_from_world``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from camcal._checks import as_matrix, as_points, as_vector
+from camcal.errors import InputError
+from camcal.geometry import so3
+
+__all__ = ["Pose"]
+
+
+@dataclass(frozen=True, eq=False)
+class Pose:
+    """A rigid transform ``X_dst = R X_src + t``.
+
+    Attributes
+    ----------
+    R : (3, 3) array
+        Rotation matrix (orthonormal, det +1).
+    t : (3,) array
+        Translation, in the units of the points it acts on.
+    """
+
+    R: np.ndarray
+    t: np.ndarray
+
+    def __post_init__(self):
+        R = as_matrix(self.R, (3, 3), "Pose.R")
+        t = as_vector(self.t, 3, "Pose.t")
+        if abs(np.linalg.det(R) - 1.0) > 1e-6 or not np.allclose(R @ R.T, np.eye(3), atol=1e-6):
+            raise InputError(
+                "Pose.R is not a rotation matrix (R R^T = I, det R = +1); "
+                "orthonormalise it or build the pose with Pose.from_rvec"
+            )
+        object.__setattr__(self, "R", R)
+        object.__setattr__(self, "t", t)
+
+    # --- constructors -------------------------------------------------------------------
+    @classmethod
+    def identity(cls) -> Pose:
+        """The identity transform."""
+        return cls(np.eye(3), np.zeros(3))
+
+    @classmethod
+    def from_rvec(cls, rvec, t) -> Pose:
+        """Pose from a rotation vector (``cv2.Rodrigues`` convention) and a translation."""
+        return cls(so3.rotvec_to_matrix(as_vector(rvec, 3, "rvec")), t)
+
+    @classmethod
+    def from_matrix(cls, T) -> Pose:
+        """Pose from a 4x4 homogeneous matrix ``[[R, t], [0, 0, 0, 1]]`` or a 3x4 ``[R | t]``."""
+        T = np.asarray(T, dtype=np.float64)
+        if T.shape not in ((4, 4), (3, 4)):
+            raise InputError(f"a pose matrix must be 4x4 or 3x4, got shape {T.shape}")
+        return cls(T[:3, :3], T[:3, 3])
+
+    @classmethod
+    def from_params(cls, p) -> Pose:
+        """Pose from the 6-vector ``(rvec, t)``, rotation first (the optimiser's layout)."""
+        p = as_vector(p, 6, "pose parameters")
+        return cls.from_rvec(p[:3], p[3:])
+
+    @classmethod
+    def from_quaternion(cls, q, t) -> Pose:
+        """Pose from a unit quaternion ``(w, x, y, z)`` and a translation."""
+        return cls(so3.quaternion_to_matrix(as_vector(q, 4, "quaternion")), t)
+
+    # --- views ------------------------------------------------------------------------
+    @property
+    def rvec(self) -> np.ndarray:
+        """(3,) rotation vector, ``cv2.Rodrigues`` convention."""
+        return so3.matrix_to_rotvec(self.R)
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """(4,) unit quaternion ``(w, x, y, z)``, ``w >= 0``."""
+        return so3.matrix_to_quaternion(self.R)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """(4, 4) homogeneous matrix."""
+        T = np.eye(4)
+        T[:3, :3] = self.R
+        T[:3, 3] = self.t
+        return T
+
+    @property
+    def params(self) -> np.ndarray:
+        """(6,) vector ``(rvec, t)``, rotation first."""
+        return np.concatenate([self.rvec, self.t])
+
+    # --- algebra ----------------------------------------------------------------------
+    def __matmul__(self, other: Pose) -> Pose:
+        if not isinstance(other, Pose):
+            return NotImplemented
+        return Pose(self.R @ other.R, self.R @ other.t + self.t)
+
+    def inverse(self) -> Pose:
+        """The inverse transform (``a_from_b`` of ``b_from_a``)."""
+        return Pose(self.R.T, -self.R.T @ self.t)
+
+    def apply(self, points) -> np.ndarray:
+        """Transform points: ``(..., 3) -> (..., 3)``, ``R X + t``."""
+        X = as_points(points, 3, "points")
+        return X @ self.R.T + self.t
+
+    def __repr__(self) -> str:
+        r = np.array2string(self.rvec, precision=6, separator=", ")
+        t = np.array2string(self.t, precision=6, separator=", ")
+        return f"Pose(rvec={r}, t={t})"

@@ -1,0 +1,237 @@
+"""Rotations: rotation vector <-> matrix <-> quaternion, with Jacobians.
+
+Conventions (see ``docs/conventions.md``): a rotation vector ``r`` has direction the rotation
+axis and norm the angle in radians, exactly as ``cv2.Rodrigues``. Quaternions are Hamilton,
+scalar first ``(w, x, y, z)``, unit norm, with ``w >= 0`` on output.
+
+All functions broadcast over leading axes: rotation vectors are ``(..., 3)``, matrices
+``(..., 3, 3)``, quaternions ``(..., 4)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "hat",
+    "exp",
+    "log",
+    "rotvec_to_matrix",
+    "matrix_to_rotvec",
+    "quaternion_to_matrix",
+    "matrix_to_quaternion",
+    "rotvec_to_quaternion",
+    "quaternion_to_rotvec",
+]
+
+# Below these angles the closed-form coefficients lose digits to cancellation; their Taylor
+# series are then exact to double precision.
+_SMALL = 1e-2
+
+
+def hat(v: np.ndarray) -> np.ndarray:
+    """Skew-symmetric cross-product matrix: ``hat(v) @ w == cross(v, w)``.
+
+    Parameters
+    ----------
+    v : (..., 3) array
+
+    Returns
+    -------
+    (..., 3, 3) array
+    """
+    v = np.asarray(v, dtype=np.float64)
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1] = -v[..., 2]
+    out[..., 0, 2] = v[..., 1]
+    out[..., 1, 0] = v[..., 2]
+    out[..., 1, 2] = -v[..., 0]
+    out[..., 2, 0] = -v[..., 1]
+    out[..., 2, 1] = v[..., 0]
+    return out
+
+
+def _coefficients(theta: np.ndarray):
+    """Return a = sin t / t, b = (1 - cos t) / t^2, c = a'/t, d = b'/t, stable at t -> 0."""
+    t2 = theta * theta
+    small = theta < _SMALL
+    ts = np.where(small, 1.0, theta)  # avoid 0/0 in the branch np.where discards
+    s, co = np.sin(ts), np.cos(ts)
+    a = np.where(small, 1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42)), s / ts)
+    b = np.where(small, 0.5 - t2 / 24 * (1 - t2 / 30 * (1 - t2 / 56)), (1 - co) / ts**2)
+    c = np.where(small, -1 / 3 + t2 / 30 - t2 * t2 / 840 + t2**3 / 45360, (ts * co - s) / ts**3)
+    d = np.where(
+        small,
+        -1 / 12 + t2 / 180 - t2 * t2 / 6720 + t2**3 / 453600,
+        (ts * s - 2 * (1 - co)) / ts**4,
+    )
+    return a, b, c, d
+
+
+def rotvec_to_matrix(rvec: np.ndarray, jacobian: bool = False):
+    """Rotation matrix of a rotation vector (Rodrigues' formula), as ``cv2.Rodrigues``.
+
+    Parameters
+    ----------
+    rvec : (..., 3) array
+        Rotation vectors, radians.
+    jacobian : bool
+        Also return the derivative of the matrix with respect to the vector.
+
+    Returns
+    -------
+    R : (..., 3, 3) array
+    dR : (..., 3, 3, 3) array, only when ``jacobian``
+        ``dR[..., i, j, k] = d R[i, j] / d rvec[k]``.
+    """
+    r = np.asarray(rvec, dtype=np.float64)
+    theta = np.linalg.norm(r, axis=-1)
+    a, b, c, d = _coefficients(theta)
+    K = hat(r)
+    K2 = K @ K
+    eye = np.eye(3)
+    R = eye + a[..., None, None] * K + b[..., None, None] * K2
+    if not jacobian:
+        return R
+    # R = I + a(t) K + b(t) K^2 with K = hat(r): differentiate each factor; da/dr_k = c r_k.
+    E = hat(np.eye(3))  # E[k] = hat(e_k)
+    Kk = K[..., None, :, :]
+    dK2 = E @ Kk + Kk @ E  # (..., 3(k), 3, 3)
+    dR = (
+        a[..., None, None, None] * E
+        + b[..., None, None, None] * dK2
+        + (c[..., None] * r)[..., :, None, None] * Kk
+        + (d[..., None] * r)[..., :, None, None] * K2[..., None, :, :]
+    )
+    return R, np.moveaxis(dR, -3, -1)
+
+
+def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of a rotation matrix, stable for all angles in [0, pi].
+
+    Parameters
+    ----------
+    R : (..., 3, 3) array
+        Rotation matrices (orthonormal, det +1).
+
+    Returns
+    -------
+    (..., 3) array
+        Rotation vectors with norm in [0, pi].
+    """
+    R = np.asarray(R, dtype=np.float64)
+    # sin(theta) * axis from the antisymmetric part, cos(theta) from the trace: atan2 keeps
+    # full precision everywhere except near pi, where the axis comes from the symmetric part.
+    w = 0.5 * np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+        axis=-1,
+    )
+    s = np.linalg.norm(w, axis=-1)
+    co = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
+    theta = np.arctan2(s, co)
+    a, *_ = _coefficients(theta)
+    out = w / a[..., None]
+
+    near_pi = co < -0.5
+    if np.any(near_pi):
+        Rp = R[near_pi]
+        thp = theta[near_pi]
+        cp = co[near_pi]
+        # R + R^T = 2 cos(t) I + 2 (1 - cos t) n n^T
+        nn = (0.5 * (Rp + np.swapaxes(Rp, -1, -2)) - cp[:, None, None] * np.eye(3)) / (
+            1.0 - cp
+        )[:, None, None]
+        idx = np.argmax(np.diagonal(nn, axis1=-2, axis2=-1), axis=-1)
+        col = np.take_along_axis(nn, idx[:, None, None], axis=-1)[..., 0]
+        n = col / np.linalg.norm(col, axis=-1, keepdims=True)
+        # Choose the sign that agrees with sin(theta) * n from the antisymmetric part.
+        sign = np.where(np.sum(n * w[near_pi], axis=-1) < 0, -1.0, 1.0)
+        out[near_pi] = n * (sign * thp)[:, None]
+    return out
+
+
+exp = rotvec_to_matrix
+log = matrix_to_rotvec
+
+
+def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a quaternion ``(w, x, y, z)`` (normalised first).
+
+    Parameters
+    ----------
+    q : (..., 4) array
+
+    Returns
+    -------
+    (..., 3, 3) array
+    """
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=-2,
+    )
+
+
+def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix (Shepperd's method).
+
+    Parameters
+    ----------
+    R : (..., 3, 3) array
+
+    Returns
+    -------
+    (..., 4) array
+    """
+    R = np.asarray(R, dtype=np.float64)
+    tr = np.trace(R, axis1=-2, axis2=-1)
+    d = np.stack([tr, R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]], axis=-1)
+    # 4 candidate formulas; the one with the largest pivot is the well-conditioned one.
+    cand = np.stack(
+        [
+            np.stack([1 + tr, R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0],
+                      R[..., 1, 0] - R[..., 0, 1]], -1),
+            np.stack([R[..., 2, 1] - R[..., 1, 2], 1 + 2 * R[..., 0, 0] - tr,
+                      R[..., 0, 1] + R[..., 1, 0], R[..., 0, 2] + R[..., 2, 0]], -1),
+            np.stack([R[..., 0, 2] - R[..., 2, 0], R[..., 0, 1] + R[..., 1, 0],
+                      1 + 2 * R[..., 1, 1] - tr, R[..., 1, 2] + R[..., 2, 1]], -1),
+            np.stack([R[..., 1, 0] - R[..., 0, 1], R[..., 0, 2] + R[..., 2, 0],
+                      R[..., 1, 2] + R[..., 2, 1], 1 + 2 * R[..., 2, 2] - tr], -1),
+        ],
+        axis=-2,
+    )
+    pivot = np.argmax(d * np.array([1.0, 2.0, 2.0, 2.0]) - np.array([0.0, 1.0, 1.0, 1.0]) * tr[..., None], axis=-1)
+    q = np.take_along_axis(cand, pivot[..., None, None], axis=-2)[..., 0, :]
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+def rotvec_to_quaternion(rvec: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``(w, x, y, z)`` of a rotation vector ``(..., 3)``."""
+    r = np.asarray(rvec, dtype=np.float64)
+    theta = np.linalg.norm(r, axis=-1)
+    half = 0.5 * theta
+    small = theta < _SMALL
+    # sin(t/2)/t, exact near zero by its series
+    k = np.where(small, 0.5 - theta**2 / 48, np.sin(half) / np.where(small, 1.0, theta))
+    q = np.concatenate([np.cos(half)[..., None], k[..., None] * r], axis=-1)
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+def quaternion_to_rotvec(q: np.ndarray) -> np.ndarray:
+    """Rotation vector ``(..., 3)`` of a quaternion ``(w, x, y, z)`` ``(..., 4)``."""
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q = np.where(q[..., :1] < 0, -q, q)
+    v = q[..., 1:]
+    s = np.linalg.norm(v, axis=-1)
+    theta = 2 * np.arctan2(s, q[..., 0])
+    small = s < 1e-8
+    scale = np.where(small, 2.0 / np.maximum(q[..., 0], 1e-300), theta / np.where(small, 1.0, s))
+    return v * scale[..., None]
