@@ -1,0 +1,259 @@
+"""Synthetic calibration scenes: plausible board poses and exact (optionally noisy) observations.
+
+The poses are ``cam_from_board`` (``X_cam = R X_board + t``), the same convention as
+``cv2.calibrateCamera``'s ``rvecs``/``tvecs``. At ``R = I`` the board's x axis runs to the right
+of the image and its y axis down, so the camera sees the board's front face, unmirrored.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from camcal._checks import as_points
+from camcal.camera import Camera
+from camcal.errors import DegenerateError, InputError
+from camcal.geometry import so3
+from camcal.geometry.pose import Pose
+
+__all__ = ["random_poses", "observe", "in_image"]
+
+
+def in_image(uv: np.ndarray, image_size: tuple[int, int], margin: float = 0.0) -> np.ndarray:
+    """Which pixels lie inside the image, ``margin`` pixels away from its border.
+
+    Pixel ``(0, 0)`` is the centre of the top-left pixel, so the image covers
+    ``[-0.5, w - 0.5] x [-0.5, h - 0.5]``.
+
+    Parameters
+    ----------
+    uv : (..., 2) array
+        Pixels; NaN counts as outside.
+    image_size : (width, height)
+    margin : float
+        Pixels.
+
+    Returns
+    -------
+    (...,) bool array
+    """
+    w, h = image_size
+    u, v = uv[..., 0], uv[..., 1]
+    with np.errstate(invalid="ignore"):
+        return (
+            (u >= -0.5 + margin)
+            & (u <= w - 0.5 - margin)
+            & (v >= -0.5 + margin)
+            & (v <= h - 0.5 - margin)
+        )
+
+
+def _check_camera(camera) -> tuple[int, int]:
+    if not isinstance(camera, Camera):
+        raise InputError(f"camera must be a camcal.Camera, got {type(camera).__name__}")
+    if camera.image_size is None:
+        raise InputError("the camera needs an image_size (width, height) to place boards in view")
+    return camera.image_size
+
+
+def _tilt_rotation(rng: np.random.Generator, tilt_deg: tuple[float, float], roll_deg: float):
+    """Rotation: tilt about a random in-plane axis, then a roll about the optical axis."""
+    tilt = np.deg2rad(rng.uniform(*tilt_deg))
+    phi = rng.uniform(0.0, 2.0 * np.pi)
+    axis = np.array([np.cos(phi), np.sin(phi), 0.0])
+    roll = np.deg2rad(rng.uniform(-roll_deg, roll_deg))
+    R_tilt = so3.rotvec_to_matrix(axis * tilt)
+    R_roll = so3.rotvec_to_matrix(np.array([0.0, 0.0, roll]))
+    return R_roll @ R_tilt
+
+
+def _cell_centres(n_views: int, rng: np.random.Generator, w: int, h: int, margin_frac: float):
+    """Target image positions for the board centres, stratified over a 3x3 grid of cells so that
+    the views together cover the whole image (corners too), jittered within each cell."""
+    cells = [(i, j) for j in range(3) for i in range(3)]
+    order = rng.permutation(len(cells))
+    out = np.empty((n_views, 2))
+    for k in range(n_views):
+        i, j = cells[order[k % len(cells)]]
+        fx = (i + rng.uniform(0.1, 0.9)) / 3.0
+        fy = (j + rng.uniform(0.1, 0.9)) / 3.0
+        fx = margin_frac + (1.0 - 2.0 * margin_frac) * fx
+        fy = margin_frac + (1.0 - 2.0 * margin_frac) * fy
+        out[k] = (fx * (w - 1), fy * (h - 1))
+    return out
+
+
+def random_poses(
+    camera: Camera,
+    object_points,
+    n_views: int,
+    seed: int = 0,
+    tilt_deg: tuple[float, float] = (10.0, 50.0),
+    roll_deg: float = 30.0,
+    fill: tuple[float, float] = (0.35, 0.7),
+    margin_px: float = 10.0,
+    min_visible: float = 1.0,
+    max_tries: int = 500,
+) -> list[Pose]:
+    """Random but plausible ``cam_from_board`` poses of a target that cover the image.
+
+    Each view tilts the board by ``tilt_deg`` about a random axis in its plane, rolls it about
+    the optical axis, and places its centre on the ray through a pixel drawn from a 3x3
+    stratification of the image (so that a few views already reach every region, which the
+    distortion estimate needs). The distance makes the board span ``fill`` of the image
+    diagonal. A candidate pose is kept only when at least ``min_visible`` of the points project
+    inside the image, ``margin_px`` from its border, and in front of the camera.
+
+    Parameters
+    ----------
+    camera : Camera
+        Must have an ``image_size``. Any lens model (placement uses ``camera.unproject``).
+    object_points : (n, 3) array
+        Target points in the board frame (usually ``z = 0``), any unit.
+    n_views : int
+        Number of poses.
+    seed : int
+        Seed of the random generator; equal seeds give equal poses.
+    tilt_deg : (low, high)
+        Range of the angle between the board normal and the optical axis, degrees.
+    roll_deg : float
+        The roll about the optical axis is uniform in ``[-roll_deg, roll_deg]``, degrees.
+    fill : (low, high)
+        Range of the board's apparent size as a fraction of the image diagonal.
+    margin_px : float
+        Minimum distance of a visible point from the image border, pixels.
+    min_visible : float in (0, 1]
+        Fraction of the points that must be in view (1.0: the whole board).
+    max_tries : int
+        Candidate poses per view before giving up.
+
+    Returns
+    -------
+    list of Pose
+        ``n_views`` poses ``cam_from_board``.
+
+    Raises
+    ------
+    InputError
+        Bad arguments.
+    DegenerateError
+        No pose satisfying the constraints was found for some view (board too big for the
+        image at the requested ``fill``, or a field of view too narrow): relax ``fill``,
+        ``margin_px`` or ``min_visible``.
+    """
+    w, h = _check_camera(camera)
+    X = as_points(object_points, 3, "object_points").reshape(-1, 3)
+    if X.shape[0] < 1:
+        raise InputError("object_points is empty; give the target's (n, 3) points")
+    if int(n_views) != n_views or n_views < 1:
+        raise InputError(f"n_views must be a positive integer, got {n_views!r}")
+    if not (0.0 < min_visible <= 1.0):
+        raise InputError(f"min_visible must be in (0, 1], got {min_visible}")
+    if not (0.0 <= tilt_deg[0] <= tilt_deg[1] < 90.0):
+        raise InputError(f"tilt_deg must be (low, high) with 0 <= low <= high < 90, got {tilt_deg}")
+    if not (0.0 < fill[0] <= fill[1]):
+        raise InputError(f"fill must be (low, high) with 0 < low <= high, got {fill}")
+    n_views = int(n_views)
+    rng = np.random.default_rng(seed)
+    centre = 0.5 * (X.min(axis=0) + X.max(axis=0))
+    size = float(np.linalg.norm(X.max(axis=0) - X.min(axis=0)))
+    if size <= 0:
+        raise InputError("object_points are all the same point; a target needs an extent")
+    f = 0.5 * (camera.params[0] + camera.params[1])
+    diag = float(np.hypot(w, h))
+    targets = _cell_centres(n_views, rng, w, h, margin_frac=0.15)
+    poses = []
+    for k in range(n_views):
+        pose = None
+        frac_hi = fill[1]
+        for attempt in range(max_tries):
+            # After repeated failures drift the target pixel towards the centre and shrink the
+            # board, so that narrow or strongly distorted cameras still get a pose.
+            shrink = min(1.0, attempt / (0.5 * max_tries))
+            px = (1.0 - shrink) * targets[k] + shrink * np.array([(w - 1) / 2.0, (h - 1) / 2.0])
+            px = px + rng.normal(0.0, 0.02 * diag, 2) * (attempt > 0)
+            lo = fill[0] * (1.0 - 0.5 * shrink)
+            frac = rng.uniform(lo, max(lo, frac_hi * (1.0 - 0.5 * shrink)))
+            ray = camera.unproject(px)
+            if not np.all(np.isfinite(ray)) or ray[2] <= 0:
+                continue
+            R = _tilt_rotation(rng, tilt_deg, roll_deg)
+            dist = f * size / (frac * diag)
+            P = ray / ray[2] * dist
+            t = P - R @ centre
+            cand = Pose(R, t)
+            uv = camera.project(X, cand)
+            ok = in_image(uv, (w, h), margin_px)
+            if np.mean(ok) >= min_visible - 1e-12:
+                pose = cand
+                break
+        if pose is None:
+            raise DegenerateError(
+                f"random_poses: no pose for view {k} kept {min_visible:.0%} of the {X.shape[0]} "
+                f"points inside the {w}x{h} image after {max_tries} tries; lower fill={fill}, "
+                f"margin_px={margin_px} or min_visible={min_visible}"
+            )
+        poses.append(pose)
+    return poses
+
+
+def observe(
+    camera: Camera,
+    object_points,
+    poses,
+    noise_px: float = 0.0,
+    seed: int = 0,
+    allow_outside: bool = False,
+) -> list[np.ndarray]:
+    """Project a target at each pose: the exact pixels plus optional Gaussian noise.
+
+    Parameters
+    ----------
+    camera : Camera
+    object_points : (n, 3) array
+        Board-frame points.
+    poses : Pose or sequence of Pose
+        ``cam_from_board`` per view.
+    noise_px : float
+        Standard deviation of the isotropic Gaussian noise added to each coordinate, pixels.
+    seed : int
+        Seed of the noise generator.
+    allow_outside : bool
+        Keep points that project outside the image (or outside the model's domain, which give
+        NaN). When False such a point raises.
+
+    Returns
+    -------
+    list of (n, 2) arrays
+        Pixels per view (OpenCV convention: ``(0, 0)`` is the centre of the top-left pixel).
+
+    Raises
+    ------
+    InputError
+        Bad arguments; a point outside the image when ``allow_outside`` is False.
+    """
+    X = as_points(object_points, 3, "object_points").reshape(-1, 3)
+    if isinstance(poses, Pose):
+        poses = [poses]
+    poses = list(poses)
+    if not all(isinstance(p, Pose) for p in poses):
+        raise InputError("poses must be camcal.Pose objects (cam_from_board), one per view")
+    if not (np.isfinite(noise_px) and noise_px >= 0):
+        raise InputError(f"noise_px must be a finite non-negative number, got {noise_px}")
+    if not allow_outside:
+        size = _check_camera(camera)
+    rng = np.random.default_rng(seed)
+    out = []
+    for k, pose in enumerate(poses):
+        uv = camera.project(X, pose)
+        if not allow_outside:
+            inside = in_image(uv, size)
+            if not np.all(inside):
+                raise InputError(
+                    f"view {k}: {int(np.count_nonzero(~inside))} of {X.shape[0]} points fall "
+                    f"outside the {size[0]}x{size[1]} image or behind the camera; "
+                    "choose other poses or pass allow_outside=True"
+                )
+        if noise_px > 0:
+            uv = uv + rng.normal(0.0, noise_px, uv.shape)
+        out.append(uv)
+    return out
