@@ -3,7 +3,13 @@
 from camcal import errors, models
 from camcal.camera import Camera
 from camcal.geometry import Pose, so3
-from camcal.linear import compose_projection
+from camcal.linear import (
+    compose_projection,
+    homography,
+    pose_from_homography,
+    zhang_distortion,
+    zhang_intrinsics,
+)
 
 __version__ = "0.1.0"
 
@@ -11,6 +17,10 @@ __all__ = [
     "Camera",
     "Pose",
     "compose_projection",
+    "homography",
+    "pose_from_homography",
+    "zhang_distortion",
+    "zhang_intrinsics",
     "errors",
     "models",
     "so3",

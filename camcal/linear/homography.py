@@ -1,0 +1,157 @@
+"""Plane-to-image homography by the normalised DLT (Hartley & Zisserman, section 4.4)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from camcal._checks import as_points
+from camcal.errors import DegenerateError, InputError
+
+__all__ = ["homography", "normalizing_transform"]
+
+
+def normalizing_transform(points: np.ndarray) -> np.ndarray:
+    """Hartley's isotropic normalisation of ``(n, d)`` points (H&Z section 4.4.4).
+
+    Returns the ``(d+1, d+1)`` similarity that moves the centroid to the origin and scales the
+    points so that their mean distance from it is ``sqrt(d)``.
+
+    Raises
+    ------
+    DegenerateError
+        If all points coincide.
+    """
+    d = points.shape[1]
+    c = points.mean(axis=0)
+    mean_dist = np.mean(np.linalg.norm(points - c, axis=1))
+    if not mean_dist > 0:
+        raise DegenerateError(
+            f"all {points.shape[0]} points coincide; spread the points over the target"
+        )
+    s = np.sqrt(d) / mean_dist
+    T = np.eye(d + 1)
+    T[:d, :d] *= s
+    T[:d, d] = -s * c
+    return T
+
+
+def _check_pair(a, b, dim_a: int, name_a: str, name_b: str, n_min: int):
+    A = as_points(a, dim_a, name_a)
+    B = as_points(b, 2, name_b)
+    if A.ndim != 2 or B.ndim != 2:
+        raise InputError(
+            f"{name_a} and {name_b} must be 2-D arrays (n, {dim_a}) and (n, 2), "
+            f"got shapes {A.shape} and {B.shape}"
+        )
+    if A.shape[0] != B.shape[0]:
+        raise InputError(
+            f"{name_b} has {B.shape[0]} points but {name_a} has {A.shape[0]}; "
+            "give one pixel per point, in the same order"
+        )
+    if A.shape[0] < n_min:
+        raise DegenerateError(f"got {A.shape[0]} point(s); at least {n_min} are needed")
+    return A, B
+
+
+def _collinear(P: np.ndarray, rel_tol: float = 1e-9) -> bool:
+    """True if the 2-D points ``(n, 2)`` lie on one line (second singular value ~ 0)."""
+    Q = P - P.mean(axis=0)
+    s = np.linalg.svd(Q, compute_uv=False)
+    return s[0] == 0 or s[1] <= rel_tol * s[0]
+
+
+def homography(points_on_plane, pixels) -> np.ndarray:
+    """Homography ``H`` with ``pixels ~ H [X, Y, 1]^T`` from ``n >= 4`` correspondences.
+
+    The normalised DLT of Hartley & Zisserman (2003), algorithm 4.2: both point sets are
+    normalised (isotropic scaling, section 4.4.4), the ``2n x 9`` system ``A h = 0`` is solved by
+    the SVD of ``A`` (right singular vector of the smallest singular value), and the
+    normalisation is undone. This is also Zhang (2000), appendix A, before refinement.
+
+    Parameters
+    ----------
+    points_on_plane : (n, 2) array
+        Target coordinates ``(X, Y)`` in the board plane ``Z = 0`` (any unit).
+    pixels : (n, 2) array
+        Their images, in pixels.
+
+    Returns
+    -------
+    H : (3, 3) array
+        Scaled so that ``H[2, 2] = 1`` (and, when ``H[2, 2]`` is near zero, to unit Frobenius
+        norm with ``H[2, 2] >= 0``).
+
+    Raises
+    ------
+    InputError
+        Wrong shapes, mismatched lengths, NaN or inf.
+    DegenerateError
+        Fewer than 4 points; all points (on the plane or in the image) on one line; or a
+        configuration that leaves the homography undetermined (rank of ``A`` below 8), e.g.
+        three of four points collinear.
+    """
+    X, uv = _check_pair(points_on_plane, pixels, 2, "points_on_plane", "pixels", 4)
+    n = X.shape[0]
+    for P, name in ((X, "points_on_plane"), (uv, "pixels")):
+        if _collinear(P):
+            raise DegenerateError(
+                f"all {n} {name} lie on one line; a homography needs points spread over the "
+                "plane (at least 4, no 3 of 4 collinear)"
+            )
+    if n == 4:
+        _check_no_three_collinear(X, "points_on_plane")
+        _check_no_three_collinear(uv, "pixels")
+    T1 = normalizing_transform(X)
+    T2 = normalizing_transform(uv)
+    Xn = X @ T1[:2, :2].T + T1[:2, 2]
+    un = uv @ T2[:2, :2].T + T2[:2, 2]
+    A = _homography_system(Xn, un)
+    if A.shape[0] < 9:  # n = 4: pad to square so that Vt holds the null vector
+        A = np.vstack([A, np.zeros((9 - A.shape[0], 9))])
+    _, s, Vt = np.linalg.svd(A, full_matrices=False)
+    # A has 9 columns; a unique solution needs rank 8, i.e. s[7] clearly above zero.
+    if s[7] <= 1e-10 * s[0]:
+        raise DegenerateError(
+            f"the {n} correspondences do not determine a homography (three of four points "
+            "collinear or repeated points); use at least 4 points with no 3 of any 4 on a line"
+        )
+    Hn = Vt[-1].reshape(3, 3)
+    sh = np.linalg.svd(Hn, compute_uv=False)
+    if sh[2] <= 1e-10 * sh[0]:
+        raise DegenerateError(
+            f"the best fit to the {n} correspondences is a singular matrix (points collinear "
+            "in one set but not the other, or gross mismatches); check the point order"
+        )
+    H = np.linalg.solve(T2, Hn @ T1)
+    if abs(H[2, 2]) > 1e-12 * np.linalg.norm(H):
+        return H / H[2, 2]
+    H = H / np.linalg.norm(H)
+    return H if H[2, 2] >= 0 else -H
+
+
+def _check_no_three_collinear(P: np.ndarray, name: str) -> None:
+    """With exactly 4 points, a homography is determined only if no 3 of them are collinear."""
+    scale = np.max(np.abs(P - P.mean(axis=0))) ** 2
+    for skip in range(4):
+        a, b, c = np.delete(P, skip, axis=0)
+        area2 = abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+        if area2 <= 1e-9 * scale:
+            raise DegenerateError(
+                f"three of the 4 {name} lie on one line (all but point {skip}); a homography "
+                "from 4 points needs no 3 of them collinear - add points or move one"
+            )
+
+
+def _homography_system(X: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """The ``2n x 9`` DLT matrix, two rows per correspondence (H&Z equation 4.3)."""
+    n = X.shape[0]
+    Xh = np.hstack([X, np.ones((n, 1))])
+    z = np.zeros((n, 3))
+    u = uv[:, :1]
+    v = uv[:, 1:]
+    r1 = np.hstack([Xh, z, -u * Xh])
+    r2 = np.hstack([z, Xh, -v * Xh])
+    A = np.empty((2 * n, 9))
+    A[0::2] = r1
+    A[1::2] = r2
+    return A
