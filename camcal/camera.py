@@ -40,7 +40,9 @@ def remove_intrinsics(core: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return m
 
 
-def project_camera_frame(lens: Model, params: np.ndarray, p_cam: np.ndarray, jacobian: bool = False):
+def project_camera_frame(
+    lens: Model, params: np.ndarray, p_cam: np.ndarray, jacobian: bool = False
+):
     """Project camera-frame points to pixels: the kernel that ``Camera`` and the optimiser share.
 
     Parameters
@@ -59,28 +61,72 @@ def project_camera_frame(lens: Model, params: np.ndarray, p_cam: np.ndarray, jac
     valid : (...,) bool array
     J_p : (..., 2, 3) array, only when ``jacobian``: ``d uv / d p_cam``.
     J_params : (..., 2, P) array, only when ``jacobian``: ``d uv / d params``.
+
+    Raises
+    ------
+    InputError
+        ``params`` of the wrong length for ``lens`` (the message lists the names).
     """
-    core = params[:5]
-    dist = params[5:]
+    params = np.asarray(params, dtype=np.float64).reshape(-1)
+    if params.size != lens.n_params:
+        raise InputError(
+            f"model {lens.name!r} takes {lens.n_params} parameters "
+            f"({', '.join(lens.param_names)}), got {params.size}"
+        )
+    p = np.asarray(p_cam, dtype=np.float64)
+    shape = p.shape[:-1]
+    fx, fy, cx, cy, skew = (float(v) for v in params[:5])
+    dist = lens.check_dist(params[5:])
+    # Separate component arrays: every elementwise operation then runs on contiguous memory.
+    X, Y, Z = (p[..., i].reshape(-1) for i in range(3))
+    out = lens._project_xyz(X, Y, Z, dist, jacobian)
+    mx, my, valid, all_valid = out[:4]
+    uv = np.empty(shape + (2,))
+    flat = uv.reshape(-1, 2)
+    u = fx * mx
+    if skew != 0.0:
+        u += skew * my
+    u += cx
+    flat[:, 0] = u
+    flat[:, 1] = fy * my + cy
+    bad = None if all_valid else ~valid
+    if bad is not None:
+        flat[bad] = np.nan
+    valid = valid.reshape(shape)
     if not jacobian:
-        m, valid = lens.project(p_cam, dist)
-        return apply_intrinsics(core, m), valid
-    m, valid, J_mp, J_md = lens.project(p_cam, dist, jacobian=True)
-    fx, fy, _, _, skew = core
-    uv = apply_intrinsics(core, m)
-    shape = m.shape[:-1]
+        return uv, valid
+    a00, a01, a02, a10, a11, a12 = out[4]
+    Jd = out[5]
+    n = X.size
     J_params = np.zeros(shape + (2, params.size))
-    J_params[..., 0, 0] = m[..., 0]
-    J_params[..., 0, 2] = 1.0
-    J_params[..., 0, 4] = m[..., 1]
-    J_params[..., 1, 1] = m[..., 1]
-    J_params[..., 1, 3] = 1.0
+    Jq = J_params.reshape(n, 2, params.size)
+    Jq[:, 0, 0] = mx
+    Jq[:, 0, 2] = 1.0
+    Jq[:, 0, 4] = my
+    Jq[:, 1, 1] = my
+    Jq[:, 1, 3] = 1.0
     # d uv / d m = [[fx, skew], [0, fy]]
-    J_params[..., 0, 5:] = fx * J_md[..., 0, :] + skew * J_md[..., 1, :]
-    J_params[..., 1, 5:] = fy * J_md[..., 1, :]
+    if params.size > 5:
+        Jq[:, 0, 5:] = Jd[:, 0, :] * fx
+        if skew != 0.0:
+            Jq[:, 0, 5:] += Jd[:, 1, :] * skew
+        Jq[:, 1, 5:] = Jd[:, 1, :] * fy
     J_p = np.empty(shape + (2, 3))
-    J_p[..., 0, :] = fx * J_mp[..., 0, :] + skew * J_mp[..., 1, :]
-    J_p[..., 1, :] = fy * J_mp[..., 1, :]
+    Jr = J_p.reshape(n, 2, 3)
+    if skew != 0.0:
+        Jr[:, 0, 0] = fx * a00 + skew * a10
+        Jr[:, 0, 1] = fx * a01 + skew * a11
+        Jr[:, 0, 2] = fx * a02 + skew * a12
+    else:
+        Jr[:, 0, 0] = fx * a00
+        Jr[:, 0, 1] = fx * a01
+        Jr[:, 0, 2] = fx * a02
+    Jr[:, 1, 0] = fy * a10
+    Jr[:, 1, 1] = fy * a11
+    Jr[:, 1, 2] = fy * a12
+    if bad is not None:
+        Jq[bad] = np.nan
+        Jr[bad] = np.nan
     return uv, valid, J_p, J_params
 
 
@@ -145,7 +191,8 @@ class Camera:
             if K is None:
                 raise InputError("Camera needs K (3x3) or params")
             K = as_matrix(K, (3, 3), "K")
-            if not (np.allclose(K[1, 0], 0) and np.allclose(K[2, :2], 0) and np.isclose(K[2, 2], 1)):
+            lower_ok = np.allclose(K[1, 0], 0) and np.allclose(K[2, :2], 0)
+            if not (lower_ok and np.isclose(K[2, 2], 1)):
                 raise InputError(
                     "K must be [[fx, skew, cx], [0, fy, cy], [0, 0, 1]]; "
                     "divide by K[2, 2] and check it is upper triangular"
@@ -165,7 +212,9 @@ class Camera:
             try:
                 w, h = (int(s) for s in image_size)
             except (TypeError, ValueError):
-                raise InputError(f"image_size must be (width, height), got {image_size!r}") from None
+                raise InputError(
+                    f"image_size must be (width, height), got {image_size!r}"
+                ) from None
             if w <= 0 or h <= 0:
                 raise InputError(f"image_size must be positive (width, height), got {image_size!r}")
             image_size = (w, h)
@@ -193,7 +242,8 @@ class Camera:
             return float(self.params[self.param_names.index(name)])
         except ValueError:
             raise KeyError(
-                f"{name!r} is not a parameter of {self.model!r}; parameters: {', '.join(self.param_names)}"
+                f"{name!r} is not a parameter of {self.model!r}; "
+                f"parameters: {', '.join(self.param_names)}"
             ) from None
 
     def with_params(self, params) -> Camera:
@@ -232,22 +282,47 @@ class Camera:
         return uv
 
     def project_jacobians(self, points, cam_from_world: Pose | None = None) -> ProjectionJacobians:
-        """Project points and return analytic Jacobians (see :class:`ProjectionJacobians`)."""
+        """Project points and return analytic Jacobians (see :class:`ProjectionJacobians`).
+
+        The pose derivative uses ``d (R(r) X) / d r = -[R X]_x J_l(r)`` with ``J_l`` the left
+        Jacobian of SO(3) (Barfoot, *State Estimation for Robotics*, eq. 7.77a), so no per-point
+        3x3x3 tensor is formed.
+
+        Parameters
+        ----------
+        points : (..., 3) array
+            World points (camera frame when ``cam_from_world`` is None).
+        cam_from_world : Pose, optional
+
+        Raises
+        ------
+        InputError
+            Wrong shape or NaN/inf in ``points``.
+        """
         X = as_points(points, 3, "points")
+        shape = X.shape[:-1]
         if cam_from_world is None:
-            R, t = np.eye(3), np.zeros(3)
-            dR = None
-        else:
-            R, dR = so3.rotvec_to_matrix(cam_from_world.rvec, jacobian=True)
-            t = cam_from_world.t
-        Xc = X @ R.T + t
-        uv, valid, J_p, J_params = project_camera_frame(self.lens, self.params, Xc, jacobian=True)
-        d_points = J_p @ R
-        d_pose = np.zeros(uv.shape[:-1] + (2, 6))
-        if dR is not None:
-            dXc_dr = np.einsum("ijk,...j->...ik", dR, X)
-            d_pose[..., :3] = J_p @ dXc_dr
-            d_pose[..., 3:] = J_p
+            uv, valid, J_p, J_params = project_camera_frame(self.lens, self.params, X, True)
+            return ProjectionJacobians(uv, valid, J_p, J_params, np.zeros(shape + (2, 6)))
+        R, t = cam_from_world.R, cam_from_world.t
+        w = X.reshape(-1, 3) @ R.T  # R X, the rotated point before translation
+        Xc = w + t
+        uv, valid, J_p, J_params = project_camera_frame(self.lens, self.params, Xc, True)
+        Jf = J_p.reshape(-1, 2, 3)
+        d_points = (Jf.reshape(-1, 3) @ R).reshape(shape + (2, 3))
+        d_pose = np.empty(shape + (2, 6))
+        Df = d_pose.reshape(-1, 2, 6)
+        Df[:, :, 3:] = Jf
+        Jl = so3.left_jacobian(cam_from_world.rvec)
+        w0, w1, w2 = w[:, 0], w[:, 1], w[:, 2]
+        for row in (0, 1):
+            j0, j1, j2 = Jf[:, row, 0], Jf[:, row, 1], Jf[:, row, 2]
+            # a^T (-[w]_x) = (w x a)^T, then times J_l
+            c = np.empty((w.shape[0], 3))
+            c[:, 0] = w1 * j2 - w2 * j1
+            c[:, 1] = w2 * j0 - w0 * j2
+            c[:, 2] = w0 * j1 - w1 * j0
+            Df[:, row, :3] = c @ Jl
         return ProjectionJacobians(uv, valid, d_points, J_params, d_pose)
 
     def unproject(self, pixels, return_ok: bool = False):

@@ -22,6 +22,7 @@ __all__ = [
     "matrix_to_quaternion",
     "rotvec_to_quaternion",
     "quaternion_to_rotvec",
+    "left_jacobian",
 ]
 
 # Below these angles the closed-form coefficients lose digits to cancellation; their Taylor
@@ -150,6 +151,38 @@ def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
     return out
 
 
+def left_jacobian(rvec: np.ndarray) -> np.ndarray:
+    """Left Jacobian ``J_l(r)`` of SO(3): ``exp(r + e) = exp(J_l(r) e) exp(r)`` to first order.
+
+    ``J_l = (sin t / t) I + ((1 - cos t) / t^2) [r]_x + ((t - sin t) / t^3) r r^T``
+    (Barfoot, *State Estimation for Robotics*, eq. 7.77a), so that
+    ``d (R(r) X) / d r = -[R(r) X]_x J_l(r)``.
+
+    Parameters
+    ----------
+    rvec : (..., 3) array
+
+    Returns
+    -------
+    (..., 3, 3) array
+    """
+    r = np.asarray(rvec, dtype=np.float64)
+    theta = np.linalg.norm(r, axis=-1)
+    a, b, _, _ = _coefficients(theta)
+    t2 = theta * theta
+    small = theta < _SMALL
+    ts = np.where(small, 1.0, theta)
+    # (t - sin t) / t^3, by its series near 0 where the closed form cancels
+    e = np.where(
+        small, 1 / 6 - t2 / 120 * (1 - t2 / 42 * (1 - t2 / 72)), (ts - np.sin(ts)) / ts**3
+    )
+    return (
+        a[..., None, None] * np.eye(3)
+        + b[..., None, None] * hat(r)
+        + e[..., None, None] * r[..., :, None] * r[..., None, :]
+    )
+
+
 exp = rotvec_to_matrix
 log = matrix_to_rotvec
 
@@ -206,7 +239,9 @@ def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
         ],
         axis=-2,
     )
-    pivot = np.argmax(d * np.array([1.0, 2.0, 2.0, 2.0]) - np.array([0.0, 1.0, 1.0, 1.0]) * tr[..., None], axis=-1)
+    # 4 w^2, 4 x^2, 4 y^2, 4 z^2 (up to the common +1): 1 + tr, 1 + 2 R_ii - tr
+    sq = d * np.array([1.0, 2.0, 2.0, 2.0]) - np.array([0.0, 1.0, 1.0, 1.0]) * tr[..., None]
+    pivot = np.argmax(sq, axis=-1)
     q = np.take_along_axis(cand, pivot[..., None, None], axis=-2)[..., 0, :]
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     return np.where(q[..., :1] < 0, -q, q)

@@ -1,9 +1,21 @@
 """Lens-model registry: ``camcal.models.names()``, ``camcal.models.get(name)``.
 
-Importing this package registers every built-in model.
+Importing this package registers every built-in model; ``names()`` lists them in the order
+below (simplest first).
 """
 
+# isort: off
 from camcal.models import pinhole  # noqa: F401  (registers)
-from camcal.models.base import CORE_NAMES, Model, PerspectiveModel, get, names, register
+from camcal.models import opencv  # noqa: F401
+# isort: on
+from camcal.models.base import (
+    CORE_GROUPS,
+    CORE_NAMES,
+    Model,
+    PerspectiveModel,
+    get,
+    names,
+    register,
+)
 
-__all__ = ["CORE_NAMES", "Model", "PerspectiveModel", "get", "names", "register"]
+__all__ = ["CORE_GROUPS", "CORE_NAMES", "Model", "PerspectiveModel", "get", "names", "register"]

@@ -16,10 +16,18 @@ from typing import ClassVar
 import numpy as np
 
 from camcal.errors import InputError
+from camcal.models._solve import newton_2d
 
-__all__ = ["CORE_NAMES", "Model", "PerspectiveModel", "register", "get", "names"]
+__all__ = ["CORE_GROUPS", "CORE_NAMES", "Model", "PerspectiveModel", "register", "get", "names"]
 
 CORE_NAMES: tuple[str, ...] = ("fx", "fy", "cx", "cy", "skew")
+
+#: Groups every model has; a model's own ``groups`` are added to these, plus ``"distortion"``
+#: (all its coefficients). Plain parameter names (``"k3"``, ``"skew"``) work in ``fix=`` too.
+CORE_GROUPS: dict[str, tuple[str, ...]] = {
+    "focal_length": ("fx", "fy"),
+    "principal_point": ("cx", "cy"),
+}
 
 _REGISTRY: dict[str, Model] = {}
 
@@ -40,6 +48,19 @@ class Model:
     dist_names: ClassVar[tuple[str, ...]] = ()
     groups: ClassVar[dict[str, tuple[str, ...]]] = {}
     description: ClassVar[str] = ""
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        own = {k: v for k, v in cls.__dict__.get("groups", {}).items()}
+        merged = dict(CORE_GROUPS)
+        if cls.dist_names:
+            merged["distortion"] = tuple(cls.dist_names)
+        merged.update(own)
+        for g, members in merged.items():
+            unknown = [p for p in members if p not in CORE_NAMES + tuple(cls.dist_names)]
+            if unknown:
+                raise RuntimeError(f"group {g!r} of {cls.__name__} names unknown {unknown}")
+        cls.groups = merged
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -80,7 +101,58 @@ class Model:
         J_d : (..., 2, D) array, only when ``jacobian``
             ``d m / d dist``.
         """
+        p = np.asarray(p_cam, dtype=np.float64)
+        shape = p.shape[:-1]
+        dist = self.check_dist(dist)
+        X, Y, Z = (p[..., i].reshape(-1) for i in range(3))
+        out = self._project_xyz(X, Y, Z, dist, jacobian)
+        mx, my, valid, all_valid = out[:4]
+        m = np.empty(shape + (2,))
+        m[..., 0] = mx.reshape(shape)
+        m[..., 1] = my.reshape(shape)
+        valid = valid.reshape(shape)
+        if not jacobian:
+            m[~valid] = np.nan
+            return m, valid
+        J_p = np.empty(shape + (2, 3))
+        for k, jk in enumerate(out[4]):
+            J_p[..., k // 3, k % 3] = jk.reshape(shape)
+        J_d = out[5].reshape(shape + (2, self.n_dist))
+        if not valid.all():
+            m[~valid] = np.nan
+            J_p[~valid] = np.nan
+            J_d[~valid] = np.nan
+        return m, valid, J_p, J_d
+
+    def _project_xyz(self, X, Y, Z, dist, jacobian):
+        """Component kernel of :meth:`project` on flat ``(n,)`` arrays.
+
+        Returns ``(mx, my, valid, all_valid)`` and, with ``jacobian``, also the six entries
+        ``(dmx/dX, dmx/dY, dmx/dZ, dmy/dX, dmy/dY, dmy/dZ)`` and ``J_d`` of shape ``(n, 2, D)``.
+        ``valid`` is the complete domain flag (a model with no value at some ``Z > 0`` clears
+        it there); rows outside the domain may hold anything and callers overwrite them with
+        NaN. ``all_valid`` is ``valid.all()``, returned so callers can skip the masking.
+        """
         raise NotImplementedError
+
+    def check_dist(self, dist) -> np.ndarray:
+        """Validate a distortion vector: finite, ``n_dist`` long.
+
+        Raises
+        ------
+        InputError
+            Wrong length (the message lists the coefficient names) or NaN/inf.
+        """
+        d = np.asarray(dist, dtype=np.float64).reshape(-1)
+        if d.size != self.n_dist:
+            raise InputError(
+                f"model {self.name!r} takes {self.n_dist} distortion coefficients "
+                f"({', '.join(self.dist_names) or 'none'}), got {d.size}"
+            )
+        if not np.all(np.isfinite(d)):
+            raise InputError(f"distortion coefficients of {self.name!r} hold NaN or inf: {d}")
+        return d
+
 
     def unproject(self, m: np.ndarray, dist: np.ndarray):
         """Distorted normalised coordinates to unit rays in the camera frame.
@@ -104,11 +176,21 @@ class Model:
 
 
 class PerspectiveModel(Model):
-    """A model that distorts the pinhole-normalised point ``(x/z, y/z)``.
+    """A model that distorts the pinhole-normalised point ``(x, y) = (X/Z, Y/Z)``.
 
-    Subclasses implement :meth:`distort` and :meth:`undistort`; projection and unprojection
-    follow. The domain is ``z > 0``.
+    Subclasses implement :meth:`_distort_xy` on separate ``x`` and ``y`` component arrays (the
+    hot path: no stacking of intermediates) and may override :meth:`undistort`; the default
+    inverts :meth:`_distort_xy` with the vectorised damped Newton solver of
+    :func:`camcal.models._solve.newton_2d`. The domain is ``Z > 0``.
     """
+
+    def _distort_xy(self, x: np.ndarray, y: np.ndarray, dist: np.ndarray, jacobian: bool):
+        """Component kernel of :meth:`distort`.
+
+        Returns ``(mx, my)``, or with ``jacobian`` ``(mx, my, (j00, j01, j10, j11), J_d)`` where
+        ``j..`` are the entries of ``d m / d (x, y)`` and ``J_d`` is ``(n, 2, D)``.
+        """
+        raise NotImplementedError
 
     def distort(self, xy: np.ndarray, dist: np.ndarray, jacobian: bool = False):
         """Ideal normalised coordinates to distorted ones.
@@ -122,13 +204,34 @@ class PerspectiveModel(Model):
         Returns
         -------
         m : (..., 2) array
+            NaN where the model has no value (outside its domain).
         J_xy : (..., 2, 2) array, only when ``jacobian``
         J_d : (..., 2, D) array, only when ``jacobian``
         """
-        raise NotImplementedError
+        xy = np.asarray(xy, dtype=np.float64)
+        shape = xy.shape[:-1]
+        x = xy[..., 0].reshape(-1)
+        y = xy[..., 1].reshape(-1)
+        out = self._distort_xy(x, y, np.asarray(dist, dtype=np.float64), jacobian)
+        m = np.empty(shape + (2,))
+        m[..., 0] = out[0].reshape(shape)
+        m[..., 1] = out[1].reshape(shape)
+        if not jacobian:
+            return m
+        j00, j01, j10, j11 = out[2]
+        J = np.empty(shape + (2, 2))
+        J[..., 0, 0] = j00.reshape(shape)
+        J[..., 0, 1] = j01.reshape(shape)
+        J[..., 1, 0] = j10.reshape(shape)
+        J[..., 1, 1] = j11.reshape(shape)
+        return m, J, out[3].reshape(shape + (2, self.n_dist))
 
     def undistort(self, m: np.ndarray, dist: np.ndarray):
         """Distorted normalised coordinates to ideal ones.
+
+        Default: damped Newton on ``distort(xy) = m`` started at ``xy = m``, with a per-point
+        convergence flag; points where the distortion folds over (``det d m / d xy <= 0`` at
+        the solution) or the iteration fails are flagged and NaN.
 
         Returns
         -------
@@ -137,36 +240,49 @@ class PerspectiveModel(Model):
         ok : (...,) bool array
             Per-point convergence flag.
         """
-        raise NotImplementedError
+        m = np.asarray(m, dtype=np.float64)
+        shape = m.shape[:-1]
+        tx = m[..., 0].reshape(-1)
+        ty = m[..., 1].reshape(-1)
+        dist = np.asarray(dist, dtype=np.float64)
 
-    def project(self, p_cam, dist, jacobian=False):
-        p = np.asarray(p_cam, dtype=np.float64)
-        z = p[..., 2]
-        valid = z > 0
-        # Points off the domain are computed at z = 1 and then overwritten with NaN, so that
+        def fun(x, y):
+            mx, my, (j00, j01, j10, j11), _ = self._distort_xy(x, y, dist, True)
+            return mx, my, j00, j01, j10, j11
+
+        x, y, ok = newton_2d(fun, tx, ty, tx, ty)
+        xy = np.empty(shape + (2,))
+        xy[..., 0] = x.reshape(shape)
+        xy[..., 1] = y.reshape(shape)
+        return xy, ok.reshape(shape)
+
+    def _project_xyz(self, X, Y, Z, dist, jacobian):
+        valid = Z > 0
+        all_valid = bool(valid.all())
+        # Points off the domain are computed at Z = 1 and overwritten with NaN afterwards, so
         # no division warning escapes and the rule is applied in one place.
-        zs = np.where(valid, z, 1.0)
-        inv_z = 1.0 / zs
-        xy = p[..., :2] * inv_z[..., None]
+        inv_z = 1.0 / (Z if all_valid else np.where(valid, Z, 1.0))
+        x = X * inv_z
+        y = Y * inv_z
+        out = self._distort_xy(x, y, dist, jacobian)
+        mx, my = out[0], out[1]
         if not jacobian:
-            m = self.distort(xy, dist)
-            m[~valid] = np.nan
-            return m, valid
-        m, J_xy, J_d = self.distort(xy, dist, jacobian=True)
-        J_p = np.empty(p.shape[:-1] + (2, 3))
-        J_p[..., :, 0] = J_xy[..., :, 0] * inv_z[..., None]
-        J_p[..., :, 1] = J_xy[..., :, 1] * inv_z[..., None]
-        J_p[..., :, 2] = -(J_xy[..., :, 0] * xy[..., 0, None] + J_xy[..., :, 1] * xy[..., 1, None])
-        J_p[..., :, 2] *= inv_z[..., None]
-        if not np.all(valid):
-            m[~valid] = np.nan
-            J_p[~valid] = np.nan
-            J_d[~valid] = np.nan
-        return m, valid, J_p, J_d
+            return mx, my, valid, all_valid
+        j00, j01, j10, j11 = out[2]
+        # d(x, y)/d(X, Y, Z) = [[1/Z, 0, -x/Z], [0, 1/Z, -y/Z]]
+        a00 = j00 * inv_z
+        a01 = j01 * inv_z
+        a10 = j10 * inv_z
+        a11 = j11 * inv_z
+        a02 = -(a00 * x + a01 * y)
+        a12 = -(a10 * x + a11 * y)
+        return mx, my, valid, all_valid, (a00, a01, a02, a10, a11, a12), out[3]
 
     def unproject(self, m, dist):
         xy, ok = self.undistort(m, dist)
-        rays = np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], axis=-1)
+        rays = np.empty(xy.shape[:-1] + (3,))
+        rays[..., :2] = xy
+        rays[..., 2] = 1.0
         rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
         rays[~ok] = np.nan
         return rays, ok

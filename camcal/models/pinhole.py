@@ -13,16 +13,15 @@ class Pinhole(PerspectiveModel):
 
     name = "pinhole"
     dist_names = ()
+    groups = {}
     description = "ideal pinhole camera, no distortion"
 
-    def distort(self, xy, dist, jacobian=False):
-        m = np.array(xy, dtype=np.float64, copy=True)
+    def _distort_xy(self, x, y, dist, jacobian):
         if not jacobian:
-            return m
-        J = np.zeros(m.shape[:-1] + (2, 2))
-        J[..., 0, 0] = 1.0
-        J[..., 1, 1] = 1.0
-        return m, J, np.zeros(m.shape[:-1] + (2, 0))
+            return x, y
+        one = np.ones_like(x)
+        zero = np.zeros_like(x)
+        return x, y, (one, zero, zero, one), np.zeros(x.shape + (2, 0))
 
     def undistort(self, m, dist):
         xy = np.array(m, dtype=np.float64, copy=True)

@@ -1,0 +1,240 @@
+"""OpenCV's Brown-Conrady family: ``opencv4``, ``opencv5``, ``opencv8``, ``opencv12``, ``opencv14``.
+
+One class, :class:`OpenCVModel`, declares the distortion of ``cv2.projectPoints`` with all
+fourteen coefficients ``(k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4, tau_x, tau_y)``; the
+five registered models are that class truncated to its first 4, 5, 8, 12 or 14 coefficients,
+exactly as OpenCV interprets a shorter ``distCoeffs`` vector (missing coefficients are zero).
+
+With ``r^2 = x^2 + y^2`` (Brown 1966, Conrady 1919; rational terms after Claus & Fitzgibbon
+2005; thin prism after Weng, Cohen & Herniou 1992, eq. 8)::
+
+    c   = (1 + k1 r^2 + k2 r^4 + k3 r^6) / (1 + k4 r^2 + k5 r^4 + k6 r^6)
+    x'' = x c + 2 p1 x y + p2 (r^2 + 2 x^2) + s1 r^2 + s2 r^4
+    y'' = y c + p1 (r^2 + 2 y^2) + 2 p2 x y + s3 r^2 + s4 r^4
+
+followed by the tilted-sensor homography of ``cv::computeTiltProjectionMatrix`` (Scheimpflug
+tilt by ``tau_x`` about the x axis and ``tau_y`` about the y axis):
+``(a, b, w)^T = T (x'', y'', 1)^T`` and ``m = (a / w, b / w)``. The sensor skew lives in the
+intrinsic core (``cv2.projectPoints`` ignores ``K[0, 1]``; camcal applies it in
+:func:`camcal.camera.apply_intrinsics`).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from camcal.models.base import PerspectiveModel, register
+
+__all__ = ["OpenCVModel", "tilt_matrix"]
+
+ALL_NAMES: tuple[str, ...] = (
+    "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4", "tau_x", "tau_y",
+)
+_GROUPS: dict[str, tuple[str, ...]] = {
+    "radial": ("k1", "k2", "k3", "k4", "k5", "k6"),
+    "tangential": ("p1", "p2"),
+    "rational": ("k4", "k5", "k6"),
+    "thin_prism": ("s1", "s2", "s3", "s4"),
+    "tilt": ("tau_x", "tau_y"),
+}
+
+
+def tilt_matrix(tau_x: float, tau_y: float, derivatives: bool = False):
+    """The tilted-sensor homography ``T`` of ``cv::computeTiltProjectionMatrix``.
+
+    ``T = P_z(R) R`` with ``R = R_y(tau_y) R_x(tau_x)`` and ``P_z`` the projection back onto the
+    plane ``z = 1`` along the tilted optical axis (Louhichi et al. 2007 / OpenCV docs,
+    "Scheimpflug" model).
+
+    Parameters
+    ----------
+    tau_x, tau_y : float
+        Tilt angles, radians.
+    derivatives : bool
+        Also return ``dT/dtau_x`` and ``dT/dtau_y``.
+
+    Returns
+    -------
+    T : (3, 3) array
+    dT_dx, dT_dy : (3, 3) arrays, only when ``derivatives``
+    """
+    cx, sx = np.cos(tau_x), np.sin(tau_x)
+    cy, sy = np.cos(tau_y), np.sin(tau_y)
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cx, sx], [0.0, -sx, cx]])
+    Ry = np.array([[cy, 0.0, -sy], [0.0, 1.0, 0.0], [sy, 0.0, cy]])
+    R = Ry @ Rx
+
+    def proj(Rm):
+        return np.array(
+            [[Rm[2, 2], 0.0, -Rm[0, 2]], [0.0, Rm[2, 2], -Rm[1, 2]], [0.0, 0.0, 0.0]]
+        )
+
+    P = proj(R)
+    P[2, 2] = 1.0
+    T = P @ R
+    if not derivatives:
+        return T
+    dRx = np.array([[0.0, 0.0, 0.0], [0.0, -sx, cx], [0.0, -cx, -sx]])
+    dRy = np.array([[-sy, 0.0, -cy], [0.0, 0.0, 0.0], [cy, 0.0, -sy]])
+    dR_dx = Ry @ dRx
+    dR_dy = dRy @ Rx
+    # P is linear in R's entries (its constant 1 has zero derivative).
+    dT_dx = proj(dR_dx) @ R + P @ dR_dx
+    dT_dy = proj(dR_dy) @ R + P @ dR_dy
+    return T, dT_dx, dT_dy
+
+
+class OpenCVModel(PerspectiveModel):
+    """Brown-Conrady distortion as ``cv2.projectPoints``, first ``n_coeffs`` coefficients.
+
+    Subclassed once per coefficient count by :func:`_declare`; not registered itself.
+    """
+
+    n_coeffs: ClassVar[int] = 14
+
+    def _distort_xy(self, x, y, dist, jacobian):
+        n = self.n_coeffs
+        d = np.zeros(14)
+        d[:n] = dist
+        k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4, tau_x, tau_y = d
+        rational, prism, tilt = n >= 8, n >= 12, n >= 14
+
+        x2 = x * x
+        y2 = y * y
+        r2 = x2 + y2
+        xy = x * y
+        # Horner form of OpenCV's 1 + k1 r^2 + k2 r^4 + k3 r^6.
+        num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        if rational:
+            iden = 1.0 / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+            c = num * iden
+        else:
+            c = num
+        two_xy = 2.0 * xy
+        xd = x * c + p1 * two_xy + p2 * (r2 + 2.0 * x2)
+        yd = y * c + p1 * (r2 + 2.0 * y2) + p2 * two_xy
+        if prism:
+            r4 = r2 * r2
+            xd += r2 * (s1 + s2 * r2)
+            yd += r2 * (s3 + s4 * r2)
+
+        if jacobian:
+            dnum = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+            if rational:
+                dden = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2)
+                dc = (dnum - c * dden) * iden  # d c / d r^2
+            else:
+                dc = dnum
+            e = 2.0 * dc
+            cross = e * xy + 2.0 * (p1 * x + p2 * y)
+            j00 = c + e * x2 + 2.0 * p1 * y + 6.0 * p2 * x
+            j01 = cross
+            j10 = cross.copy()
+            j11 = c + e * y2 + 6.0 * p1 * y + 2.0 * p2 * x
+            if prism:
+                gx = 2.0 * s1 + 4.0 * s2 * r2  # d (s1 r^2 + s2 r^4) / d r^2, times 2
+                gy = 2.0 * s3 + 4.0 * s4 * r2
+                j00 += gx * x
+                j01 += gx * y
+                j10 += gy * x
+                j11 += gy * y
+            Jd = np.empty(x.shape + (2, n))
+            # d/dk_i of x c: x r^(2i) / den; of the denominator terms: -x c r^(2i) / den.
+            rr = r2 if not rational else r2 * iden
+            Jd[:, 0, 0] = x * rr
+            Jd[:, 1, 0] = y * rr
+            rr2 = rr * r2
+            Jd[:, 0, 1] = x * rr2
+            Jd[:, 1, 1] = y * rr2
+            Jd[:, 0, 2] = two_xy
+            Jd[:, 1, 2] = r2 + 2.0 * y2
+            Jd[:, 0, 3] = r2 + 2.0 * x2
+            Jd[:, 1, 3] = two_xy
+            if n >= 5:
+                rr3 = rr2 * r2
+                Jd[:, 0, 4] = x * rr3
+                Jd[:, 1, 4] = y * rr3
+            if rational:
+                q = -c * r2 * iden
+                for col in (5, 6, 7):
+                    Jd[:, 0, col] = x * q
+                    Jd[:, 1, col] = y * q
+                    q = q * r2
+            if prism:
+                Jd[:, 0, 8] = r2
+                Jd[:, 1, 8] = 0.0
+                Jd[:, 0, 9] = r4
+                Jd[:, 1, 9] = 0.0
+                Jd[:, 0, 10] = 0.0
+                Jd[:, 1, 10] = r2
+                Jd[:, 0, 11] = 0.0
+                Jd[:, 1, 11] = r4
+
+        if not tilt:
+            if not jacobian:
+                return xd, yd
+            return xd, yd, (j00, j01, j10, j11), Jd
+
+        T, dTx, dTy = tilt_matrix(tau_x, tau_y, derivatives=True)
+        a = T[0, 0] * xd + T[0, 1] * yd + T[0, 2]
+        b = T[1, 0] * xd + T[1, 1] * yd + T[1, 2]
+        w = T[2, 0] * xd + T[2, 1] * yd + T[2, 2]
+        iw = 1.0 / w
+        mx = a * iw
+        my = b * iw
+        if not jacobian:
+            return mx, my
+        # d m / d (x'', y'') of the homography, then the chain rule.
+        g00 = (T[0, 0] - mx * T[2, 0]) * iw
+        g01 = (T[0, 1] - mx * T[2, 1]) * iw
+        g10 = (T[1, 0] - my * T[2, 0]) * iw
+        g11 = (T[1, 1] - my * T[2, 1]) * iw
+        J = (
+            g00 * j00 + g01 * j10,
+            g00 * j01 + g01 * j11,
+            g10 * j00 + g11 * j10,
+            g10 * j01 + g11 * j11,
+        )
+        for col in range(12):
+            u0 = Jd[:, 0, col].copy()
+            u1 = Jd[:, 1, col]
+            Jd[:, 0, col] = g00 * u0 + g01 * u1
+            Jd[:, 1, col] = g10 * u0 + g11 * u1
+        for col, dT in ((12, dTx), (13, dTy)):
+            da = dT[0, 0] * xd + dT[0, 1] * yd + dT[0, 2]
+            db = dT[1, 0] * xd + dT[1, 1] * yd + dT[1, 2]
+            dw = dT[2, 0] * xd + dT[2, 1] * yd + dT[2, 2]
+            Jd[:, 0, col] = (da - mx * dw) * iw
+            Jd[:, 1, col] = (db - my * dw) * iw
+        return mx, my, J, Jd
+
+
+def _declare(n: int, description: str) -> type[OpenCVModel]:
+    dist_names = ALL_NAMES[:n]
+    groups = {
+        g: tuple(p for p in members if p in dist_names)
+        for g, members in _GROUPS.items()
+        if any(p in dist_names for p in members)
+    }
+    cls = type(
+        f"OpenCV{n}",
+        (OpenCVModel,),
+        {
+            "name": f"opencv{n}",
+            "n_coeffs": n,
+            "dist_names": dist_names,
+            "groups": groups,
+            "description": description,
+            "__doc__": f"OpenCV distortion with coefficients ({', '.join(dist_names)}).",
+        },
+    )
+    return register(cls)
+
+
+OpenCV4 = _declare(4, "OpenCV k1, k2 radial + p1, p2 tangential")
+OpenCV5 = _declare(5, "OpenCV k1, k2, k3 radial + p1, p2 tangential (calibrateCamera default)")
+OpenCV8 = _declare(8, "OpenCV rational radial (CALIB_RATIONAL_MODEL)")
+OpenCV12 = _declare(12, "OpenCV rational + thin prism (CALIB_THIN_PRISM_MODEL)")
+OpenCV14 = _declare(14, "OpenCV rational + thin prism + tilted sensor (CALIB_TILTED_MODEL)")
