@@ -5,6 +5,8 @@ from camcal.camera import Camera
 from camcal.geometry import Pose, so3
 from camcal.linear import (
     compose_projection,
+    decompose_projection,
+    dlt,
     homography,
     pose_from_homography,
     zhang_distortion,
@@ -17,6 +19,8 @@ __all__ = [
     "Camera",
     "Pose",
     "compose_projection",
+    "decompose_projection",
+    "dlt",
     "homography",
     "pose_from_homography",
     "zhang_distortion",
