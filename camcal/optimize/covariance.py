@@ -1,0 +1,123 @@
+"""The marginal covariance of the shared (intrinsic) parameters and a check of what the data fix.
+
+At the least-squares optimum the covariance of all parameters is ``sigma^2 (J^T J)^-1``
+(Hartley & Zisserman, 2nd ed., section 5.2.3, result 5.10). Its block for the shared
+parameters is the inverse of the Schur complement of the pose blocks,
+``(U - W V^-1 W^T)^-1`` (the marginal over the poses, H&Z appendix A6.4), so the intrinsic
+covariance never needs the full ``(S + 6V)`` inverse. ``sigma^2`` is estimated as the residual
+sum of squares over the degrees of freedom, ``2 M - S - 6 V`` (the per-coordinate variance).
+
+A direction the data do not determine shows as a near-zero eigenvalue of the reduced matrix
+scaled to unit diagonal (a correlation-type matrix, invariant to the parameters' units);
+:func:`undetermined_combinations` reports such directions by name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from camcal.optimize.lm import LMResult, ReprojectionProblem, normal_equations, schur_reduce
+
+__all__ = ["MarginalCovariance", "marginal_covariance", "undetermined_combinations"]
+
+
+@dataclass
+class MarginalCovariance:
+    """Covariance of the shared parameters.
+
+    Attributes
+    ----------
+    covariance : (S, S) array
+        ``sigma^2 S^-1`` in the free-parameter coordinates ``z`` (NaN where ``S`` is singular).
+    information : (S, S) array
+        The Schur-reduced normal matrix ``S`` (without ``sigma^2``).
+    sigma : float
+        Estimated residual standard deviation per coordinate, pixels.
+    dof : int
+        Degrees of freedom ``2 M - S - 6 V``.
+    """
+
+    covariance: np.ndarray
+    information: np.ndarray
+    sigma: float
+    dof: int
+
+
+def marginal_covariance(problem: ReprojectionProblem, result: LMResult) -> MarginalCovariance:
+    """Covariance of the free shared parameters at a solution of :func:`camcal.optimize.solve`.
+
+    The final IRLS weights are used (all ones for least squares), so for a robust loss this is
+    the usual sandwich-free IRLS approximation.
+
+    Parameters
+    ----------
+    problem : ReprojectionProblem
+    result : LMResult
+
+    Returns
+    -------
+    MarginalCovariance
+    """
+    r, valid, Js, Jp = problem.linearize(result.z, result.R, result.t)
+    used = result.used & valid
+    r = np.where(used[:, None], r, 0.0)
+    Js = np.where(used[:, None, None], Js, 0.0)
+    Jp = np.where(used[:, None, None], Jp, 0.0)
+    w = np.where(used, result.weights if result.weights.any() else 1.0, 0.0)
+    ne = normal_equations(problem, r, Js, Jp, w)
+    S, _, _ = schur_reduce(ne)
+    n_free = problem.n_shared + 6 * problem.n_views
+    dof = int(2 * np.count_nonzero(used) - n_free)
+    rss = float(np.sum(w[:, None] * r * r))
+    sigma = float(np.sqrt(rss / dof)) if dof > 0 else float("nan")
+    cov = np.full_like(S, np.nan)
+    if S.shape[0]:
+        try:
+            # Invert in unit-diagonal scaling: the raw matrix mixes 1/px^2 and 1/coefficient^2.
+            d = np.sqrt(np.maximum(np.diag(S), 1e-300))
+            C = S / np.outer(d, d)
+            cov = sigma**2 * np.linalg.inv(C) / np.outer(d, d)
+        except np.linalg.LinAlgError:
+            pass
+    return MarginalCovariance(cov, S, sigma, dof)
+
+
+def undetermined_combinations(information: np.ndarray, names, rcond: float = 1e-8):
+    """Parameter combinations the data do not determine.
+
+    Parameters
+    ----------
+    information : (S, S) array
+        A (Schur-reduced) normal matrix.
+    names : sequence of S str
+        Names of its parameters.
+    rcond : float
+        An eigenvalue of the unit-diagonal matrix below ``rcond`` (its largest is at least 1)
+        marks an undetermined direction: the parameters' variance along it is inflated by more
+        than ``1 / rcond``.
+
+    Returns
+    -------
+    list of (str, float)
+        Each undetermined direction as a readable combination (``"0.71 fx - 0.70 fy"``, the
+        components above 0.1 of the unit eigenvector) and its eigenvalue.
+    """
+    S = np.asarray(information, dtype=np.float64)
+    if S.shape[0] == 0:
+        return []
+    d = np.sqrt(np.diag(S))
+    if np.any(~np.isfinite(d)) or np.any(d <= 0):
+        zero = [n for n, di in zip(names, d, strict=True) if not (di > 0)]
+        return [(f"{n} (no observation depends on it)", 0.0) for n in zero]
+    C = S / np.outer(d, d)
+    lam, vec = np.linalg.eigh(C)
+    out = []
+    for k in np.nonzero(lam < rcond)[0]:
+        v = vec[:, k]
+        v = v if v[np.argmax(np.abs(v))] > 0 else -v
+        terms = [(c, n) for c, n in zip(v, names, strict=True) if abs(c) >= 0.1]
+        text = " ".join(f"{'-' if c < 0 else '+'} {abs(c):.2f} {n}" for c, n in terms)
+        out.append((text.lstrip("+ "), float(lam[k])))
+    return out

@@ -1,0 +1,465 @@
+"""Levenberg-Marquardt on block-sparse normal equations, with a Schur complement over poses.
+
+The unknowns of a calibration split into a small *shared* block (the free intrinsics, tens of
+numbers) and one 6-DoF pose per view. The Jacobian of the stacked residuals is block-sparse: a
+view's residuals depend on the shared block and on that view's pose only, so the normal matrix is
+
+    [ U    W ]        U  (S, S)       shared-shared
+    [ W^T  V ]        W  (S, 6V)      shared-pose, one (S, 6) block per view
+                      V  (6V, 6V)     block diagonal, one (6, 6) block per view
+
+Eliminating the poses (Schur complement, Triggs et al., "Bundle adjustment - a modern synthesis",
+2000, section 6.1; Hartley & Zisserman, 2nd ed., appendix A6.3) gives the reduced system
+``(U - W V^-1 W^T) dz = g_z - W V^-1 g_v`` of size S, after which each pose step follows from its
+own 6x6 block, so an iteration costs O(views): batched ``(V, 6, 6)`` inverses and matrix products.
+
+Poses are updated on the manifold by a left perturbation ``R <- exp(dw) R``, ``t <- t + dt``
+(rotation first in the 6-vector), so no rotation-vector singularity can trap the solver. The
+damping follows Marquardt (diagonal scaling, 1963) with Nielsen's update of the damping factor
+(Madsen, Nielsen & Tingleff, "Methods for non-linear least squares problems", 2004, eq. 3.14).
+Robust losses are handled by iteratively reweighted least squares: the weights ``rho'(|r|^2)``
+are recomputed at each linearisation and the step is accepted on the robust cost.
+
+The problem is data (:class:`ReprojectionProblem`: which observation belongs to which view,
+the points, the pixels, the parameter basis) and the solver only needs its ``linearize`` and
+``residuals`` methods, so other block structures (a stereo rig) reuse :func:`solve`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from camcal.camera import project_camera_frame
+from camcal.errors import InputError
+from camcal.geometry import so3
+from camcal.models.base import Model
+from camcal.optimize.robust import Loss, get_loss
+
+__all__ = [
+    "ReprojectionProblem",
+    "NormalEquations",
+    "LMResult",
+    "solve",
+    "normal_equations",
+    "schur_reduce",
+]
+
+
+class ReprojectionProblem:
+    """Reprojection error of 3D target points observed by one camera in several views.
+
+    The residual of observation ``i`` is ``pi(params, R_v X_i + t_v) - uv_i`` (pixels), with
+    ``v = view[i]``. The shared parameters are the free intrinsics ``z``, mapped to the model's
+    full parameter vector by ``params = p0 + basis @ z``: a fixed parameter has no column in
+    ``basis`` (it is removed from the tangent space), a parameter tied to another shares one
+    (``fx/fy`` held at its initial ratio).
+
+    Parameters
+    ----------
+    lens : Model
+    p0 : (P,) array
+        Parameter vector at ``z = 0`` (the fixed parameters keep these values).
+    basis : (P, S) array
+        Columns of the free directions.
+    object_points : (M, 3) array
+        Target points, one row per observation.
+    pixels : (M, 2) array
+        Observed pixels.
+    view : (M,) int array
+        View index of each observation, in ``[0, n_views)``; every view needs observations.
+    n_views : int
+
+    Raises
+    ------
+    InputError
+        Inconsistent shapes or a view without observations.
+    """
+
+    def __init__(self, lens: Model, p0, basis, object_points, pixels, view, n_views: int):
+        self.lens = lens
+        self.p0 = np.asarray(p0, dtype=np.float64).copy()
+        self.basis = np.asarray(basis, dtype=np.float64)
+        X = np.asarray(object_points, dtype=np.float64).reshape(-1, 3)
+        uv = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+        view = np.asarray(view, dtype=np.intp).reshape(-1)
+        if not (X.shape[0] == uv.shape[0] == view.shape[0]):
+            raise InputError(
+                f"object_points ({X.shape[0]}), pixels ({uv.shape[0]}) and view ({view.shape[0]}) "
+                "must have one row per observation"
+            )
+        if self.basis.shape[0] != self.p0.size:
+            raise InputError(f"basis must have {self.p0.size} rows, got {self.basis.shape}")
+        counts = np.bincount(view, minlength=n_views)
+        if counts.size != n_views or np.any(counts == 0):
+            raise InputError(
+                f"every view in [0, {n_views}) needs observations; counts per view: {counts}"
+            )
+        # Observations sorted by view so that per-view blocks are contiguous; the padded layout
+        # (V, n_max) lets every per-view reduction be one batched matrix product.
+        order = np.argsort(view, kind="stable")
+        self.order = order
+        self.X = X[order]
+        self.uv = uv[order]
+        self.view = view[order]
+        self.n_views = int(n_views)
+        self.counts = counts
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self.slot = np.arange(self.view.size) - starts[self.view]
+        self.n_max = int(counts.max())
+        self.uniform = bool(np.all(counts == self.n_max))
+        self.X_pad = self.pad(self.X)
+
+    @property
+    def n_obs(self) -> int:
+        return int(self.view.size)
+
+    @property
+    def n_shared(self) -> int:
+        return int(self.basis.shape[1])
+
+    def params(self, z: np.ndarray) -> np.ndarray:
+        """Full parameter vector ``(P,)`` of the free-parameter vector ``z`` ``(S,)``."""
+        return self.p0 + self.basis @ z
+
+    def _camera_points(self, R, t):
+        # One batched (n_max, 3) @ (3, 3) product per view instead of a gather of M rotations.
+        RX = self.unpad(np.matmul(self.X_pad, R.transpose(0, 2, 1)))
+        return RX, RX + t[self.view]
+
+    def residuals(self, z, R, t):
+        """Residuals ``(M, 2)`` (pixels, NaN where invalid) and the valid flags ``(M,)``."""
+        _, Xc = self._camera_points(R, t)
+        uv, valid = project_camera_frame(self.lens, self.params(z), Xc)
+        return uv - self.uv, valid
+
+    def linearize(self, z, R, t):
+        """Residuals and Jacobians at ``(z, R, t)``.
+
+        Returns
+        -------
+        r : (M, 2) array
+        valid : (M,) bool array
+        J_shared : (M, 2, S) array
+            Derivative with respect to ``z``.
+        J_pose : (M, 2, 6) array
+            Derivative with respect to the left perturbation ``(dw, dt)`` of the view's pose:
+            ``d Xc / d dw = -[R X]_x``, ``d Xc / d dt = I``.
+        """
+        RX, Xc = self._camera_points(R, t)
+        uv, valid, J_p, J_params = project_camera_frame(self.lens, self.params(z), Xc, True)
+        M, P = J_params.shape[0], J_params.shape[2]
+        J_shared = (J_params.reshape(2 * M, P) @ self.basis).reshape(M, 2, -1)
+        J_pose = np.empty((M, 2, 6))
+        # j^T (-[a]_x) = (a x j)^T for each row j of J_p
+        a0, a1, a2 = (RX[:, None, k] for k in range(3))
+        j0, j1, j2 = J_p[..., 0], J_p[..., 1], J_p[..., 2]
+        J_pose[..., 0] = a1 * j2 - a2 * j1
+        J_pose[..., 1] = a2 * j0 - a0 * j2
+        J_pose[..., 2] = a0 * j1 - a1 * j0
+        J_pose[..., 3:] = J_p
+        return uv - self.uv, valid, J_shared, J_pose
+
+    def pad(self, a: np.ndarray) -> np.ndarray:
+        """Per-observation array ``(M, ...)`` to the per-view layout ``(V, n_max, ...)``
+        (zeros in the padding)."""
+        if self.uniform:
+            return a.reshape((self.n_views, self.n_max) + a.shape[1:])
+        out = np.zeros((self.n_views, self.n_max) + a.shape[1:])
+        out[self.view, self.slot] = a
+        return out
+
+    def unpad(self, a: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`pad`: ``(V, n_max, ...)`` to ``(M, ...)``."""
+        if self.uniform:
+            return a.reshape((self.n_obs,) + a.shape[2:])
+        return a[self.view, self.slot]
+
+
+@dataclass
+class NormalEquations:
+    """The block normal equations ``J^T W J`` and gradient ``-J^T W r`` at one point.
+
+    Attributes
+    ----------
+    U : (S, S) shared block
+    W : (V, S, 6) shared-pose blocks
+    V : (V, 6, 6) pose blocks
+    g_shared : (S,) ``-J_shared^T W r``
+    g_pose : (V, 6) ``-J_pose^T W r``
+    """
+
+    U: np.ndarray
+    W: np.ndarray
+    V: np.ndarray
+    g_shared: np.ndarray
+    g_pose: np.ndarray
+
+
+def normal_equations(problem: ReprojectionProblem, r, J_shared, J_pose, w) -> NormalEquations:
+    """Assemble the block normal equations from per-observation Jacobians.
+
+    Parameters
+    ----------
+    problem : ReprojectionProblem
+    r : (M, 2) residuals (zeros where excluded)
+    J_shared : (M, 2, S), J_pose : (M, 2, 6)
+        Jacobians (zeros where excluded).
+    w : (M,) per-observation weights.
+    """
+    M, _, S = J_shared.shape
+    V = problem.n_views
+    wr = r * w[:, None]
+    Jw_pose = J_pose * w[:, None, None]
+    Js_flat = J_shared.reshape(2 * M, S)
+    U = Js_flat.T @ (Js_flat * np.repeat(w, 2)[:, None])
+    g_shared = -(Js_flat.T @ wr.reshape(-1))
+    # Per-view blocks as batched products over the padded (V, 2 n_max, k) layout.
+    A = problem.pad(J_pose).reshape(V, -1, 6)
+    Aw = problem.pad(Jw_pose).reshape(V, -1, 6)
+    B = problem.pad(J_shared).reshape(V, -1, S)
+    Vb = np.matmul(A.transpose(0, 2, 1), Aw)
+    Wb = np.matmul(B.transpose(0, 2, 1), Aw)
+    g_pose = -np.matmul(A.transpose(0, 2, 1), problem.pad(wr).reshape(V, -1, 1))[..., 0]
+    return NormalEquations(U, Wb, Vb, g_shared, g_pose)
+
+
+def schur_reduce(ne: NormalEquations, damp_shared=None, damp_pose=None):
+    """Eliminate the poses: the reduced matrix, right-hand side and the pieces to back-substitute.
+
+    Parameters
+    ----------
+    ne : NormalEquations
+    damp_shared : (S,) array, optional
+        Added to the diagonal of ``U``.
+    damp_pose : (V, 6) array, optional
+        Added to the diagonals of the pose blocks.
+
+    Returns
+    -------
+    S : (S, S) array
+        ``U - sum_v W_v V_v^-1 W_v^T``.
+    rhs : (S,) array
+        ``g_z - sum_v W_v V_v^-1 g_v``.
+    Vinv : (V, 6, 6) array
+    """
+    U = ne.U.copy()
+    Vb = ne.V.copy()
+    if damp_shared is not None:
+        U[np.diag_indices_from(U)] += damp_shared
+    if damp_pose is not None:
+        idx = np.arange(6)
+        Vb[:, idx, idx] += damp_pose
+    Vinv = np.linalg.inv(Vb)
+    Y = np.matmul(ne.W, Vinv)  # (V, S, 6)
+    Sred = U - np.tensordot(Y, ne.W, axes=([0, 2], [0, 2]))
+    rhs = ne.g_shared - np.einsum("vij,vj->i", Y, ne.g_pose)
+    return 0.5 * (Sred + Sred.T), rhs, Vinv
+
+
+def _solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    if A.shape[0] == 0:
+        return np.zeros(0)
+    try:
+        c = scipy.linalg.cho_factor(A, check_finite=False)
+        return scipy.linalg.cho_solve(c, b, check_finite=False)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(A, b, rcond=None)[0]
+
+
+def retract_poses(R: np.ndarray, t: np.ndarray, d: np.ndarray):
+    """Apply pose steps ``d`` ``(V, 6)``: ``R <- exp(dw) R``, ``t <- t + dt``."""
+    return so3.exp(d[:, :3]) @ R, t + d[:, 3:]
+
+
+@dataclass
+class LMResult:
+    """Outcome of :func:`solve`.
+
+    Attributes
+    ----------
+    z : (S,) free shared parameters at the solution
+    R : (V, 3, 3) rotations ``cam_from_board``
+    t : (V, 3) translations
+    cost : float
+        Final ``0.5 * sum rho(|r_i|^2)`` over the used observations (pixels^2).
+    initial_cost : float
+    iterations : int
+        Linearisations performed.
+    n_evaluations : int
+        Residual evaluations (including rejected steps).
+    status : str
+        ``"gradient"``, ``"cost"``, ``"step"`` (converged by that rule), ``"max_iterations"``,
+        ``"stalled"`` (no step reduces the cost any more) or ``"invalid_start"``.
+    message : str
+    success : bool
+    used : (M,) bool
+        Observations in the cost (valid at the start, in the problem's sorted order).
+    weights : (M,) float
+        The final IRLS weights.
+    """
+
+    z: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    cost: float
+    initial_cost: float
+    iterations: int
+    n_evaluations: int
+    status: str
+    message: str
+    success: bool
+    used: np.ndarray = field(repr=False)
+    weights: np.ndarray = field(repr=False)
+
+
+_MESSAGES = {
+    "gradient": "converged: the gradient is orthogonal to the residuals (gtol)",
+    "cost": "converged: the relative cost reduction fell below ftol",
+    "step": "converged: the relative parameter step fell below xtol",
+    "max_iterations": "stopped: max_iterations reached before convergence",
+    "stalled": "stopped: the damping grew without finding a step that reduces the cost",
+    "invalid_start": "stopped: no observation is valid at the initial parameters",
+}
+
+
+def _robust_cost(r, used, loss: Loss) -> float:
+    s = np.sum(r * r, axis=1)
+    return 0.5 * float(np.sum(loss.rho(s[used])))
+
+
+def solve(
+    problem: ReprojectionProblem,
+    z0,
+    R0,
+    t0,
+    loss=None,
+    max_iterations: int = 100,
+    ftol: float = 1e-12,
+    xtol: float = 1e-12,
+    gtol: float = 1e-12,
+    mu0: float = 1e-3,
+) -> LMResult:
+    """Minimise the (robust) reprojection error by Levenberg-Marquardt with a Schur complement.
+
+    Parameters
+    ----------
+    problem : ReprojectionProblem
+    z0 : (S,) array
+        Initial free parameters.
+    R0 : (V, 3, 3) array, t0 : (V, 3) array
+        Initial poses.
+    loss : Loss, str or None
+        Robust loss (see :func:`camcal.optimize.robust.get_loss`); None is least squares.
+    max_iterations : int
+    ftol : float
+        Stop when an accepted step reduces the cost by less than ``ftol`` relative, and the
+        model predicted no more.
+    xtol : float
+        Stop when the step is below ``xtol`` relative to the parameters (intrinsics and
+        translations relative to their size, rotations in radians).
+    gtol : float
+        Stop when every gradient component is below ``gtol`` times the product of its
+        Jacobian column's norm and the residual norm (MINPACK's cosine test).
+    mu0 : float
+        Initial damping relative to the normal matrix diagonal.
+
+    Returns
+    -------
+    LMResult
+        Observations that are invalid at the start (e.g. behind the camera) are excluded from
+        the cost; a step that makes an included one invalid is rejected.
+    """
+    loss = get_loss(loss)
+    z = np.array(z0, dtype=np.float64).reshape(-1)
+    R = np.array(R0, dtype=np.float64).reshape(-1, 3, 3)
+    t = np.array(t0, dtype=np.float64).reshape(-1, 3)
+    nv = problem.n_views
+    if R.shape[0] != nv or t.shape[0] != nv or z.size != problem.n_shared:
+        raise InputError(
+            f"solve: expected {problem.n_shared} shared parameters and {nv} poses, got "
+            f"{z.size}, {R.shape[0]} rotations and {t.shape[0]} translations"
+        )
+    r, valid = problem.residuals(z, R, t)
+    used = valid & np.all(np.isfinite(r), axis=1)
+    n_eval = 1
+    if not np.any(used):
+        return LMResult(z, R, t, np.inf, np.inf, 0, n_eval, "invalid_start",
+                        _MESSAGES["invalid_start"], False, used, np.zeros(used.size))
+    cost = _robust_cost(r, used, loss)
+    initial_cost = cost
+    mu, nu = None, 2.0
+    status = "max_iterations"
+    it = 0
+    w = np.zeros(used.size)
+    while it < max_iterations:
+        r, valid, Js, Jp = problem.linearize(z, R, t)
+        it += 1
+        r = np.where(used[:, None], r, 0.0)
+        Js = np.where(used[:, None, None], Js, 0.0)
+        Jp = np.where(used[:, None, None], Jp, 0.0)
+        w = np.where(used, loss.weight(np.sum(r * r, axis=1)), 0.0)
+        ne = normal_equations(problem, r, Js, Jp, w)
+        d_shared = np.diag(ne.U).copy()
+        d_pose = np.diagonal(ne.V, axis1=1, axis2=2).copy()
+        # MINPACK's gtol: the cosine between the residual and each Jacobian column
+        rnorm = np.sqrt(np.sum(w[:, None] * r * r))
+        cos_s = np.abs(ne.g_shared) / np.maximum(np.sqrt(d_shared) * rnorm, 1e-300)
+        cos_p = np.abs(ne.g_pose) / np.maximum(np.sqrt(d_pose) * rnorm, 1e-300)
+        if max(cos_s.max(initial=0.0), cos_p.max(initial=0.0)) <= gtol:
+            status = "gradient"
+            break
+        # Marquardt's scaling by the diagonal, floored so a weakly observed direction still
+        # gets damped.
+        floor = 1e-9 * max(d_shared.max(initial=0.0), d_pose.max(initial=0.0))
+        d_shared = np.maximum(d_shared, floor)
+        d_pose = np.maximum(d_pose, floor)
+        if mu is None:
+            mu = mu0
+        accepted = False
+        while not accepted:
+            Sred, rhs, Vinv = schur_reduce(ne, mu * d_shared, mu * d_pose)
+            dz = _solve_spd(Sred, rhs)
+            dv = np.einsum("vij,vj->vi", Vinv, ne.g_pose - np.einsum("vsj,s->vj", ne.W, dz))
+            z_new = z + dz
+            R_new, t_new = retract_poses(R, t, dv)
+            r_new, valid_new = problem.residuals(z_new, R_new, t_new)
+            n_eval += 1
+            ok = np.all(valid_new[used]) and np.all(np.isfinite(r_new[used]))
+            new_cost = _robust_cost(r_new, used, loss) if ok else np.inf
+            pred = 0.5 * (dz @ (ne.g_shared + mu * d_shared * dz)
+                          + np.sum(dv * (ne.g_pose + mu * d_pose * dv)))
+            rho = (cost - new_cost) / pred if pred > 0 else -1.0
+            p_full = problem.params(z)
+            step_rel = max(
+                np.max(np.abs(problem.basis @ dz) / (np.abs(p_full) + 1e-6), initial=0.0),
+                np.max(np.abs(dv[:, :3]), initial=0.0),
+                np.max(np.linalg.norm(dv[:, 3:], axis=1) / (np.linalg.norm(t, axis=1) + 1e-12)),
+            )
+            if rho > 0:
+                accepted = True
+                reduction = cost - new_cost
+                z, R, t, cost = z_new, R_new, t_new, new_cost
+                mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                nu = 2.0
+                if reduction <= ftol * cost and pred <= ftol * cost:
+                    status = "cost"
+                elif step_rel <= xtol:
+                    status = "step"
+            else:
+                if step_rel <= xtol or pred <= 1e-3 * ftol * cost:
+                    # The model predicts essentially nothing: at the optimum to machine precision.
+                    status = "step"
+                    break
+                mu *= nu
+                nu *= 2.0
+                if mu > 1e16:
+                    status = "stalled"
+                    break
+        if status != "max_iterations":
+            break
+    success = status in ("gradient", "cost", "step")
+    return LMResult(z, R, t, cost, initial_cost, it, n_eval, status, _MESSAGES[status], success,
+                    used, w)

@@ -1,0 +1,215 @@
+"""The block-sparse LM solver against dense references and finite differences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import camcal
+from camcal.errors import InputError
+from camcal.geometry import so3
+from camcal.optimize import (
+    Cauchy,
+    Huber,
+    ReprojectionProblem,
+    get_loss,
+    marginal_covariance,
+    normal_equations,
+    schur_reduce,
+    solve,
+    undetermined_combinations,
+)
+from camcal.optimize.lm import retract_poses
+from camcal.synth import observe, random_poses
+
+
+def _board(nx=8, ny=6, step=0.03):
+    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * step
+    return np.c_[g, np.zeros(len(g))]
+
+
+def _scene(n_views=6, noise=0.0, seed=0, uneven=False):
+    K = [[900, 0, 330], [0, 880, 250], [0, 0, 1]]
+    cam = camcal.Camera("pinhole", K=K, image_size=(640, 480))
+    obj = _board()
+    poses = random_poses(cam, obj, n_views, seed=seed)
+    uvs = observe(cam, obj, poses, noise, seed=seed + 1)
+    Xs, us, vs = [], [], []
+    rng = np.random.default_rng(seed)
+    for v, uv in enumerate(uvs):
+        keep = np.ones(len(obj), bool)
+        if uneven:
+            keep[rng.choice(len(obj), size=v * 3, replace=False)] = False
+        Xs.append(obj[keep])
+        us.append(uv[keep])
+        vs.append(np.full(keep.sum(), v))
+    R = np.stack([p.R for p in poses])
+    t = np.stack([p.t for p in poses])
+    basis = np.eye(5)[:, :4]  # skew fixed
+    prob = ReprojectionProblem(cam.lens, cam.params, basis, np.concatenate(Xs),
+                               np.concatenate(us), np.concatenate(vs), n_views)
+    return cam, prob, R, t
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return _scene(uneven=True)
+
+
+def test_jacobians_match_central_differences(scene):
+    _, prob, R, t = scene
+    rng = np.random.default_rng(3)
+    z = rng.normal(0, [5, 5, 2, 2])
+    R = so3.exp(rng.normal(0, 0.01, (prob.n_views, 3))) @ R
+    r0, valid, Js, Jp = prob.linearize(z, R, t)
+    assert valid.all()
+    h = 1e-6
+    for k in range(prob.n_shared):
+        dz = np.zeros(prob.n_shared)
+        dz[k] = h
+        num = (prob.residuals(z + dz, R, t)[0] - prob.residuals(z - dz, R, t)[0]) / (2 * h)
+        np.testing.assert_allclose(Js[..., k], num, atol=1e-6)
+    for k in range(6):
+        d = np.zeros((prob.n_views, 6))
+        d[:, k] = h
+        Rp, tp = retract_poses(R, t, d)
+        Rm, tm = retract_poses(R, t, -d)
+        num = (prob.residuals(z, Rp, tp)[0] - prob.residuals(z, Rm, tm)[0]) / (2 * h)
+        np.testing.assert_allclose(Jp[..., k], num, rtol=1e-5, atol=1e-3)
+
+
+def _dense(prob, r, Js, Jp, w):
+    """The full (S + 6V) normal equations by explicit dense assembly."""
+    M, S = Js.shape[0], Js.shape[2]
+    J = np.zeros((2 * M, S + 6 * prob.n_views))
+    J[:, :S] = Js.reshape(2 * M, S)
+    for i in range(M):
+        v = prob.view[i]
+        J[2 * i:2 * i + 2, S + 6 * v:S + 6 * v + 6] = Jp[i]
+    Wd = np.repeat(w, 2)
+    return J.T @ (Wd[:, None] * J), -J.T @ (Wd * r.reshape(-1))
+
+
+def test_schur_step_equals_dense_solve(scene):
+    _, prob, R, t = scene
+    z = np.array([3.0, -2.0, 1.0, 0.5])
+    r, _, Js, Jp = prob.linearize(z, R, t)
+    w = np.random.default_rng(1).uniform(0.2, 1.0, prob.n_obs)
+    ne = normal_equations(prob, r, Js, Jp, w)
+    H, g = _dense(prob, r, Js, Jp, w)
+    S = prob.n_shared
+    np.testing.assert_allclose(ne.U, H[:S, :S], rtol=1e-10)
+    mu_s = np.full(S, 0.3)
+    mu_p = np.full((prob.n_views, 6), 0.7)
+    Sred, rhs, Vinv = schur_reduce(ne, mu_s, mu_p)
+    dz = np.linalg.solve(Sred, rhs)
+    dv = np.einsum("vij,vj->vi", Vinv, ne.g_pose - np.einsum("vsj,s->vj", ne.W, dz))
+    Hd = H + np.diag(np.concatenate([mu_s, mu_p.reshape(-1)]))
+    ref = np.linalg.solve(Hd, g)
+    np.testing.assert_allclose(np.concatenate([dz, dv.reshape(-1)]), ref, rtol=1e-8, atol=1e-12)
+
+
+def test_converges_to_truth_without_noise():
+    cam, prob, R, t = _scene(n_views=5)
+    rng = np.random.default_rng(7)
+    z0 = np.array([40.0, -30.0, 12.0, -9.0])
+    R0 = so3.exp(rng.normal(0, 0.05, (5, 3))) @ R
+    t0 = t * 1.05
+    res = solve(prob, z0, R0, t0)
+    assert res.success, res.message
+    np.testing.assert_allclose(prob.params(res.z), cam.params, atol=1e-6)
+    np.testing.assert_allclose(res.R, R, atol=1e-9)
+    np.testing.assert_allclose(res.t, t, atol=1e-9)
+    assert res.cost < 1e-16
+    assert res.initial_cost > 1e3
+
+
+def test_matches_scipy_least_squares_with_noise():
+    scipy_opt = pytest.importorskip("scipy.optimize")
+    _, prob, R, t = _scene(n_views=4, noise=0.5, seed=4)
+    res = solve(prob, np.zeros(4), R, t)
+    assert res.success
+
+    def fun(x):
+        Rx = so3.exp(x[4:].reshape(-1, 6)[:, :3])
+        tx = x[4:].reshape(-1, 6)[:, 3:]
+        return prob.residuals(x[:4], Rx, tx)[0].reshape(-1)
+
+    x0 = np.concatenate([np.zeros(4), np.hstack([so3.log(R), t]).reshape(-1)])
+    ref = scipy_opt.least_squares(fun, x0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    # the same minimum: ours is at least as low, and the parameters agree far below their sigma
+    # (about 3 px here; the cost is flat to 1e-11 over 1e-3 px)
+    assert res.cost <= ref.cost * (1 + 1e-12)
+    np.testing.assert_allclose(res.cost, ref.cost, rtol=1e-10)
+    np.testing.assert_allclose(res.z, ref.x[:4], atol=1e-3)
+
+
+def test_covariance_is_the_dense_inverse_block(scene):
+    _, prob, R, t = scene
+    res = solve(prob, np.zeros(4), R, t)
+    # zero-noise data: give it some residual to scale by
+    prob2 = ReprojectionProblem(prob.lens, prob.p0, prob.basis, prob.X,
+                                prob.uv + np.random.default_rng(2).normal(0, 0.2, prob.uv.shape),
+                                prob.view, prob.n_views)
+    res = solve(prob2, res.z, res.R, res.t)
+    mc = marginal_covariance(prob2, res)
+    r, _, Js, Jp = prob2.linearize(res.z, res.R, res.t)
+    H, _ = _dense(prob2, r, Js, Jp, np.ones(prob2.n_obs))
+    dof = 2 * prob2.n_obs - H.shape[0]
+    sigma2 = np.sum(r**2) / dof
+    ref = sigma2 * np.linalg.inv(H)[:4, :4]
+    np.testing.assert_allclose(mc.covariance, ref, rtol=1e-6)
+    assert mc.dof == dof
+    assert 0.15 < mc.sigma < 0.25
+
+
+def test_robust_weights_are_the_loss_derivative():
+    s = np.linspace(0.01, 30, 50)
+    for loss in (Huber(1.5), Cauchy(0.7)):
+        h = 1e-6
+        num = (loss.rho(s + h) - loss.rho(s - h)) / (2 * h)
+        np.testing.assert_allclose(loss.weight(s), num, rtol=1e-6)
+        np.testing.assert_allclose(loss.rho(np.array([1e-8])), 1e-8, rtol=1e-6)
+    assert isinstance(get_loss(("cauchy", 2.0)), Cauchy)
+    with pytest.raises(InputError, match="valid losses"):
+        get_loss("tukey")
+    with pytest.raises(InputError, match="positive"):
+        get_loss("huber", -1)
+
+
+def test_huber_resists_outliers():
+    cam, prob, R, t = _scene(n_views=6, noise=0.2, seed=5)
+    uv = prob.uv.copy()
+    rng = np.random.default_rng(0)
+    bad = rng.choice(prob.n_obs, size=prob.n_obs // 20, replace=False)
+    uv[bad] += rng.uniform(10, 40, (bad.size, 2)) * rng.choice([-1, 1], (bad.size, 2))
+    p = ReprojectionProblem(prob.lens, prob.p0, prob.basis, prob.X, uv, prob.view, prob.n_views)
+    clean = solve(prob, np.zeros(4), R, t)
+    sigma = np.sqrt(np.diag(marginal_covariance(prob, clean).covariance))
+    plain = solve(p, np.zeros(4), R, t)
+    err_plain = np.abs(plain.z - clean.z) / sigma
+    assert err_plain.max() > 5
+    for loss in (Cauchy(0.5), Huber(0.3)):
+        robust = solve(p, np.zeros(4), R, t, loss=loss)
+        assert robust.success
+        assert np.max(np.abs(robust.z - clean.z) / sigma) < 0.5
+        assert robust.weights[bad].max() < 0.1
+
+
+def test_invalid_start_and_bad_shapes(scene):
+    _, prob, R, t = scene
+    with pytest.raises(InputError, match="shared parameters"):
+        solve(prob, np.zeros(3), R, t)
+    res = solve(prob, np.zeros(4), R, -t)  # every board behind the camera
+    assert not res.success and res.status == "invalid_start"
+    with pytest.raises(InputError, match="needs observations"):
+        ReprojectionProblem(prob.lens, prob.p0, prob.basis, prob.X, prob.uv,
+                            np.zeros(prob.n_obs, int), 2)
+
+
+def test_undetermined_combination_is_named():
+    S = np.array([[4.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 3.0]])
+    out = undetermined_combinations(S, ["fx", "fy", "cx"])
+    assert len(out) == 1
+    assert "fx" in out[0][0] and "fy" in out[0][0] and "cx" not in out[0][0]
+    assert undetermined_combinations(np.eye(3), ["a", "b", "c"]) == []
