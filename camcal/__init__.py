@@ -3,6 +3,7 @@
 from camcal import errors, models
 from camcal.camera import Camera
 from camcal.geometry import Pose, so3
+from camcal.io import load_camera, save_camera
 from camcal.linear import (
     compose_projection,
     decompose_projection,
@@ -25,6 +26,8 @@ __all__ = [
     "pose_from_homography",
     "zhang_distortion",
     "zhang_intrinsics",
+    "load_camera",
+    "save_camera",
     "errors",
     "models",
     "so3",

@@ -1,0 +1,211 @@
+"""The one table that maps lens-model names between camcal and the file formats.
+
+Every writer asks :func:`fit_to_format` how to express a camera in its format, every reader asks
+:func:`camcal_model_for` what a format's model name means; nothing else in ``camcal.io`` knows a
+model name. A format *holds* a camcal model when one of its models has every coefficient the
+camcal model has.
+
+OpenCV's distortion vector is prefix-compatible: ``(k1, k2, p1, p2)`` for ``opencv4``, then
+``k3`` (``opencv5``), ``k4, k5, k6`` (``opencv8``), ``s1..s4`` (``opencv12``), ``tauX, tauY``
+(``opencv14``); ``pinhole`` is the empty vector. So a camera of one of those models is exactly
+a camera of a longer one with the extra coefficients zero, and exactly a camera of a shorter one
+when the dropped coefficients are zero (e.g. ``opencv5`` calibrated with ``fix=("k3",)``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from camcal.camera import Camera
+from camcal.errors import FormatError
+
+__all__ = [
+    "FORMATS",
+    "FormatModel",
+    "MODEL_TABLE",
+    "camcal_model_for",
+    "fit_to_format",
+    "formats_holding",
+]
+
+#: File formats: name -> description. ``json`` is the native layout written as JSON.
+FORMATS: dict[str, str] = {
+    "native": "camcal native YAML (versioned; every model, one-sigma values, RMS)",
+    "json": "camcal native JSON (same content as native)",
+    "opencv": "OpenCV FileStorage YAML (camera_matrix, distortion_coefficients)",
+    "ros": "ROS camera_info YAML (plumb_bob, rational_polynomial, equidistant)",
+    "kalibr": "Kalibr camchain YAML (pinhole-radtan, pinhole-equi)",
+    "colmap": "COLMAP cameras.txt (PINHOLE, OPENCV, FULL_OPENCV, OPENCV_FISHEYE)",
+}
+
+# Families of camcal models whose coefficient vectors are prefixes of one another, with the
+# number of distortion coefficients of each member.
+_FAMILY: dict[str, tuple[str, int]] = {
+    "pinhole": ("opencv", 0),
+    "opencv4": ("opencv", 4),
+    "opencv5": ("opencv", 5),
+    "opencv8": ("opencv", 8),
+    "opencv12": ("opencv", 12),
+    "opencv14": ("opencv", 14),
+    "fisheye": ("fisheye", 4),
+}
+
+
+@dataclass(frozen=True)
+class FormatModel:
+    """One row of :data:`MODEL_TABLE`: a model as a file format names it.
+
+    Attributes
+    ----------
+    format : str
+        Key of :data:`FORMATS`.
+    name : str
+        The model's name inside that format (``plumb_bob``, ``OPENCV_FISHEYE``...).
+    model : str
+        The camcal model it is identical to.
+    """
+
+    format: str
+    name: str
+    model: str
+
+    @property
+    def family(self) -> str:
+        return _FAMILY[self.model][0]
+
+    @property
+    def n_dist(self) -> int:
+        return _FAMILY[self.model][1]
+
+
+#: The table. ``native`` and ``json`` hold every registered model under its own name and are
+#: not listed.
+MODEL_TABLE: tuple[FormatModel, ...] = tuple(
+    FormatModel(*row)
+    for row in (
+        # format    name in the format       camcal model
+        ("opencv", "pinhole", "pinhole"),
+        ("opencv", "opencv4", "opencv4"),
+        ("opencv", "opencv5", "opencv5"),
+        ("opencv", "opencv8", "opencv8"),
+        ("opencv", "opencv12", "opencv12"),
+        ("opencv", "opencv14", "opencv14"),
+        ("opencv", "fisheye", "fisheye"),
+        ("ros", "plumb_bob", "opencv5"),
+        ("ros", "rational_polynomial", "opencv8"),
+        ("ros", "equidistant", "fisheye"),
+        ("kalibr", "pinhole-radtan", "opencv4"),
+        ("kalibr", "pinhole-equi", "fisheye"),
+        ("colmap", "PINHOLE", "pinhole"),
+        ("colmap", "OPENCV", "opencv4"),
+        ("colmap", "FULL_OPENCV", "opencv8"),
+        ("colmap", "OPENCV_FISHEYE", "fisheye"),
+    )
+)
+
+#: Formats that can store a non-zero skew (K[0, 1]).
+HOLDS_SKEW: frozenset[str] = frozenset({"native", "json", "opencv", "ros"})
+#: Formats that require the image size.
+NEEDS_IMAGE_SIZE: frozenset[str] = frozenset({"opencv", "ros", "kalibr", "colmap"})
+_NATIVE = ("native", "json")
+
+
+def _rows(fmt: str) -> list[FormatModel]:
+    return [r for r in MODEL_TABLE if r.format == fmt]
+
+
+def formats_holding(model: str) -> list[str]:
+    """Formats that can store every coefficient of ``model`` (always includes ``native``)."""
+    out = list(_NATIVE)
+    if model in _FAMILY:
+        fam, n = _FAMILY[model]
+        for fmt in FORMATS:
+            if fmt not in out and any(r.family == fam and r.n_dist >= n for r in _rows(fmt)):
+                out.append(fmt)
+    return out
+
+
+def camcal_model_for(fmt: str, name: str, source: str) -> str:
+    """The camcal model a format's model name stands for.
+
+    Raises
+    ------
+    FormatError
+        ``name`` is not a model of ``fmt``; the message names ``source`` (the file) and lists
+        the models the format has.
+    """
+    for r in _rows(fmt):
+        if r.name == name:
+            return r.model
+    valid = ", ".join(r.name for r in _rows(fmt))
+    raise FormatError(f"{source}: unknown {fmt} camera model {name!r}; expected one of: {valid}")
+
+
+def _cannot(cam: Camera, fmt: str, why: str, skew: bool = False) -> FormatError:
+    holds = ", ".join(f"{r.name} (= camcal {r.model})" for r in _rows(fmt))
+    others = ", ".join(f for f in formats_holding(cam.model) if not skew or f in HOLDS_SKEW)
+    return FormatError(
+        f"cannot write a {cam.model!r} camera as {fmt}: {why}; {fmt} holds {holds}; "
+        f"formats that hold {cam.model!r}: {others}"
+    )
+
+
+def fit_to_format(cam: Camera, fmt: str) -> tuple[FormatModel, np.ndarray]:
+    """Choose the format's model for ``cam`` and its distortion vector in that model.
+
+    The smallest model of the format that has all of the camera's coefficients is chosen
+    (padding with zeros); failing that, the largest one of the same family, if the coefficients
+    it lacks are exactly zero.
+
+    Returns
+    -------
+    row : FormatModel
+    dist : (D,) array
+        Distortion coefficients in the order of ``row.model``.
+
+    Raises
+    ------
+    FormatError
+        The format cannot hold the camera (model, non-zero extra coefficients, skew, missing
+        image size); the message names the formats that can.
+    """
+    if fmt in _NATIVE:
+        raise ValueError("native formats hold every model; no fitting needed")
+    if fmt not in HOLDS_SKEW and cam.params[4] != 0.0:
+        why = f"it has skew = {cam.params[4]:.6g} and {fmt} has no skew"
+        raise _cannot(cam, fmt, why, skew=True)
+    if fmt in NEEDS_IMAGE_SIZE and cam.image_size is None:
+        raise FormatError(
+            f"cannot write the camera as {fmt}: it has no image_size and {fmt} needs one; "
+            "build it with Camera(..., image_size=(width, height))"
+        )
+    if cam.model not in _FAMILY:
+        raise _cannot(cam, fmt, "the format has no such model")
+    fam, n = _FAMILY[cam.model]
+    same = sorted((r for r in _rows(fmt) if r.family == fam), key=lambda r: r.n_dist)
+    if not same:
+        raise _cannot(cam, fmt, "the format has no such model")
+    dist = cam.dist
+    for r in same:
+        if r.n_dist >= n:
+            return r, np.concatenate([dist, np.zeros(r.n_dist - n)])
+    r = same[-1]
+    extra = dist[r.n_dist :]
+    if np.any(extra != 0.0):
+        names = cam.param_names[5 + r.n_dist :]
+        nz = ", ".join(f"{k} = {v:.6g}" for k, v in zip(names, extra, strict=True) if v != 0.0)
+        raise _cannot(cam, fmt, f"its coefficients {nz} are non-zero")
+    return r, dist[: r.n_dist].copy()
+
+
+def make_camera(model: str, fx, fy, cx, cy, skew, dist, image_size, source: str) -> Camera:
+    """Build a camera read from ``source``, turning bad values into a FormatError naming it."""
+    from camcal.errors import InputError
+
+    try:
+        params = np.concatenate([[fx, fy, cx, cy, skew], np.asarray(dist, dtype=np.float64)])
+        return Camera(model, params=params, image_size=image_size)
+    except (InputError, TypeError, ValueError) as exc:
+        raise FormatError(f"{source}: {exc}") from None
