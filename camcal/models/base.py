@@ -184,6 +184,9 @@ class PerspectiveModel(Model):
     :func:`camcal.models._solve.newton_2d`. The domain is ``Z > 0``.
     """
 
+    #: True when :meth:`_distort_xy` can have no value (NaN) at some ideal point.
+    _distort_can_fail: ClassVar[bool] = False
+
     def _distort_xy(self, x: np.ndarray, y: np.ndarray, dist: np.ndarray, jacobian: bool):
         """Component kernel of :meth:`distort`.
 
@@ -266,6 +269,9 @@ class PerspectiveModel(Model):
         y = Y * inv_z
         out = self._distort_xy(x, y, dist, jacobian)
         mx, my = out[0], out[1]
+        if self._distort_can_fail:
+            valid = valid & np.isfinite(mx)
+            all_valid = bool(valid.all())
         if not jacobian:
             return mx, my, valid, all_valid
         j00, j01, j10, j11 = out[2]

@@ -1,0 +1,127 @@
+"""Kannala-Brandt equidistant fisheye, identical to ``cv2.fisheye.projectPoints``.
+
+Kannala & Brandt, "A generic camera model and calibration method for conventional, wide-angle,
+and fish-eye lenses", IEEE TPAMI 2006, eq. 6 with four terms::
+
+    theta   = atan2(sqrt(X^2 + Y^2), Z)          angle off the optical axis
+    theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)
+    m       = theta_d (X, Y) / sqrt(X^2 + Y^2)
+
+For ``Z > 0`` this is OpenCV's ``theta = atan(r)``, ``r = |(X/Z, Y/Z)|``; using ``atan2`` keeps the
+model valid beyond 90 degrees off-axis. OpenCV's fisheye skew ``alpha`` enters its ``K`` as
+``K[0, 1] = alpha fx``, which is camcal's ``skew`` in the intrinsic core.
+
+Domain: ``0 <= theta < theta_max`` where ``theta_max`` is the first angle at which
+``d theta_d / d theta`` vanishes (the image radius stops growing and the map folds), capped at
+``pi``. Points beyond it, the origin, and the ray straight behind the camera are invalid (NaN).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from camcal.models._solve import newton_monotone, smallest_positive_root
+from camcal.models.base import Model, register
+
+__all__ = ["Fisheye"]
+
+# Below this off-axis ratio rho / Z the closed forms of the Jacobian cancel; their Taylor series
+# (in t^2, t = rho / Z) are exact to double precision there.
+_SMALL_T = 1e-2
+
+
+@register
+class Fisheye(Model):
+    """Kannala-Brandt / OpenCV fisheye with coefficients ``(k1, k2, k3, k4)``."""
+
+    name = "fisheye"
+    dist_names = ("k1", "k2", "k3", "k4")
+    groups = {"radial": ("k1", "k2", "k3", "k4")}
+    description = "Kannala-Brandt equidistant fisheye (cv2.fisheye), valid beyond 90 degrees"
+
+    @staticmethod
+    def max_angle(dist: np.ndarray) -> float:
+        """``theta_max``: end of the monotonic domain of ``theta_d(theta)``, at most ``pi``."""
+        k1, k2, k3, k4 = (float(v) for v in dist)
+        u = smallest_positive_root([1.0, 3.0 * k1, 5.0 * k2, 7.0 * k3, 9.0 * k4])
+        return float(min(np.pi, np.sqrt(u)))
+
+    def _project_xyz(self, X, Y, Z, dist, jacobian):
+        k1, k2, k3, k4 = (float(v) for v in dist)
+        rho2 = X * X + Y * Y
+        rho = np.sqrt(rho2)
+        theta = np.arctan2(rho, Z)
+        valid = (theta < self.max_angle(dist)) & (rho2 + Z * Z > 0)
+        all_valid = bool(valid.all())
+        th2 = theta * theta
+        f = 1.0 + th2 * (k1 + th2 * (k2 + th2 * (k3 + th2 * k4)))  # theta_d / theta
+        pos = rho > 0
+        if pos.all():
+            h = theta / rho
+        else:
+            # On the axis (rho = 0, Z > 0) theta / rho -> 1 / Z; rho = 0, Z <= 0 is invalid.
+            with np.errstate(divide="ignore", invalid="ignore"):
+                h = np.where(pos, theta / np.where(pos, rho, 1.0), 1.0 / Z)
+        g = f * h
+        mx = g * X
+        my = g * Y
+        if not jacobian:
+            return mx, my, valid, all_valid
+        n2 = rho2 + Z * Z
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv_n2 = 1.0 / n2
+            # s = (1/rho) d h / d rho = (Z / n^2 - h) / rho^2, by series where it cancels
+            s = (Z * inv_n2 - h) / rho2
+            small = rho < _SMALL_T * Z
+            if small.any():
+                t2 = rho2[small] / (Z[small] * Z[small])
+                ser = -2 / 3 + t2 * (4 / 5 + t2 * (-6 / 7 + t2 * (8 / 9 - t2 * 10 / 11)))
+                s[small] = ser / Z[small] ** 3
+        ftheta = 2.0 * k1 + th2 * (4.0 * k2 + th2 * (6.0 * k3 + th2 * 8.0 * k4))  # f'(t) / t
+        A = ftheta * h * h * Z * inv_n2 + f * s  # (1/X) d g / d X = (1/Y) d g / d Y
+        gZ = -(f + ftheta * th2) * inv_n2  # d g / d Z = -theta_d'(theta) / n^2
+        XYA = X * Y * A
+        J = (g + X * X * A, XYA, X * gZ, XYA.copy(), g + Y * Y * A, Y * gZ)
+        Jd = np.empty(X.shape + (2, 4))
+        q = h
+        for col in range(4):
+            q = q * th2  # d m / d k_i = theta^(2i) h (X, Y)
+            Jd[:, 0, col] = q * X
+            Jd[:, 1, col] = q * Y
+        return mx, my, valid, all_valid, J, Jd
+
+    def unproject(self, m, dist):
+        """Solve ``theta_d(theta) = |m|`` on ``[0, theta_max)`` by safeguarded Newton.
+
+        Returns unit rays ``(sin theta m / |m|, cos theta)``; ``ok`` is False (ray NaN) where
+        ``|m| >= theta_d(theta_max)`` (outside the image circle of the model) or the solver did
+        not converge.
+        """
+        m = np.asarray(m, dtype=np.float64)
+        dist = self.check_dist(dist)
+        k1, k2, k3, k4 = dist
+        shape = m.shape[:-1]
+        mx = m[..., 0].reshape(-1)
+        my = m[..., 1].reshape(-1)
+        rd = np.hypot(mx, my)
+        tmax = self.max_angle(dist)
+
+        def theta_d(th, idx):
+            t2 = th * th
+            val = th * (1.0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+            der = 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4)))
+            return val, der
+
+        theta, ok = newton_monotone(theta_d, rd, tmax, rd)
+        ok &= theta < tmax
+        sin_t = np.sin(theta)
+        pos = rd > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k = np.where(pos, sin_t / np.where(pos, rd, 1.0), 0.0)
+        rays = np.empty(shape + (3,))
+        flat = rays.reshape(-1, 3)
+        flat[:, 0] = k * mx
+        flat[:, 1] = k * my
+        flat[:, 2] = np.cos(theta)
+        flat[~ok] = np.nan
+        return rays, ok.reshape(shape)
