@@ -306,7 +306,7 @@ class Camera:
             return ProjectionJacobians(uv, valid, J_p, J_params, np.zeros(shape + (2, 6)))
         R, t = cam_from_world.R, cam_from_world.t
         w = X.reshape(-1, 3) @ R.T  # R X, the rotated point before translation
-        Xc = w + t
+        Xc = (w + t).reshape(shape + (3,))
         uv, valid, J_p, J_params = project_camera_frame(self.lens, self.params, Xc, True)
         Jf = J_p.reshape(-1, 2, 3)
         d_points = (Jf.reshape(-1, 3) @ R).reshape(shape + (2, 3))

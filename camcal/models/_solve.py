@@ -42,7 +42,8 @@ def newton_monotone(fun, target: np.ndarray, hi: float, x0: np.ndarray):
     fun : callable
         ``fun(x, idx) -> (g(x), g'(x))`` for the points ``idx`` of the batch.
     target : (n,) array
-        Right-hand sides, ``0 <= target``.
+        Right-hand sides, ``0 <= target``; a target with no root in ``[0, hi]`` comes back
+        not converged.
     hi : float
         Upper end of the monotonic domain (``inf`` allowed).
     x0 : (n,) array
@@ -76,7 +77,10 @@ def newton_monotone(fun, target: np.ndarray, hi: float, x0: np.ndarray):
         if np.any(outside):
             mid = np.where(np.isfinite(ha), 0.5 * (la + ha), 2.0 * xa + 1.0)
             xn = np.where(outside, mid, xn)
-        done = (np.abs(xn - xa) <= _STEP_TOL * np.maximum(1.0, np.abs(xa))) | (f == 0)
+        # Only a genuine Newton step may declare convergence: bisection also takes ever smaller
+        # steps when it slides onto an end of the bracket because there is no root at all.
+        small = np.abs(xn - xa) <= _STEP_TOL * np.maximum(1.0, np.abs(xa))
+        done = (small & ~outside) | (f == 0)
         x[idx] = xn
         ok[idx[done]] = True
         idx = idx[~done]

@@ -48,6 +48,10 @@ class Model:
     dist_names: ClassVar[tuple[str, ...]] = ()
     groups: ClassVar[dict[str, tuple[str, ...]]] = {}
     description: ClassVar[str] = ""
+    #: A plausible, strongly distorting parameter vector ``(fx, fy, cx, cy, skew, *dist)`` for
+    #: a 640x480 image, invertible over the whole image: the contract test runs on it, so a
+    #: new model gets its tests by being registered.
+    example: ClassVar[tuple[float, ...]] = ()
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -61,6 +65,8 @@ class Model:
             if unknown:
                 raise RuntimeError(f"group {g!r} of {cls.__name__} names unknown {unknown}")
         cls.groups = merged
+        if cls.name and len(cls.example) != len(CORE_NAMES) + len(cls.dist_names):
+            raise RuntimeError(f"{cls.__name__}.example must hold all {cls.__name__} parameters")
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -191,7 +197,9 @@ class PerspectiveModel(Model):
         """Component kernel of :meth:`distort`.
 
         Returns ``(mx, my)``, or with ``jacobian`` ``(mx, my, (j00, j01, j10, j11), J_d)`` where
-        ``j..`` are the entries of ``d m / d (x, y)`` and ``J_d`` is ``(n, 2, D)``.
+        ``j..`` are the entries of ``d m / d (x, y)`` and ``J_d`` is ``(n, 2, D)``. With
+        ``jacobian="xy"`` a model may skip ``J_d`` (return None): the Newton inverse needs only
+        the 2x2 part.
         """
         raise NotImplementedError
 
@@ -250,7 +258,7 @@ class PerspectiveModel(Model):
         dist = np.asarray(dist, dtype=np.float64)
 
         def fun(x, y):
-            mx, my, (j00, j01, j10, j11), _ = self._distort_xy(x, y, dist, True)
+            mx, my, (j00, j01, j10, j11), _ = self._distort_xy(x, y, dist, "xy")
             return mx, my, j00, j01, j10, j11
 
         x, y, ok = newton_2d(fun, tx, ty, tx, ty)

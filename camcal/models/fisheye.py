@@ -38,6 +38,8 @@ class Fisheye(Model):
     dist_names = ("k1", "k2", "k3", "k4")
     groups = {"radial": ("k1", "k2", "k3", "k4")}
     description = "Kannala-Brandt equidistant fisheye (cv2.fisheye), valid beyond 90 degrees"
+    # fx = 190 px: the 640x480 image reaches 116 degrees off-axis at its corners
+    example = (190.0, 189.0, 321.3, 238.7, 0.2, 0.03, -0.006, 0.0008, -0.0001)
 
     @staticmethod
     def max_angle(dist: np.ndarray) -> float:
@@ -53,15 +55,21 @@ class Fisheye(Model):
         theta = np.arctan2(rho, Z)
         valid = (theta < self.max_angle(dist)) & (rho2 + Z * Z > 0)
         all_valid = bool(valid.all())
+        if not all_valid:
+            # Off-domain rows are computed at a harmless point and masked by the caller, so
+            # no 0 * inf warning escapes.
+            X, Y, Z = (np.where(valid, c, v) for c, v in ((X, 0.1), (Y, 0.1), (Z, 1.0)))
+            rho2 = X * X + Y * Y
+            rho = np.sqrt(rho2)
+            theta = np.arctan2(rho, Z)
         th2 = theta * theta
         f = 1.0 + th2 * (k1 + th2 * (k2 + th2 * (k3 + th2 * k4)))  # theta_d / theta
         pos = rho > 0
         if pos.all():
             h = theta / rho
         else:
-            # On the axis (rho = 0, Z > 0) theta / rho -> 1 / Z; rho = 0, Z <= 0 is invalid.
-            with np.errstate(divide="ignore", invalid="ignore"):
-                h = np.where(pos, theta / np.where(pos, rho, 1.0), 1.0 / Z)
+            # On the optical axis (rho = 0, Z > 0 here) theta / rho -> 1 / Z.
+            h = np.where(pos, theta / np.where(pos, rho, 1.0), 1.0 / Z)
         g = f * h
         mx = g * X
         my = g * Y
@@ -112,6 +120,9 @@ class Fisheye(Model):
             der = 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4)))
             return val, der
 
+        # Outside the image circle of the model there is no angle to find.
+        rd_max = theta_d(np.array([tmax]), None)[0][0]
+        rd = np.where(rd < rd_max, rd, np.nan)
         theta, ok = newton_monotone(theta_d, rd, tmax, rd)
         ok &= theta < tmax
         sin_t = np.sin(theta)

@@ -140,6 +140,7 @@ class OpenCVModel(PerspectiveModel):
                 j01 += gx * y
                 j10 += gy * x
                 j11 += gy * y
+        if jacobian and jacobian != "xy":
             Jd = np.empty(x.shape + (2, n))
             # d/dk_i of x c: x r^(2i) / den; of the denominator terms: -x c r^(2i) / den.
             rr = r2 if not rational else r2 * iden
@@ -175,6 +176,8 @@ class OpenCVModel(PerspectiveModel):
         if not tilt:
             if not jacobian:
                 return xd, yd
+            if jacobian == "xy":
+                return xd, yd, (j00, j01, j10, j11), None
             return xd, yd, (j00, j01, j10, j11), Jd
 
         T, dTx, dTy = tilt_matrix(tau_x, tau_y, derivatives=True)
@@ -197,6 +200,8 @@ class OpenCVModel(PerspectiveModel):
             g10 * j00 + g11 * j10,
             g10 * j01 + g11 * j11,
         )
+        if jacobian == "xy":
+            return mx, my, J, None
         for col in range(12):
             u0 = Jd[:, 0, col].copy()
             u1 = Jd[:, 1, col]
@@ -211,8 +216,19 @@ class OpenCVModel(PerspectiveModel):
         return mx, my, J, Jd
 
 
+# A strong rational lens (k1 > 0 with k4 > 0, the usual shape of rational fits); the shorter
+# models use an equally strong polynomial barrel. Both are invertible over a 640x480 image.
+_EXAMPLE_CORE = (520.0, 515.0, 321.3, 238.7, 0.4)
+_EXAMPLE_POLY = (-0.32, 0.13, 0.0012, -0.0009, -0.025)
+_EXAMPLE_FULL = (
+    0.45, -0.12, 0.0012, -0.0009, 0.02, 0.75, -0.05, 0.03,
+    0.002, -0.0004, -0.0015, 0.0003, 0.012, -0.009,
+)
+
+
 def _declare(n: int, description: str) -> type[OpenCVModel]:
     dist_names = ALL_NAMES[:n]
+    example = _EXAMPLE_CORE + (_EXAMPLE_POLY[:n] if n <= 5 else _EXAMPLE_FULL[:n])
     groups = {
         g: tuple(p for p in members if p in dist_names)
         for g, members in _GROUPS.items()
@@ -227,6 +243,7 @@ def _declare(n: int, description: str) -> type[OpenCVModel]:
             "dist_names": dist_names,
             "groups": groups,
             "description": description,
+            "example": example,
             "__doc__": f"OpenCV distortion with coefficients ({', '.join(dist_names)}).",
         },
     )

@@ -15,6 +15,7 @@ class Pinhole(PerspectiveModel):
     dist_names = ()
     groups = {}
     description = "ideal pinhole camera, no distortion"
+    example = (520.0, 515.0, 321.3, 238.7, 0.4)
 
     def _distort_xy(self, x, y, dist, jacobian):
         if not jacobian:

@@ -26,6 +26,7 @@ class Radial(PerspectiveModel):
     dist_names = ("a1", "a2")
     groups = {"radial": ("a1", "a2")}
     description = "lecture / Tsai radial: x = x_d (1 + a1 r_d^2 + a2 r_d^4)"
+    example = (520.0, 515.0, 321.3, 238.7, 0.4, 0.3, 0.08)
     _distort_can_fail = True
 
     @staticmethod
@@ -48,6 +49,9 @@ class Radial(PerspectiveModel):
                 q = rho * rho
                 return rho * (1.0 + q * (a1 + q * a2)), 1.0 + q * (3.0 * a1 + q * 5.0 * a2)
 
+            if np.isfinite(rmax):
+                # Ideal radii beyond phi(fold) have no distorted image at all.
+                r = np.where(r < phi(np.array([rmax]), None)[0][0], r, np.nan)
             rho, ok = newton_monotone(phi, r, rmax, r)
             if np.isfinite(rmax):
                 # The fold itself is singular; only strictly inside it is the map invertible.
