@@ -13,6 +13,7 @@ from camcal.linear import (
     zhang_distortion,
     zhang_intrinsics,
 )
+from camcal.undistort import undistort_image, undistort_maps, undistort_points
 
 __version__ = "0.1.0"
 
@@ -28,6 +29,9 @@ __all__ = [
     "zhang_intrinsics",
     "load_camera",
     "save_camera",
+    "undistort_image",
+    "undistort_maps",
+    "undistort_points",
     "errors",
     "models",
     "so3",
