@@ -10,6 +10,7 @@ from camcal.linear import (
     dlt,
     homography,
     pose_from_homography,
+    tsai,
     zhang_distortion,
     zhang_intrinsics,
 )
@@ -25,6 +26,7 @@ __all__ = [
     "dlt",
     "homography",
     "pose_from_homography",
+    "tsai",
     "zhang_distortion",
     "zhang_intrinsics",
     "load_camera",
