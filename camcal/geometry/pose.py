@@ -33,6 +33,10 @@ class Pose:
     R: np.ndarray
     t: np.ndarray
 
+    # Make numpy defer to Pose: ``pose @ array`` is then a clean TypeError (use pose.apply)
+    # instead of a numpy broadcasting traceback.
+    __array_ufunc__ = None
+
     def __post_init__(self):
         R = as_matrix(self.R, (3, 3), "Pose.R")
         t = as_vector(self.t, 3, "Pose.t")
@@ -100,6 +104,7 @@ class Pose:
 
     # --- algebra ----------------------------------------------------------------------
     def __matmul__(self, other: Pose) -> Pose:
+        """Composition ``(a_from_b @ b_from_c) = a_from_c``; points go through :meth:`apply`."""
         if not isinstance(other, Pose):
             return NotImplemented
         return Pose(self.R @ other.R, self.R @ other.t + self.t)
