@@ -160,7 +160,10 @@ def decompose_projection(M, method: str = "rq") -> tuple[np.ndarray, Pose]:
     cam_from_world : Pose
         ``X_cam = R X + t``. The sign of ``M`` is fixed by ``det R = +1``; a matrix from
         :func:`dlt` then has its points in front of the camera (``z > 0``) whenever the world
-        frame is right-handed.
+        frame is right-handed. If ``det M[:, :3] < 0`` while the points have positive depth
+        (e.g. the VGG model-house reconstruction), the world frame is mirrored relative to the
+        camera's and no ``K [R | t]`` with a proper rotation puts them in front: mirror the
+        world first (``M @ diag(1, 1, -1, 1)`` with ``z -> -z`` on the points).
 
     Raises
     ------
