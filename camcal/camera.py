@@ -130,6 +130,15 @@ def project_camera_frame(
     return uv, valid, J_p, J_params
 
 
+def _check_pose(pose, name: str = "cam_from_world") -> Pose | None:
+    if pose is None or isinstance(pose, Pose):
+        return pose
+    raise InputError(
+        f"{name} must be a camcal.Pose, got {type(pose).__name__}; build one with "
+        "Pose.from_rvec(rvec, t), Pose.from_matrix(T) or Pose(R, t)"
+    )
+
+
 class ProjectionJacobians(NamedTuple):
     """Pixels and their derivatives from :meth:`Camera.project_jacobians`.
 
@@ -252,7 +261,7 @@ class Camera:
 
     def projection_matrix(self, cam_from_world: Pose | None = None) -> np.ndarray:
         """The pinhole part as the lecture's 3x4 ``M = K [R | t]`` (distortion ignored)."""
-        pose = Pose.identity() if cam_from_world is None else cam_from_world
+        pose = Pose.identity() if _check_pose(cam_from_world) is None else cam_from_world
         return self.K @ np.hstack([pose.R, pose.t[:, None]])
 
     # --- projection -------------------------------------------------------------------
@@ -276,7 +285,7 @@ class Camera:
             Wrong shape or NaN/inf in ``points``.
         """
         X = as_points(points, 3, "points")
-        if cam_from_world is not None:
+        if _check_pose(cam_from_world) is not None:
             X = X @ cam_from_world.R.T + cam_from_world.t
         uv, _ = project_camera_frame(self.lens, self.params, X)
         return uv
@@ -301,7 +310,7 @@ class Camera:
         """
         X = as_points(points, 3, "points")
         shape = X.shape[:-1]
-        if cam_from_world is None:
+        if _check_pose(cam_from_world) is None:
             uv, valid, J_p, J_params = project_camera_frame(self.lens, self.params, X, True)
             return ProjectionJacobians(uv, valid, J_p, J_params, np.zeros(shape + (2, 6)))
         R, t = cam_from_world.R, cam_from_world.t
