@@ -1,6 +1,7 @@
 """camcal: geometric camera calibration."""
 
 from camcal import errors, models
+from camcal.calibrate import CalibrationResult, calibrate
 from camcal.camera import Camera
 from camcal.geometry import Pose, so3
 from camcal.io import load_camera, save_camera
@@ -19,8 +20,10 @@ from camcal.undistort import undistort_image, undistort_maps, undistort_points
 __version__ = "0.1.0"
 
 __all__ = [
+    "CalibrationResult",
     "Camera",
     "Pose",
+    "calibrate",
     "compose_projection",
     "decompose_projection",
     "dlt",

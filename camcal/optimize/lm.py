@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from camcal.camera import project_camera_frame
+from camcal.camera import apply_intrinsics, project_camera_frame
 from camcal.errors import InputError
 from camcal.geometry import so3
 from camcal.models.base import Model
@@ -44,6 +44,7 @@ __all__ = [
     "LMResult",
     "solve",
     "normal_equations",
+    "normal_equations_local",
     "schur_reduce",
 ]
 
@@ -148,19 +149,46 @@ class ReprojectionProblem:
             Derivative with respect to the left perturbation ``(dw, dt)`` of the view's pose:
             ``d Xc / d dw = -[R X]_x``, ``d Xc / d dt = I``.
         """
+        r, valid, J = self.linearize_local(z, R, t)
+        S = self.n_shared
+        return r, valid, J[..., :S], J[..., S:]
+
+    def linearize_local(self, z, R, t):
+        """As :meth:`linearize`, with both Jacobians in one ``(M, 2, S + 6)`` array (shared
+        columns first), the layout the normal equations are built from."""
         RX, Xc = self._camera_points(R, t)
-        uv, valid, J_p, J_params = project_camera_frame(self.lens, self.params(z), Xc, True)
-        M, P = J_params.shape[0], J_params.shape[2]
-        J_shared = (J_params.reshape(2 * M, P) @ self.basis).reshape(M, 2, -1)
-        J_pose = np.empty((M, 2, 6))
-        # j^T (-[a]_x) = (a x j)^T for each row j of J_p
+        params = self.params(z)
+        # The lens kernel directly, with the intrinsic core applied here: this avoids building
+        # and copying a full (M, 2, P) parameter Jacobian on the hot path.
+        m, valid, Jm_p, Jm_d = self.lens.project(Xc, params[5:], jacobian=True)
+        fx, fy, _, _, skew = params[:5]
+        uv = apply_intrinsics(params, m)
+        M, P, S = m.shape[0], params.size, self.n_shared
+        mx, my = m[:, 0], m[:, 1]
+        B = self.basis
+        J = np.empty((M, 2, S + 6))
+        # d uv / d params: u row (mx, 0, 1, 0, my, fx Jd_x + skew Jd_y), v row (0, my, 0, 1, 0,
+        # fy Jd_y), contracted with the basis column by column.
+        Ju = np.outer(mx, B[0]) + B[2] + np.outer(my, B[4])
+        Jv = np.outer(my, B[1]) + B[3]
+        if P > 5:
+            Jd_u = fx * Jm_d[:, 0, :] + skew * Jm_d[:, 1, :]
+            Jd_v = fy * Jm_d[:, 1, :]
+            Ju += Jd_u @ B[5:]
+            Jv += Jd_v @ B[5:]
+        J[:, 0, :S] = Ju
+        J[:, 1, :S] = Jv
+        # d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc
+        Jp = J[..., S + 3:]
+        Jp[:, 0, :] = fx * Jm_p[:, 0, :] + skew * Jm_p[:, 1, :]
+        Jp[:, 1, :] = fy * Jm_p[:, 1, :]
+        # j^T (-[a]_x) = (a x j)^T for each row j of d uv / d Xc
         a0, a1, a2 = (RX[:, None, k] for k in range(3))
-        j0, j1, j2 = J_p[..., 0], J_p[..., 1], J_p[..., 2]
-        J_pose[..., 0] = a1 * j2 - a2 * j1
-        J_pose[..., 1] = a2 * j0 - a0 * j2
-        J_pose[..., 2] = a0 * j1 - a1 * j0
-        J_pose[..., 3:] = J_p
-        return uv - self.uv, valid, J_shared, J_pose
+        j0, j1, j2 = Jp[..., 0], Jp[..., 1], Jp[..., 2]
+        J[..., S] = a1 * j2 - a2 * j1
+        J[..., S + 1] = a2 * j0 - a0 * j2
+        J[..., S + 2] = a0 * j1 - a1 * j0
+        return uv - self.uv, valid, J
 
     def pad(self, a: np.ndarray) -> np.ndarray:
         """Per-observation array ``(M, ...)`` to the per-view layout ``(V, n_max, ...)``
@@ -209,21 +237,28 @@ def normal_equations(problem: ReprojectionProblem, r, J_shared, J_pose, w) -> No
         Jacobians (zeros where excluded).
     w : (M,) per-observation weights.
     """
-    M, _, S = J_shared.shape
+    return normal_equations_local(problem, r, np.concatenate([J_shared, J_pose], axis=2), w)
+
+
+def normal_equations_local(problem: ReprojectionProblem, r, J, w) -> NormalEquations:
+    """As :func:`normal_equations` from the ``(M, 2, S + 6)`` layout of
+    :meth:`ReprojectionProblem.linearize_local`.
+
+    Each view's ``(S + 6)`` Gram matrix of its rows gives its ``U_v``, ``W_v`` and ``V_v`` at
+    once: one batched product over the padded ``(V, 2 n_max, S + 6)`` array; ``U`` is the sum
+    of the ``U_v``.
+    """
+    S = J.shape[2] - 6
     V = problem.n_views
-    wr = r * w[:, None]
-    Jw_pose = J_pose * w[:, None, None]
-    Js_flat = J_shared.reshape(2 * M, S)
-    U = Js_flat.T @ (Js_flat * np.repeat(w, 2)[:, None])
-    g_shared = -(Js_flat.T @ wr.reshape(-1))
-    # Per-view blocks as batched products over the padded (V, 2 n_max, k) layout.
-    A = problem.pad(J_pose).reshape(V, -1, 6)
-    Aw = problem.pad(Jw_pose).reshape(V, -1, 6)
-    B = problem.pad(J_shared).reshape(V, -1, S)
-    Vb = np.matmul(A.transpose(0, 2, 1), Aw)
-    Wb = np.matmul(B.transpose(0, 2, 1), Aw)
-    g_pose = -np.matmul(A.transpose(0, 2, 1), problem.pad(wr).reshape(V, -1, 1))[..., 0]
-    return NormalEquations(U, Wb, Vb, g_shared, g_pose)
+    sw = np.sqrt(w)
+    Jw = J * sw[:, None, None]
+    rw = r * sw[:, None]
+    A = problem.pad(Jw).reshape(V, -1, S + 6)
+    b = problem.pad(rw).reshape(V, -1, 1)
+    G = np.matmul(A.transpose(0, 2, 1), A)
+    g = -np.matmul(A.transpose(0, 2, 1), b)[..., 0]
+    return NormalEquations(G[:, :S, :S].sum(axis=0), G[:, :S, S:], G[:, S:, S:],
+                           g[:, :S].sum(axis=0), g[:, S:])
 
 
 def schur_reduce(ne: NormalEquations, damp_shared=None, damp_pose=None):
@@ -388,6 +423,7 @@ def solve(
     if not np.any(used):
         return LMResult(z, R, t, np.inf, np.inf, 0, n_eval, "invalid_start",
                         _MESSAGES["invalid_start"], False, used, np.zeros(used.size))
+    all_used = bool(np.all(used))
     cost = _robust_cost(r, used, loss)
     initial_cost = cost
     mu, nu = None, 2.0
@@ -395,13 +431,13 @@ def solve(
     it = 0
     w = np.zeros(used.size)
     while it < max_iterations:
-        r, valid, Js, Jp = problem.linearize(z, R, t)
+        r, valid, J = problem.linearize_local(z, R, t)
         it += 1
-        r = np.where(used[:, None], r, 0.0)
-        Js = np.where(used[:, None, None], Js, 0.0)
-        Jp = np.where(used[:, None, None], Jp, 0.0)
+        if not all_used:
+            r = np.where(used[:, None], r, 0.0)
+            J = np.where(used[:, None, None], J, 0.0)
         w = np.where(used, loss.weight(np.sum(r * r, axis=1)), 0.0)
-        ne = normal_equations(problem, r, Js, Jp, w)
+        ne = normal_equations_local(problem, r, J, w)
         d_shared = np.diag(ne.U).copy()
         d_pose = np.diagonal(ne.V, axis1=1, axis2=2).copy()
         # MINPACK's gtol: the cosine between the residual and each Jacobian column
