@@ -148,3 +148,43 @@ def test_bad_input():
     nosize = camcal.Camera("opencv5", K=cam.K, dist=cam.dist)
     with pytest.raises(InputError, match="image_size"):
         U.undistort_maps(nosize)
+
+
+def _line_deviation(px: np.ndarray, cols: int, rows: int) -> np.ndarray:
+    """Distances of grid points from the total-least-squares line of their row / column."""
+    g = px.reshape(rows, cols, 2)
+    out = []
+    for line in list(g) + list(g.transpose(1, 0, 2)):
+        c = line - line.mean(axis=0)
+        normal = np.linalg.svd(c)[2][1]
+        out.append(c @ normal)
+    return np.concatenate(out)
+
+
+def test_rendered_board_undistorted_has_straight_lines():
+    from camcal.detect import detect
+    from camcal.synth import render
+    from camcal.targets import parse
+
+    cam = camcal.Camera(
+        "opencv5",
+        K=[[620.0, 0, 322.0], [0, 618.0, 241.0], [0, 0, 1]],
+        dist=[-0.28, 0.09, 0.0012, -0.0008, -0.01],
+        image_size=SIZE,
+    )
+    target = parse("chessboard:9x6:0.025")
+    pose = camcal.Pose.from_rvec([0.15, -0.2, 0.05], [-0.1, -0.06, 0.32])
+    r = render(cam, target, pose, blur_px=0.7)
+    out, new = U.undistort_image(r.image, cam, alpha=1.0)
+    d_src, d_und = detect([r.image, out], target, workers=1)
+    assert d_src.ok and d_und.ok
+    bent = _line_deviation(d_src.pixels, 9, 6)
+    straight = _line_deviation(d_und.pixels, 9, 6)
+    # the distorted image's rows and columns bow by pixels; the undistorted ones are straight
+    # to the detector's accuracy (its own RMS error on these renders is ~0.03 px)
+    assert np.sqrt(np.mean(bent**2)) > 0.4 and np.abs(bent).max() > 1.0
+    assert np.sqrt(np.mean(straight**2)) < 0.1
+    # and the undistorted corners are where the maps say the true corners go
+    truth = U.undistort_points(r.pixels, cam, new)
+    assert np.abs(_line_deviation(truth, 9, 6)).max() < 1e-9
+    assert np.sqrt(np.mean((d_und.pixels - truth) ** 2)) < 0.1
