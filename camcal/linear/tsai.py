@@ -256,7 +256,9 @@ def _full_refinement(s0: _State, X, uv, sensor, coplanar, objective, image_size)
 
     def image_fun(p):
         s = _unpack(p, coplanar, s0.sx)
-        params = _camera(s, sensor, image_size).params
+        # the parameter vector of _camera(), built directly: LM may try f <= 0 on the way
+        fx, fy = s.f * s.sx / sensor.dpx, s.f / sensor.dpy
+        params = np.array([fx, fy, s.cx, s.cy, 0.0, s.kappa1 * s.f**2, 0.0])
         Xc = X @ so3.rotvec_to_matrix(s.rvec).T + s.t
         pred, valid = project_camera_frame(lens, params, Xc)
         r = (pred - uv).reshape(-1)
@@ -267,7 +269,14 @@ def _full_refinement(s0: _State, X, uv, sensor, coplanar, objective, image_size)
     p = scipy.optimize.least_squares(sensor_fun, p, x_scale="jac", method="lm").x
     if objective == "image":
         p = scipy.optimize.least_squares(image_fun, p, x_scale="jac", method="lm").x
-    return _unpack(p, coplanar, s0.sx)
+    s = _unpack(p, coplanar, s0.sx)
+    if not (s.f > 0 and s.sx > 0 and s.t[2] > 0):
+        raise DegenerateError(
+            f"the full refinement diverged (f = {s.f:.4g}, sx = {s.sx:.4g}, Tz = {s.t[2]:.4g}); "
+            "the data do not constrain all of Tsai's parameters - use refine=False, give the "
+            "principal point, or spread the points over more of the image and of the depth range"
+        )
+    return s
 
 
 # --- public entry point ----------------------------------------------------------------------
