@@ -157,6 +157,14 @@ def test_tilted_plane_is_coplanar_too(cube):
         dlt(X, project(M, X))
 
 
+def test_nearly_coplanar_points(cube):
+    X = cube.copy()
+    X[:, 2] = 0.3 + 1e-8 * np.random.default_rng(9).normal(size=len(X))
+    M = compose_projection(K_SKEW, POSE)
+    with pytest.raises(DegenerateError, match="one plane"):
+        dlt(X, project(M, X))
+
+
 def test_collinear_points():
     X = np.outer(np.linspace(-1, 1, 10), [1.0, 2.0, 0.5])
     M = compose_projection(K_SKEW, POSE)

@@ -54,17 +54,21 @@ def projection_system(points_3d: np.ndarray, pixels: np.ndarray) -> np.ndarray:
 
 
 def _check_spread(X: np.ndarray) -> None:
-    """Name the degenerate 3-D configurations from the singular values of the centred points."""
+    """Name the degenerate 3-D configurations from the singular values of the centred points.
+
+    The relative threshold 1e-6 also catches a board measured with some out-of-plane noise
+    (a 1 m board flat to 1 um), whose W would be numerically rank 8 rather than exactly.
+    """
     n = X.shape[0]
     s = np.linalg.svd(X - X.mean(axis=0), compute_uv=False)
     if s[0] == 0:
         raise DegenerateError(f"all {n} points_3d coincide; DLT needs points spread in 3-D")
-    if s[1] <= 1e-9 * s[0]:
+    if s[1] <= 1e-6 * s[0]:
         raise DegenerateError(
             f"all {n} points_3d lie on one line; DLT needs at least 6 points spread over two or "
             "more planes (a non-coplanar target)"
         )
-    if s[2] <= 1e-9 * s[0]:
+    if s[2] <= 1e-6 * s[0]:
         raise DegenerateError(
             f"all {n} points lie on one plane; DLT needs a non-coplanar target - use a planar "
             "method instead (homography / zhang_intrinsics, or calibrate() with several views "

@@ -290,12 +290,12 @@ def _plane_frame(X: np.ndarray):
     """
     c = X.mean(axis=0)
     _, s, Vt = np.linalg.svd(X - c)
-    if s[1] <= 1e-9 * s[0]:
+    if s[1] <= 1e-6 * s[0]:
         raise DegenerateError(
             f"all {X.shape[0]} points_3d lie on one line; Tsai's method needs a planar grid or a "
             "3-D target"
         )
-    if s[2] > 1e-9 * s[0]:
+    if s[2] > 1e-6 * s[0]:
         return None
     if np.all(np.abs(X[:, 2]) <= 1e-12 * max(1.0, np.abs(X).max())):
         return Pose.identity()
