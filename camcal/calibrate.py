@@ -72,6 +72,9 @@ _CORE_GROUPS = {
 }
 _ASPECT = "aspect"
 
+# Rounds of the outlier stage (each refits when it removed something).
+_OUTLIER_ROUNDS = 3
+
 # Median absolute deviation to standard deviation for a Gaussian.
 _MAD_TO_SIGMA = 1.482602218505602
 
@@ -148,6 +151,8 @@ class CalibrationResult:
     stages : list of Stage
     warnings : list of str
         Everything that was also issued as a Python warning.
+    initial_params : (P,) array
+        The closed-form start the refinement began from.
     """
 
     camera: Camera
@@ -168,6 +173,7 @@ class CalibrationResult:
     cost: float
     stages: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
+    initial_params: np.ndarray | None = None
 
     @property
     def success(self) -> bool:
@@ -576,6 +582,14 @@ def _init_dlt(views, idx, fixed, centre, K0, dropped):
         except DegenerateError as exc:
             dropped.append(Outlier(i, None, f"no DLT: {exc}"))
             continue
+        depth = views.object_points[i] @ pose.R[2] + pose.t[2]
+        if np.mean(depth > 0) < 0.5:
+            # M ~ K [R | t] with det R = -1: no rigid motion puts the points in front.
+            dropped.append(Outlier(i, None, (
+                "the target's coordinates are mirrored (a left-handed frame): with det R = +1 "
+                "the points fall behind the camera; flip one axis of object_points (e.g. Z -> -Z)"
+            )))
+            continue
         Ks[i] = Ki
         poses[i] = (pose.R, pose.t)
     if not poses:
@@ -701,7 +715,6 @@ def initialise_fisheye(views: Views, lens: Model, fixed: Sequence[str], aspect: 
                 b = lo + g * (hi - lo)
                 fb = score(b)
         f0 = 0.5 * (lo + hi)
-        notes.append(f"fisheye start: equidistant f = {f0:.1f} px from the ray homographies")
     poses = {}
     for i in idx:
         H = _ray_homography(planes[i], _equidistant_rays(views.image_points[i], f0, centre))
@@ -893,6 +906,9 @@ def summarise(views: Views, lens: Model, params, obs: Observations, R, t, res: L
     cov = cov_full[np.ix_(rows, rows)]
     _, labels = _basis(lens, free, aspect, params)
     msgs = list(notes)
+    if res.status not in ("gradient", "cost", "step"):
+        msgs.append(f"the optimiser did not converge ({res.message}); the result may not be "
+                    "a minimum - check the views or raise max_iterations")
     for combo, lam in undetermined_combinations(mc.information, labels):
         msgs.append(
             f"the data do not determine {combo} (relative information {lam:.1e}); its "
@@ -1019,28 +1035,41 @@ def calibrate(
                     for s in more]
     final_loss = loss if robust_loss is None else robust_loss
     if reject:
-        r_sorted, _ = prob.residuals(res.z, res.R, res.t)
-        r = np.empty_like(r_sorted)
-        r[prob.order] = r_sorted
-        bad, bad_views, why = reject_outliers(obs, r, outlier_threshold)
-        if np.any(bad) or bad_views:
-            mask = [np.ones(X.shape[0], bool) for X in views.object_points]
+        mask = [np.ones(X.shape[0], bool) for X in views.object_points]
+        # A few rounds: removing the gross outliers sharpens the fit and the noise estimate,
+        # which can expose smaller ones.
+        for _ in range(_OUTLIER_ROUNDS):
+            r_sorted, _ = prob.residuals(res.z, res.R, res.t)
+            r = np.empty_like(r_sorted)
+            r[prob.order] = r_sorted
+            bad, bad_views, why = reject_outliers(obs, r, outlier_threshold)
+            if not (np.any(bad) or bad_views):
+                break
             for j in np.nonzero(bad)[0]:
                 i = obs.views[obs.view[j]]
                 if i in bad_views:
                     continue
                 mask[i][obs.corner[j]] = False
                 outliers.append(Outlier(int(i), int(obs.corner[j]), str(why[j])))
+            n_min = 4
+            for i in obs.views:
+                if i not in bad_views and np.count_nonzero(mask[i]) < n_min:
+                    bad_views[i] = (f"only {np.count_nonzero(mask[i])} corners left after "
+                                    "removing outliers")
             for i, reason in bad_views.items():
                 outliers.append(Outlier(int(i), None, reason))
                 warnings.warn(f"view {i} dropped: {reason}", stacklevel=2)
             keep_k = [k for k, i in enumerate(obs.views) if i not in bad_views]
-            keep2 = [obs.views[k] for k in keep_k]
-            obs = _observations(views, keep2, mask)
+            if not keep_k:
+                raise DegenerateError("every view was rejected as inconsistent: "
+                                      + "; ".join(bad_views.values()))
+            obs = _observations(views, [obs.views[k] for k in keep_k], mask)
             R, t = R[keep_k], t[keep_k]
             params, R, t, res, prob, more = refine(lens, params, free, aspect, obs, R, t,
                                                    final_loss, False, max_iterations)
             reports += [Stage("after outliers", s.free, s.status, s.iterations, s.rms)
                         for s in more]
-    return summarise(views, lens, params, obs, R, t, res, prob, free, aspect, fixed, outliers,
-                     reports, init.notes, views.image_size)
+    result = summarise(views, lens, params, obs, R, t, res, prob, free, aspect, fixed, outliers,
+                       reports, init.notes, views.image_size)
+    result.initial_params = init.params
+    return result
