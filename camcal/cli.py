@@ -384,6 +384,13 @@ def _worst(res, ok, n_views: int = 3, n_corners: int = 5):
     return views, corners[:n_corners]
 
 
+def _rms_all(res) -> float:
+    """RMS over every detected corner of the views used, rejected corners included."""
+    r = np.concatenate([np.asarray(x, dtype=float).reshape(-1, 2) for x in res.residuals])
+    r = r[np.all(np.isfinite(r), axis=1)]
+    return float(np.sqrt(np.mean(np.sum(r**2, axis=1)))) if r.size else float("nan")
+
+
 def _result_json(res, ok, notes, out, fmt, target) -> dict:
     cf = io.CameraFile(
         camera=res.camera,
@@ -395,6 +402,7 @@ def _result_json(res, ok, notes, out, fmt, target) -> dict:
     d = {
         "camera": io.native.to_mapping(cf),
         "rms": float(res.rms),
+        "rms_all_corners": _rms_all(res),
         "status": res.status,
         "views": [
             {

@@ -61,4 +61,6 @@ def test_cli_calibrate_matches_bouguet_and_beats_opencv_rms(tmp_path, capsys, si
         assert abs(cam[c] - ref[c]) < 3.0, (c, cam[c], ref[c])
     assert abs(cam["k1"] - ref["k1"]) < 0.02
     assert cam["k3"] == 0.0 and cam["skew"] == 0.0
-    assert res["rms"] <= opencv_rms(images)
+    # camcal's RMS is over the corners it kept; it is no worse over every corner either
+    ref_rms = opencv_rms(images)
+    assert res["rms"] <= ref_rms and res["rms_all_corners"] <= ref_rms

@@ -1,0 +1,270 @@
+"""The camcal command line: demo within 3 sigma, every command, exit codes, bad input."""
+
+from __future__ import annotations
+
+import contextlib
+import io as _io
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import camcal
+from camcal import cli
+from camcal.errors import DegenerateError
+
+SPEC = cli.DEMO_TARGET
+
+
+def run(*args: str) -> tuple[int, str, str]:
+    out, err = _io.StringIO(), _io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = cli.main([str(a) for a in args])
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """``camcal demo --json`` once for the module: its result and output folder."""
+    out = tmp_path_factory.mktemp("demo")
+    code, stdout, err = run("demo", "--out", out, "--json")
+    assert code == 0, err
+    return json.loads(stdout), out
+
+
+@pytest.fixture(scope="module")
+def images(tmp_path_factory):
+    """Four rendered views of the demo board written as PNG files, and a blank image."""
+    from camcal.synth import random_poses, render
+    from camcal.targets import parse
+
+    folder = tmp_path_factory.mktemp("images")
+    cam = cli.demo_camera()
+    target = parse(SPEC)
+    paths = []
+    for i, pose in enumerate(random_poses(cam, target, 4, seed=7)):
+        p = folder / f"view{i}.png"
+        cv2.imwrite(str(p), render(cam, target, pose, blur_px=0.7, noise=1.0, seed=i).image)
+        paths.append(p)
+    blank = folder / "blank.png"
+    cv2.imwrite(str(blank), np.full((480, 640), 128, np.uint8))
+    return paths, blank
+
+
+# --- demo ---
+def test_demo_estimates_within_three_sigma_of_the_truth(demo):
+    res, out = demo
+    truth = cli.demo_camera()
+    est = res["camera"]["parameters"]
+    sigma = res["camera"]["sigma"]
+    assert set(sigma) == set(truth.param_names) - {"skew"}
+    for name, s in sigma.items():
+        assert abs(est[name] - truth[name]) <= 3 * s, (name, est[name], truth[name], s)
+    assert res["rms"] < 0.2
+    assert (out / "camera.yaml").is_file() and (out / "corners.json").is_file()
+
+
+def test_demo_files_load(demo):
+    from camcal.detect import load_corners
+
+    res, out = demo
+    cf = camcal.io.load_camera_file(out / "camera.yaml")
+    assert cf.camera.model == "opencv5" and cf.target == SPEC and cf.n_views == 25
+    assert cf.rms == res["rms"]
+    dets = load_corners(out / "corners.json")
+    assert len(dets) == 25 and all(d.ok for d in dets)
+
+
+def test_demo_prints_a_table_beside_the_truth(tmp_path, monkeypatch):
+    monkeypatch.setattr(cli, "DEMO_VIEWS", 8)  # the table, not the accuracy, is tested here
+    code, out, _ = run("demo", "--out", tmp_path / "d")
+    assert code == 0
+    assert "truth" in out and "sigma" in out and "k1" in out
+    assert (tmp_path / "d" / "camera.yaml").is_file()
+
+
+# --- show / convert ---
+def test_show(demo):
+    _, out = demo
+    code, text, _ = run("show", out / "camera.yaml")
+    assert code == 0 and "opencv5" in text and "fx" in text and "fixed" in text
+    code, text, _ = run("show", out / "camera.yaml", "--json")
+    d = json.loads(text)
+    assert d["model"] == "opencv5" and d["format"] == "native"
+
+
+@pytest.mark.parametrize(
+    "fmt, name",
+    [("opencv", "cam.yaml"), ("ros", "cam.yaml"), ("colmap", "cameras.txt"), ("json", "cam.json")],
+)
+def test_convert_round_trips_the_projection(demo, tmp_path, fmt, name):
+    _, out = demo
+    dst = tmp_path / name
+    code, _, err = run("convert", out / "camera.yaml", "--to", fmt, "-o", dst)
+    assert code == 0, err
+    a = camcal.load_camera(out / "camera.yaml")
+    b = camcal.load_camera(dst)
+    X = np.column_stack([np.random.default_rng(0).uniform(-0.4, 0.4, (30, 2)), np.ones(30)])
+    np.testing.assert_allclose(b.project(X), a.project(X), atol=1e-9)
+
+
+def test_convert_to_a_format_that_cannot_hold_the_model(demo, tmp_path):
+    _, out = demo
+    dst = tmp_path / "camchain.yaml"
+    code, _, err = run("convert", out / "camera.yaml", "--to", "kalibr", "-o", dst)
+    assert code == 2 and "k3" in err and "native, json, opencv, ros, colmap" in err
+    assert not dst.exists()
+
+
+# --- detect / calibrate ---
+def test_detect_then_calibrate_from_corners(images, tmp_path):
+    paths, blank = images
+    corners = tmp_path / "corners.json"
+    code, out, err = run("detect", *paths, blank, "--target", SPEC, "-o", corners)
+    assert code == 0, err
+    assert "4 of 5" in out and "blank.png" in err  # the failure is listed
+    cam_file = tmp_path / "cam.yaml"
+    code, out, err = run(
+        "calibrate", "--corners", corners, "--model", "opencv4", "-o", cam_file, "--json"
+    )
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["camera"]["model"] == "opencv4" and d["camera"]["target"] == SPEC
+    assert len(d["views"]) == 4 and d["output"]["format"] == "native"
+    truth = cli.demo_camera()
+    cam = camcal.load_camera(cam_file)
+    assert abs(cam["fx"] / truth["fx"] - 1) < 0.02
+
+
+def test_calibrate_from_images_prints_tables_and_writes_the_format(images, tmp_path):
+    paths, _ = images
+    dst = tmp_path / "cameras.txt"
+    code, out, err = run("calibrate", *paths, "--target", SPEC, "--model", "opencv4", "-o", dst)
+    assert code == 0, err
+    assert "worst views" in out and "worst corners" in out and "rms" in out
+    assert camcal.io.load_camera_file(dst).format == "colmap"
+
+
+# --- undistort ---
+def test_undistort_writes_images_of_the_same_size(demo, images, tmp_path):
+    _, out = demo
+    paths, _ = images
+    dst = tmp_path / "und"
+    code, text, err = run(
+        "undistort",
+        out / "camera.yaml",
+        *paths[:2],
+        "-o",
+        dst,
+        "--alpha",
+        "1",
+        "--camera-out",
+        tmp_path / "pinhole.yaml",
+    )
+    assert code == 0, err
+    for p in paths[:2]:
+        img = cv2.imread(str(dst / p.name), cv2.IMREAD_UNCHANGED)
+        assert img is not None and img.shape == (480, 640)
+    assert camcal.load_camera(tmp_path / "pinhole.yaml").model == "pinhole"
+
+
+def test_undistort_refuses_to_overwrite_its_input(demo, images):
+    _, out = demo
+    paths, _ = images
+    before = paths[0].read_bytes()
+    code, _, err = run("undistort", out / "camera.yaml", paths[0], "-o", paths[0].parent)
+    assert code == 2 and "overwrite" in err
+    assert paths[0].read_bytes() == before
+
+
+# --- exit codes and bad input ---
+def _bad_cases(demo, images, tmp):
+    _, out = demo
+    paths, blank = images
+    corners = out / "corners.json"
+    cam = out / "camera.yaml"
+    bad_cam = tmp / "bad.yaml"
+    bad_cam.write_text("format_version: 1\nmodel: opencv5\n")
+    o = tmp / "out.yaml"
+    return [
+        (["calibrate", tmp / "missing.jpg", "--target", SPEC, "-o", o], "missing.jpg", o),
+        (["calibrate", *paths, "--target", "chessboard:9x", "-o", o], "chessboard", o),
+        (["calibrate", blank, "--target", SPEC, "-o", o], "no target found", o),
+        (
+            ["detect", blank, "--target", SPEC, "-o", tmp / "c.json"],
+            "no target found",
+            tmp / "c.json",
+        ),
+        (["calibrate", "--corners", corners, "--model", "nosuch", "-o", o], "nosuch", o),
+        (["calibrate", "--corners", corners, "--fix", "k9", "-o", o], "k9", o),
+        (["calibrate", "--corners", corners, "-o", o, "--format", "matlab"], "matlab", o),
+        (["convert", cam, "--to", "matlab", "-o", o], "matlab", o),
+        (
+            ["calibrate", "--corners", corners, "-o", tmp / "no" / "dir" / "c.yaml"],
+            "does not exist",
+            tmp / "no" / "dir" / "c.yaml",
+        ),
+        (
+            ["calibrate", "--corners", corners, "-o", "/sys/camcal_cli_test.yaml"],
+            "/sys",
+            Path("/sys/camcal_cli_test.yaml"),
+        ),
+        (["calibrate", "--corners", tmp / "nocorners.json", "-o", o], "nocorners.json", o),
+        (["show", tmp / "missing.yaml"], "missing.yaml", None),
+        (["show", bad_cam], "bad.yaml", None),
+        (["undistort", bad_cam, paths[0], "-o", tmp / "und"], "bad.yaml", tmp / "und"),
+        (["undistort", cam, paths[0], "-o", tmp / "und", "--alpha", "3"], "alpha", tmp / "und"),
+        (["calibrate", "--corners", corners, "--bogus-option"], "bogus", None),
+        ([], "", None),
+    ]
+
+
+def test_bad_input_exits_2_with_one_line_and_no_output(demo, images, tmp_path):
+    for args, needle, output in _bad_cases(demo, images, tmp_path):
+        code, out, err = run(*args)
+        assert code == 2, (args, err)
+        if args:
+            lines = err.strip().splitlines()
+            assert len(lines) == 1, (args, err)
+            assert needle in lines[0], (args, needle, err)
+            assert "Traceback" not in err
+        if output is not None:
+            assert not output.exists(), (args, output)
+
+
+def test_calibration_failure_exits_1(demo, monkeypatch, tmp_path):
+    # camcal.calibrate is the function; the module is in sys.modules
+    calmod = sys.modules["camcal.calibrate"]
+
+    def fail(*a, **k):
+        raise DegenerateError("all views show the board from the same direction; tilt it")
+
+    monkeypatch.setattr(calmod, "calibrate", fail)
+    _, out = demo
+    o = tmp_path / "c.yaml"
+    code, _, err = run("calibrate", "--corners", out / "corners.json", "-o", o)
+    assert code == 1 and "calibration failed" in err and "tilt it" in err
+    assert len(err.strip().splitlines()) == 1 and not o.exists()
+
+
+def test_console_script_gives_one_line_not_a_traceback(tmp_path):
+    exe = Path(sys.executable).with_name("camcal")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "camcal.cli"]
+    r = subprocess.run(
+        [*cmd, "show", str(tmp_path / "nope.yaml")], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "nope.yaml" in r.stderr
+
+
+@pytest.mark.parametrize("cmd", ["", "demo", "detect", "calibrate", "undistort", "convert", "show"])
+def test_help_has_examples(cmd, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main([cmd, "--help"] if cmd else ["--help"])
+    assert e.value.code == 0
+    text = capsys.readouterr().out
+    assert "examples:" in text and "camcal" in text
