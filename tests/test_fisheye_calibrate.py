@@ -1,0 +1,77 @@
+"""Fisheye calibration on wide-angle synthetic data, up to and beyond 190 degrees field of view."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import camcal
+from camcal.calibrate import check_views, initialise_fisheye
+from camcal.geometry import Pose, so3
+
+SIZE = (1280, 960)
+DIST = np.array([0.03, -0.01, 0.002, -0.0003])
+
+
+def fisheye_scene(fov_deg: float, n_views=20, seed=0, noise=0.3):
+    """Boards all around a fisheye whose image circle (radius 470 px) spans ``fov_deg``; a third
+    of the views sit near the rim. Corners outside the image are not observed (partial views)."""
+    th = np.deg2rad(fov_deg / 2)
+    r_max = th * (1 + DIST[0] * th**2 + DIST[1] * th**4 + DIST[2] * th**6 + DIST[3] * th**8)
+    f = 470.0 / r_max
+    cam = camcal.Camera("fisheye", K=[[f, 0, 639.5], [0, f, 479.5], [0, 0, 1]], dist=DIST,
+                        image_size=SIZE)
+    g = np.stack(np.meshgrid(np.arange(10), np.arange(7)), -1).reshape(-1, 2) * 0.04
+    obj = np.c_[g - g.mean(0), np.zeros(len(g))]
+    rng = np.random.default_rng(seed)
+    objs, uvs = [], []
+    while len(objs) < n_views:
+        rim = len(objs) % 3 == 0
+        ang = th * (rng.uniform(0.8, 0.98) if rim else np.sqrt(rng.uniform()))
+        az = rng.uniform(0, 2 * np.pi)
+        d = np.array([np.sin(ang) * np.cos(az), np.sin(ang) * np.sin(az), np.cos(ang)])
+        x = np.cross([0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0], d)
+        x /= np.linalg.norm(x)
+        R = np.column_stack([x, np.cross(d, x), d])
+        R = R @ so3.exp(rng.normal(0, 1, 3) * np.deg2rad(rng.uniform(10, 40)) / np.sqrt(3))
+        R = R @ so3.exp([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
+        pose = Pose(R, d * rng.uniform(0.35, 0.6))
+        uv = cam.project(obj, pose)
+        ok = np.isfinite(uv).all(1) & np.all((uv > 0) & (uv < np.array(SIZE) - 1), axis=1)
+        if ok.sum() >= 30:
+            objs.append(obj[ok])
+            uvs.append(uv[ok] + rng.normal(0, noise, (ok.sum(), 2)))
+    return cam, objs, uvs
+
+
+@pytest.fixture(scope="module", params=[120.0, 190.0])
+def calibrated(request):
+    cam, objs, uvs = fisheye_scene(request.param)
+    return request.param, cam, objs, uvs, camcal.calibrate(objs, uvs, SIZE, model="fisheye")
+
+
+def test_converges_to_the_truth(calibrated):
+    fov, cam, objs, _, res = calibrated
+    assert res.success, res.message
+    assert [s.name for s in res.stages][:2] == ["equidistant", "full"]
+    assert 0.27 < res.sigma < 0.33
+    for name, sigma in res.std.items():
+        assert abs(res.camera[name] - cam[name]) < 4 * sigma, (fov, name)
+
+
+def test_data_reach_beyond_90_degrees(calibrated):
+    fov, cam, objs, uvs, res = calibrated
+    rays = cam.unproject(np.concatenate(uvs))
+    widest = np.rad2deg(np.arccos(np.clip(rays[:, 2], -1, 1))).max()
+    assert widest > 0.45 * fov  # corners near the rim of the image circle are used
+    if fov > 180:
+        assert widest > 90.0
+
+
+def test_start_does_not_assume_a_pinhole(calibrated):
+    fov, cam, objs, uvs, res = calibrated
+    views = check_views(objs, uvs, SIZE)
+    init = initialise_fisheye(views, camcal.models.get("fisheye"), ("skew",), False)
+    f0 = init.params[0]
+    assert abs(f0 / cam["fx"] - 1) < 0.1  # the equidistant focal length, within 10 %
+    assert len(init.poses) == len(objs)
