@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 from camcal.camera import apply_intrinsics, project_camera_frame
 from camcal.errors import InputError
@@ -235,7 +234,7 @@ def normal_equations(problem: ReprojectionProblem, r, J_shared, J_pose, w) -> No
     r : (M, 2) residuals (zeros where excluded)
     J_shared : (M, 2, S), J_pose : (M, 2, 6)
         Jacobians (zeros where excluded).
-    w : (M,) per-observation weights.
+    w : (M,) per-observation weights, or None for unit weights.
     """
     return normal_equations_local(problem, r, np.concatenate([J_shared, J_pose], axis=2), w)
 
@@ -250,11 +249,12 @@ def normal_equations_local(problem: ReprojectionProblem, r, J, w) -> NormalEquat
     """
     S = J.shape[2] - 6
     V = problem.n_views
-    sw = np.sqrt(w)
-    Jw = J * sw[:, None, None]
-    rw = r * sw[:, None]
-    A = problem.pad(Jw).reshape(V, -1, S + 6)
-    b = problem.pad(rw).reshape(V, -1, 1)
+    if w is not None:
+        sw = np.sqrt(w)
+        J = J * sw[:, None, None]
+        r = r * sw[:, None]
+    A = problem.pad(J).reshape(V, -1, S + 6)
+    b = problem.pad(r).reshape(V, -1, 1)
     G = np.matmul(A.transpose(0, 2, 1), A)
     g = -np.matmul(A.transpose(0, 2, 1), b)[..., 0]
     return NormalEquations(G[:, :S, :S].sum(axis=0), G[:, :S, S:], G[:, S:, S:],
@@ -297,11 +297,13 @@ def schur_reduce(ne: NormalEquations, damp_shared=None, damp_pose=None):
 def _solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     if A.shape[0] == 0:
         return np.zeros(0)
+    # Solve in unit-diagonal scaling (the intrinsics mix pixels and distortion coefficients).
+    d = np.sqrt(np.maximum(np.diag(A), 1e-300))
     try:
-        c = scipy.linalg.cho_factor(A, check_finite=False)
-        return scipy.linalg.cho_solve(c, b, check_finite=False)
+        y = np.linalg.solve(A / np.outer(d, d), b / d)
     except np.linalg.LinAlgError:
-        return np.linalg.lstsq(A, b, rcond=None)[0]
+        y = np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0]
+    return y / d
 
 
 def retract_poses(R: np.ndarray, t: np.ndarray, d: np.ndarray):
@@ -375,7 +377,7 @@ def solve(
     ftol: float = 1e-12,
     xtol: float = 1e-12,
     gtol: float = 1e-12,
-    mu0: float = 1e-3,
+    mu0: float = 1e-6,
 ) -> LMResult:
     """Minimise the (robust) reprojection error by Levenberg-Marquardt with a Schur complement.
 
@@ -424,6 +426,7 @@ def solve(
         return LMResult(z, R, t, np.inf, np.inf, 0, n_eval, "invalid_start",
                         _MESSAGES["invalid_start"], False, used, np.zeros(used.size))
     all_used = bool(np.all(used))
+    plain = type(loss) is Loss
     cost = _robust_cost(r, used, loss)
     initial_cost = cost
     mu, nu = None, 2.0
@@ -436,12 +439,17 @@ def solve(
         if not all_used:
             r = np.where(used[:, None], r, 0.0)
             J = np.where(used[:, None, None], J, 0.0)
-        w = np.where(used, loss.weight(np.sum(r * r, axis=1)), 0.0)
-        ne = normal_equations_local(problem, r, J, w)
+        if plain:
+            # least squares: unit weights, no reweighting pass over the Jacobian
+            w = used.astype(np.float64)
+            ne = normal_equations_local(problem, r, J, None)
+        else:
+            w = np.where(used, loss.weight(np.sum(r * r, axis=1)), 0.0)
+            ne = normal_equations_local(problem, r, J, w)
         d_shared = np.diag(ne.U).copy()
         d_pose = np.diagonal(ne.V, axis1=1, axis2=2).copy()
         # MINPACK's gtol: the cosine between the residual and each Jacobian column
-        rnorm = np.sqrt(np.sum(w[:, None] * r * r))
+        rnorm = np.sqrt(np.sum(r * r) if plain else np.sum(w[:, None] * r * r))
         cos_s = np.abs(ne.g_shared) / np.maximum(np.sqrt(d_shared) * rnorm, 1e-300)
         cos_p = np.abs(ne.g_pose) / np.maximum(np.sqrt(d_pose) * rnorm, 1e-300)
         if max(cos_s.max(initial=0.0), cos_p.max(initial=0.0)) <= gtol:
