@@ -351,6 +351,16 @@ def _plane_frame(X: np.ndarray):
     return R, c, planar
 
 
+def _pose(R: np.ndarray, t: np.ndarray) -> Pose:
+    """A Pose from the optimiser's rotations, which are orthonormal by construction (products
+    of exact exponentials): skips the per-pose re-validation, which costs more than the whole
+    refinement step per view."""
+    pose = object.__new__(Pose)
+    object.__setattr__(pose, "R", np.array(R, dtype=np.float64))
+    object.__setattr__(pose, "t", np.array(t, dtype=np.float64))
+    return pose
+
+
 def _image_centre(size) -> np.ndarray:
     return np.array([(size[0] - 1) / 2.0, (size[1] - 1) / 2.0])
 
@@ -432,7 +442,7 @@ def initialise(views: Views, lens: Model, fixed: Sequence[str], aspect: bool,
     elif lens.name.startswith("opencv") and not {"k1", "k2"} & set(fixed):
         keep = _subset(sorted(poses))
         try:
-            k = zhang_distortion(K, [Pose(*poses[i]) for i in keep],
+            k = zhang_distortion(K, [_pose(*poses[i]) for i in keep],
                                  [views.object_points[i] for i in keep],
                                  [views.image_points[i] for i in keep])
             if np.all(np.isfinite(k)) and np.all(np.abs(k) < 10):
@@ -446,7 +456,7 @@ def _homographies(planes: dict, views: Views, dropped: list) -> dict:
     """Board-to-pixel homographies of the views in ``planes`` (view -> (n, 2) plane points).
 
     Views with the same number of points are solved together: the normalised DLT of
-    :func:`camcal.homography` (Hartley & Zisserman, algorithm 4.2) as one batched SVD of the
+    :func:`camcal.homography` (Hartley & Zisserman, algorithm 4.2), batched over the
     ``(V, 2n, 9)`` systems. A view whose batched system is rank deficient goes through
     :func:`camcal.homography` itself, which names the degeneracy for the drop reason.
     """
@@ -468,10 +478,14 @@ def _homographies(planes: dict, views: Views, dropped: list) -> dict:
         A[:, 0::2, 8] = -Un[..., 0]
         A[:, 1::2, 6:8] = -Un[..., 1:] * Pn
         A[:, 1::2, 8] = -Un[..., 1]
-        _, sv, Vt = np.linalg.svd(A, full_matrices=False)
-        Hn = Vt[:, -1].reshape(-1, 3, 3)
+        # The null vector from the 9x9 Gram matrix: after Hartley's normalisation A is well
+        # conditioned, and squaring its condition number costs digits far below what a start
+        # for the optimiser needs, at a fifth of the cost of the batched SVD.
+        lam, vec = np.linalg.eigh(np.matmul(A.transpose(0, 2, 1), A))
+        Hn = vec[:, :, 0].reshape(-1, 3, 3)
         H = np.linalg.solve(T2, Hn @ T1)
-        good = (n >= 5) & (sv[:, 7] > 1e-8 * sv[:, 0]) & np.all(np.isfinite(H), axis=(1, 2))
+        good = ((n >= 5) & (lam[:, 1] > 1e-12 * lam[:, 8])
+                & np.all(np.isfinite(H), axis=(1, 2)))
         for k, i in enumerate(ids):
             if good[k]:
                 Hs[i] = H[k] / H[k, 2, 2] if abs(H[k, 2, 2]) > 1e-12 else H[k]
@@ -876,7 +890,7 @@ def summarise(views: Views, lens: Model, params, obs: Observations, R, t, res: L
     n_in = views.n_views
     poses = [None] * n_in
     for k, i in enumerate(obs.views):
-        poses[i] = Pose(R[k], t[k])
+        poses[i] = _pose(R[k], t[k])
     residuals = [np.full((X.shape[0], 2), np.nan) for X in views.object_points]
     # Every corner of every kept view, rejected ones included, in one batched projection.
     allX = np.concatenate([views.object_points[i] for i in obs.views])

@@ -18,7 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from camcal.optimize.lm import LMResult, ReprojectionProblem, normal_equations, schur_reduce
+from camcal.optimize.lm import (
+    LMResult,
+    ReprojectionProblem,
+    normal_equations_local,
+    schur_reduce,
+)
 
 __all__ = ["MarginalCovariance", "marginal_covariance", "undetermined_combinations"]
 
@@ -60,13 +65,15 @@ def marginal_covariance(problem: ReprojectionProblem, result: LMResult) -> Margi
     -------
     MarginalCovariance
     """
-    r, valid, Js, Jp = problem.linearize(result.z, result.R, result.t)
+    r, valid, J = problem.linearize_local(result.z, result.R, result.t, reuse=True)
     used = result.used & valid
-    r = np.where(used[:, None], r, 0.0)
-    Js = np.where(used[:, None, None], Js, 0.0)
-    Jp = np.where(used[:, None, None], Jp, 0.0)
     w = np.where(used, result.weights if result.weights.any() else 1.0, 0.0)
-    ne = normal_equations(problem, r, Js, Jp, w)
+    if np.all(used) and np.all(w == 1.0):
+        ne = normal_equations_local(problem, r, J, None)
+    else:
+        r = np.where(used[:, None], r, 0.0)
+        J = np.where(used[:, None, None], J, 0.0)
+        ne = normal_equations_local(problem, r, J, w)
     S, _, _ = schur_reduce(ne)
     n_free = problem.n_shared + 6 * problem.n_views
     dof = int(2 * np.count_nonzero(used) - n_free)

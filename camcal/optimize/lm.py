@@ -111,6 +111,7 @@ class ReprojectionProblem:
         self.n_max = int(counts.max())
         self.uniform = bool(np.all(counts == self.n_max))
         self.X_pad = self.pad(self.X)
+        self._buffers = None
 
     @property
     def n_obs(self) -> int:
@@ -152,35 +153,43 @@ class ReprojectionProblem:
         S = self.n_shared
         return r, valid, J[..., :S], J[..., S:]
 
-    def linearize_local(self, z, R, t):
+    def linearize_local(self, z, R, t, reuse: bool = False):
         """As :meth:`linearize`, with both Jacobians in one ``(M, 2, S + 6)`` array (shared
-        columns first), the layout the normal equations are built from."""
+        columns first), the layout the normal equations are built from.
+
+        With ``reuse`` the Jacobian is written into a buffer the problem keeps (valid until the
+        next call with ``reuse``): the solver's hot path then allocates nothing large.
+        """
         RX, Xc = self._camera_points(R, t)
         params = self.params(z)
-        # The lens kernel directly, with the intrinsic core applied here: this avoids building
-        # and copying a full (M, 2, P) parameter Jacobian on the hot path.
+        # The lens kernel directly, with the intrinsic core applied here: the parameter
+        # Jacobian is assembled in a buffer whose constant entries are written once.
         m, valid, Jm_p, Jm_d = self.lens.project(Xc, params[5:], jacobian=True)
         fx, fy, _, _, skew = params[:5]
         uv = apply_intrinsics(params, m)
         M, P, S = m.shape[0], params.size, self.n_shared
-        mx, my = m[:, 0], m[:, 1]
-        B = self.basis
-        J = np.empty((M, 2, S + 6))
-        # d uv / d params: u row (mx, 0, 1, 0, my, fx Jd_x + skew Jd_y), v row (0, my, 0, 1, 0,
-        # fy Jd_y), contracted with the basis column by column.
-        Ju = np.outer(mx, B[0]) + B[2] + np.outer(my, B[4])
-        Jv = np.outer(my, B[1]) + B[3]
+        if reuse:
+            if self._buffers is None:
+                self._buffers = self._new_buffers(M, P, S)
+            Jpar, J = self._buffers
+        else:
+            Jpar, J = self._new_buffers(M, P, S)
+        # d uv / d params: u row (mx, 0, 1, 0, my, fx Jd_x + skew Jd_y), v row
+        # (0, my, 0, 1, 0, fy Jd_y)
+        Jpar[:, 0, 0] = m[:, 0]
+        Jpar[:, 0, 4] = m[:, 1]
+        Jpar[:, 1, 1] = m[:, 1]
         if P > 5:
-            Jd_u = fx * Jm_d[:, 0, :] + skew * Jm_d[:, 1, :]
-            Jd_v = fy * Jm_d[:, 1, :]
-            Ju += Jd_u @ B[5:]
-            Jv += Jd_v @ B[5:]
-        J[:, 0, :S] = Ju
-        J[:, 1, :S] = Jv
+            np.multiply(Jm_d[:, 0, :], fx, out=Jpar[:, 0, 5:])
+            if skew != 0.0:
+                Jpar[:, 0, 5:] += skew * Jm_d[:, 1, :]
+            np.multiply(Jm_d[:, 1, :], fy, out=Jpar[:, 1, 5:])
+        J[..., :S] = (Jpar.reshape(2 * M, P) @ self.basis).reshape(M, 2, S)
         # d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc
         Jp = J[..., S + 3:]
-        Jp[:, 0, :] = fx * Jm_p[:, 0, :] + skew * Jm_p[:, 1, :]
-        Jp[:, 1, :] = fy * Jm_p[:, 1, :]
+        np.multiply(Jm_p, np.array([[fx], [fy]]), out=Jp)
+        if skew != 0.0:
+            Jp[:, 0, :] += skew * Jm_p[:, 1, :]
         # j^T (-[a]_x) = (a x j)^T for each row j of d uv / d Xc
         a0, a1, a2 = (RX[:, None, k] for k in range(3))
         j0, j1, j2 = Jp[..., 0], Jp[..., 1], Jp[..., 2]
@@ -188,6 +197,13 @@ class ReprojectionProblem:
         J[..., S + 1] = a2 * j0 - a0 * j2
         J[..., S + 2] = a0 * j1 - a1 * j0
         return uv - self.uv, valid, J
+
+    @staticmethod
+    def _new_buffers(M: int, P: int, S: int):
+        Jpar = np.zeros((M, 2, P))
+        Jpar[:, 0, 2] = 1.0
+        Jpar[:, 1, 3] = 1.0
+        return Jpar, np.empty((M, 2, S + 6))
 
     def pad(self, a: np.ndarray) -> np.ndarray:
         """Per-observation array ``(M, ...)`` to the per-view layout ``(V, n_max, ...)``
@@ -434,7 +450,7 @@ def solve(
     it = 0
     w = np.zeros(used.size)
     while it < max_iterations:
-        r, valid, J = problem.linearize_local(z, R, t)
+        r, valid, J = problem.linearize_local(z, R, t, reuse=True)
         it += 1
         if not all_used:
             r = np.where(used[:, None], r, 0.0)
