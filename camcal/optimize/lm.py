@@ -127,8 +127,8 @@ class ReprojectionProblem:
 
     def _camera_points(self, R, t):
         # One batched (n_max, 3) @ (3, 3) product per view instead of a gather of M rotations.
-        RX = self.unpad(np.matmul(self.X_pad, R.transpose(0, 2, 1)))
-        return RX, RX + t[self.view]
+        RX = np.matmul(self.X_pad, R.transpose(0, 2, 1))
+        return self.unpad(RX), self.unpad(RX + t[:, None, :])
 
     def residuals(self, z, R, t):
         """Residuals ``(M, 2)`` (pixels, NaN where invalid) and the valid flags ``(M,)``."""
@@ -157,8 +157,10 @@ class ReprojectionProblem:
         """As :meth:`linearize`, with both Jacobians in one ``(M, 2, S + 6)`` array (shared
         columns first), the layout the normal equations are built from.
 
-        With ``reuse`` the Jacobian is written into a buffer the problem keeps (valid until the
-        next call with ``reuse``): the solver's hot path then allocates nothing large.
+        The array is a transposed view of a column-major ``(S + 6, M, 2)`` buffer: each
+        Jacobian column is contiguous, so it is written without strides and each view's rows
+        form a BLAS-ready block for its Gram matrix. With ``reuse`` the buffer belongs to the
+        problem (valid until the next call with ``reuse``) and nothing large is allocated.
         """
         RX, Xc = self._camera_points(R, t)
         params = self.params(z)
@@ -171,39 +173,37 @@ class ReprojectionProblem:
         if reuse:
             if self._buffers is None:
                 self._buffers = self._new_buffers(M, P, S)
-            Jpar, J = self._buffers
+            Jpar, JT = self._buffers
         else:
-            Jpar, J = self._new_buffers(M, P, S)
-        # d uv / d params: u row (mx, 0, 1, 0, my, fx Jd_x + skew Jd_y), v row
-        # (0, my, 0, 1, 0, fy Jd_y)
+            Jpar, JT = self._new_buffers(M, P, S)
+        # d uv / d params (M, 2, P): u row (mx, 0, 1, 0, my, fx Jd_x + skew Jd_y), v row
+        # (0, my, 0, 1, 0, fy Jd_y); the basis product writes it column-major into JT.
         Jpar[:, 0, 0] = m[:, 0]
         Jpar[:, 0, 4] = m[:, 1]
         Jpar[:, 1, 1] = m[:, 1]
         if P > 5:
-            np.multiply(Jm_d[:, 0, :], fx, out=Jpar[:, 0, 5:])
+            np.multiply(Jm_d, np.array([[fx], [fy]]), out=Jpar[:, :, 5:])
             if skew != 0.0:
                 Jpar[:, 0, 5:] += skew * Jm_d[:, 1, :]
-            np.multiply(Jm_d[:, 1, :], fy, out=Jpar[:, 1, 5:])
-        J[..., :S] = (Jpar.reshape(2 * M, P) @ self.basis).reshape(M, 2, S)
-        # d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc
-        Jp = J[..., S + 3:]
-        np.multiply(Jm_p, np.array([[fx], [fy]]), out=Jp)
+        np.matmul(self.basis.T, Jpar.reshape(2 * M, P).T, out=JT[:S].reshape(S, 2 * M))
+        # d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc, column c = (M, 2)
+        Jp = JT[S + 3:]
+        np.multiply(Jm_p.transpose(2, 0, 1), np.array([fx, fy]), out=Jp)
         if skew != 0.0:
-            Jp[:, 0, :] += skew * Jm_p[:, 1, :]
+            Jp[..., 0] += skew * Jm_p.transpose(2, 0, 1)[..., 1]
         # j^T (-[a]_x) = (a x j)^T for each row j of d uv / d Xc
-        a0, a1, a2 = (RX[:, None, k] for k in range(3))
-        j0, j1, j2 = Jp[..., 0], Jp[..., 1], Jp[..., 2]
-        J[..., S] = a1 * j2 - a2 * j1
-        J[..., S + 1] = a2 * j0 - a0 * j2
-        J[..., S + 2] = a0 * j1 - a1 * j0
-        return uv - self.uv, valid, J
+        a0, a1, a2 = (RX[:, k, None] for k in range(3))
+        np.subtract(a1 * Jp[2], a2 * Jp[1], out=JT[S])
+        np.subtract(a2 * Jp[0], a0 * Jp[2], out=JT[S + 1])
+        np.subtract(a0 * Jp[1], a1 * Jp[0], out=JT[S + 2])
+        return uv - self.uv, valid, JT.transpose(1, 2, 0)
 
     @staticmethod
     def _new_buffers(M: int, P: int, S: int):
         Jpar = np.zeros((M, 2, P))
         Jpar[:, 0, 2] = 1.0
         Jpar[:, 1, 3] = 1.0
-        return Jpar, np.empty((M, 2, S + 6))
+        return Jpar, np.empty((S + 6, M, 2))
 
     def pad(self, a: np.ndarray) -> np.ndarray:
         """Per-observation array ``(M, ...)`` to the per-view layout ``(V, n_max, ...)``
@@ -260,19 +260,26 @@ def normal_equations_local(problem: ReprojectionProblem, r, J, w) -> NormalEquat
     :meth:`ReprojectionProblem.linearize_local`.
 
     Each view's ``(S + 6)`` Gram matrix of its rows gives its ``U_v``, ``W_v`` and ``V_v`` at
-    once: one batched product over the padded ``(V, 2 n_max, S + 6)`` array; ``U`` is the sum
-    of the ``U_v``.
+    once: one batched product over the per-view ``(V, S + 6, 2 n_max)`` blocks of the
+    column-major Jacobian; ``U`` is the sum of the ``U_v``.
     """
-    S = J.shape[2] - 6
+    K = J.shape[2]
+    S = K - 6
     V = problem.n_views
+    JT = J.transpose(2, 0, 1)  # (K, M, 2); contiguous for linearize_local's output
     if w is not None:
         sw = np.sqrt(w)
-        J = J * sw[:, None, None]
+        JT = JT * sw[:, None]
         r = r * sw[:, None]
-    A = problem.pad(J).reshape(V, -1, S + 6)
+    if problem.uniform:
+        AT = np.ascontiguousarray(JT).reshape(K, V, -1).transpose(1, 0, 2)
+    else:
+        pad = np.zeros((K, V, problem.n_max, 2))
+        pad[:, problem.view, problem.slot] = JT
+        AT = pad.reshape(K, V, -1).transpose(1, 0, 2)
     b = problem.pad(r).reshape(V, -1, 1)
-    G = np.matmul(A.transpose(0, 2, 1), A)
-    g = -np.matmul(A.transpose(0, 2, 1), b)[..., 0]
+    G = np.matmul(AT, AT.transpose(0, 2, 1))
+    g = -np.matmul(AT, b)[..., 0]
     return NormalEquations(G[:, :S, :S].sum(axis=0), G[:, :S, S:], G[:, S:, S:],
                            g[:, :S].sum(axis=0), g[:, S:])
 
