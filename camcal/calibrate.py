@@ -376,15 +376,17 @@ class Initial:
     notes: list[str]
 
 
-# The closed forms only seed the optimiser; beyond this many views they gain nothing but time.
+# The closed forms only seed the optimiser; beyond this many views they gain nothing but time
+# (Zhang's intrinsics, and his linear k1, k2).
 _INIT_VIEWS = 30
+_DIST_VIEWS = 10
 
 
-def _subset(ids: list[int]) -> list[int]:
-    """Up to ``_INIT_VIEWS`` views spread evenly over ``ids``."""
-    if len(ids) <= _INIT_VIEWS:
+def _subset(ids: list[int], n: int) -> list[int]:
+    """Up to ``n`` views spread evenly over ``ids``."""
+    if len(ids) <= n:
         return list(ids)
-    pick = np.unique(np.linspace(0, len(ids) - 1, _INIT_VIEWS).round().astype(int))
+    pick = np.unique(np.linspace(0, len(ids) - 1, n).round().astype(int))
     return [ids[k] for k in pick]
 
 
@@ -440,7 +442,7 @@ def initialise(views: Views, lens: Model, fixed: Sequence[str], aspect: bool,
     if initial_camera is not None:
         p[5:] = initial_camera.params[5:]
     elif lens.name.startswith("opencv") and not {"k1", "k2"} & set(fixed):
-        keep = _subset(sorted(poses))
+        keep = _subset(sorted(poses), _DIST_VIEWS)
         try:
             k = zhang_distortion(K, [_pose(*poses[i]) for i in keep],
                                  [views.object_points[i] for i in keep],
@@ -541,7 +543,7 @@ def _init_planar(views, idx, Rp, c, fixed, aspect, centre, K0, dropped, notes):
     if K0 is not None:
         K = K0.copy()
     else:
-        sub = _subset(ids)
+        sub = _subset(ids, _INIT_VIEWS)
         K = _zhang_start([Hs[i] for i in sub], fixed, aspect, centre, views.image_size, notes)
     R, t, ok = _poses_from_homographies(K, np.stack([Hs[i] for i in ids]))
     # cam_from_board = cam_from_plane @ plane_from_board, plane_from_board = (Rp, -Rp c)

@@ -385,9 +385,22 @@ _MESSAGES = {
 }
 
 
-def _robust_cost(r, used, loss: Loss) -> float:
+def _step_rel(problem, z, t, dz, dv) -> float:
+    """Largest relative step: intrinsics and translations relative to their size, rotations
+    in radians."""
+    p_full = problem.params(z)
+    return max(
+        np.max(np.abs(problem.basis @ dz) / (np.abs(p_full) + 1e-6), initial=0.0),
+        np.max(np.abs(dv[:, :3]), initial=0.0),
+        np.max(np.linalg.norm(dv[:, 3:], axis=1) / (np.linalg.norm(t, axis=1) + 1e-12)),
+    )
+
+
+def _robust_cost(r, used, loss: Loss, all_used: bool = False) -> float:
+    if type(loss) is Loss:
+        return 0.5 * float(np.sum(r * r) if all_used else np.sum(r[used] ** 2))
     s = np.sum(r * r, axis=1)
-    return 0.5 * float(np.sum(loss.rho(s[used])))
+    return 0.5 * float(np.sum(loss.rho(s if all_used else s[used])))
 
 
 def solve(
@@ -494,29 +507,28 @@ def solve(
             R_new, t_new = retract_poses(R, t, dv)
             r_new, valid_new = problem.residuals(z_new, R_new, t_new)
             n_eval += 1
-            ok = np.all(valid_new[used]) and np.all(np.isfinite(r_new[used]))
-            new_cost = _robust_cost(r_new, used, loss) if ok else np.inf
+            ok = valid_new.all() if all_used else np.all(valid_new[used])
+            # NaN anywhere in the used residuals makes the cost NaN: rejected below
+            new_cost = _robust_cost(r_new, used, loss, all_used) if ok else np.inf
+            if not np.isfinite(new_cost):
+                new_cost = np.inf
             pred = 0.5 * (dz @ (ne.g_shared + mu * d_shared * dz)
                           + np.sum(dv * (ne.g_pose + mu * d_pose * dv)))
             rho = (cost - new_cost) / pred if pred > 0 else -1.0
-            p_full = problem.params(z)
-            step_rel = max(
-                np.max(np.abs(problem.basis @ dz) / (np.abs(p_full) + 1e-6), initial=0.0),
-                np.max(np.abs(dv[:, :3]), initial=0.0),
-                np.max(np.linalg.norm(dv[:, 3:], axis=1) / (np.linalg.norm(t, axis=1) + 1e-12)),
-            )
+
             if rho > 0:
                 accepted = True
                 reduction = cost - new_cost
+                small_step = _step_rel(problem, z, t, dz, dv) <= xtol
                 z, R, t, cost = z_new, R_new, t_new, new_cost
                 mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
                 nu = 2.0
                 if reduction <= ftol * cost and pred <= ftol * cost:
                     status = "cost"
-                elif step_rel <= xtol:
+                elif small_step:
                     status = "step"
             else:
-                if step_rel <= xtol or pred <= 1e-3 * ftol * cost:
+                if pred <= 1e-3 * ftol * cost or _step_rel(problem, z, t, dz, dv) <= xtol:
                     # The model predicts essentially nothing: at the optimum to machine precision.
                     status = "step"
                     break
