@@ -65,19 +65,24 @@ def marginal_covariance(problem: ReprojectionProblem, result: LMResult) -> Margi
     -------
     MarginalCovariance
     """
-    r, valid, J = problem.linearize_local(result.z, result.R, result.t, reuse=True)
-    used = result.used & valid
-    w = np.where(used, result.weights if result.weights.any() else 1.0, 0.0)
-    if np.all(used) and np.all(w == 1.0):
-        ne = normal_equations_local(problem, r, J, None)
-    else:
+    used = result.used
+    w = result.weights
+    ne = result.normal_equations
+    if ne is None:
+        r, valid, J = problem.linearize_local(result.z, result.R, result.t, reuse=True)
+        used = used & valid
+        w = np.where(used, w if w.any() else 1.0, 0.0)
         r = np.where(used[:, None], r, 0.0)
         J = np.where(used[:, None, None], J, 0.0)
         ne = normal_equations_local(problem, r, J, w)
     S, _, _ = schur_reduce(ne)
     n_free = problem.n_shared + 6 * problem.n_views
     dof = int(2 * np.count_nonzero(used) - n_free)
-    rss = float(np.sum(w[:, None] * r * r))
+    if np.all(w[used] == 1.0):
+        rss = 2.0 * result.cost  # least squares: the cost is half the residual sum of squares
+    else:
+        r, _ = problem.residuals(result.z, result.R, result.t)
+        rss = float(np.sum(w[:, None] * np.where(used[:, None], r, 0.0) ** 2))
     sigma = float(np.sqrt(rss / dof)) if dof > 0 else float("nan")
     cov = np.full_like(S, np.nan)
     if S.shape[0]:

@@ -359,6 +359,8 @@ class LMResult:
         Observations in the cost (valid at the start, in the problem's sorted order).
     weights : (M,) float
         The final IRLS weights.
+    normal_equations : NormalEquations or None
+        Undamped, at the final point (for the covariance).
     """
 
     z: np.ndarray
@@ -373,6 +375,7 @@ class LMResult:
     success: bool
     used: np.ndarray = field(repr=False)
     weights: np.ndarray = field(repr=False)
+    normal_equations: NormalEquations | None = field(default=None, repr=False)
 
 
 _MESSAGES = {
@@ -455,7 +458,9 @@ def solve(
             f"solve: expected {problem.n_shared} shared parameters and {nv} poses, got "
             f"{z.size}, {R.shape[0]} rotations and {t.shape[0]} translations"
         )
-    r, valid = problem.residuals(z, R, t)
+    # Every trial point is evaluated with its Jacobian: an accepted step (the usual case with
+    # Marquardt damping) then needs no second pass over the data at the next iteration.
+    r, valid, J = problem.linearize_local(z, R, t, reuse=True)
     used = valid & np.all(np.isfinite(r), axis=1)
     n_eval = 1
     if not np.any(used):
@@ -463,14 +468,13 @@ def solve(
                         _MESSAGES["invalid_start"], False, used, np.zeros(used.size))
     all_used = bool(np.all(used))
     plain = type(loss) is Loss
-    cost = _robust_cost(r, used, loss)
+    cost = _robust_cost(r, used, loss, all_used)
     initial_cost = cost
-    mu, nu = None, 2.0
+    mu, nu = mu0, 2.0
     status = "max_iterations"
     it = 0
-    w = np.zeros(used.size)
+    ne = None
     while it < max_iterations:
-        r, valid, J = problem.linearize_local(z, R, t, reuse=True)
         it += 1
         if not all_used:
             r = np.where(used[:, None], r, 0.0)
@@ -496,8 +500,6 @@ def solve(
         floor = 1e-9 * max(d_shared.max(initial=0.0), d_pose.max(initial=0.0))
         d_shared = np.maximum(d_shared, floor)
         d_pose = np.maximum(d_pose, floor)
-        if mu is None:
-            mu = mu0
         accepted = False
         while not accepted:
             Sred, rhs, Vinv = schur_reduce(ne, mu * d_shared, mu * d_pose)
@@ -505,7 +507,8 @@ def solve(
             dv = np.einsum("vij,vj->vi", Vinv, ne.g_pose - np.einsum("vsj,s->vj", ne.W, dz))
             z_new = z + dz
             R_new, t_new = retract_poses(R, t, dv)
-            r_new, valid_new = problem.residuals(z_new, R_new, t_new)
+            # (the previous Jacobian buffer is free: everything needed is in ne)
+            r_new, valid_new, J_new = problem.linearize_local(z_new, R_new, t_new, reuse=True)
             n_eval += 1
             ok = valid_new.all() if all_used else np.all(valid_new[used])
             # NaN anywhere in the used residuals makes the cost NaN: rejected below
@@ -515,12 +518,13 @@ def solve(
             pred = 0.5 * (dz @ (ne.g_shared + mu * d_shared * dz)
                           + np.sum(dv * (ne.g_pose + mu * d_pose * dv)))
             rho = (cost - new_cost) / pred if pred > 0 else -1.0
-
             if rho > 0:
                 accepted = True
                 reduction = cost - new_cost
                 small_step = _step_rel(problem, z, t, dz, dv) <= xtol
                 z, R, t, cost = z_new, R_new, t_new, new_cost
+                r, J = r_new, J_new
+                ne = None  # the next normal equations are at the new point
                 mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
                 nu = 2.0
                 if reduction <= ftol * cost and pred <= ftol * cost:
@@ -539,6 +543,19 @@ def solve(
                     break
         if status != "max_iterations":
             break
+    if ne is None:
+        # stopped right after an accepted step: the normal equations at the final point, for
+        # the covariance, from the Jacobian already computed there
+        if not all_used:
+            r = np.where(used[:, None], r, 0.0)
+            J = np.where(used[:, None, None], J, 0.0)
+        if plain:
+            w = used.astype(np.float64)
+            ne = normal_equations_local(problem, r, J, None)
+        else:
+            w = np.where(used, loss.weight(np.sum(r * r, axis=1)), 0.0)
+            ne = normal_equations_local(problem, r, J, w)
+    # otherwise ne is already at the final point (a gradient stop, or a rejected last trial)
     success = status in ("gradient", "cost", "step")
     return LMResult(z, R, t, cost, initial_cost, it, n_eval, status, _MESSAGES[status], success,
-                    used, w)
+                    used, w, ne)
