@@ -413,7 +413,7 @@ def solve(
     t0,
     loss=None,
     max_iterations: int = 100,
-    ftol: float = 1e-12,
+    ftol: float = 1e-10,
     xtol: float = 1e-12,
     gtol: float = 1e-12,
     mu0: float = 1e-6,
