@@ -655,6 +655,49 @@ def _ray_homography(P: np.ndarray, rays: np.ndarray) -> np.ndarray:
     return H
 
 
+def _fisheye_scores(fs: np.ndarray, planes: list, pixels: list, centre: np.ndarray):
+    """Sum over views of the ray homographies' departure from orthonormal first columns, for
+    each equidistant focal length in ``fs`` (F,): batched :func:`_ray_homography` over F x V.
+
+    Views are zero-padded to a common point count: zero rows leave each 9x9 Gram matrix of the
+    cross-product system unchanged.
+    """
+    V, n = len(planes), max(p.shape[0] for p in planes)
+    T, Pn = [], np.zeros((V, n, 3))
+    U = np.zeros((V, n, 2))
+    mask = np.zeros((V, n))
+    for v, (P, uv) in enumerate(zip(planes, pixels, strict=True)):
+        c = P.mean(axis=0)
+        sc = np.sqrt(2.0) / np.mean(np.linalg.norm(P - c, axis=1))
+        T.append(np.array([[sc, 0.0, -sc * c[0]], [0.0, sc, -sc * c[1]], [0.0, 0.0, 1.0]]))
+        Pn[v, : len(P), :2] = (P - c) * sc
+        Pn[v, : len(P), 2] = 1.0
+        U[v, : len(P)] = uv
+        mask[v, : len(P)] = 1.0
+    m = (U - centre)[None] / fs[:, None, None, None]  # (F, V, n, 2)
+    theta = np.linalg.norm(m, axis=-1)
+    sinc = np.sin(theta) / np.where(theta > 0, theta, 1.0)
+    sinc = np.where(theta > 0, sinc, 1.0)
+    a = np.concatenate([m * sinc[..., None], np.cos(theta)[..., None]], axis=-1)
+    a = a * mask[None, :, :, None]
+    p = np.broadcast_to(Pn[None], a.shape)
+    F = fs.size
+    A = np.zeros((F, V, n, 3, 9))
+    A[..., 0, 3:6] = -a[..., 2:3] * p
+    A[..., 0, 6:9] = a[..., 1:2] * p
+    A[..., 1, 0:3] = a[..., 2:3] * p
+    A[..., 1, 6:9] = -a[..., 0:1] * p
+    A[..., 2, 0:3] = -a[..., 1:2] * p
+    A[..., 2, 3:6] = a[..., 0:1] * p
+    A = A.reshape(F * V, 3 * n, 9)
+    _, vec = np.linalg.eigh(np.matmul(A.transpose(0, 2, 1), A))
+    H = vec[:, :, 0].reshape(F, V, 3, 3) @ np.array(T)[None]
+    h1, h2 = H[..., 0], H[..., 1]
+    n1, n2 = np.sum(h1 * h1, -1), np.sum(h2 * h2, -1)
+    err = ((n1 - n2) / (n1 + n2)) ** 2 + np.sum(h1 * h2, -1) ** 2 / (n1 * n2)
+    return err.sum(axis=1)
+
+
 def _orthonormality_error(H: np.ndarray) -> float:
     h1, h2 = H[:, 0], H[:, 1]
     n1, n2 = h1 @ h1, h2 @ h2
@@ -705,32 +748,17 @@ def initialise_fisheye(views: Views, lens: Model, fixed: Sequence[str], aspect: 
         centre = initial_camera.params[2:4].copy()
     else:
         centre = _image_centre(views.image_size)
-        # The search uses up to 8 views spread over the list; the cost is a few SVDs per f.
+        # The search uses up to 8 views spread over the list, all candidate f at once.
         probe = idx[:: max(1, len(idx) // 8)][:8]
-
-        def score(f):
-            return sum(_orthonormality_error(
-                _ray_homography(planes[i], _equidistant_rays(views.image_points[i], f, centre)))
-                for i in probe)
-
-        # f from 1/pi to 2x the half diagonal: fields of view from about 29 to 360 degrees.
+        P = [planes[i] for i in probe]
+        U = [views.image_points[i] for i in probe]
+        # f from half the diagonal / pi to 4x the half diagonal: fields of view (at the image
+        # corners) from 360 down to about 29 degrees; then a finer grid around the best.
         half_diag = 0.5 * float(np.hypot(*views.image_size))
-        grid = np.geomspace(half_diag / np.pi, 2.0 * half_diag, 40)
-        k = int(np.argmin([score(f) for f in grid]))
-        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
-        g = (np.sqrt(5.0) - 1.0) / 2.0
-        a, b = hi - g * (hi - lo), lo + g * (hi - lo)
-        fa, fb = score(a), score(b)
-        for _ in range(30):  # golden section on the bracket
-            if fa < fb:
-                hi, b, fb = b, a, fa
-                a = hi - g * (hi - lo)
-                fa = score(a)
-            else:
-                lo, a, fa = a, b, fb
-                b = lo + g * (hi - lo)
-                fb = score(b)
-        f0 = 0.5 * (lo + hi)
+        grid = np.geomspace(half_diag / np.pi, 4.0 * half_diag, 48)
+        k = int(np.argmin(_fisheye_scores(grid, P, U, centre)))
+        fine = np.linspace(grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)], 48)
+        f0 = float(fine[np.argmin(_fisheye_scores(fine, P, U, centre))])
     poses = {}
     for i in idx:
         H = _ray_homography(planes[i], _equidistant_rays(views.image_points[i], f0, centre))

@@ -75,3 +75,22 @@ def test_start_does_not_assume_a_pinhole(calibrated):
     f0 = init.params[0]
     assert abs(f0 / cam["fx"] - 1) < 0.1  # the equidistant focal length, within 10 %
     assert len(init.poses) == len(objs)
+
+
+def test_batched_focal_search_matches_the_per_view_construction():
+    from camcal.calibrate import (
+        _equidistant_rays,
+        _fisheye_scores,
+        _orthonormality_error,
+        _ray_homography,
+    )
+
+    cam, objs, uvs = fisheye_scene(150.0, n_views=4, seed=3)
+    planes = [o[:, :2] for o in objs]
+    centre = np.array([639.5, 479.5])
+    fs = np.array([150.0, cam["fx"], 600.0])
+    batched = _fisheye_scores(fs, planes, uvs, centre)
+    loop = [sum(_orthonormality_error(_ray_homography(P, _equidistant_rays(u, f, centre)))
+                for P, u in zip(planes, uvs, strict=True)) for f in fs]
+    np.testing.assert_allclose(batched, loop, rtol=1e-6, atol=1e-12)
+    assert np.argmin(batched) == 1  # the true focal length scores best
