@@ -215,3 +215,27 @@ def test_bad_input_gives_clear_errors(clean):
             camcal.calibrate([o[:3] for o in objs], [u[:3] for u in uvs], SIZE)
     views = check_views([o[:, :2] for o in objs], [u.reshape(-1, 1, 2) for u in uvs], SIZE)
     assert views.object_points[0].shape == (70, 3) and views.image_points[0].shape == (70, 2)
+
+
+def test_planar_target_not_at_z0_gives_the_same_camera(clean):
+    objs, uvs, _, ref = clean
+    # the same board, described in a frame where it is not the plane Z = 0
+    move = camcal.Pose.from_rvec([0.3, -1.2, 0.4], [0.1, 0.2, -0.5])
+    moved = [move.apply(o) for o in objs]
+    res = camcal.calibrate(moved, uvs, SIZE)
+    assert res.rms == pytest.approx(ref.rms, rel=1e-9)
+    for n, s in ref.std.items():
+        assert abs(res.camera[n] - ref.camera[n]) < 1e-3 * s, n
+    for a, b in zip(res.cam_from_board, ref.cam_from_board, strict=True):
+        composed = b @ move.inverse()  # cam_from_moved = cam_from_board @ board_from_moved
+        np.testing.assert_allclose(a.R, composed.R, atol=1e-6)
+        np.testing.assert_allclose(a.t, composed.t, atol=1e-6)
+
+
+def test_single_planar_view():
+    cam = camcal.Camera("pinhole", K=[[1000, 0, 639.5], [0, 1000, 479.5], [0, 0, 1]],
+                        image_size=SIZE)
+    objs, uvs, _ = scene(n_views=1, noise=0.0, seed=8, camera=cam)
+    res = camcal.calibrate(objs, uvs, SIZE, model="pinhole", fix=("skew", "principal_point"))
+    assert res.success and res.rms < 1e-6
+    assert res.camera["fx"] == pytest.approx(1000, rel=1e-6)
