@@ -56,6 +56,34 @@ def scene():
     return _scene(uneven=True)
 
 
+def _distorted_problem(tied: bool):
+    """An opencv5 problem with skew free; ``tied`` makes fx, fy one column (fixed aspect)."""
+    cam = camcal.Camera("opencv5", K=[[900, 0.5, 330], [0, 880, 250], [0, 0, 1]],
+                        dist=[-0.2, 0.05, 0.001, -0.002, 0.01], image_size=(640, 480))
+    obj = _board()
+    poses = random_poses(cam, obj, 3, seed=2)
+    uvs = observe(cam, obj, poses, 0.0)
+    B = np.eye(10)
+    if tied:
+        B = np.column_stack([B[:, 0] * (900 / 880) + B[:, 1], B[:, 2:]])
+    prob = ReprojectionProblem(cam.lens, cam.params, B, np.tile(obj, (3, 1)),
+                               np.concatenate(uvs), np.repeat(np.arange(3), len(obj)), 3)
+    return prob, np.stack([p.R for p in poses]), np.stack([p.t for p in poses])
+
+
+@pytest.mark.parametrize("tied", [False, True])
+def test_distortion_and_tied_columns_match_central_differences(tied):
+    prob, R, t = _distorted_problem(tied)
+    z = np.zeros(prob.n_shared)
+    _, _, Js, _ = prob.linearize(z, R, t)
+    for k in range(prob.n_shared):
+        h = 1e-6 if k >= prob.n_shared - 5 else 1e-4
+        dz = np.zeros(prob.n_shared)
+        dz[k] = h
+        num = (prob.residuals(z + dz, R, t)[0] - prob.residuals(z - dz, R, t)[0]) / (2 * h)
+        np.testing.assert_allclose(Js[..., k], num, rtol=1e-6, atol=1e-5)
+
+
 def test_jacobians_match_central_differences(scene):
     _, prob, R, t = scene
     rng = np.random.default_rng(3)

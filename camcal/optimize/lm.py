@@ -112,6 +112,11 @@ class ReprojectionProblem:
         self.uniform = bool(np.all(counts == self.n_max))
         self.X_pad = self.pad(self.X)
         self._buffers = None
+        # When every basis column picks one parameter (the usual case: fixed parameters simply
+        # removed), the shared Jacobian columns are written directly, without the basis product.
+        B = self.basis
+        unit = (np.count_nonzero(B, axis=0) == 1) & np.all((B == 0) | (B == 1), axis=0)
+        self._select = [int(np.argmax(B[:, c])) for c in range(B.shape[1])] if unit.all() else None
 
     @property
     def n_obs(self) -> int:
@@ -176,16 +181,28 @@ class ReprojectionProblem:
             Jpar, JT = self._buffers
         else:
             Jpar, JT = self._new_buffers(M, P, S)
-        # d uv / d params (M, 2, P): u row (mx, 0, 1, 0, my, fx Jd_x + skew Jd_y), v row
-        # (0, my, 0, 1, 0, fy Jd_y); the basis product writes it column-major into JT.
-        Jpar[:, 0, 0] = m[:, 0]
-        Jpar[:, 0, 4] = m[:, 1]
-        Jpar[:, 1, 1] = m[:, 1]
-        if P > 5:
-            np.multiply(Jm_d, np.array([[fx], [fy]]), out=Jpar[:, :, 5:])
-            if skew != 0.0:
-                Jpar[:, 0, 5:] += skew * Jm_d[:, 1, :]
-        np.matmul(self.basis.T, Jpar.reshape(2 * M, P).T, out=JT[:S].reshape(S, 2 * M))
+        # d uv / d params: u row (mx, 0, 1, 0, my, fx Jd_x + skew Jd_y), v row
+        # (0, my, 0, 1, 0, fy Jd_y); constant entries were written with the buffers.
+        if self._select is not None:
+            for c, k in enumerate(self._select):
+                if k == 0:
+                    JT[c, :, 0] = m[:, 0]
+                elif k == 1 or k == 4:
+                    JT[c, :, 0 if k == 4 else 1] = m[:, 1]
+                elif k >= 5:
+                    d = Jm_d[:, :, k - 5]
+                    np.multiply(d, np.array([fx, fy]), out=JT[c])
+                    if skew != 0.0:
+                        JT[c, :, 0] += skew * d[:, 1]
+        else:
+            Jpar[:, 0, 0] = m[:, 0]
+            Jpar[:, 0, 4] = m[:, 1]
+            Jpar[:, 1, 1] = m[:, 1]
+            if P > 5:
+                np.multiply(Jm_d, np.array([[fx], [fy]]), out=Jpar[:, :, 5:])
+                if skew != 0.0:
+                    Jpar[:, 0, 5:] += skew * Jm_d[:, 1, :]
+            np.matmul(self.basis.T, Jpar.reshape(2 * M, P).T, out=JT[:S].reshape(S, 2 * M))
         # d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc, column c = (M, 2)
         Jp = JT[S + 3:]
         np.multiply(Jm_p.transpose(2, 0, 1), np.array([fx, fy]), out=Jp)
@@ -198,12 +215,19 @@ class ReprojectionProblem:
         np.subtract(a0 * Jp[1], a1 * Jp[0], out=JT[S + 2])
         return uv - self.uv, valid, JT.transpose(1, 2, 0)
 
-    @staticmethod
-    def _new_buffers(M: int, P: int, S: int):
-        Jpar = np.zeros((M, 2, P))
-        Jpar[:, 0, 2] = 1.0
-        Jpar[:, 1, 3] = 1.0
-        return Jpar, np.empty((S + 6, M, 2))
+    def _new_buffers(self, M: int, P: int, S: int):
+        JT = np.empty((S + 6, M, 2))
+        if self._select is None:
+            Jpar = np.zeros((M, 2, P))
+            Jpar[:, 0, 2] = 1.0
+            Jpar[:, 1, 3] = 1.0
+            return Jpar, JT
+        for c, k in enumerate(self._select):
+            if k < 5:  # core columns: the entries that do not change
+                JT[c] = 0.0
+                if k in (2, 3):
+                    JT[c, :, k - 2] = 1.0
+        return None, JT
 
     def pad(self, a: np.ndarray) -> np.ndarray:
         """Per-observation array ``(M, ...)`` to the per-view layout ``(V, n_max, ...)``
