@@ -399,9 +399,10 @@ def initialise(views: Views, lens: Model, fixed: Sequence[str], aspect: bool,
     """Closed-form start for every view that allows one.
 
     Planar target: per-view homographies (:func:`camcal.homography`), Zhang's intrinsics
-    (:func:`camcal.zhang_intrinsics`; with the principal point at the image centre when it is
-    fixed, skew zero when fixed) and poses (:func:`camcal.pose_from_homography`); then
-    ``k1, k2`` by Zhang's linear least squares (section 3.3) for the OpenCV models.
+    (:func:`camcal.zhang_intrinsics` on up to 30 views; with the principal point at the image
+    centre when it is fixed, skew zero when fixed) and poses (batched as
+    :func:`camcal.pose_from_homography`); then ``k1, k2`` by Zhang's linear least squares
+    (section 3.3, :func:`camcal.zhang_distortion` on up to 10 views) for the OpenCV models.
     Non-coplanar target: per-view DLT and RQ decomposition; ``K`` is the median over views.
     The fisheye model uses :func:`initialise_fisheye`.
 
@@ -729,8 +730,8 @@ def initialise_fisheye(views: Views, lens: Model, fixed: Sequence[str], aspect: 
     Rp, c, planar = _plane_frame(allX)
     if not planar:
         raise DegenerateError(
-            "the fisheye initialisation needs a planar target; give an initial_camera for a "
-            "3D target"
+            "the fisheye initialisation supports planar targets only (its poses come from "
+            "ray homographies); calibrate with a planar board"
         )
     plane_from_board = Pose(Rp, -Rp @ c)
     dropped, notes = [], []
@@ -922,19 +923,22 @@ def summarise(views: Views, lens: Model, params, obs: Observations, R, t, res: L
     for k, i in enumerate(obs.views):
         poses[i] = _pose(R[k], t[k])
     residuals = [np.full((X.shape[0], 2), np.nan) for X in views.object_points]
-    # Every corner of every kept view, rejected ones included, in one batched projection.
-    allX = np.concatenate([views.object_points[i] for i in obs.views])
-    alluv = np.concatenate([views.image_points[i] for i in obs.views])
-    counts = [views.object_points[i].shape[0] for i in obs.views]
-    vk = np.repeat(np.arange(len(obs.views)), counts)
-    Xc = np.einsum("mij,mj->mi", R[vk], allX) + t[vk]
-    uv, _ = project_camera_frame(lens, np.asarray(params, dtype=np.float64), Xc)
-    parts = np.split(uv - alluv, np.cumsum(counts)[:-1])
-    for i, part in zip(obs.views, parts, strict=True):
-        residuals[i] = part
     r_used = np.empty((obs.X.shape[0], 2))
     r_sorted, _ = prob.residuals(res.z, res.R, res.t)
     r_used[prob.order] = r_sorted
+    counts = [views.object_points[i].shape[0] for i in obs.views]
+    if sum(counts) == obs.X.shape[0]:
+        r_all = r_used  # no corner was rejected: the problem holds every corner, in order
+    else:
+        # Every corner of every kept view, rejected ones included, in one batched projection.
+        allX = np.concatenate([views.object_points[i] for i in obs.views])
+        alluv = np.concatenate([views.image_points[i] for i in obs.views])
+        vk = np.repeat(np.arange(len(obs.views)), counts)
+        Xc = np.einsum("mij,mj->mi", R[vk], allX) + t[vk]
+        uv, _ = project_camera_frame(lens, np.asarray(params, dtype=np.float64), Xc)
+        r_all = uv - alluv
+    for i, part in zip(obs.views, np.split(r_all, np.cumsum(counts)[:-1]), strict=True):
+        residuals[i] = part
     sq = np.sum(r_used**2, axis=1)
     n_k = np.bincount(obs.view, minlength=len(obs.views))
     ss_k = np.bincount(obs.view, weights=sq, minlength=len(obs.views))
