@@ -40,6 +40,124 @@ def remove_intrinsics(core: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return m
 
 
+# Points are processed in blocks of this many so that the kernels' temporaries stay in cache
+# (a loop per block, never per point); 8192 doubles = 64 KiB also stays below glibc's mmap
+# threshold, so temporaries do not cost fresh page faults.
+_BLOCK = 1 << 14
+
+
+def _check_params(lens: Model, params) -> np.ndarray:
+    params = np.asarray(params, dtype=np.float64).reshape(-1)
+    if params.size != lens.n_params:
+        raise InputError(
+            f"model {lens.name!r} takes {lens.n_params} parameters "
+            f"({', '.join(lens.param_names)}), got {params.size}"
+        )
+    lens.check_dist(params[5:])
+    return params
+
+
+def _trailing(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """View component-major storage ``(r, c, n)`` as ``shape + (r, c)`` (no copy)."""
+    return np.moveaxis(a.reshape(a.shape[:2] + shape), (0, 1), (-2, -1))
+
+
+def _project_flat(lens: Model, params: np.ndarray, P: np.ndarray, pose, jacobian: bool):
+    """Kernel shared by every entry point: ``P`` is ``(n, 3)``, ``pose`` None or ``(R, t)``.
+
+    Returns ``uv (n, 2), valid (n,)`` and with ``jacobian`` also the component-major
+    derivatives ``d_points (2, 3, n)``, ``d_params (2, P, n)`` and ``d_pose (2, 6, n)`` (None
+    without a pose). Component-major storage makes every write a contiguous row; callers hand
+    out ``(..., 2, k)`` views of it.
+    """
+    n = P.shape[0]
+    fx, fy, cx, cy, skew = (float(v) for v in params[:5])
+    dist = params[5:]
+    n_par = params.size
+    uv = np.empty((n, 2))
+    valid = np.empty(n, dtype=bool)
+    d_pose = None
+    if jacobian:
+        d_points = np.empty((2, 3, n))
+        d_params = np.empty((2, n_par, n))
+        # the constant part of d uv / d (fx, fy, cx, cy, skew)
+        d_params[0, 1:4] = ((0.0,), (1.0,), (0.0,))
+        d_params[1, 0] = 0.0
+        d_params[1, 2:5] = ((0.0,), (1.0,), (0.0,))
+        if pose is not None:
+            d_pose = np.empty((2, 6, n))
+    if pose is not None:
+        R, t = pose
+        RT = np.ascontiguousarray(R.T)
+        if jacobian:
+            JlT = np.ascontiguousarray(so3.left_jacobian(so3.matrix_to_rotvec(R)).T)
+    for s in range(0, n, _BLOCK):
+        sl = slice(s, min(s + _BLOCK, n))
+        X, Y, Z = P[sl, 0], P[sl, 1], P[sl, 2]
+        if pose is not None:
+            # w = R X (kept for the rotation derivative), camera-frame point = w + t
+            w0 = R[0, 0] * X + R[0, 1] * Y + R[0, 2] * Z
+            w1 = R[1, 0] * X + R[1, 1] * Y + R[1, 2] * Z
+            w2 = R[2, 0] * X + R[2, 1] * Y + R[2, 2] * Z
+            X, Y, Z = w0 + t[0], w1 + t[1], w2 + t[2]
+        out = lens._project_xyz(X, Y, Z, dist, jacobian)
+        mx, my = out[0], out[1]
+        valid[sl] = out[2]
+        u = fx * mx
+        if skew != 0.0:
+            u += skew * my
+        u += cx
+        uv[sl, 0] = u
+        uv[sl, 1] = fy * my + cy
+        if not jacobian:
+            continue
+        a = out[4]  # d m / d p_cam: a00 a01 a02 a10 a11 a12
+        Jd = out[5]  # (2, D, m)
+        d_params[0, 0, sl] = mx
+        d_params[0, 4, sl] = my
+        d_params[1, 1, sl] = my
+        if n_par > 5:
+            # d uv / d m = [[fx, skew], [0, fy]]
+            np.multiply(Jd[0], fx, out=d_params[0, 5:, sl])
+            if skew != 0.0:
+                d_params[0, 5:, sl] += skew * Jd[1]
+            np.multiply(Jd[1], fy, out=d_params[1, 5:, sl])
+        # b = d uv / d p_cam, written straight into its final home
+        dest = d_points if pose is None else d_pose
+        off = 0 if pose is None else 3
+        for k in range(3):
+            b0 = dest[0, off + k, sl]
+            np.multiply(a[k], fx, out=b0)
+            if skew != 0.0:
+                b0 += skew * a[3 + k]
+            np.multiply(a[3 + k], fy, out=dest[1, off + k, sl])
+        if pose is None:
+            continue
+        b = d_pose[:, 3:, sl]  # (2, 3, m): d uv / d p_cam
+        # d / d X_world = (d / d p_cam) R: one 3x3 times (3, m) product per row (BLAS)
+        np.matmul(RT, b, out=d_points[:, :, sl])
+        # d (R X) / d r = -[w]_x J_l, so each row is (w x b)^T J_l
+        c = d_pose[:, :3, sl]
+        np.multiply(w1, b[:, 2], out=c[:, 0])
+        c[:, 0] -= w2 * b[:, 1]
+        np.multiply(w2, b[:, 0], out=c[:, 1])
+        c[:, 1] -= w0 * b[:, 2]
+        np.multiply(w0, b[:, 1], out=c[:, 2])
+        c[:, 2] -= w1 * b[:, 0]
+        c[...] = np.matmul(JlT, c)
+    if not valid.all():
+        bad = ~valid
+        uv[bad] = np.nan
+        if jacobian:
+            d_points[:, :, bad] = np.nan
+            d_params[:, :, bad] = np.nan
+            if d_pose is not None:
+                d_pose[:, :, bad] = np.nan
+    if not jacobian:
+        return uv, valid
+    return uv, valid, d_points, d_params, d_pose
+
+
 def project_camera_frame(
     lens: Model, params: np.ndarray, p_cam: np.ndarray, jacobian: bool = False
 ):
@@ -62,72 +180,22 @@ def project_camera_frame(
     J_p : (..., 2, 3) array, only when ``jacobian``: ``d uv / d p_cam``.
     J_params : (..., 2, P) array, only when ``jacobian``: ``d uv / d params``.
 
+    The Jacobians are views on component-major storage (each ``[..., i, j]`` slice is
+    contiguous); use ``np.ascontiguousarray`` where C order matters.
+
     Raises
     ------
     InputError
         ``params`` of the wrong length for ``lens`` (the message lists the names).
     """
-    params = np.asarray(params, dtype=np.float64).reshape(-1)
-    if params.size != lens.n_params:
-        raise InputError(
-            f"model {lens.name!r} takes {lens.n_params} parameters "
-            f"({', '.join(lens.param_names)}), got {params.size}"
-        )
+    params = _check_params(lens, params)
     p = np.asarray(p_cam, dtype=np.float64)
     shape = p.shape[:-1]
-    fx, fy, cx, cy, skew = (float(v) for v in params[:5])
-    dist = lens.check_dist(params[5:])
-    # Separate component arrays: every elementwise operation then runs on contiguous memory.
-    X, Y, Z = (p[..., i].reshape(-1) for i in range(3))
-    out = lens._project_xyz(X, Y, Z, dist, jacobian)
-    mx, my, valid, all_valid = out[:4]
-    uv = np.empty(shape + (2,))
-    flat = uv.reshape(-1, 2)
-    u = fx * mx
-    if skew != 0.0:
-        u += skew * my
-    u += cx
-    flat[:, 0] = u
-    flat[:, 1] = fy * my + cy
-    bad = None if all_valid else ~valid
-    if bad is not None:
-        flat[bad] = np.nan
-    valid = valid.reshape(shape)
+    out = _project_flat(lens, params, p.reshape(-1, 3), None, jacobian)
+    uv, valid = out[0].reshape(shape + (2,)), out[1].reshape(shape)
     if not jacobian:
         return uv, valid
-    a00, a01, a02, a10, a11, a12 = out[4]
-    Jd = out[5]
-    n = X.size
-    J_params = np.zeros(shape + (2, params.size))
-    Jq = J_params.reshape(n, 2, params.size)
-    Jq[:, 0, 0] = mx
-    Jq[:, 0, 2] = 1.0
-    Jq[:, 0, 4] = my
-    Jq[:, 1, 1] = my
-    Jq[:, 1, 3] = 1.0
-    # d uv / d m = [[fx, skew], [0, fy]]
-    if params.size > 5:
-        Jq[:, 0, 5:] = Jd[:, 0, :] * fx
-        if skew != 0.0:
-            Jq[:, 0, 5:] += Jd[:, 1, :] * skew
-        Jq[:, 1, 5:] = Jd[:, 1, :] * fy
-    J_p = np.empty(shape + (2, 3))
-    Jr = J_p.reshape(n, 2, 3)
-    if skew != 0.0:
-        Jr[:, 0, 0] = fx * a00 + skew * a10
-        Jr[:, 0, 1] = fx * a01 + skew * a11
-        Jr[:, 0, 2] = fx * a02 + skew * a12
-    else:
-        Jr[:, 0, 0] = fx * a00
-        Jr[:, 0, 1] = fx * a01
-        Jr[:, 0, 2] = fx * a02
-    Jr[:, 1, 0] = fy * a10
-    Jr[:, 1, 1] = fy * a11
-    Jr[:, 1, 2] = fy * a12
-    if bad is not None:
-        Jq[bad] = np.nan
-        Jr[bad] = np.nan
-    return uv, valid, J_p, J_params
+    return uv, valid, _trailing(out[2], shape), _trailing(out[3], shape)
 
 
 def _check_pose(pose, name: str = "cam_from_world") -> Pose | None:
@@ -150,6 +218,9 @@ class ProjectionJacobians(NamedTuple):
     d_params : (..., 2, P) derivative with respect to ``Camera.params``
     d_pose : (..., 2, 6) derivative with respect to the pose ``(rvec, t)``, rotation first;
         zeros when no pose was given
+
+    The derivative arrays are views on component-major storage: ``d_params[..., 0, k]`` is
+    contiguous, which suits vectorised consumers; ``np.ascontiguousarray`` gives C order.
     """
 
     uv: np.ndarray
@@ -285,10 +356,10 @@ class Camera:
             Wrong shape or NaN/inf in ``points``.
         """
         X = as_points(points, 3, "points")
-        if _check_pose(cam_from_world) is not None:
-            X = X @ cam_from_world.R.T + cam_from_world.t
-        uv, _ = project_camera_frame(self.lens, self.params, X)
-        return uv
+        pose = _check_pose(cam_from_world)
+        Rt = None if pose is None else (pose.R, pose.t)
+        uv, _ = _project_flat(self.lens, self.params, X.reshape(-1, 3), Rt, False)
+        return uv.reshape(X.shape[:-1] + (2,))
 
     def project_jacobians(self, points, cam_from_world: Pose | None = None) -> ProjectionJacobians:
         """Project points and return analytic Jacobians (see :class:`ProjectionJacobians`).
@@ -310,28 +381,16 @@ class Camera:
         """
         X = as_points(points, 3, "points")
         shape = X.shape[:-1]
-        if _check_pose(cam_from_world) is None:
-            uv, valid, J_p, J_params = project_camera_frame(self.lens, self.params, X, True)
-            return ProjectionJacobians(uv, valid, J_p, J_params, np.zeros(shape + (2, 6)))
-        R, t = cam_from_world.R, cam_from_world.t
-        w = X.reshape(-1, 3) @ R.T  # R X, the rotated point before translation
-        Xc = (w + t).reshape(shape + (3,))
-        uv, valid, J_p, J_params = project_camera_frame(self.lens, self.params, Xc, True)
-        Jf = J_p.reshape(-1, 2, 3)
-        d_points = (Jf.reshape(-1, 3) @ R).reshape(shape + (2, 3))
-        d_pose = np.empty(shape + (2, 6))
-        Df = d_pose.reshape(-1, 2, 6)
-        Df[:, :, 3:] = Jf
-        Jl = so3.left_jacobian(cam_from_world.rvec)
-        w0, w1, w2 = w[:, 0], w[:, 1], w[:, 2]
-        for row in (0, 1):
-            j0, j1, j2 = Jf[:, row, 0], Jf[:, row, 1], Jf[:, row, 2]
-            # a^T (-[w]_x) = (w x a)^T, then times J_l
-            c = np.empty((w.shape[0], 3))
-            c[:, 0] = w1 * j2 - w2 * j1
-            c[:, 1] = w2 * j0 - w0 * j2
-            c[:, 2] = w0 * j1 - w1 * j0
-            Df[:, row, :3] = c @ Jl
+        pose = _check_pose(cam_from_world)
+        Rt = None if pose is None else (pose.R, pose.t)
+        uv, valid, d_points, J_params, d_pose = _project_flat(
+            self.lens, self.params, X.reshape(-1, 3), Rt, True
+        )
+        uv = uv.reshape(shape + (2,))
+        valid = valid.reshape(shape)
+        d_points = _trailing(d_points, shape)
+        J_params = _trailing(J_params, shape)
+        d_pose = np.zeros(shape + (2, 6)) if d_pose is None else _trailing(d_pose, shape)
         return ProjectionJacobians(uv, valid, d_points, J_params, d_pose)
 
     def unproject(self, pixels, return_ok: bool = False):

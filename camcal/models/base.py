@@ -123,7 +123,7 @@ class Model:
         J_p = np.empty(shape + (2, 3))
         for k, jk in enumerate(out[4]):
             J_p[..., k // 3, k % 3] = jk.reshape(shape)
-        J_d = out[5].reshape(shape + (2, self.n_dist))
+        J_d = _trailing(out[5], shape)
         if not valid.all():
             m[~valid] = np.nan
             J_p[~valid] = np.nan
@@ -134,7 +134,7 @@ class Model:
         """Component kernel of :meth:`project` on flat ``(n,)`` arrays.
 
         Returns ``(mx, my, valid, all_valid)`` and, with ``jacobian``, also the six entries
-        ``(dmx/dX, dmx/dY, dmx/dZ, dmy/dX, dmy/dY, dmy/dZ)`` and ``J_d`` of shape ``(n, 2, D)``.
+        ``(dmx/dX, dmx/dY, dmx/dZ, dmy/dX, dmy/dY, dmy/dZ)`` and ``J_d`` of shape ``(2, D, n)``.
         ``valid`` is the complete domain flag (a model with no value at some ``Z > 0`` clears
         it there); rows outside the domain may hold anything and callers overwrite them with
         NaN. ``all_valid`` is ``valid.all()``, returned so callers can skip the masking.
@@ -197,7 +197,8 @@ class PerspectiveModel(Model):
         """Component kernel of :meth:`distort`.
 
         Returns ``(mx, my)``, or with ``jacobian`` ``(mx, my, (j00, j01, j10, j11), J_d)`` where
-        ``j..`` are the entries of ``d m / d (x, y)`` and ``J_d`` is ``(n, 2, D)``. With
+        ``j..`` are the entries of ``d m / d (x, y)`` and ``J_d`` is ``(2, D, n)``
+        (component-major, so every row is written contiguously). With
         ``jacobian="xy"`` a model may skip ``J_d`` (return None): the Newton inverse needs only
         the 2x2 part.
         """
@@ -235,7 +236,7 @@ class PerspectiveModel(Model):
         J[..., 0, 1] = j01.reshape(shape)
         J[..., 1, 0] = j10.reshape(shape)
         J[..., 1, 1] = j11.reshape(shape)
-        return m, J, out[3].reshape(shape + (2, self.n_dist))
+        return m, J, _trailing(out[3], shape)
 
     def undistort(self, m: np.ndarray, dist: np.ndarray):
         """Distorted normalised coordinates to ideal ones.
@@ -300,6 +301,12 @@ class PerspectiveModel(Model):
         rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
         rays[~ok] = np.nan
         return rays, ok
+
+
+def _trailing(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """View a component-major ``(r, c, n)`` array as ``shape + (r, c)`` (no copy)."""
+    a = a.reshape(a.shape[:2] + shape)
+    return np.moveaxis(a, (0, 1), (-2, -1))
 
 
 def register(cls: type[Model]) -> type[Model]:

@@ -18,6 +18,8 @@ Domain: ``0 <= theta < theta_max`` where ``theta_max`` is the first angle at whi
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from camcal.models._solve import newton_monotone, smallest_positive_root
@@ -28,6 +30,12 @@ __all__ = ["Fisheye"]
 # Below this off-axis ratio rho / Z the closed forms of the Jacobian cancel; their Taylor series
 # (in t^2, t = rho / Z) are exact to double precision there.
 _SMALL_T = 1e-2
+
+
+@functools.lru_cache(maxsize=64)
+def _max_angle(k1: float, k2: float, k3: float, k4: float) -> float:
+    u = smallest_positive_root([1.0, 3.0 * k1, 5.0 * k2, 7.0 * k3, 9.0 * k4])
+    return float(min(np.pi, np.sqrt(u)))
 
 
 @register
@@ -44,9 +52,7 @@ class Fisheye(Model):
     @staticmethod
     def max_angle(dist: np.ndarray) -> float:
         """``theta_max``: end of the monotonic domain of ``theta_d(theta)``, at most ``pi``."""
-        k1, k2, k3, k4 = (float(v) for v in dist)
-        u = smallest_positive_root([1.0, 3.0 * k1, 5.0 * k2, 7.0 * k3, 9.0 * k4])
-        return float(min(np.pi, np.sqrt(u)))
+        return _max_angle(*(float(v) for v in dist))
 
     def _project_xyz(self, X, Y, Z, dist, jacobian):
         k1, k2, k3, k4 = (float(v) for v in dist)
@@ -90,12 +96,12 @@ class Fisheye(Model):
         gZ = -(f + ftheta * th2) * inv_n2  # d g / d Z = -theta_d'(theta) / n^2
         XYA = X * Y * A
         J = (g + X * X * A, XYA, X * gZ, XYA.copy(), g + Y * Y * A, Y * gZ)
-        Jd = np.empty(X.shape + (2, 4))
+        Jd = np.empty((2, 4) + X.shape)
         q = h
         for col in range(4):
             q = q * th2  # d m / d k_i = theta^(2i) h (X, Y)
-            Jd[:, 0, col] = q * X
-            Jd[:, 1, col] = q * Y
+            Jd[0, col] = q * X
+            Jd[1, col] = q * Y
         return mx, my, valid, all_valid, J, Jd
 
     def unproject(self, m, dist):

@@ -141,37 +141,37 @@ class OpenCVModel(PerspectiveModel):
                 j10 += gy * x
                 j11 += gy * y
         if jacobian and jacobian != "xy":
-            Jd = np.empty(x.shape + (2, n))
+            Jd = np.empty((2, n) + x.shape)
             # d/dk_i of x c: x r^(2i) / den; of the denominator terms: -x c r^(2i) / den.
             rr = r2 if not rational else r2 * iden
-            Jd[:, 0, 0] = x * rr
-            Jd[:, 1, 0] = y * rr
+            Jd[0, 0] = x * rr
+            Jd[1, 0] = y * rr
             rr2 = rr * r2
-            Jd[:, 0, 1] = x * rr2
-            Jd[:, 1, 1] = y * rr2
-            Jd[:, 0, 2] = two_xy
-            Jd[:, 1, 2] = r2 + 2.0 * y2
-            Jd[:, 0, 3] = r2 + 2.0 * x2
-            Jd[:, 1, 3] = two_xy
+            Jd[0, 1] = x * rr2
+            Jd[1, 1] = y * rr2
+            Jd[0, 2] = two_xy
+            Jd[1, 2] = r2 + 2.0 * y2
+            Jd[0, 3] = r2 + 2.0 * x2
+            Jd[1, 3] = two_xy
             if n >= 5:
                 rr3 = rr2 * r2
-                Jd[:, 0, 4] = x * rr3
-                Jd[:, 1, 4] = y * rr3
+                Jd[0, 4] = x * rr3
+                Jd[1, 4] = y * rr3
             if rational:
                 q = -c * r2 * iden
                 for col in (5, 6, 7):
-                    Jd[:, 0, col] = x * q
-                    Jd[:, 1, col] = y * q
+                    Jd[0, col] = x * q
+                    Jd[1, col] = y * q
                     q = q * r2
             if prism:
-                Jd[:, 0, 8] = r2
-                Jd[:, 1, 8] = 0.0
-                Jd[:, 0, 9] = r4
-                Jd[:, 1, 9] = 0.0
-                Jd[:, 0, 10] = 0.0
-                Jd[:, 1, 10] = r2
-                Jd[:, 0, 11] = 0.0
-                Jd[:, 1, 11] = r4
+                Jd[0, 8] = r2
+                Jd[1, 8] = 0.0
+                Jd[0, 9] = r4
+                Jd[1, 9] = 0.0
+                Jd[0, 10] = 0.0
+                Jd[1, 10] = r2
+                Jd[0, 11] = 0.0
+                Jd[1, 11] = r4
 
         if not tilt:
             if not jacobian:
@@ -202,17 +202,16 @@ class OpenCVModel(PerspectiveModel):
         )
         if jacobian == "xy":
             return mx, my, J, None
-        for col in range(12):
-            u0 = Jd[:, 0, col].copy()
-            u1 = Jd[:, 1, col]
-            Jd[:, 0, col] = g00 * u0 + g01 * u1
-            Jd[:, 1, col] = g10 * u0 + g11 * u1
+        u0 = Jd[0, :12].copy()
+        u1 = Jd[1, :12]
+        Jd[0, :12] = g00 * u0 + g01 * u1
+        Jd[1, :12] = g10 * u0 + g11 * u1
         for col, dT in ((12, dTx), (13, dTy)):
             da = dT[0, 0] * xd + dT[0, 1] * yd + dT[0, 2]
             db = dT[1, 0] * xd + dT[1, 1] * yd + dT[1, 2]
             dw = dT[2, 0] * xd + dT[2, 1] * yd + dT[2, 2]
-            Jd[:, 0, col] = (da - mx * dw) * iw
-            Jd[:, 1, col] = (db - my * dw) * iw
+            Jd[0, col] = (da - mx * dw) * iw
+            Jd[1, col] = (db - my * dw) * iw
         return mx, my, J, Jd
 
 

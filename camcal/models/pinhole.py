@@ -22,7 +22,7 @@ class Pinhole(PerspectiveModel):
             return x, y
         one = np.ones_like(x)
         zero = np.zeros_like(x)
-        return x, y, (one, zero, zero, one), np.zeros(x.shape + (2, 0))
+        return x, y, (one, zero, zero, one), np.zeros((2, 0) + x.shape)
 
     def undistort(self, m, dist):
         xy = np.array(m, dtype=np.float64, copy=True)

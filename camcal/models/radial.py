@@ -73,14 +73,14 @@ class Radial(PerspectiveModel):
         j00 = scale * (1.0 - ke * mx * mx)
         j01 = -scale * ke * mx * my
         j11 = scale * (1.0 - ke * my * my)
-        Jd = np.empty(x.shape + (2, 2))
+        Jd = np.empty((2, 2) + x.shape)
         # 0 = (dx/dm) dm + m d D / d a_i  =>  dm / da_i = -m rho^(2 i) / phi'
         t = -rho2 * inv_dphi
-        Jd[:, 0, 0] = mx * t
-        Jd[:, 1, 0] = my * t
+        Jd[0, 0] = mx * t
+        Jd[1, 0] = my * t
         t = t * rho2
-        Jd[:, 0, 1] = mx * t
-        Jd[:, 1, 1] = my * t
+        Jd[0, 1] = mx * t
+        Jd[1, 1] = my * t
         return mx, my, (j00, j01, j01.copy(), j11), Jd
 
     def undistort(self, m, dist):
