@@ -3,6 +3,7 @@
 from camcal import errors, models
 from camcal.calibrate import CalibrationResult, calibrate
 from camcal.camera import Camera
+from camcal.detect import Detection, detect, load_corners, save_corners
 from camcal.geometry import Pose, so3
 from camcal.io import load_camera, save_camera
 from camcal.linear import (
@@ -22,6 +23,10 @@ __version__ = "0.1.0"
 __all__ = [
     "CalibrationResult",
     "Camera",
+    "Detection",
+    "detect",
+    "load_corners",
+    "save_corners",
     "Pose",
     "calibrate",
     "compose_projection",

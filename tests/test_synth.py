@@ -86,3 +86,91 @@ def test_random_poses_bad_input(cam):
         random_poses(cam, np.zeros((5, 2)), 3)
     with pytest.raises(camcal.errors.DegenerateError):
         random_poses(cam, X * 1000, 2, fill=(5.0, 6.0), max_tries=20)
+
+
+# --- renderer ------------------------------------------------------------------------------
+
+from camcal.synth import pattern_labels, render  # noqa: E402
+from camcal.targets import parse  # noqa: E402
+
+
+def test_box_filter_is_exact_on_a_fronto_parallel_edge():
+    """Squares of exactly 10 px with edges at 0.3 px inside a pixel: the edge pixels must be
+    the exact 0.3 / 0.7 mix of black and white (area coverage)."""
+    t = parse("chessboard:4x3:1.0")
+    K = np.array([[10.0, 0, 20.0], [0, 10.0, 20.0], [0, 0, 1]])
+    cam = camcal.Camera("pinhole", K=K, image_size=(80, 70))
+    # board x = 0 at u = 20 + 10 * 0.02 + ..., put corner 0 at pixel (25.2, 25.2): pixel
+    # 25 covers [24.5, 25.5], so 0.3 of it lies left of the edge.
+    pose = camcal.Pose(np.eye(3), [0.52, 0.52, 1.0])
+    r = render(cam, t, pose, supersample=10, levels=(0.0, 200.0, 100.0))
+    np.testing.assert_allclose(r.pixels[0], [25.2, 25.2], atol=1e-12)
+    row = r.image[30].astype(float)  # square row b = 1 (y in [25.2, 35.2] px)
+    # Pixel 25 spans u in [24.5, 25.5]: 0.7 of it on square (0, 1) (white, a + b odd), 0.3 on
+    # square (1, 1) (black); pixel 35: 0.7 on (1, 1) black, 0.3 on (2, 1) white.
+    assert row[25] == round(0.7 * 200.0)
+    assert row[35] == round(0.3 * 200.0)
+    assert row[28] == 0 and row[38] == 200
+
+
+@pytest.mark.parametrize(
+    "model, dist",
+    [("pinhole", None), ("opencv5", [-0.25, 0.08, 0.001, -0.0005, 0.0]),
+     ("fisheye", [0.1, -0.02, 0.0, 0.0])],
+)
+def test_rendered_corners_agree_with_opencv_subpixel_through_distortion(model, dist):
+    """Render through a lens (its exact inverse) and locate the corners with OpenCV's own
+    detector + cornerSubPix: they must land on Camera.project of the object points, with no
+    bias (cornerSubPix alone scatters by a few hundredths of a pixel on tilted views)."""
+    import cv2
+
+    if model not in camcal.models.names():
+        pytest.skip(f"lens model {model} not registered")
+    t = parse("chessboard:9x6:0.03")
+    K = np.array([[700.0, 0, 330.0], [0, 700.0, 245.0], [0, 0, 1]])
+    cam = camcal.Camera(model, K=K, dist=dist, image_size=(640, 480))
+    errs = []
+    for pose in random_poses(cam, t, 3, seed=5):
+        r = render(cam, t, pose, supersample=6, blur_px=1.0)
+        ok, c = cv2.findChessboardCorners(r.image, (9, 6))
+        assert ok
+        c = cv2.cornerSubPix(r.image, c, (5, 5), (-1, -1),
+                             (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4))
+        c = c.reshape(-1, 2)
+        if np.abs(c - r.pixels).max() > np.abs(c[::-1] - r.pixels).max():
+            c = c[::-1]  # OpenCV's ordering may start at either end
+        errs.append(c - r.pixels)
+    e = np.concatenate(errs)
+    assert np.abs(e.mean(axis=0)).max() < 0.01
+    assert np.sqrt((e**2).sum(axis=1).mean()) < 0.06
+    assert np.linalg.norm(e, axis=1).max() < 0.2
+
+
+def test_render_blur_noise_and_truth():
+    t = parse("aprilgrid:3x2:0.05:0.3")
+    K = np.array([[500.0, 0, 159.5], [0, 500.0, 119.5], [0, 0, 1]])
+    cam = camcal.Camera("pinhole", K=K, image_size=(320, 240))
+    pose = random_poses(cam, t, 1, seed=0)[0]
+    a = render(cam, t, pose)
+    b = render(cam, t, pose, noise=3.0, seed=1)
+    c = render(cam, t, pose, blur_px=1.5)
+    assert a.image.dtype == np.uint8 and a.image.shape == (240, 320)
+    d = b.image.astype(float) - a.image
+    assert 2.5 < d.std() < 3.5
+    assert np.abs(np.diff(c.image.astype(float), axis=1)).max() < np.abs(
+        np.diff(a.image.astype(float), axis=1)).max()
+    np.testing.assert_allclose(a.pixels, cam.project(t.object_points, pose))
+    assert a.visible.all() and np.array_equal(a.ids, t.ids)
+
+
+def test_pattern_labels_match_the_board_layouts():
+    t = parse("chessboard:3x2:1.0")
+    x = np.array([-0.5, 0.5, -0.5, 3.5, -1.5, 10.0])
+    y = np.array([-0.5, -0.5, 0.5, 2.5, 0.0, 0.0])
+    # outer corner square black, its neighbours white, opposite corner (3,2) parity 5 -> white,
+    # margin white, far away background
+    np.testing.assert_array_equal(pattern_labels(t, x, y), [0, 1, 1, 1, 1, 2])
+    ch = parse("charuco:5x4:1.0:0.6:DICT_4X4_50")
+    # square (0,0) is black; square (1,0) holds marker 0 whose one-module border is black
+    np.testing.assert_array_equal(pattern_labels(ch, np.array([0.5, 1.05, 1.25]),
+                                                 np.array([0.5, 0.5, 0.25])), [0, 1, 0])

@@ -14,6 +14,7 @@ from camcal.camera import Camera
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry import so3
 from camcal.geometry.pose import Pose
+from camcal.targets import Target
 
 __all__ = ["random_poses", "observe", "in_image"]
 
@@ -107,8 +108,11 @@ def random_poses(
     ----------
     camera : Camera
         Must have an ``image_size``. Any lens model (placement uses ``camera.unproject``).
-    object_points : (n, 3) array
-        Target points in the board frame (usually ``z = 0``), any unit.
+    object_points : (n, 3) array or Target
+        Target points in the board frame (usually ``z = 0``), any unit. A :class:`Target`
+        also sets the facing: poses are tilted away from ``target.front_view`` so the camera
+        sees the printed side (Kalibr's AprilGrid has its z axis towards the viewer); with
+        ``min_visible=1`` its whole printed outline must then be in the image too.
     n_views : int
         Number of poses.
     seed : int
@@ -141,6 +145,14 @@ def random_poses(
         ``margin_px`` or ``min_visible``.
     """
     w, h = _check_camera(camera)
+    front = np.eye(3)
+    outline = np.zeros((0, 3))
+    if isinstance(object_points, Target):
+        front = object_points.front_view
+        if min_visible >= 1.0:
+            x0, y0, x1, y1 = object_points.outline
+            outline = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], float)
+        object_points = object_points.object_points
     X = as_points(object_points, 3, "object_points").reshape(-1, 3)
     if X.shape[0] < 1:
         raise InputError("object_points is empty; give the target's (n, 3) points")
@@ -176,14 +188,16 @@ def random_poses(
             ray = camera.unproject(px)
             if not np.all(np.isfinite(ray)) or ray[2] <= 0:
                 continue
-            R = _tilt_rotation(rng, tilt_deg, roll_deg)
+            R = _tilt_rotation(rng, tilt_deg, roll_deg) @ front
             dist = f * size / (frac * diag)
             P = ray / ray[2] * dist
             t = P - R @ centre
             cand = Pose(R, t)
             uv = camera.project(X, cand)
             ok = in_image(uv, (w, h), margin_px)
-            if np.mean(ok) >= min_visible - 1e-12:
+            if np.mean(ok) >= min_visible - 1e-12 and (
+                outline.shape[0] == 0 or np.all(in_image(camera.project(outline, cand), (w, h)))
+            ):
                 pose = cand
                 break
         if pose is None:
@@ -231,6 +245,8 @@ def observe(
     InputError
         Bad arguments; a point outside the image when ``allow_outside`` is False.
     """
+    if isinstance(object_points, Target):
+        object_points = object_points.object_points
     X = as_points(object_points, 3, "object_points").reshape(-1, 3)
     if isinstance(poses, Pose):
         poses = [poses]

@@ -1,0 +1,21 @@
+"""Target detection: the only package (with synth) that imports cv2 for images.
+
+``camcal.detect(images, target)`` finds a target in each image (see
+:func:`camcal.detect.pipeline.detect`); :func:`save_corners` / :func:`load_corners` keep the
+result in a versioned text file.
+"""
+
+from camcal.detect.corners_file import FORMAT_VERSION, load_corners, save_corners
+from camcal.detect.detection import Detection
+from camcal.detect.finders import FinderOptions
+from camcal.detect.pipeline import detect, detect_one
+
+__all__ = [
+    "FORMAT_VERSION",
+    "Detection",
+    "FinderOptions",
+    "detect",
+    "detect_one",
+    "load_corners",
+    "save_corners",
+]

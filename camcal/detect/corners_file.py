@@ -1,0 +1,163 @@
+"""The corners file: detections saved as versioned JSON, so calibration reruns without images.
+
+Format (``format_version`` 1), UTF-8 JSON::
+
+    {
+      "format": "camcal-corners",
+      "format_version": 1,
+      "target": "chessboard:9x6:0.025",          # spec string, see camcal.targets
+      "detections": [
+        {
+          "source": "left01.jpg",                 # path as given, or the image index
+          "image_size": [640, 480],               # width, height; null if unreadable
+          "ok": true,
+          "reason": "",                           # why ok is false
+          "sharpness": 0.31,                      # null when unknown
+          "ambiguous": false,
+          "ids": [0, 1, 2],                       # point ids on the target
+          "pixels": [[u, v], ...]                 # OpenCV pixel convention, full precision
+        }
+      ]
+    }
+
+Object points are not stored: they follow from ``target`` and ``ids``. Floats are written with
+``repr`` precision (they read back bit-identical). The file is written to a temporary file in
+the same folder and moved into place, so a crash never leaves half a file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+
+import numpy as np
+
+from camcal.detect.detection import Detection
+from camcal.errors import FormatError, InputError
+from camcal.targets import parse
+
+__all__ = ["save_corners", "load_corners", "FORMAT_VERSION"]
+
+FORMAT_VERSION = 1
+_FORMAT = "camcal-corners"
+
+
+def _num(x):
+    x = float(x)
+    return None if not math.isfinite(x) else x
+
+
+def save_corners(detections, path) -> None:
+    """Write detections to a corners file (atomically).
+
+    Parameters
+    ----------
+    detections : sequence of Detection
+        All for the same target.
+    path : str or PathLike
+
+    Raises
+    ------
+    InputError
+        Empty list, not Detections, or detections of different targets.
+    """
+    dets = list(detections)
+    if not dets or not all(isinstance(d, Detection) for d in dets):
+        raise InputError("save_corners needs a non-empty list of Detection objects")
+    specs = {d.target for d in dets}
+    if len(specs) != 1:
+        raise InputError(f"detections of several targets ({sorted(specs)}) cannot share one file")
+    spec = parse(specs.pop()).spec
+    doc = {
+        "format": _FORMAT,
+        "format_version": FORMAT_VERSION,
+        "target": spec,
+        "detections": [
+            {
+                "source": d.source if isinstance(d.source, int) else str(d.source),
+                "image_size": None if d.image_size is None else [int(v) for v in d.image_size],
+                "ok": bool(d.ok),
+                "reason": d.reason,
+                "sharpness": _num(d.sharpness),
+                "ambiguous": bool(d.ambiguous),
+                "ids": [int(i) for i in d.ids],
+                "pixels": [[float(u), float(v)] for u, v in np.asarray(d.pixels).reshape(-1, 2)],
+            }
+            for d in dets
+        ],
+    }
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".corners-", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(doc, f, indent=1, allow_nan=False)
+            f.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_corners(path) -> list[Detection]:
+    """Read a corners file written by :func:`save_corners`.
+
+    Returns
+    -------
+    list of Detection
+        With ``object_points`` rebuilt from the target spec.
+
+    Raises
+    ------
+    FormatError
+        Not a corners file, unknown ``format_version``, or inconsistent content (the message
+        names the detection and the field).
+    """
+    path = os.fspath(path)
+    try:
+        with open(path, encoding="utf-8") as f:
+            doc = json.load(f)
+    except FileNotFoundError:
+        raise FormatError(f"corners file not found: {path}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise FormatError(f"{path} is not a camcal corners file (invalid JSON: {exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
+        raise FormatError(f"{path} is not a camcal corners file (no \"format\": \"{_FORMAT}\")")
+    version = doc.get("format_version")
+    if version != FORMAT_VERSION:
+        raise FormatError(
+            f"{path} has format_version {version!r}; this camcal reads version {FORMAT_VERSION}"
+        )
+    try:
+        target = parse(doc["target"])
+    except (KeyError, InputError) as exc:
+        raise FormatError(f"{path}: bad or missing target: {exc}") from None
+    out = []
+    for k, e in enumerate(doc.get("detections", [])):
+        try:
+            ids = np.asarray(e["ids"], dtype=np.int64).reshape(-1)
+            px = np.asarray(e["pixels"], dtype=np.float64).reshape(-1, 2)
+            if px.shape[0] != ids.size:
+                raise ValueError(f"{ids.size} ids but {px.shape[0]} pixels")
+            obj = target.points(ids)
+            size = e["image_size"]
+            out.append(
+                Detection(
+                    e["source"],
+                    None if size is None else (int(size[0]), int(size[1])),
+                    ids=ids,
+                    pixels=px,
+                    object_points=obj,
+                    ok=bool(e["ok"]),
+                    reason=str(e.get("reason", "")),
+                    target=target.spec,
+                    sharpness=float("nan") if e.get("sharpness") is None else float(e["sharpness"]),
+                    ambiguous=bool(e.get("ambiguous", False)),
+                )
+            )
+        except (KeyError, TypeError, ValueError, InputError) as exc:
+            raise FormatError(f"{path}: detection {k} is malformed: {exc}") from None
+    return out

@@ -1,0 +1,392 @@
+"""Per-target finders: OpenCV's detectors on a reduced copy, refinement at full resolution.
+
+Every finder takes a uint8 grey image and a :class:`~camcal.targets.Target` and returns
+``(ids, pixels, ambiguous, reason)``. Detection runs on a copy reduced to at most
+``detect_side`` pixels on its long side (bounded time on huge, empty or dark images: OpenCV's
+chessboard search is super-linear in the number of quads), then each point is refined with
+``cv2.cornerSubPix`` (Forstner-style least squares on the image gradient: each pixel ``q`` in
+the window contributes ``grad I(q) . (q - p) = 0``) at full resolution, with a window sized from
+the local scale of the board so that it never reaches a neighbouring feature.
+
+Coordinates between the reduced and the full image map by the pixel-centre convention:
+``u_full = (u_small + 0.5) / s - 0.5``.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from camcal.targets import AprilGrid, Charuco, Chessboard, CircleGrid, Target
+
+__all__ = ["find", "reduce", "refine_corners", "sharpness", "FinderOptions"]
+
+
+class FinderOptions:
+    """Tuning of the finders (defaults suit 0.3 - 50 Mpixel images).
+
+    Attributes
+    ----------
+    detect_side : int
+        Long side of the reduced copy the first detection runs on, pixels.
+    fallback_side : int
+        Long side of a second, larger copy tried when the first finds nothing (small boards in
+        big images); 0 disables it.
+    max_window : int
+        Largest ``cornerSubPix`` half-window, pixels.
+    min_points : int
+        Fewest points a partial (coded) target must show to count as found.
+    """
+
+    def __init__(self, detect_side=1024, fallback_side=2048, max_window=15, min_points=4):
+        self.detect_side = int(detect_side)
+        self.fallback_side = int(fallback_side)
+        self.max_window = int(max_window)
+        self.min_points = int(min_points)
+
+
+_SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
+
+
+def reduce(gray: np.ndarray, max_side: int) -> tuple[np.ndarray, float, float]:
+    """Area-averaged copy whose long side is at most ``max_side``; returns ``(small, sx, sy)``
+    with ``sx = small_w / w`` (1.0 and the image itself when already small)."""
+    h, w = gray.shape
+    if max(h, w) <= max_side:
+        return gray, 1.0, 1.0
+    s = max_side / max(h, w)
+    sw, sh = max(1, round(w * s)), max(1, round(h * s))
+    small = cv2.resize(gray, (sw, sh), interpolation=cv2.INTER_AREA)
+    return small, sw / w, sh / h
+
+
+def _to_full(pts: np.ndarray, sx: float, sy: float) -> np.ndarray:
+    out = np.empty_like(pts, dtype=np.float64)
+    out[:, 0] = (pts[:, 0] + 0.5) / sx - 0.5
+    out[:, 1] = (pts[:, 1] + 0.5) / sy - 0.5
+    return out
+
+
+def _px_per_unit(pixels: np.ndarray, obj: np.ndarray) -> np.ndarray:
+    """Per point: the smallest image/board distance ratio to its nearest board neighbours
+    (pixels per board unit, conservative under foreshortening)."""
+    k = pixels.shape[0]
+    if k < 2:
+        return np.full(k, np.nan)
+    d_obj = np.linalg.norm(obj[:, None, :2] - obj[None, :, :2], axis=-1)
+    d_px = np.linalg.norm(pixels[:, None, :] - pixels[None, :, :], axis=-1)
+    np.fill_diagonal(d_obj, np.inf)
+    nearest = d_obj.min(axis=1, keepdims=True)
+    near = d_obj <= 1.5 * nearest
+    ratio = np.where(near, d_px / d_obj, np.inf)
+    return ratio.min(axis=1)
+
+
+def refine_corners(gray, pixels, half_windows, max_window) -> np.ndarray:
+    """``cv2.cornerSubPix`` with a half-window per point (grouped by size)."""
+    out = np.asarray(pixels, dtype=np.float64).copy()
+    hw = np.clip(np.nan_to_num(half_windows, nan=2.0), 2, max_window).astype(int)
+    for size in np.unique(hw):
+        sel = hw == size
+        p = out[sel].astype(np.float32).reshape(-1, 1, 2)
+        p = cv2.cornerSubPix(gray, p, (int(size), int(size)), (-1, -1), _SUBPIX_CRITERIA)
+        out[sel] = np.asarray(p, dtype=np.float64).reshape(-1, 2)
+    return out
+
+
+def sharpness(gray: np.ndarray, pixels: np.ndarray, r: int = 4) -> float:
+    """Median over points of max |grad I| / (max I - min I) in a ``(2r+1)^2`` patch, 1/px."""
+    if pixels.shape[0] == 0:
+        return float("nan")
+    h, w = gray.shape
+    c = np.rint(pixels).astype(np.int64)
+    off = np.arange(-r, r + 1)
+    ys = np.clip(c[:, 1, None, None] + off[None, :, None], 0, h - 1)
+    xs = np.clip(c[:, 0, None, None] + off[None, None, :], 0, w - 1)
+    patch = gray[ys, xs].astype(np.float64)
+    gy, gx = np.gradient(patch, axis=(1, 2))
+    slope = np.hypot(gx, gy).max(axis=(1, 2))
+    contrast = patch.max(axis=(1, 2)) - patch.min(axis=(1, 2))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(contrast > 8, slope / contrast, np.nan)
+    return float(np.nanmedian(s)) if np.any(np.isfinite(s)) else float("nan")
+
+
+def _bilinear(gray: np.ndarray, p: np.ndarray) -> np.ndarray:
+    h, w = gray.shape
+    x = np.clip(p[:, 0], 0, w - 1.001)
+    y = np.clip(p[:, 1], 0, h - 1.001)
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = x - x0, y - y0
+    g = gray.astype(np.float64)
+    return (
+        g[y0, x0] * (1 - fx) * (1 - fy)
+        + g[y0, x0 + 1] * fx * (1 - fy)
+        + g[y0 + 1, x0] * (1 - fx) * fy
+        + g[y0 + 1, x0 + 1] * fx * fy
+    )
+
+
+# --- chessboard -------------------------------------------------------------------------
+
+
+def _canonical_chessboard(gray, P: np.ndarray, t: Chessboard) -> np.ndarray:
+    """Reorder a ``(rows, cols, 2)`` corner grid into the target's frame.
+
+    Handedness: the board's x and y axes appear counter-clockwise-to-clockwise as in a front
+    view (image cross product of the x and y edges positive, since v points down); a mirrored
+    ordering is fixed by reversing the rows. Colour: the inner square right-below corner
+    ``(i, j)`` is black iff ``i + j`` is even (corner 0's outer square is black), so when
+    ``cols + rows`` is odd the mean grey of the expected-black squares decides between the two
+    orderings related by a half turn.
+    """
+    ex = P[0, -1] - P[0, 0]
+    ey = P[-1, 0] - P[0, 0]
+    if ex[0] * ey[1] - ex[1] * ey[0] < 0:
+        P = P[:, ::-1]
+    if (t.cols + t.rows) % 2 == 1:
+        centres = 0.25 * (P[:-1, :-1] + P[1:, :-1] + P[:-1, 1:] + P[1:, 1:])
+        j, i = np.mgrid[0 : t.rows - 1, 0 : t.cols - 1]
+        black = (i + j) % 2 == 0
+        g = _bilinear(gray, centres.reshape(-1, 2)).reshape(black.shape)
+        if g[black].mean() > g[~black].mean():
+            P = P[::-1, ::-1]
+    return P
+
+
+def _find_chessboard(gray, t: Chessboard, opt: FinderOptions):
+    size = (t.cols, t.rows)
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
+    sides = [opt.detect_side] + ([opt.fallback_side] if opt.fallback_side > opt.detect_side else [])
+    found, corners, scale = False, None, (1.0, 1.0)
+    tried = set()
+    first = None
+    for side in sides:
+        small, sx, sy = reduce(gray, side)
+        if (sx, sy) in tried:
+            continue
+        tried.add((sx, sy))
+        first = first or (small, sx, sy)
+        found, corners = cv2.findChessboardCorners(small, size, flags=flags)
+        if found:
+            scale = (sx, sy)
+            break
+    if not found:
+        # The sector-based detector (Duda & Frese 2018) copes better with blur and uneven
+        # light; it runs on the first reduced copy only, to keep the time per image bounded.
+        small, sx, sy = first
+        sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE
+        found, corners = cv2.findChessboardCornersSB(small, size, flags=sb_flags)
+        scale = (sx, sy)
+    if not found:
+        return None, None, False, f"no {t.cols}x{t.rows} chessboard found"
+    pts = _to_full(np.asarray(corners, dtype=np.float64).reshape(-1, 2), *scale)
+    ppu = _px_per_unit(pts, t.object_points)
+    pts = refine_corners(gray, pts, 0.4 * t.square * ppu, opt.max_window)
+    P = _canonical_chessboard(gray, pts.reshape(t.rows, t.cols, 2), t)
+    return t.ids.copy(), P.reshape(-1, 2), not t.orientation_unique, ""
+
+
+# --- ChArUco ----------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=8)
+def _charuco_detector(spec: str):
+    from camcal.targets import parse
+
+    t = parse(spec)
+    d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, t.dictionary))
+    board = cv2.aruco.CharucoBoard((t.squares_x, t.squares_y), t.square, t.marker, d)
+    board.setLegacyPattern(t.legacy)
+    return cv2.aruco.CharucoDetector(board)
+
+
+def _find_charuco(gray, t: Charuco, opt: FinderOptions):
+    small, sx, sy = reduce(gray, 2 * opt.detect_side)
+    corners, ids, _, mids = _charuco_detector(t.spec).detectBoard(small)
+    if ids is None or len(ids) == 0:
+        nm = 0 if mids is None else len(mids)
+        return None, None, False, f"no ChArUco corners found ({nm} markers of {t.dictionary} seen)"
+    ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+    pts = _to_full(np.asarray(corners, dtype=np.float64).reshape(-1, 2), sx, sy)
+    obj = t.object_points[ids]
+    # The window must stay off the markers, which start (square - marker)/2 from a corner.
+    gap = 0.5 * (t.square - t.marker)
+    ppu = _px_per_unit(pts, obj)
+    pts = _refine_partial(gray, pts, 0.85 * gap * ppu, opt, sx)
+    pts = drop_inconsistent(pts, obj, 2.05 * t.square)
+    return ids, pts, False, ""
+
+
+def _refine_partial(gray, pts, half_windows, opt: FinderOptions, scale: float):
+    """Refine, then drop points that wandered off: moved beyond their window, or not at a
+    fixed point of the refinement (a second pass moves them again)."""
+    hw = np.clip(np.nan_to_num(half_windows, nan=2.0), 2, opt.max_window)
+    ref = refine_corners(gray, pts, hw, opt.max_window)
+    again = refine_corners(gray, ref, hw, opt.max_window)
+    moved = np.linalg.norm(ref - pts, axis=1)
+    drift = np.linalg.norm(again - ref, axis=1)
+    good = (moved <= 0.9 * hw) & (drift <= 0.1)
+    return np.where(good[:, None], ref, np.nan)
+
+
+def drop_inconsistent(pixels, obj, radius, tol_px=0.75, min_neighbours=6):
+    """NaN out points that disagree with their neighbours.
+
+    Each point is predicted by a homography (least median of squares, so a wrong neighbour
+    does not spoil it) fitted to the other points within ``radius`` on the board; lens
+    distortion is negligible over such a patch. A point farther than ``tol_px`` from its
+    prediction converged onto the wrong feature.
+    """
+    out = pixels.copy()
+    fin = np.all(np.isfinite(pixels), axis=1)
+    d_obj = np.linalg.norm(obj[:, None, :2] - obj[None, :, :2], axis=-1)
+    for i in np.flatnonzero(fin):  # one small fit per point, not per pixel
+        nb = fin & (d_obj[i] <= radius)
+        nb[i] = False
+        if np.count_nonzero(nb) < min_neighbours:
+            continue
+        H, _ = cv2.findHomography(obj[nb, :2], pixels[nb], cv2.LMEDS)
+        if H is None:
+            continue
+        q = H @ np.array([obj[i, 0], obj[i, 1], 1.0])
+        if abs(q[2]) < 1e-12 or np.linalg.norm(q[:2] / q[2] - pixels[i]) > tol_px:
+            out[i] = np.nan
+    return out
+
+
+# --- AprilGrid --------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=2)
+def _april_detector():
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+    p = cv2.aruco.DetectorParameters()
+    p.markerBorderBits = 2  # Kalibr's tags have a two-bit black border
+    return cv2.aruco.ArucoDetector(d, p)
+
+
+def _find_aprilgrid(gray, t: AprilGrid, opt: FinderOptions):
+    small, sx, sy = reduce(gray, 2 * opt.detect_side)
+    corners, tag_ids, _ = _april_detector().detectMarkers(small)
+    if tag_ids is None or len(tag_ids) == 0:
+        return None, None, False, "no tag36h11 tags found"
+    tag_ids = np.asarray(tag_ids, dtype=np.int64).reshape(-1)
+    keep = tag_ids < t.n_tags
+    if not np.any(keep):
+        return None, None, False, f"tags seen ({tag_ids.tolist()}) are not on {t.spec}"
+    c = np.concatenate([np.asarray(corners[k], dtype=np.float64).reshape(4, 2)
+                        for k in np.flatnonzero(keep)])
+    ids = t.tag_point_ids(tag_ids[keep]).reshape(-1)
+    pts = _to_full(c, sx, sy)
+    # The window must stay inside the two-bit tag border (data bits start two modules, 0.2
+    # tag sizes, from the corner; the window's diagonal reaches further than its side) and
+    # inside Kalibr's corner square. OpenCV's quad corners on these X-junctions sit about 0.4
+    # modules inside the tag, well within the window's reach.
+    feature = min(0.12, 0.8 * t.spacing_ratio) * t.tag_size
+    ppu = _px_per_unit(pts, t.object_points[ids])
+    pts = _grow_quads(gray, pts, feature * ppu, opt)
+    pts = _refine_partial(gray, pts, feature * ppu, opt, sx)
+    pitch = (1.0 + t.spacing_ratio) * t.tag_size
+    pts = drop_inconsistent(pts, t.object_points[ids], 1.05 * pitch * np.sqrt(2.0))
+    order = np.argsort(ids)
+    return ids[order], pts[order], False, ""
+
+
+def _grow_quads(gray, pts, hw, opt: FinderOptions):
+    """Undo the shrink of OpenCV's marker quads on X-junction corners.
+
+    The contour of a tag merged diagonally with Kalibr's corner squares is cut short at each
+    corner, so the quad lies ~0.4 modules inside the tag. A first refinement tells how much
+    (median ratio of refined to raw distance from each tag's centre over the converged
+    corners); all quads are scaled by it before the final refinement.
+    """
+    q = pts.reshape(-1, 4, 2)
+    c = q.mean(axis=1, keepdims=True)
+    ref = refine_corners(gray, pts, hw, opt.max_window).reshape(-1, 4, 2)
+    moved = np.linalg.norm(ref - q, axis=-1)
+    ok = moved <= 0.9 * hw.reshape(-1, 4)
+    ratio = np.linalg.norm(ref - c, axis=-1) / np.maximum(np.linalg.norm(q - c, axis=-1), 1e-9)
+    if not np.any(ok):
+        return pts
+    s = float(np.clip(np.median(ratio[ok]), 0.9, 1.2))
+    return (c + (q - c) * s).reshape(-1, 2)
+
+
+# --- circle grids -----------------------------------------------------------------------
+
+
+def _refine_circles(gray, pts, radius_px):
+    """Grey-weighted centroid of the dark disc around each centre at full resolution."""
+    h, w = gray.shape
+    out = pts.copy()
+    for k in range(pts.shape[0]):  # a few dozen circles; each patch is a vectorised op
+        r = max(2, int(np.ceil(1.6 * radius_px[k])))
+        x0, y0 = int(round(pts[k, 0])), int(round(pts[k, 1]))
+        xa, xb, ya, yb = max(0, x0 - r), min(w, x0 + r + 1), max(0, y0 - r), min(h, y0 + r + 1)
+        patch = gray[ya:yb, xa:xb].astype(np.float64)
+        if patch.size == 0:
+            continue
+        lo, hi = patch.min(), patch.max()
+        if hi - lo < 8:
+            continue
+        wgt = np.clip((hi - patch) / (hi - lo) * 2.0 - 0.5, 0.0, 1.0)
+        yy, xx = np.mgrid[ya:yb, xa:xb]
+        s = wgt.sum()
+        out[k] = ((wgt * xx).sum() / s, (wgt * yy).sum() / s)
+    return out
+
+
+def _find_circles(gray, t: CircleGrid, opt: FinderOptions):
+    small, sx, sy = reduce(gray, opt.detect_side)
+    flags = cv2.CALIB_CB_ASYMMETRIC_GRID if t.asymmetric else cv2.CALIB_CB_SYMMETRIC_GRID
+    # OpenCV's default blob detector; the clustering grid finder copes better with
+    # perspective, the plain one with clutter, so try both.
+    for f in (flags | cv2.CALIB_CB_CLUSTERING, flags):
+        found, centres = cv2.findCirclesGrid(small, (t.cols, t.rows), flags=f)
+        if found:
+            break
+    if not found:
+        return None, None, False, f"no {t.cols}x{t.rows} circle grid found"
+    pts = _to_full(np.asarray(centres, dtype=np.float64).reshape(-1, 2), sx, sy)
+    ex = pts[t.cols - 1] - pts[0]
+    ey = pts[-t.cols] - pts[0]
+    if ex[0] * ey[1] - ex[1] * ey[0] < 0 and not t.asymmetric:
+        pts = pts.reshape(t.rows, t.cols, 2)[:, ::-1].reshape(-1, 2)
+    if sx < 1.0:
+        ppu = _px_per_unit(pts, t.object_points)
+        pts = _refine_circles(gray, pts, 0.5 * t.diameter * ppu)
+    return t.ids.copy(), pts, not t.orientation_unique, ""
+
+
+_FINDERS = {
+    Chessboard: _find_chessboard,
+    Charuco: _find_charuco,
+    AprilGrid: _find_aprilgrid,
+    CircleGrid: _find_circles,
+}
+
+
+def find(gray: np.ndarray, target: Target, opt: FinderOptions | None = None):
+    """Find ``target`` in a uint8 grey image.
+
+    Returns
+    -------
+    ids : (n,) int array or None
+    pixels : (n, 2) array or None
+    ambiguous : bool
+    reason : str
+        Empty when found.
+    """
+    opt = opt or FinderOptions()
+    ids, pts, amb, reason = _FINDERS[type(target)](gray, target, opt)
+    if ids is None:
+        return None, None, False, reason
+    good = np.all(np.isfinite(pts), axis=1)
+    ids, pts = ids[good], pts[good]
+    need = opt.min_points if target.partial_ok else target.n_points
+    if ids.size < need:
+        return None, None, False, f"only {ids.size} points of {target.spec} found (need {need})"
+    return ids, pts, amb, ""

@@ -1,0 +1,144 @@
+"""Tests of camcal.detect on rendered images with exact ground truth, and on bad input."""
+
+import numpy as np
+import pytest
+
+import camcal
+from camcal.detect import detect, detect_one
+from camcal.errors import InputError
+from camcal.synth import random_poses, render
+from camcal.targets import parse
+
+SPECS = {
+    "chessboard": "chessboard:9x6:0.025",
+    "charuco": "charuco:11x8:0.015:0.011:DICT_5X5_100",
+    "aprilgrid": "aprilgrid:6x6:0.088:0.3",
+    "circles": "circles:4x11:0.02:asymmetric",
+}
+
+
+@pytest.fixture(scope="module")
+def cam():
+    K = np.array([[760.0, 0, 399.5], [0, 760.0, 299.5], [0, 0, 1]])
+    return camcal.Camera("pinhole", K=K, image_size=(800, 600))
+
+
+@pytest.fixture(scope="module")
+def views(cam):
+    """Three rendered views per target (blur 0.7 px, noise 2 grey levels)."""
+    out = {}
+    for name, spec in SPECS.items():
+        t = parse(spec)
+        poses = random_poses(cam, t, 3, seed=11, fill=(0.45, 0.7))
+        out[name] = (t, [render(cam, t, p, blur_px=0.7, noise=2.0, seed=k)
+                         for k, p in enumerate(poses)])
+    return out
+
+
+@pytest.mark.parametrize("name, rms_max", [("chessboard", 0.06), ("charuco", 0.15),
+                                           ("aprilgrid", 0.1), ("circles", 0.5)])
+def test_detected_points_match_the_truth(views, name, rms_max):
+    t, rs = views[name]
+    dets = detect([r.image for r in rs], t, workers=2)
+    assert [d.source for d in dets] == [0, 1, 2]
+    for r, d in zip(rs, dets, strict=True):
+        assert d.ok, d.reason
+        assert d.image_size == (800, 600) and d.target == t.spec
+        assert d.pixels.shape == (d.n, 2) and d.object_points.shape == (d.n, 3)
+        np.testing.assert_array_equal(d.object_points, t.object_points[d.ids])
+        assert d.n >= 0.9 * t.n_points
+        err = np.linalg.norm(d.pixels - r.pixels[d.ids], axis=1)
+        assert np.sqrt(np.mean(err**2)) < rms_max, (name, err.max())
+        assert 0.2 < d.sharpness < 0.6  # ~0.4 / 0.7 px blur
+        assert not d.ambiguous
+
+
+def test_chessboard_orientation_is_canonical_under_half_turns(cam):
+    """The 9x6 board rolled by ~180 degrees must keep id 0 at its black outer corner."""
+    t = parse(SPECS["chessboard"])
+    base = random_poses(cam, t, 4, seed=3, roll_deg=10.0)
+    flip = camcal.Pose.from_rvec([0, 0, np.pi], [0, 0, 0])
+    c = 0.5 * (t.object_points.min(0) + t.object_points.max(0))
+    ims, truth = [], []
+    for k, p in enumerate(base):
+        if k % 2:  # rotate the board half a turn about its own centre
+            about = camcal.Pose(np.eye(3), c) @ flip @ camcal.Pose(np.eye(3), -c)
+            p = p @ about
+        r = render(cam, t, p, blur_px=0.5, noise=1.0)
+        ims.append(r.image)
+        truth.append(r.pixels)
+    for d, px in zip(detect(ims, t, workers=1), truth, strict=True):
+        assert d.ok
+        assert np.linalg.norm(d.pixels - px[d.ids], axis=1).max() < 0.3
+
+
+def test_symmetric_board_is_flagged_ambiguous(cam):
+    t = parse("chessboard:8x6:0.025")
+    r = render(cam, t, random_poses(cam, t, 1, seed=2)[0], blur_px=0.5)
+    d = detect_one(r.image, t)
+    assert d.ok and d.ambiguous
+
+
+@pytest.mark.parametrize("name", ["charuco", "aprilgrid"])
+def test_partial_views_give_the_right_ids(cam, name):
+    """A third of the board outside the image: the visible corners are found with their ids."""
+    t = parse(SPECS[name])
+    x0, y0, x1, y1 = t.outline
+    centre = np.array([0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.0])
+    width_px = 560.0
+    depth = 760.0 * (x1 - x0) / width_px
+    tilt = camcal.Pose.from_rvec([0.0, np.radians(20.0), 0.0], [0, 0, 0]).R
+    R = tilt @ t.front_view
+    # board centre at u = width / 6, so its left third lies beyond the image's left edge
+    ray = np.array([(width_px / 6.0 - 0.5 - 399.5) / 760.0, 0.0, 1.0])
+    pose = camcal.Pose(R, ray * depth - R @ centre)
+    r = render(cam, t, pose, blur_px=0.6, noise=1.5)
+    frac_visible = r.visible.mean()
+    assert 0.5 < frac_visible < 0.8
+    d = detect_one(r.image, t)
+    assert d.ok, d.reason
+    assert np.all(r.visible[d.ids])  # nothing reported outside the image
+    assert d.n >= 0.8 * r.visible.sum()
+    err = np.linalg.norm(d.pixels - r.pixels[d.ids], axis=1)
+    assert err.max() < 0.5
+    np.testing.assert_array_equal(d.object_points, t.object_points[d.ids])
+
+
+def test_bad_images_fail_per_image_and_the_rest_finish(tmp_path, views):
+    t, rs = views["chessboard"]
+    good = tmp_path / "good.png"
+    import cv2
+
+    cv2.imwrite(str(good), rs[0].image)
+    text = tmp_path / "notes.jpg"
+    text.write_text("this is not a picture\n")
+    empty = tmp_path / "empty.jpg"
+    empty.write_bytes(b"")
+    missing = tmp_path / "missing.png"
+    blank = np.full((600, 800), 128, np.uint8)
+    items = [str(missing), str(text), str(good), str(empty), np.zeros((0, 0), np.uint8), blank]
+    seen = []
+    dets = detect(items, t, workers=2, progress=lambda i, n, d: seen.append((i, n)))
+    assert [d.ok for d in dets] == [False, False, True, False, False, False]
+    assert "not found" in dets[0].reason
+    assert "not a readable image" in dets[1].reason
+    assert "empty file" in dets[3].reason
+    assert "empty" in dets[4].reason
+    assert "no 9x6 chessboard" in dets[5].reason
+    assert dets[0].source == str(missing) and dets[4].source == 4
+    assert sorted(seen) == [(i, 6) for i in range(1, 7)]
+    assert all(d.seconds < 1.0 for d in dets)
+
+
+def test_detect_rejects_bad_arguments(views):
+    t, rs = views["chessboard"]
+    with pytest.raises(InputError, match="fields"):
+        detect([rs[0].image], "chessboard:9x6")
+    with pytest.raises(InputError, match="list"):
+        detect("left01.jpg", t)
+    with pytest.raises(InputError, match="workers"):
+        detect([rs[0].image], t, workers=0)
+
+
+def test_camcal_detect_is_the_function():
+    assert callable(camcal.detect) and camcal.detect is detect
