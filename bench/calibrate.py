@@ -94,13 +94,15 @@ def main(argv=None) -> None:
     print(f"camcal.calibrate vs cv2.calibrateCamera {cv2.__version__}: 10x7 board, {SIZE[0]}x"
           f"{SIZE[1]}, opencv5, 0.3 px noise; median of {args.repeat} runs, {args.threads} "
           "thread(s)")
-    head = (f"{'N':>5} {'camcal s':>9} {'OpenCV s':>9} {'ratio':>6} {'camcal rms':>11} "
-            f"{'OpenCV rms':>11} {'rel diff':>9} {'max |dp|/sigma':>14} {'iters':>5}")
+    head = (f"{'N':>5} {'camcal s':>9} {'ms/view':>7} {'OpenCV s':>9} {'ratio':>6} "
+            f"{'camcal rms':>11} {'OpenCV rms':>11} {'rel diff':>9} {'max |dp|/sigma':>14} "
+            f"{'iters':>5}")
     print(head)
     print("-" * len(head))
     for n in args.views:
         t_ours, t_cv, rms, rms_cv, dz, iters = run(n, args.repeat)
-        print(f"{n:>5} {t_ours:>9.4f} {t_cv:>9.4f} {t_cv / t_ours:>6.2f} {rms:>11.7f} "
+        print(f"{n:>5} {t_ours:>9.4f} {1e3 * t_ours / n:>7.3f} {t_cv:>9.4f} {t_cv / t_ours:>6.2f} "
+              f"{rms:>11.7f} "
               f"{rms_cv:>11.7f} {abs(rms / rms_cv - 1):>9.1e} {dz:>14.2e} {iters:>5}",
               flush=True)
 
