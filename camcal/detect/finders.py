@@ -40,7 +40,7 @@ class FinderOptions:
         Fewest points a partial (coded) target must show to count as found.
     """
 
-    def __init__(self, detect_side=1024, fallback_side=2048, max_window=15, min_points=4):
+    def __init__(self, detect_side=1024, fallback_side=2048, max_window=11, min_points=4):
         self.detect_side = int(detect_side)
         self.fallback_side = int(fallback_side)
         self.max_window = int(max_window)
