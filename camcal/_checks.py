@@ -24,9 +24,14 @@ def as_points(a, dim: int, name: str, allow_nan: bool = False) -> np.ndarray:
         raise InputError(
             f"{name} must have shape (..., {dim}) (one {dim}-vector per row), got shape {arr.shape}"
         )
-    if not allow_nan and not np.all(np.isfinite(arr)):
+    # A finite sum proves every entry finite (NaN and inf propagate) at a fraction of the cost
+    # of isfinite(); only a non-finite sum (or an overflowing one) needs the exact check.
+    if not allow_nan and not np.isfinite(np.sum(arr)):
         bad = int(np.count_nonzero(~np.isfinite(arr).all(axis=-1)))
-        raise InputError(f"{name} holds NaN or inf in {bad} point(s); remove or fix them first")
+        if bad:
+            raise InputError(
+                f"{name} holds NaN or inf in {bad} point(s); remove or fix them first"
+            )
     return arr
 
 

@@ -43,7 +43,7 @@ def remove_intrinsics(core: np.ndarray, uv: np.ndarray) -> np.ndarray:
 # Points are processed in blocks of this many so that the kernels' temporaries stay in cache
 # (a loop per block, never per point); 8192 doubles = 64 KiB also stays below glibc's mmap
 # threshold, so temporaries do not cost fresh page faults.
-_BLOCK = 1 << 14
+_BLOCK = 1 << 13
 
 
 def _check_params(lens: Model, params) -> np.ndarray:
@@ -88,18 +88,19 @@ def _project_flat(lens: Model, params: np.ndarray, P: np.ndarray, pose, jacobian
             d_pose = np.empty((2, 6, n))
     if pose is not None:
         R, t = pose
+        t_col = np.asarray(t, dtype=np.float64).reshape(3, 1)
         RT = np.ascontiguousarray(R.T)
         if jacobian:
             JlT = np.ascontiguousarray(so3.left_jacobian(so3.matrix_to_rotvec(R)).T)
     for s in range(0, n, _BLOCK):
         sl = slice(s, min(s + _BLOCK, n))
-        X, Y, Z = P[sl, 0], P[sl, 1], P[sl, 2]
-        if pose is not None:
-            # w = R X (kept for the rotation derivative), camera-frame point = w + t
-            w0 = R[0, 0] * X + R[0, 1] * Y + R[0, 2] * Z
-            w1 = R[1, 0] * X + R[1, 1] * Y + R[1, 2] * Z
-            w2 = R[2, 0] * X + R[2, 1] * Y + R[2, 2] * Z
-            X, Y, Z = w0 + t[0], w1 + t[1], w2 + t[2]
+        if pose is None:
+            X, Y, Z = P[sl, 0], P[sl, 1], P[sl, 2]
+        else:
+            # w = R X as one (3, 3) x (3, m) BLAS product; kept for the rotation derivative
+            W = np.matmul(R, P[sl].T)
+            w0, w1, w2 = W
+            X, Y, Z = W + t_col
         out = lens._project_xyz(X, Y, Z, dist, jacobian)
         mx, my = out[0], out[1]
         valid[sl] = out[2]

@@ -57,51 +57,72 @@ class Fisheye(Model):
     def _project_xyz(self, X, Y, Z, dist, jacobian):
         k1, k2, k3, k4 = (float(v) for v in dist)
         rho2 = X * X + Y * Y
+        n2 = rho2 + Z * Z
         rho = np.sqrt(rho2)
         theta = np.arctan2(rho, Z)
-        valid = (theta < self.max_angle(dist)) & (rho2 + Z * Z > 0)
+        valid = (theta < self.max_angle(dist)) & (n2 > 0)
         all_valid = bool(valid.all())
         if not all_valid:
             # Off-domain rows are computed at a harmless point and masked by the caller, so
             # no 0 * inf warning escapes.
             X, Y, Z = (np.where(valid, c, v) for c, v in ((X, 0.1), (Y, 0.1), (Z, 1.0)))
             rho2 = X * X + Y * Y
+            n2 = rho2 + Z * Z
             rho = np.sqrt(rho2)
             theta = np.arctan2(rho, Z)
         th2 = theta * theta
         f = 1.0 + th2 * (k1 + th2 * (k2 + th2 * (k3 + th2 * k4)))  # theta_d / theta
-        pos = rho > 0
-        if pos.all():
+        if rho.all():
             h = theta / rho
         else:
             # On the optical axis (rho = 0, Z > 0 here) theta / rho -> 1 / Z.
+            pos = rho > 0
             h = np.where(pos, theta / np.where(pos, rho, 1.0), 1.0 / Z)
         g = f * h
         mx = g * X
         my = g * Y
         if not jacobian:
             return mx, my, valid, all_valid
-        n2 = rho2 + Z * Z
+        inv_n2 = 1.0 / n2
+        zn = Z * inv_n2
         with np.errstate(divide="ignore", invalid="ignore"):
-            inv_n2 = 1.0 / n2
             # s = (1/rho) d h / d rho = (Z / n^2 - h) / rho^2, by series where it cancels
-            s = (Z * inv_n2 - h) / rho2
-            small = rho < _SMALL_T * Z
-            if small.any():
-                t2 = rho2[small] / (Z[small] * Z[small])
-                ser = -2 / 3 + t2 * (4 / 5 + t2 * (-6 / 7 + t2 * (8 / 9 - t2 * 10 / 11)))
-                s[small] = ser / Z[small] ** 3
+            s = zn - h
+            s /= rho2
+        small = rho < _SMALL_T * Z
+        if small.any():
+            t2 = rho2[small] / (Z[small] * Z[small])
+            ser = -2 / 3 + t2 * (4 / 5 + t2 * (-6 / 7 + t2 * (8 / 9 - t2 * 10 / 11)))
+            s[small] = ser / Z[small] ** 3
         ftheta = 2.0 * k1 + th2 * (4.0 * k2 + th2 * (6.0 * k3 + th2 * 8.0 * k4))  # f'(t) / t
-        A = ftheta * h * h * Z * inv_n2 + f * s  # (1/X) d g / d X = (1/Y) d g / d Y
-        gZ = -(f + ftheta * th2) * inv_n2  # d g / d Z = -theta_d'(theta) / n^2
-        XYA = X * Y * A
-        J = (g + X * X * A, XYA, X * gZ, XYA.copy(), g + Y * Y * A, Y * gZ)
+        # A = (1/X) d g / d X = (1/Y) d g / d Y
+        A = ftheta * h
+        A *= h
+        A *= zn
+        s *= f
+        A += s
+        # d g / d Z = -theta_d'(theta) / n^2, theta_d' = f + t f'(t)
+        gZ = ftheta * th2
+        gZ += f
+        gZ *= -inv_n2
+        XA = X * A
+        YA = Y * A
+        j00 = X * XA
+        j00 += g
+        j11 = Y * YA
+        j11 += g
+        j01 = Y * XA  # = j10: the same array, callers only read it
+        J = (j00, j01, X * gZ, j01, j11, Y * gZ)
         Jd = np.empty((2, 4) + X.shape)
-        q = h
+        hX = h * X
+        hY = h * Y
+        q = th2
         for col in range(4):
-            q = q * th2  # d m / d k_i = theta^(2i) h (X, Y)
-            Jd[0, col] = q * X
-            Jd[1, col] = q * Y
+            # d m / d k_i = theta^(2i) h (X, Y)
+            np.multiply(q, hX, out=Jd[0, col])
+            np.multiply(q, hY, out=Jd[1, col])
+            if col < 3:
+                q = q * th2
         return mx, my, valid, all_valid, J, Jd
 
     def unproject(self, m, dist):
