@@ -250,6 +250,9 @@ def check_views(object_points, image_points, image_size) -> Views:
         ok = False
     if not ok:
         raise InputError(f"image_size must be (width, height) in whole pixels, got {image_size!r}")
+    fast = _check_stacked(obj, img, w, h)
+    if fast is not None:
+        return fast
     objs, imgs = [], []
     for i, (X, uv) in enumerate(zip(obj, img, strict=True)):
         X = np.asarray(X, dtype=np.float64) if not isinstance(X, np.ndarray) else X
@@ -272,6 +275,31 @@ def check_views(object_points, image_points, image_size) -> Views:
         objs.append(X)
         imgs.append(uv)
     return Views(objs, imgs, (w, h))
+
+
+def _check_stacked(obj: list, img: list, w: int, h: int) -> Views | None:
+    """The common case - every view has the same number of points - checked in one pass over
+    stacked arrays. Returns None when anything is irregular or wrong, so that the per-view
+    checks produce the message."""
+    try:
+        X = np.asarray(obj, dtype=np.float64)
+        U = np.asarray(img, dtype=np.float64)
+    except (TypeError, ValueError):  # ragged lists or non-numeric entries
+        return None
+    if X.ndim < 3 or U.ndim < 3 or X.shape[-1] not in (2, 3) or U.shape[-1] != 2:
+        return None
+    X = X.reshape(X.shape[0], -1, X.shape[-1])
+    U = U.reshape(U.shape[0], -1, 2)
+    if X.shape[1] != U.shape[1] or X.shape[1] == 0:
+        return None
+    if X.shape[-1] == 2:
+        X = np.concatenate([X, np.zeros(X.shape[:-1] + (1,))], axis=-1)
+    if not (np.isfinite(X).all() and np.isfinite(U).all()):
+        return None
+    lo, hi = U.min(axis=(0, 1)), U.max(axis=(0, 1))
+    if lo[0] < -1.0 or lo[1] < -1.0 or hi[0] > w or hi[1] > h:
+        return None
+    return Views(list(X), list(U), (w, h))
 
 
 def resolve_fix(lens: Model, fix) -> tuple[tuple[str, ...], bool]:
@@ -343,7 +371,10 @@ def _basis(lens: Model, free: Sequence[str], aspect: bool, p: np.ndarray):
 # --- stage 2: initialisation ----------------------------------------------------------------
 def _plane_frame(X: np.ndarray):
     """``(R, c, planar)``: rows of ``R`` span the points' best plane through their centroid
-    ``c``; ``planar`` when all points lie on it (relative tolerance 1e-6)."""
+    ``c``; ``planar`` when all points lie on it (relative tolerance 1e-6). A board given in its
+    own plane ``Z = 0`` (the usual case) keeps its frame: ``R = I``, ``c = 0``."""
+    if not np.any(X[:, 2]):
+        return np.eye(3), np.zeros(3), True
     c = X.mean(axis=0)
     _, s, Vt = np.linalg.svd(X - c, full_matrices=False)
     planar = s.size < 3 or s[2] <= 1e-6 * s[0]
@@ -472,32 +503,60 @@ def _homographies(planes: dict, views: Views, dropped: list) -> dict:
         U = np.stack([views.image_points[i] for i in ids])
         T1, Pn = _normalise(P)
         T2, Un = _normalise(U)
-        A = np.zeros((len(ids), 2 * n, 9))
-        A[:, 0::2, 0:2] = Pn
-        A[:, 0::2, 2] = 1.0
-        A[:, 1::2, 3:5] = Pn
-        A[:, 1::2, 5] = 1.0
-        A[:, 0::2, 6:8] = -Un[..., :1] * Pn
-        A[:, 0::2, 8] = -Un[..., 0]
-        A[:, 1::2, 6:8] = -Un[..., 1:] * Pn
-        A[:, 1::2, 8] = -Un[..., 1]
-        # The null vector from the 9x9 Gram matrix: after Hartley's normalisation A is well
-        # conditioned, and squaring its condition number costs digits far below what a start
-        # for the optimiser needs, at a fifth of the cost of the batched SVD.
-        lam, vec = np.linalg.eigh(np.matmul(A.transpose(0, 2, 1), A))
-        Hn = vec[:, :, 0].reshape(-1, 3, 3)
+        # Normalised DLT with h33 = 1 (Hartley & Zisserman, section 4.1.2), by the 8x8 normal
+        # equations of the normalised system. After Hartley's normalisation they are well
+        # conditioned, h33 (the image of the board's centroid, in front of the camera) is far
+        # from zero, and the accuracy is far beyond what a start for the optimiser needs.
+        # With p = (X, Y, 1) the rows of A are (p, 0, -u p) and (0, p, -v p), so A^T A is
+        # made of four 3x3 moment matrices - no 2n x 9 system is ever built.
+        p = np.concatenate([Pn, np.ones(Pn.shape[:-1] + (1,))], axis=-1)
+        u, v = Un[..., 0:1], Un[..., 1:2]
+        pt = p.transpose(0, 2, 1)
+        S = pt @ p
+        Su = pt @ (u * p)
+        Sv = pt @ (v * p)
+        Suv = pt @ ((u * u + v * v) * p)
+        G = np.zeros((len(ids), 9, 9))
+        G[:, 0:3, 0:3] = S
+        G[:, 3:6, 3:6] = S
+        G[:, 0:3, 6:9] = -Su
+        G[:, 6:9, 0:3] = -Su
+        G[:, 3:6, 6:9] = -Sv
+        G[:, 6:9, 3:6] = -Sv
+        G[:, 6:9, 6:9] = Suv
+        # Points on a line (in the plane or in the image) leave H undetermined: such views go
+        # through camcal.homography, which names the degeneracy. After the normalisation the
+        # 2x2 second moments are O(1), so a small determinant means collinear.
+        spread = np.minimum(_second_moment_det(Pn), _second_moment_det(Un))
+        good = (spread > 1e-6) & (n >= 5)
+        h8 = np.zeros((len(ids), 8))
+        try:
+            h8[good] = np.linalg.solve(G[good, :8, :8], -G[good, :8, 8:9])[..., 0]
+        except np.linalg.LinAlgError:
+            good[:] = False
+        Hn = np.concatenate([h8, np.ones((len(ids), 1))], axis=1).reshape(-1, 3, 3)
         H = np.linalg.solve(T2, Hn @ T1)
-        good = ((n >= 5) & (lam[:, 1] > 1e-12 * lam[:, 8])
-                & np.all(np.isfinite(H), axis=(1, 2)))
+        with np.errstate(all="ignore"):
+            H = H / H[:, 2:3, 2:3]
+        good &= np.all(np.isfinite(H), axis=(1, 2))
         for k, i in enumerate(ids):
             if good[k]:
-                Hs[i] = H[k] / H[k, 2, 2] if abs(H[k, 2, 2]) > 1e-12 else H[k]
+                Hs[i] = H[k]
                 continue
             try:
                 Hs[i] = homography(planes[i], views.image_points[i])
             except DegenerateError as exc:
                 dropped.append(Outlier(i, None, f"no homography: {exc}"))
     return Hs
+
+
+def _second_moment_det(P: np.ndarray) -> np.ndarray:
+    """``det(P^T P / n)`` per view of centred ``(V, n, 2)`` points."""
+    n = P.shape[1]
+    a = np.sum(P[..., 0] ** 2, axis=1) / n
+    b = np.sum(P[..., 0] * P[..., 1], axis=1) / n
+    c = np.sum(P[..., 1] ** 2, axis=1) / n
+    return a * c - b * b
 
 
 def _normalise(P: np.ndarray):
@@ -536,8 +595,11 @@ def _poses_from_homographies(K: np.ndarray, H: np.ndarray):
 def _init_planar(views, idx, Rp, c, fixed, aspect, centre, K0, dropped, notes):
     # Board points in the plane's own frame, so that a board not at Z = 0 works too:
     # X_plane = Rp (X - c), and cam_from_board = cam_from_plane @ plane_from_board.
-    planes = {i: (views.object_points[i] - c) @ Rp.T for i in idx}
-    Hs = _homographies({i: P[:, :2] for i, P in planes.items()}, views, dropped)
+    if np.any(c) or np.any(Rp != np.eye(3)):
+        planes = {i: ((views.object_points[i] - c) @ Rp.T)[:, :2] for i in idx}
+    else:
+        planes = {i: views.object_points[i][:, :2] for i in idx}
+    Hs = _homographies(planes, views, dropped)
     if not Hs:
         return None, {}
     ids = sorted(Hs)
@@ -807,6 +869,16 @@ class Observations:
 
 
 def _observations(views: Views, keep_views: Sequence[int], corner_mask=None) -> Observations:
+    if corner_mask is None:
+        counts = np.array([views.object_points[i].shape[0] for i in keep_views])
+        starts = np.cumsum(counts) - counts
+        return Observations(
+            np.concatenate([views.object_points[i] for i in keep_views]),
+            np.concatenate([views.image_points[i] for i in keep_views]),
+            np.repeat(np.arange(len(keep_views)), counts),
+            np.arange(int(counts.sum())) - np.repeat(starts, counts),
+            list(keep_views),
+        )
     Xs, us, vs, cs = [], [], [], []
     for k, i in enumerate(keep_views):
         n = views.object_points[i].shape[0]
