@@ -121,20 +121,20 @@ def _progress(console, total: int, label: str):
     return prog
 
 
-def _detect(images, spec: str, console, quiet: bool = False):
+def _detect(images, spec: str, console, quiet: bool = False, workers: int | None = None):
     """Run camcal.detect with a progress bar (on stderr)."""
     from camcal.detect import detect
 
     total = len(images)
     if quiet or not console.is_terminal:
-        return detect(images, spec)
+        return detect(images, spec, workers=workers)
     with _progress(console, total, "detecting") as prog:
         task = prog.add_task("detect", total=total)
 
         def cb(done, n, d):
             prog.update(task, completed=done)
 
-        return detect(images, spec, progress=cb)
+        return detect(images, spec, workers=workers, progress=cb)
 
 
 def _source_name(src) -> str:
@@ -312,7 +312,12 @@ def cmd_undistort(args) -> int:
 def _save_corners(dets, path: Path) -> None:
     from camcal.detect import save_corners
 
-    save_corners(dets, path)
+    try:
+        save_corners(dets, path)
+    except OSError as exc:
+        raise InputError(
+            f"cannot write {path}: {exc.strerror or exc}; choose a writable path"
+        ) from None
 
 
 def _load_corners(path: str):
@@ -329,7 +334,7 @@ def cmd_detect(args) -> int:
     images = _expand_images(args.images)
     out = _check_output(args.output)
     con = _console(stderr=True)
-    dets = _detect([str(p) for p in images], args.target, con)
+    dets = _detect([str(p) for p in images], args.target, con, workers=args.workers)
     n_ok = sum(d.ok for d in dets)
     if n_ok == 0:
         _views(dets)  # raises with the reasons
@@ -481,7 +486,9 @@ def cmd_calibrate(args) -> int:
             )
         _fmt_target(args.target)
         images = _expand_images(args.images)
-        dets = _detect([str(p) for p in images], args.target, err_con, quiet=args.json)
+        dets = _detect(
+            [str(p) for p in images], args.target, err_con, quiet=args.json, workers=args.workers
+        )
         target = args.target
     ok, size = _views(dets)
     fails = _failures(dets)
@@ -538,7 +545,9 @@ def cmd_demo(args) -> int:
     truth = demo_camera()
     err_con = _console(stderr=True)
     images = _render_views(truth, DEMO_VIEWS, args.seed, err_con)
-    dets = _detect(images, DEMO_TARGET, err_con, quiet=args.json)
+    # One process: the renders above started OpenCV's thread pool, and forking worker
+    # processes after that can deadlock them; 25 small images detect in well under a second.
+    dets = _detect(images, DEMO_TARGET, err_con, quiet=args.json, workers=1)
     ok, size = _views(dets)
     res, notes = _run_calibration(ok, size, truth.model, ("skew",), None)
     if not res.success:
@@ -598,6 +607,25 @@ def _grammar() -> str:
         return ""
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return n
+
+
+def _workers_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="detection processes (default: one per core)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     fmt_names = ", ".join(io.FORMATS)
     raw = argparse.RawDescriptionHelpFormatter
@@ -642,6 +670,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("images", nargs="+", metavar="IMAGE")
     d.add_argument("--target", required=True, help=_TARGET_HELP)
     d.add_argument("-o", "--output", required=True, help="corners file to write")
+    _workers_option(d)
     d.set_defaults(func=cmd_detect)
 
     d = sub.add_parser(
@@ -692,6 +721,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="file format (default: from the file name; .yaml is native)",
     )
     d.add_argument("--json", action="store_true", help="print a machine-readable result")
+    _workers_option(d)
     d.set_defaults(func=cmd_calibrate)
 
     d = sub.add_parser(
@@ -797,7 +827,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if debug:
             raise
         print(
-            f"camcal: internal error: {type(exc).__name__}: {_one_line(exc)} "
+            f"{name}: internal error: {type(exc).__name__}: {_one_line(exc)} "
             "(rerun with CAMCAL_DEBUG=1 for the traceback and please report it)",
             file=sys.stderr,
         )

@@ -124,7 +124,7 @@ def test_convert_to_a_format_that_cannot_hold_the_model(demo, tmp_path):
 def test_detect_then_calibrate_from_corners(images, tmp_path):
     paths, blank = images
     corners = tmp_path / "corners.json"
-    code, out, err = run("detect", *paths, blank, "--target", SPEC, "-o", corners)
+    code, out, err = run("detect", *paths, blank, "--target", SPEC, "-o", corners, "--workers", "1")
     assert code == 0, err
     assert "4 of 5" in out and "blank.png" in err  # the failure is listed
     cam_file = tmp_path / "cam.yaml"
@@ -143,7 +143,9 @@ def test_detect_then_calibrate_from_corners(images, tmp_path):
 def test_calibrate_from_images_prints_tables_and_writes_the_format(images, tmp_path):
     paths, _ = images
     dst = tmp_path / "cameras.txt"
-    code, out, err = run("calibrate", *paths, "--target", SPEC, "--model", "opencv4", "-o", dst)
+    code, out, err = run(
+        "calibrate", *paths, "--target", SPEC, "--model", "opencv4", "-o", dst, "--workers", "1"
+    )
     assert code == 0, err
     assert "worst views" in out and "worst corners" in out and "rms" in out
     assert camcal.io.load_camera_file(dst).format == "colmap"
@@ -215,6 +217,12 @@ def _bad_cases(demo, images, tmp):
         ),
         (["calibrate", "--corners", tmp / "nocorners.json", "-o", o], "nocorners.json", o),
         (["show", tmp / "missing.yaml"], "missing.yaml", None),
+        (["show", corners], "corners file, not a camera file", None),
+        (
+            ["detect", *paths[:1], "--target", SPEC, "-o", "/sys/camcal_cli_test.json"],
+            "/sys",
+            Path("/sys/camcal_cli_test.json"),
+        ),
         (["show", bad_cam], "bad.yaml", None),
         (["undistort", bad_cam, paths[0], "-o", tmp / "und"], "bad.yaml", tmp / "und"),
         (["undistort", cam, paths[0], "-o", tmp / "und", "--alpha", "3"], "alpha", tmp / "und"),

@@ -49,7 +49,7 @@ def test_cli_calibrate_matches_bouguet_and_beats_opencv_rms(tmp_path, capsys, si
     images = sorted((DATA / "images").glob(f"{side}*.jpg"))
     assert len(images) == 13
     out = tmp_path / f"{side}.yaml"
-    args = ["calibrate", *map(str, images), "--target", "chessboard:9x6:0.03"]
+    args = ["calibrate", *map(str, images), "--target", "chessboard:9x6:0.03", "--workers", "1"]
     code = cli.main([*args, "--model", "opencv5", "--fix", "k3", "-o", str(out), "--json"])
     assert code == 0
     res = json.loads(capsys.readouterr().out)
