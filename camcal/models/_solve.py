@@ -57,6 +57,7 @@ def newton_monotone(fun, target: np.ndarray, hi: float, x0: np.ndarray):
     """
     n = target.shape[0]
     x = np.clip(np.array(x0, dtype=np.float64), 0.0, hi)
+    # (the 1D solves are a small share of the work; no blocking needed)
     lo_b = np.zeros(n)
     hi_b = np.full(n, hi)
     ok = np.zeros(n, dtype=bool)
@@ -93,7 +94,7 @@ def newton_2d(fun, tx: np.ndarray, ty: np.ndarray, x0: np.ndarray, y0: np.ndarra
 
     Newton's method with the 2x2 Jacobian inverted in closed form and a per-point step length
     that halves whenever a step fails to reduce the residual (backtracking), so the iteration
-    descends on ``|F - t|`` instead of jumping across a fold.
+    descends on ``|F - t|`` instead of jumping across a fold. Runs in cache-sized blocks.
 
     Parameters
     ----------
@@ -113,48 +114,80 @@ def newton_2d(fun, tx: np.ndarray, ty: np.ndarray, x0: np.ndarray, y0: np.ndarra
         preserving, locally invertible solution); False at folds and failures.
     """
     n = tx.shape[0]
-    x = np.array(x0, dtype=np.float64)
-    y = np.array(y0, dtype=np.float64)
+    x = np.full(n, np.nan)
+    y = np.full(n, np.nan)
     ok = np.zeros(n, dtype=bool)
-    idx = np.flatnonzero(np.isfinite(tx) & np.isfinite(ty))
-    lam = np.ones(idx.size)
-    Fx, Fy, a, b, c, d = fun(x[idx], y[idx])
-    rx, ry = Fx - tx[idx], Fy - ty[idx]
+    for s in range(0, n, _BLOCK):
+        sl = slice(s, min(s + _BLOCK, n))
+        _newton_2d_block(fun, tx[sl], ty[sl], x0[sl], y0[sl], x[sl], y[sl], ok[sl])
+    return x, y, ok
+
+
+_BLOCK = 1 << 13
+
+
+def _newton_2d_block(fun, tx, ty, x0, y0, x_out, y_out, ok_out):
+    """:func:`newton_2d` on one block, writing results into the ``*_out`` views."""
+    idx = np.flatnonzero(np.isfinite(tx) & np.isfinite(ty) & np.isfinite(x0) & np.isfinite(y0))
+    if idx.size == tx.size:
+        idx = None
+        xa, ya, txa, tya = x0.astype(np.float64), y0.astype(np.float64), tx, ty
+    else:
+        xa, ya, txa, tya = x0[idx], y0[idx], tx[idx], ty[idx]
+    lam = None  # all ones until a step is rejected
+    Fx, Fy, a, b, c, d = fun(xa, ya)
+    rx, ry = Fx - txa, Fy - tya
     res = rx * rx + ry * ry
     for _ in range(_MAX_ITER):
-        if idx.size == 0:
+        if xa.size == 0:
             break
         det = a * d - b * c
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = 1.0 / det
             dx = (d * rx - b * ry) * inv
             dy = (a * ry - c * rx) * inv
-        xa, ya = x[idx], y[idx]
-        scale = 1.0 + np.abs(xa) + np.abs(ya)
-        small = np.abs(dx) + np.abs(dy) <= _STEP_TOL * scale
+        step = np.abs(dx) + np.abs(dy)
+        small = step <= _STEP_TOL * (1.0 + np.abs(xa) + np.abs(ya))
         done = (small | (res == 0)) & (det > 0)
-        bad = ~np.isfinite(dx + dy) | (lam < 1e-12)
-        xn = xa - lam * dx
-        yn = ya - lam * dy
+        bad = ~np.isfinite(step)
+        if lam is not None:
+            bad |= lam < 1e-12
+            dx *= lam
+            dy *= lam
+        xn = xa - dx
+        yn = ya - dy
         Fx_n, Fy_n, a_n, b_n, c_n, d_n = fun(xn, yn)
-        rx_n, ry_n = Fx_n - tx[idx], Fy_n - ty[idx]
+        rx_n, ry_n = Fx_n - txa, Fy_n - tya
         res_n = rx_n * rx_n + ry_n * ry_n
         accept = res_n <= res
-        # Accept the converged point's final step too: it only removes rounding.
-        x[idx] = np.where(accept, xn, xa)
-        y[idx] = np.where(accept, yn, ya)
-        ok[idx[done]] = True
-        keep = ~(done | bad)
-        lam = np.where(accept, np.minimum(1.0, 2.0 * lam), 0.5 * lam)
-        a = np.where(accept, a_n, a)
-        b = np.where(accept, b_n, b)
-        c = np.where(accept, c_n, c)
-        d = np.where(accept, d_n, d)
-        rx = np.where(accept, rx_n, rx)
-        ry = np.where(accept, ry_n, ry)
-        res = np.where(accept, res_n, res)
-        idx, lam = idx[keep], lam[keep]
-        a, b, c, d, rx, ry, res = a[keep], b[keep], c[keep], d[keep], rx[keep], ry[keep], res[keep]
-    x[~ok] = np.nan
-    y[~ok] = np.nan
-    return x, y, ok
+        if accept.all():
+            xa, ya, a, b, c, d, rx, ry, res = xn, yn, a_n, b_n, c_n, d_n, rx_n, ry_n, res_n
+            if lam is not None:
+                lam = np.minimum(1.0, 2.0 * lam)
+        else:
+            # Backtrack the rejected points: stay put, halve their step next time.
+            xa = np.where(accept, xn, xa)
+            ya = np.where(accept, yn, ya)
+            a = np.where(accept, a_n, a)
+            b = np.where(accept, b_n, b)
+            c = np.where(accept, c_n, c)
+            d = np.where(accept, d_n, d)
+            rx = np.where(accept, rx_n, rx)
+            ry = np.where(accept, ry_n, ry)
+            res = np.where(accept, res_n, res)
+            lam = np.ones(xa.size) if lam is None else lam
+            lam = np.where(accept, np.minimum(1.0, 2.0 * lam), 0.5 * lam)
+        finished = done | bad
+        if finished.any():
+            # A converged point's final step only removed rounding; record it.
+            where = np.flatnonzero(done) if idx is None else idx[done]
+            x_out[where] = xa[done]
+            y_out[where] = ya[done]
+            ok_out[where] = True
+            keep = ~finished
+            idx = np.flatnonzero(keep) if idx is None else idx[keep]
+            xa, ya, txa, tya = xa[keep], ya[keep], txa[keep], tya[keep]
+            a, b, c, d = a[keep], b[keep], c[keep], d[keep]
+            rx, ry, res = rx[keep], ry[keep], res[keep]
+            if lam is not None:
+                lam = lam[keep]
