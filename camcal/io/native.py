@@ -65,6 +65,11 @@ def to_mapping(cf: CameraFile) -> dict:
 
 def from_mapping(d: dict, source: str, fmt: str = "native") -> CameraFile:
     """Parse the native mapping; FormatError naming ``source`` on any problem."""
+    if d.get("format") == "camcal-corners":
+        raise FormatError(
+            f"{source}: this is a corners file, not a camera file; "
+            "calibrate from it with camcal calibrate --corners"
+        )
     version = need(d, "format_version", source)
     if not isinstance(version, int) or version < 1:
         raise FormatError(f"{source}: format_version must be a positive integer, got {version!r}")
