@@ -280,6 +280,14 @@ def test_reads_ros_sample(tmp_path):
     np.testing.assert_array_equal(cf.camera.dist, [-0.337032, 0.108594, 0.000402, -0.000348, 0])
 
 
+def test_reads_ros_file_without_distortion_model_as_plumb_bob(tmp_path):
+    p = tmp_path / "pg.yml"
+    p.write_text(ROS_SAMPLE.replace("distortion_model: plumb_bob\n", ""))
+    cf = io.load_camera_file(p)
+    assert cf.format == "ros" and cf.camera.model == "opencv5"
+    assert cf.camera["k1"] == -0.337032
+
+
 def test_reads_kalibr_sample(tmp_path):
     if "fisheye" not in models.names():
         pytest.skip("fisheye model not registered")

@@ -61,7 +61,8 @@ def from_mapping(d: dict, source: str) -> CameraFile:
     if K.size != 9:
         raise FormatError(f"{source}: camera_matrix must hold 9 values, got {K.size}")
     K = K.reshape(3, 3)
-    name = str(need(d, "distortion_model", source))
+    # camera_calibration_parsers reads a file without distortion_model as plumb_bob
+    name = str(d.get("distortion_model", "plumb_bob"))
     model = camcal_model_for("ros", name, source)
     n = _FAMILY[model][1]
     dist = _read_matrix(d, "distortion_coefficients", source).reshape(-1)
@@ -82,4 +83,5 @@ def from_mapping(d: dict, source: str) -> CameraFile:
 
 def sniff(d: dict) -> bool:
     """Whether a parsed mapping is a ROS camera_info file."""
-    return "distortion_model" in d and "camera_matrix" in d and "image_width" in d
+    cm = d.get("camera_matrix")
+    return "image_width" in d and isinstance(cm, dict) and "data" in cm and "dt" not in cm
