@@ -138,14 +138,14 @@ def _project_flat(lens: Model, params: np.ndarray, P: np.ndarray, pose, jacobian
         # d / d X_world = (d / d p_cam) R: one 3x3 times (3, m) product per row (BLAS)
         np.matmul(RT, b, out=d_points[:, :, sl])
         # d (R X) / d r = -[w]_x J_l, so each row is (w x b)^T J_l
-        c = d_pose[:, :3, sl]
+        c = np.empty((2, 3, sl.stop - sl.start))
         np.multiply(w1, b[:, 2], out=c[:, 0])
         c[:, 0] -= w2 * b[:, 1]
         np.multiply(w2, b[:, 0], out=c[:, 1])
         c[:, 1] -= w0 * b[:, 2]
         np.multiply(w0, b[:, 1], out=c[:, 2])
         c[:, 2] -= w1 * b[:, 0]
-        c[...] = np.matmul(JlT, c)
+        np.matmul(JlT, c, out=d_pose[:, :3, sl])
     if not valid.all():
         bad = ~valid
         uv[bad] = np.nan
