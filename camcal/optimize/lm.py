@@ -21,8 +21,14 @@ Robust losses are handled by iteratively reweighted least squares: the weights `
 are recomputed at each linearisation and the step is accepted on the robust cost.
 
 The problem is data (:class:`ReprojectionProblem`: which observation belongs to which view,
-the points, the pixels, the parameter basis) and the solver only needs its ``linearize`` and
-``residuals`` methods, so other block structures (a stereo rig) reuse :func:`solve`.
+the points, the pixels, the parameter basis) and :func:`solve` only uses this protocol of it,
+so another block structure (a stereo rig: shared = both cameras' intrinsics and the rig
+transform, per view = the rig pose) can reuse the solver unchanged:
+
+- ``n_views``, ``n_shared``, ``basis`` (P, S) and ``params(z)``;
+- ``linearize_local(z, R, t, reuse) -> (r (M, 2), valid (M,), J (M, 2, S + 6))``;
+- the observation layout ``view``, ``slot``, ``n_max``, ``uniform`` and ``pad()``, from which
+  :func:`normal_equations_local` builds the per-view blocks.
 """
 
 from __future__ import annotations
