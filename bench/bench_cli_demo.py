@@ -52,6 +52,21 @@ def demo_stages() -> dict[str, float]:
     return t
 
 
+def demo_seeds(seeds=(1, 2, 3, 4)) -> list[tuple[int, float, float, int]]:
+    """``camcal demo --seed S``: RMS, largest |error| / sigma, parameters beyond 3 sigma."""
+    rows = []
+    for seed in seeds:
+        with tempfile.TemporaryDirectory() as d:
+            buf = io.StringIO()
+            with contextlib.redirect_stdout(buf):
+                code = cli.main(["demo", "--out", d, "--json", "--seed", str(seed)])
+            assert code == 0
+            res = json.loads(buf.getvalue())
+        z = np.abs(list(res["error_over_sigma"].values()))
+        rows.append((seed, res["rms"], float(z.max()), int(np.sum(z > 3))))
+    return rows
+
+
 def maps_vs_opencv(size=(1280, 960), repeats=3):
     cam = cli.demo_camera()
     s = size[0] / 640
@@ -88,6 +103,11 @@ def main() -> None:
     for k, v in t.items():
         print(f"{k:<30} {v:8.2f}")
     print(f"largest |estimate - truth| / sigma: {worst:.2f}\n")
+    print("camcal demo over seeds (9 estimated parameters each)")
+    print(f"{'seed':>4} {'rms px':>8} {'max |err|/sigma':>16} {'beyond 3 sigma':>15}")
+    for seed, rms, zmax, n3 in demo_seeds():
+        print(f"{seed:>4} {rms:8.4f} {zmax:16.2f} {n3:>15}")
+    print()
     print("undistortion maps: camcal (own model, numpy) vs cv2.initUndistortRectifyMap")
     print(f"{'image':<20} {'camcal s':>9} {'opencv s':>9} {'ratio':>6} {'max |diff| px':>14}")
     for name, tc, to, d in maps_vs_opencv():
