@@ -44,6 +44,16 @@ def opencv_rms(images: list[Path]) -> float:
     return float(rms)
 
 
+def line_deviation(px: np.ndarray) -> np.ndarray:
+    """Distances of the 9x6 corners from the least-squares line of their row / column, px."""
+    g = px.reshape(6, 9, 2)
+    out = []
+    for line in list(g) + list(g.transpose(1, 0, 2)):
+        c = line - line.mean(axis=0)
+        out.append(c @ np.linalg.svd(c)[2][1])
+    return np.concatenate(out)
+
+
 @pytest.mark.parametrize("side", ["left", "right"])
 def test_cli_calibrate_matches_bouguet_and_beats_opencv_rms(tmp_path, capsys, side):
     images = sorted((DATA / "images").glob(f"{side}*.jpg"))
@@ -64,3 +74,17 @@ def test_cli_calibrate_matches_bouguet_and_beats_opencv_rms(tmp_path, capsys, si
     # camcal's RMS is over the corners it kept; it is no worse over every corner either
     ref_rms = opencv_rms(images)
     assert res["rms"] <= ref_rms and res["rms_all_corners"] <= ref_rms
+
+    # undistorted with that camera, the board's rows and columns are straight
+    from camcal.detect import detect
+
+    und = tmp_path / "undistorted"
+    assert cli.main(["undistort", str(out), *map(str, images), "-o", str(und)]) == 0
+    spec = "chessboard:9x6:0.03"
+    before = detect([str(p) for p in images], spec, workers=1)
+    after = detect([str(und / p.name) for p in images], spec, workers=1)
+    assert all(d.ok for d in after)
+    bent = np.concatenate([line_deviation(d.pixels) for d in before])
+    straight = np.concatenate([line_deviation(d.pixels) for d in after])
+    rms = float(np.sqrt(np.mean(straight**2)))
+    assert rms < 0.15 and rms < 0.25 * np.sqrt(np.mean(bent**2))
