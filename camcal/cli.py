@@ -101,13 +101,13 @@ def _check_format_holds(model: str, fmt: str) -> None:
     io.dumps_camera(probe, fmt)
 
 
-def _fmt_target(spec: str):
+def _parse_target(spec: str):
     from camcal.targets import parse
 
     return parse(spec)
 
 
-def _progress(console, total: int, label: str):
+def _progress(console, label: str):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     prog = Progress(
@@ -128,7 +128,7 @@ def _detect(images, spec: str, console, quiet: bool = False, workers: int | None
     total = len(images)
     if quiet or not console.is_terminal:
         return detect(images, spec, workers=workers)
-    with _progress(console, total, "detecting") as prog:
+    with _progress(console, "detecting") as prog:
         task = prog.add_task("detect", total=total)
 
         def cb(done, n, d):
@@ -282,7 +282,7 @@ def cmd_undistort(args) -> int:
             raise InputError(f"cannot create {out_dir}: {exc.strerror or exc}") from None
     con = _console(stderr=True)
     failed = []
-    with _progress(con, len(images), "undistorting") as prog:
+    with _progress(con, "undistorting") as prog:
         task = prog.add_task("undistort", total=len(images))
         for src, dst in zip(images, outs, strict=True):
             try:
@@ -330,7 +330,7 @@ def _load_corners(path: str):
 
 
 def cmd_detect(args) -> int:
-    _fmt_target(args.target)
+    _parse_target(args.target)
     images = _expand_images(args.images)
     out = _check_output(args.output)
     con = _console(stderr=True)
@@ -484,7 +484,7 @@ def cmd_calibrate(args) -> int:
             raise InputError(
                 "--target SPEC is needed with images, e.g. --target chessboard:9x6:0.025"
             )
-        _fmt_target(args.target)
+        _parse_target(args.target)
         images = _expand_images(args.images)
         dets = _detect(
             [str(p) for p in images], args.target, err_con, quiet=args.json, workers=args.workers
@@ -529,7 +529,7 @@ def _render_views(truth: Camera, n: int, seed: int, con):
     target = parse(DEMO_TARGET)
     poses = random_poses(truth, target, n, seed=seed)
     images = []
-    with _progress(con, n, "rendering") as prog:
+    with _progress(con, "rendering") as prog:
         task = prog.add_task("render", total=n)
         for i, pose in enumerate(poses):
             images.append(render(truth, target, pose, blur_px=0.7, noise=2.0, seed=seed + i).image)
