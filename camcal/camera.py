@@ -79,11 +79,11 @@ def _project_flat(lens: Model, params: np.ndarray, P: np.ndarray, pose, jacobian
     d_pose = None
     if jacobian:
         d_points = np.empty((2, 3, n))
-        d_params = np.empty((2, n_par, n))
-        # the constant part of d uv / d (fx, fy, cx, cy, skew)
-        d_params[0, 1:4] = ((0.0,), (1.0,), (0.0,))
-        d_params[1, 0] = 0.0
-        d_params[1, 2:5] = ((0.0,), (1.0,), (0.0,))
+        # np.zeros of a large array costs no more than np.empty (the OS hands out zeroed
+        # pages), so only the non-zero constants of d uv / d (fx, fy, cx, cy, skew) are written.
+        d_params = np.zeros((2, n_par, n))
+        d_params[0, 2] = 1.0
+        d_params[1, 3] = 1.0
         if pose is not None:
             d_pose = np.empty((2, 6, n))
     if pose is not None:
