@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from camcal.camera import apply_intrinsics, project_camera_frame
+from camcal.camera import project_camera_frame
 from camcal.errors import InputError
 from camcal.geometry import so3
 from camcal.models.base import Model
@@ -164,23 +164,42 @@ class ReprojectionProblem:
         S = self.n_shared
         return r, valid, J[..., :S], J[..., S:]
 
+    def _camera_points_t(self, R, t):
+        """``R X`` and ``R X + t`` as component rows ``(3, M)`` (each row contiguous)."""
+        RX = np.matmul(R, self.X_pad.transpose(0, 2, 1))  # (V, 3, n_max)
+        if self.uniform:
+            RXt = RX.transpose(1, 0, 2).reshape(3, -1)
+            return RXt, RXt + np.repeat(t.T, self.n_max, axis=1)
+        RXt = RX.transpose(1, 0, 2)[:, self.view, self.slot]
+        return RXt, RXt + t.T[:, self.view]
+
     def linearize_local(self, z, R, t, reuse: bool = False):
         """As :meth:`linearize`, with both Jacobians in one ``(M, 2, S + 6)`` array (shared
         columns first), the layout the normal equations are built from.
 
-        The array is a transposed view of a column-major ``(S + 6, M, 2)`` buffer: each
-        Jacobian column is contiguous, so it is written without strides and each view's rows
-        form a BLAS-ready block for its Gram matrix. With ``reuse`` the buffer belongs to the
-        problem (valid until the next call with ``reuse``) and nothing large is allocated.
+        The array is a transposed view of component-major ``(S + 6, 2, M)`` storage: each
+        Jacobian column of each pixel coordinate is one contiguous row, written without
+        strides by the lens model's component kernel, and each view's rows form BLAS-ready
+        blocks for its Gram matrix. With ``reuse`` the storage belongs to the problem (valid
+        until the next call with ``reuse``) and nothing large is allocated.
         """
-        RX, Xc = self._camera_points(R, t)
+        RXt, Xct = self._camera_points_t(R, t)
         params = self.params(z)
-        # The lens kernel directly, with the intrinsic core applied here: the parameter
-        # Jacobian is assembled in a buffer whose constant entries are written once.
-        m, valid, Jm_p, Jm_d = self.lens.project(Xc, params[5:], jacobian=True)
-        fx, fy, _, _, skew = params[:5]
-        uv = apply_intrinsics(params, m)
-        M, P, S = m.shape[0], params.size, self.n_shared
+        lens = self.lens
+        dist = lens.check_dist(params[5:])
+        # The lens model's component kernel (flat (M,) arrays in, component rows out), as in
+        # camcal.camera: no (M, 2, k) stacking on the hot path.
+        mx, my, valid, _, a, Jd = lens._project_xyz(Xct[0], Xct[1], Xct[2], dist, True)
+        fx, fy, cx, cy, skew = (float(v) for v in params[:5])
+        M, P, S = mx.shape[0], params.size, self.n_shared
+        r = np.empty((M, 2))
+        u = fx * mx
+        if skew != 0.0:
+            u += skew * my
+        r[:, 0] = u + cx - self.uv[:, 0]
+        r[:, 1] = fy * my + cy - self.uv[:, 1]
+        if not np.all(valid):
+            r[~valid] = np.nan
         if reuse:
             if self._buffers is None:
                 self._buffers = self._new_buffers(M, P, S)
@@ -192,47 +211,59 @@ class ReprojectionProblem:
         if self._select is not None:
             for c, k in enumerate(self._select):
                 if k == 0:
-                    JT[c, :, 0] = m[:, 0]
-                elif k == 1 or k == 4:
-                    JT[c, :, 0 if k == 4 else 1] = m[:, 1]
+                    JT[c, 0] = mx
+                elif k == 1:
+                    JT[c, 1] = my
+                elif k == 4:
+                    JT[c, 0] = my
                 elif k >= 5:
-                    d = Jm_d[:, :, k - 5]
-                    np.multiply(d, np.array([fx, fy]), out=JT[c])
+                    np.multiply(Jd[0, k - 5], fx, out=JT[c, 0])
                     if skew != 0.0:
-                        JT[c, :, 0] += skew * d[:, 1]
+                        JT[c, 0] += skew * Jd[1, k - 5]
+                    np.multiply(Jd[1, k - 5], fy, out=JT[c, 1])
         else:
-            Jpar[:, 0, 0] = m[:, 0]
-            Jpar[:, 0, 4] = m[:, 1]
-            Jpar[:, 1, 1] = m[:, 1]
+            Jpar[0, 0] = mx
+            Jpar[0, 4] = my
+            Jpar[1, 1] = my
             if P > 5:
-                np.multiply(Jm_d, np.array([[fx], [fy]]), out=Jpar[:, :, 5:])
+                np.multiply(Jd[0], fx, out=Jpar[0, 5:])
                 if skew != 0.0:
-                    Jpar[:, 0, 5:] += skew * Jm_d[:, 1, :]
-            np.matmul(self.basis.T, Jpar.reshape(2 * M, P).T, out=JT[:S].reshape(S, 2 * M))
-        # d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc, column c = (M, 2)
-        Jp = JT[S + 3:]
-        np.multiply(Jm_p.transpose(2, 0, 1), np.array([fx, fy]), out=Jp)
-        if skew != 0.0:
-            Jp[..., 0] += skew * Jm_p.transpose(2, 0, 1)[..., 1]
-        # j^T (-[a]_x) = (a x j)^T for each row j of d uv / d Xc
-        a0, a1, a2 = (RX[:, k, None] for k in range(3))
-        np.subtract(a1 * Jp[2], a2 * Jp[1], out=JT[S])
-        np.subtract(a2 * Jp[0], a0 * Jp[2], out=JT[S + 1])
-        np.subtract(a0 * Jp[1], a1 * Jp[0], out=JT[S + 2])
-        return uv - self.uv, valid, JT.transpose(1, 2, 0)
+                    Jpar[0, 5:] += skew * Jd[1]
+                np.multiply(Jd[1], fy, out=Jpar[1, 5:])
+            for c in range(2):
+                np.matmul(self.basis.T, Jpar[c], out=JT[:S, c])
+        # d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc, one contiguous row per entry
+        a00, a01, a02, a10, a11, a12 = a
+        bu = JT[S + 3:, 0]
+        bv = JT[S + 3:, 1]
+        for j, (au, av) in enumerate(((a00, a10), (a01, a11), (a02, a12))):
+            np.multiply(au, fx, out=bu[j])
+            if skew != 0.0:
+                bu[j] += skew * av
+            np.multiply(av, fy, out=bv[j])
+        # j^T (-[w]_x) = (w x j)^T for each pixel row j of d uv / d Xc, w = R X
+        w0, w1, w2 = RXt
+        for c in range(2):
+            b0, b1, b2 = JT[S + 3, c], JT[S + 4, c], JT[S + 5, c]
+            np.subtract(w1 * b2, w2 * b1, out=JT[S, c])
+            np.subtract(w2 * b0, w0 * b2, out=JT[S + 1, c])
+            np.subtract(w0 * b1, w1 * b0, out=JT[S + 2, c])
+        if not np.all(valid):
+            JT[:, :, ~valid] = np.nan
+        return r, valid, JT.transpose(2, 1, 0)
 
     def _new_buffers(self, M: int, P: int, S: int):
-        JT = np.empty((S + 6, M, 2))
+        JT = np.empty((S + 6, 2, M))
         if self._select is None:
-            Jpar = np.zeros((M, 2, P))
-            Jpar[:, 0, 2] = 1.0
-            Jpar[:, 1, 3] = 1.0
+            Jpar = np.zeros((2, P, M))
+            Jpar[0, 2] = 1.0
+            Jpar[1, 3] = 1.0
             return Jpar, JT
         for c, k in enumerate(self._select):
             if k < 5:  # core columns: the entries that do not change
                 JT[c] = 0.0
                 if k in (2, 3):
-                    JT[c, :, k - 2] = 1.0
+                    JT[c, k - 2] = 1.0
         return None, JT
 
     def pad(self, a: np.ndarray) -> np.ndarray:
@@ -289,27 +320,32 @@ def normal_equations_local(problem: ReprojectionProblem, r, J, w) -> NormalEquat
     """As :func:`normal_equations` from the ``(M, 2, S + 6)`` layout of
     :meth:`ReprojectionProblem.linearize_local`.
 
-    Each view's ``(S + 6)`` Gram matrix of its rows gives its ``U_v``, ``W_v`` and ``V_v`` at
-    once: one batched product over the per-view ``(V, S + 6, 2 n_max)`` blocks of the
-    column-major Jacobian; ``U`` is the sum of the ``U_v``.
+    Each view's ``(S + 6)`` Gram matrix gives its ``U_v``, ``W_v`` and ``V_v`` at once: per
+    pixel coordinate one batched product over the per-view ``(V, S + 6, n_max)`` blocks of the
+    component-major Jacobian; ``U`` is the sum of the ``U_v``.
     """
     K = J.shape[2]
     S = K - 6
     V = problem.n_views
-    JT = J.transpose(2, 0, 1)  # (K, M, 2); contiguous for linearize_local's output
+    JT = np.ascontiguousarray(J.transpose(2, 1, 0))  # (K, 2, M); no copy for linearize_local
+    rT = np.ascontiguousarray(r.T)  # (2, M)
     if w is not None:
         sw = np.sqrt(w)
-        JT = JT * sw[:, None]
-        r = r * sw[:, None]
-    if problem.uniform:
-        AT = np.ascontiguousarray(JT).reshape(K, V, -1).transpose(1, 0, 2)
-    else:
-        pad = np.zeros((K, V, problem.n_max, 2))
-        pad[:, problem.view, problem.slot] = JT
-        AT = pad.reshape(K, V, -1).transpose(1, 0, 2)
-    b = problem.pad(r).reshape(V, -1, 1)
-    G = np.matmul(AT, AT.transpose(0, 2, 1))
-    g = -np.matmul(AT, b)[..., 0]
+        JT = JT * sw
+        rT = rT * sw
+    if not problem.uniform:
+        pad = np.zeros((K, 2, V, problem.n_max))
+        pad[:, :, problem.view, problem.slot] = JT
+        JT = pad
+        rpad = np.zeros((2, V, problem.n_max))
+        rpad[:, problem.view, problem.slot] = rT
+        rT = rpad
+    G = np.zeros((V, K, K))
+    g = np.zeros((V, K))
+    for c in range(2):
+        A = JT[:, c].reshape(K, V, -1).transpose(1, 0, 2)  # (V, K, n_max) blocks
+        G += np.matmul(A, A.transpose(0, 2, 1))
+        g -= np.matmul(A, rT[c].reshape(V, -1, 1))[..., 0]
     return NormalEquations(G[:, :S, :S].sum(axis=0), G[:, :S, S:], G[:, S:, S:],
                            g[:, :S].sum(axis=0), g[:, S:])
 
