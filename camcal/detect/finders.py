@@ -30,17 +30,18 @@ class FinderOptions:
     Attributes
     ----------
     detect_side : int
-        Long side of the reduced copy the first detection runs on, pixels.
+        Long side of the reduced copy the fast detector runs on, pixels (OpenCV's classic
+        chessboard search grows steeply with image size on board-like clutter: 0.2 s at 640
+        px, 3 s at 1280 px).
     fallback_side : int
-        Long side of a second, larger copy tried when the first finds nothing (small boards in
-        big images); 0 disables it.
+        Long side of the copy the robust detectors (chessboard SB, markers) run on.
     max_window : int
         Largest ``cornerSubPix`` half-window, pixels.
     min_points : int
         Fewest points a partial (coded) target must show to count as found.
     """
 
-    def __init__(self, detect_side=1024, fallback_side=2048, max_window=11, min_points=4):
+    def __init__(self, detect_side=640, fallback_side=1024, max_window=11, min_points=4):
         self.detect_side = int(detect_side)
         self.fallback_side = int(fallback_side)
         self.max_window = int(max_window)
@@ -51,15 +52,18 @@ _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
 
 
 def reduce(gray: np.ndarray, max_side: int) -> tuple[np.ndarray, float, float]:
-    """Area-averaged copy whose long side is at most ``max_side``; returns ``(small, sx, sy)``
-    with ``sx = small_w / w`` (1.0 and the image itself when already small)."""
+    """Box-averaged copy reduced by the smallest integer factor ``k`` that brings the long side
+    to at most ``max_side``; returns ``(small, 1/k, 1/k)`` (the image itself when already
+    small). An integer factor keeps OpenCV's area resampling on its fast path and makes the
+    pixel mapping exact: small pixel ``i`` averages full pixels ``k i .. k i + k - 1`` (a few
+    trailing rows/columns are dropped)."""
     h, w = gray.shape
-    if max(h, w) <= max_side:
+    k = int(np.ceil(max(h, w) / max_side))
+    if k <= 1:
         return gray, 1.0, 1.0
-    s = max_side / max(h, w)
-    sw, sh = max(1, round(w * s)), max(1, round(h * s))
-    small = cv2.resize(gray, (sw, sh), interpolation=cv2.INTER_AREA)
-    return small, sw / w, sh / h
+    sw, sh = w // k, h // k
+    small = cv2.resize(gray[: sh * k, : sw * k], (sw, sh), interpolation=cv2.INTER_AREA)
+    return small, 1.0 / k, 1.0 / k
 
 
 def _to_full(pts: np.ndarray, sx: float, sy: float) -> np.ndarray:
@@ -120,12 +124,12 @@ def _bilinear(gray: np.ndarray, p: np.ndarray) -> np.ndarray:
     y = np.clip(p[:, 1], 0, h - 1.001)
     x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
     fx, fy = x - x0, y - y0
-    g = gray.astype(np.float64)
+    g = gray  # index first, convert the few samples (never the whole image)
     return (
-        g[y0, x0] * (1 - fx) * (1 - fy)
-        + g[y0, x0 + 1] * fx * (1 - fy)
-        + g[y0 + 1, x0] * (1 - fx) * fy
-        + g[y0 + 1, x0 + 1] * fx * fy
+        g[y0, x0].astype(np.float64) * (1 - fx) * (1 - fy)
+        + g[y0, x0 + 1].astype(np.float64) * fx * (1 - fy)
+        + g[y0 + 1, x0].astype(np.float64) * (1 - fx) * fy
+        + g[y0 + 1, x0 + 1].astype(np.float64) * fx * fy
     )
 
 
@@ -158,28 +162,17 @@ def _canonical_chessboard(gray, P: np.ndarray, t: Chessboard) -> np.ndarray:
 
 def _find_chessboard(gray, t: Chessboard, opt: FinderOptions):
     size = (t.cols, t.rows)
+    # FAST_CHECK rejects images without a board in milliseconds.
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
-    sides = [opt.detect_side] + ([opt.fallback_side] if opt.fallback_side > opt.detect_side else [])
-    found, corners, scale = False, None, (1.0, 1.0)
-    tried = set()
-    first = None
-    for side in sides:
-        small, sx, sy = reduce(gray, side)
-        if (sx, sy) in tried:
-            continue
-        tried.add((sx, sy))
-        first = first or (small, sx, sy)
-        found, corners = cv2.findChessboardCorners(small, size, flags=flags)
-        if found:
-            scale = (sx, sy)
-            break
+    small, sx, sy = reduce(gray, opt.detect_side)
+    found, corners = cv2.findChessboardCorners(small, size, flags=flags)
     if not found:
-        # The sector-based detector (Duda & Frese 2018) copes better with blur and uneven
-        # light; it runs on the first reduced copy only, to keep the time per image bounded.
-        small, sx, sy = first
+        # The sector-based detector (Duda & Frese 2018) copes better with blur, uneven light
+        # and small boards, and its time grows only linearly with the image.
+        small, sx, sy = reduce(gray, opt.fallback_side)
         sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE
         found, corners = cv2.findChessboardCornersSB(small, size, flags=sb_flags)
-        scale = (sx, sy)
+    scale = (sx, sy)
     if not found:
         return None, None, False, f"no {t.cols}x{t.rows} chessboard found"
     pts = _to_full(np.asarray(corners, dtype=np.float64).reshape(-1, 2), *scale)
@@ -204,7 +197,7 @@ def _charuco_detector(spec: str):
 
 
 def _find_charuco(gray, t: Charuco, opt: FinderOptions):
-    small, sx, sy = reduce(gray, 2 * opt.detect_side)
+    small, sx, sy = reduce(gray, 2 * opt.fallback_side)
     corners, ids, _, mids = _charuco_detector(t.spec).detectBoard(small)
     if ids is None or len(ids) == 0:
         nm = 0 if mids is None else len(mids)
@@ -269,7 +262,7 @@ def _april_detector():
 
 
 def _find_aprilgrid(gray, t: AprilGrid, opt: FinderOptions):
-    small, sx, sy = reduce(gray, 2 * opt.detect_side)
+    small, sx, sy = reduce(gray, 2 * opt.fallback_side)
     corners, tag_ids, _ = _april_detector().detectMarkers(small)
     if tag_ids is None or len(tag_ids) == 0:
         return None, None, False, "no tag36h11 tags found"
@@ -340,7 +333,7 @@ def _refine_circles(gray, pts, radius_px):
 
 
 def _find_circles(gray, t: CircleGrid, opt: FinderOptions):
-    small, sx, sy = reduce(gray, opt.detect_side)
+    small, sx, sy = reduce(gray, opt.fallback_side)
     flags = cv2.CALIB_CB_ASYMMETRIC_GRID if t.asymmetric else cv2.CALIB_CB_SYMMETRIC_GRID
     # OpenCV's default blob detector; the clustering grid finder copes better with
     # perspective, the plain one with clutter, so try both.

@@ -220,6 +220,35 @@ def _dilate_edges(lab: np.ndarray) -> np.ndarray:
     return lo != hi
 
 
+def _board_box(camera, pose, t, margin, w, h):
+    """Pixel columns ``[c0, c1)`` and rows ``[b0, b1)`` that can see the board: the bounding
+    box (plus 2 px) of its projected outline, sampled densely so that a distorted lens that
+    bows the edges is covered too. The whole image when the board reaches behind the camera
+    (its projection is then unbounded)."""
+    whole = (0, w, 0, h)
+    m = _default_margin(t) if margin is None else margin
+    x0, y0, x1, y1 = t.outline
+    x0, y0, x1, y1 = x0 - m, y0 - m, x1 + m, y1 + m
+    s = np.linspace(0.0, 1.0, 257)
+    edge = np.concatenate([
+        np.stack([x0 + (x1 - x0) * s, np.full_like(s, y0)], -1),
+        np.stack([x0 + (x1 - x0) * s, np.full_like(s, y1)], -1),
+        np.stack([np.full_like(s, x0), y0 + (y1 - y0) * s], -1),
+        np.stack([np.full_like(s, x1), y0 + (y1 - y0) * s], -1),
+    ])
+    X = np.concatenate([edge, np.zeros((edge.shape[0], 1))], axis=-1)
+    if np.any(pose.apply(X)[:, 2] <= 0):
+        return whole
+    uv = camera.project(X, pose)
+    if not np.all(np.isfinite(uv)):
+        return whole
+    c0 = int(np.clip(np.floor(uv[:, 0].min()) - 2, 0, w))
+    c1 = int(np.clip(np.ceil(uv[:, 0].max()) + 3, 0, w))
+    b0 = int(np.clip(np.floor(uv[:, 1].min()) - 2, 0, h))
+    b1 = int(np.clip(np.ceil(uv[:, 1].max()) + 3, 0, h))
+    return c0, c1, b0, b1
+
+
 def render(
     camera: Camera,
     target,
@@ -283,9 +312,11 @@ def render(
     offs = ((np.arange(S) + 0.5) / S - 0.5).astype(np.float64)
     ou, ov = np.meshgrid(offs, offs)
     sub = np.stack([ou.ravel(), ov.ravel()], axis=-1)  # (S^2, 2)
-    us = np.arange(w, dtype=np.float64)
-    for r0 in range(0, h, chunk_rows):
-        r1 = min(h, r0 + chunk_rows)
+    img[:] = lv[BACKGROUND]
+    c0, c1, b0, b1 = _board_box(camera, pose, t, margin, w, h)
+    us = np.arange(c0, c1, dtype=np.float64)
+    for r0 in range(b0, b1 if c1 > c0 else b0, chunk_rows):
+        r1 = min(b1, r0 + chunk_rows)
         a0, a1 = max(0, r0 - 1), min(h, r1 + 1)
         vv, uu = np.meshgrid(np.arange(a0, a1, dtype=np.float64), us, indexing="ij")
         uv = np.stack([uu, vv], axis=-1)
@@ -297,7 +328,7 @@ def render(
             samples = (pe[:, None, :] + sub[None, :, :]).reshape(-1, 2)
             sl = _labels_at(camera, pose, t, margin, samples).reshape(-1, S * S)
             val[edge] = lv[sl].mean(axis=1)
-        img[r0:r1] = val[r0 - a0 : r0 - a0 + (r1 - r0)]
+        img[r0:r1, c0:c1] = val[r0 - a0 : r0 - a0 + (r1 - r0)]
     if blur_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), sigmaX=float(blur_px), sigmaY=float(blur_px),
                                borderType=cv2.BORDER_REPLICATE)
