@@ -105,7 +105,8 @@ class Model:
         J_p : (..., 2, 3) array, only when ``jacobian``
             ``d m / d p_cam``.
         J_d : (..., 2, D) array, only when ``jacobian``
-            ``d m / d dist``.
+            ``d m / d dist``. Both are views on component-major storage (``J[..., i, j]``
+            contiguous); ``np.ascontiguousarray`` gives C order.
         """
         p = np.asarray(p_cam, dtype=np.float64)
         shape = p.shape[:-1]
@@ -120,9 +121,12 @@ class Model:
         if not jacobian:
             m[~valid] = np.nan
             return m, valid
-        J_p = np.empty(shape + (2, 3))
+        # Component-major storage, handed out as (..., 2, 3) / (..., 2, D) views: each
+        # J[..., i, j] slice is contiguous.
+        Jp = np.empty((2, 3, p.size // 3))
         for k, jk in enumerate(out[4]):
-            J_p[..., k // 3, k % 3] = jk.reshape(shape)
+            Jp[k // 3, k % 3] = jk
+        J_p = _trailing(Jp, shape)
         J_d = _trailing(out[5], shape)
         if not valid.all():
             m[~valid] = np.nan
