@@ -137,6 +137,10 @@ class Model:
     def _project_xyz(self, X, Y, Z, dist, jacobian):
         """Component kernel of :meth:`project` on flat ``(n,)`` arrays.
 
+        The hot path shared by :mod:`camcal.camera` and :mod:`camcal.optimize` (a stable
+        contract despite the underscore). Returned arrays are read-only by convention: they may
+        alias each other or the inputs (e.g. ``dmx/dY`` and ``dmy/dX`` can be one array).
+
         Returns ``(mx, my, valid, all_valid)`` and, with ``jacobian``, also the six entries
         ``(dmx/dX, dmx/dY, dmx/dZ, dmy/dX, dmy/dY, dmy/dZ)`` and ``J_d`` of shape ``(2, D, n)``.
         ``valid`` is the complete domain flag (a model with no value at some ``Z > 0`` clears
