@@ -276,3 +276,57 @@ def test_help_has_examples(cmd, capsys):
     assert e.value.code == 0
     text = capsys.readouterr().out
     assert "examples:" in text and "camcal" in text
+
+
+def test_fisheye_calibrate_and_undistort_to_a_pinhole_view(tmp_path):
+    from camcal.detect import detect
+    from camcal.synth import random_poses, render
+    from camcal.targets import parse
+
+    truth = camcal.Camera(
+        "fisheye",
+        K=[[280, 0, 322], [0, 281, 241], [0, 0, 1]],
+        dist=[0.05, -0.02, 0.004, -0.001],
+        image_size=(640, 480),
+    )
+    target = parse(SPEC)
+    paths = []
+    for i, pose in enumerate(random_poses(truth, target, 8, seed=3)):
+        paths.append(tmp_path / f"fe{i}.png")
+        cv2.imwrite(str(paths[-1]), render(truth, target, pose, blur_px=0.7, seed=i).image)
+    cam_file = tmp_path / "cameras.txt"
+    code, out, err = run(
+        "calibrate",
+        *paths,
+        "--target",
+        SPEC,
+        "--model",
+        "fisheye",
+        "-o",
+        cam_file,
+        "--workers",
+        "1",
+        "--json",
+    )
+    assert code == 0, err
+    d = json.loads(out)
+    for name, s in d["camera"]["sigma"].items():
+        assert abs(d["camera"]["parameters"][name] - truth[name]) <= 3 * s + 1e-9, name
+    assert "OPENCV_FISHEYE" in cam_file.read_text()
+    code, _, err = run("undistort", cam_file, *paths, "-o", tmp_path / "und", "--fov", "140")
+    assert code == 0, err
+    src = detect([str(p) for p in paths], SPEC, workers=1)
+    und = detect([str(tmp_path / "und" / p.name) for p in paths], SPEC, workers=1)
+    both = [(a, b) for a, b in zip(src, und, strict=True) if a.ok and b.ok]
+    assert len(both) >= 4
+
+    def bow(d):
+        g = d.pixels.reshape(6, 9, 2)
+        dev = []
+        for line in list(g) + list(g.transpose(1, 0, 2)):
+            c = line - line.mean(axis=0)
+            dev.append(c @ np.linalg.svd(c)[2][1])
+        return np.sqrt(np.mean(np.concatenate(dev) ** 2))
+
+    for a, b in both:
+        assert bow(a) > 1.0 and bow(b) < 0.1, (a.source, bow(a), bow(b))
