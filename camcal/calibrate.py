@@ -898,6 +898,13 @@ def _run(lens, params, free, aspect, obs, R, t, loss, **kw) -> tuple[LMResult, R
     return res, prob
 
 
+def _final_residuals(prob: ReprojectionProblem, res: LMResult) -> np.ndarray:
+    """Residuals at the solution in the problem's order (kept by the solver when it has them)."""
+    if res.residuals is not None:
+        return res.residuals
+    return prob.residuals(res.z, res.R, res.t)[0]
+
+
 def refine(lens: Model, params: np.ndarray, free: Sequence[str], aspect: bool,
            obs: Observations, R: np.ndarray, t: np.ndarray, loss: Loss,
            stages: bool = True, max_iterations: int = 100):
@@ -996,8 +1003,7 @@ def summarise(views: Views, lens: Model, params, obs: Observations, R, t, res: L
         poses[i] = _pose(R[k], t[k])
     residuals = [np.full((X.shape[0], 2), np.nan) for X in views.object_points]
     r_used = np.empty((obs.X.shape[0], 2))
-    r_sorted, _ = prob.residuals(res.z, res.R, res.t)
-    r_used[prob.order] = r_sorted
+    r_used[prob.order] = _final_residuals(prob, res)
     counts = [views.object_points[i].shape[0] for i in obs.views]
     if sum(counts) == obs.X.shape[0]:
         r_all = r_used  # no corner was rejected: the problem holds every corner, in order
@@ -1147,7 +1153,7 @@ def calibrate(
         raise CalibrationError(f"the refinement could not start: {res.message}")
     if robust_loss is not None:
         if not (isinstance(robust, Loss) or isinstance(robust, tuple | list)):
-            r, _ = prob.residuals(res.z, res.R, res.t)
+            r = _final_residuals(prob, res)
             robust_loss = type(robust_loss)(2.0 * max(robust_sigma(r[res.used]), 1e-6))
         params, R, t, res, prob, more = refine(lens, params, free, aspect, obs, R, t,
                                                robust_loss, False, max_iterations)
@@ -1159,9 +1165,8 @@ def calibrate(
         # A few rounds: removing the gross outliers sharpens the fit and the noise estimate,
         # which can expose smaller ones.
         for _ in range(_OUTLIER_ROUNDS):
-            r_sorted, _ = prob.residuals(res.z, res.R, res.t)
-            r = np.empty_like(r_sorted)
-            r[prob.order] = r_sorted
+            r = np.empty((prob.n_obs, 2))
+            r[prob.order] = _final_residuals(prob, res)
             bad, bad_views, why = reject_outliers(obs, r, outlier_threshold)
             if not (np.any(bad) or bad_views):
                 break

@@ -81,7 +81,9 @@ def marginal_covariance(problem: ReprojectionProblem, result: LMResult) -> Margi
     if np.all(w[used] == 1.0):
         rss = 2.0 * result.cost  # least squares: the cost is half the residual sum of squares
     else:
-        r, _ = problem.residuals(result.z, result.R, result.t)
+        r = result.residuals
+        if r is None:
+            r, _ = problem.residuals(result.z, result.R, result.t)
         rss = float(np.sum(w[:, None] * np.where(used[:, None], r, 0.0) ** 2))
     sigma = float(np.sqrt(rss / dof)) if dof > 0 else float("nan")
     cov = np.full_like(S, np.nan)

@@ -427,6 +427,8 @@ class LMResult:
         The final IRLS weights.
     normal_equations : NormalEquations or None
         Undamped, at the final point (for the covariance).
+    residuals : (M, 2) array or None
+        At the final point, in the problem's (view-sorted) order; zeros for unused rows.
     """
 
     z: np.ndarray
@@ -442,6 +444,7 @@ class LMResult:
     used: np.ndarray = field(repr=False)
     weights: np.ndarray = field(repr=False)
     normal_equations: NormalEquations | None = field(default=None, repr=False)
+    residuals: np.ndarray | None = field(default=None, repr=False)
 
 
 _MESSAGES = {
@@ -623,5 +626,6 @@ def solve(
             ne = normal_equations_local(problem, r, J, w)
     # otherwise ne is already at the final point (a gradient stop, or a rejected last trial)
     success = status in ("gradient", "cost", "step")
+    r = np.where(used[:, None], r, 0.0) if not all_used else r
     return LMResult(z, R, t, cost, initial_cost, it, n_eval, status, _MESSAGES[status], success,
-                    used, w, ne)
+                    used, w, ne, r)
