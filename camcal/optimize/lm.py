@@ -340,14 +340,18 @@ def normal_equations_local(problem: ReprojectionProblem, r, J, w) -> NormalEquat
         rpad = np.zeros((2, V, problem.n_max))
         rpad[:, problem.view, problem.slot] = rT
         rT = rpad
-    G = np.zeros((V, K, K))
-    g = np.zeros((V, K))
+    # U and its gradient from all rows at once (one GEMM); per view only the pose rows,
+    # (V, 6, K) products that give W_v^T and V_v together.
+    JS = JT[:S].reshape(S, -1)
+    U = JS @ JS.T
+    g_shared = -(JS @ rT.reshape(-1))
+    Gp = np.zeros((V, 6, K))
+    g_pose = np.zeros((V, 6))
     for c in range(2):
         A = JT[:, c].reshape(K, V, -1).transpose(1, 0, 2)  # (V, K, n_max) blocks
-        G += np.matmul(A, A.transpose(0, 2, 1))
-        g -= np.matmul(A, rT[c].reshape(V, -1, 1))[..., 0]
-    return NormalEquations(G[:, :S, :S].sum(axis=0), G[:, :S, S:], G[:, S:, S:],
-                           g[:, :S].sum(axis=0), g[:, S:])
+        Gp += np.matmul(A[:, S:], A.transpose(0, 2, 1))
+        g_pose -= np.matmul(A[:, S:], rT[c].reshape(V, -1, 1))[..., 0]
+    return NormalEquations(U, Gp[:, :, :S].transpose(0, 2, 1), Gp[:, :, S:], g_shared, g_pose)
 
 
 def schur_reduce(ne: NormalEquations, damp_shared=None, damp_pose=None):
