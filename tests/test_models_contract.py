@@ -231,3 +231,33 @@ def test_bad_points_raise(name):
         cam.unproject(np.zeros((4, 3)))
     with pytest.raises(InputError, match="numeric"):
         cam.project([["a", "b", "c"]])
+
+
+@pytest.mark.parametrize(
+    "name, dist",
+    [
+        ("opencv4", [-0.6, 0.08, 0.0, 0.0]),  # folds at r = 0.806 and rises again from r = 1.96
+        ("opencv5", [-0.5, 0.05, 0.001, 0.0, 0.002]),
+        ("opencv8", [-0.6, 0.08, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0]),
+    ],
+)
+def test_outer_branch_is_flagged(name, dist):
+    """Beyond the radial fold a polynomial lens rises again: the Newton solution there maps
+    back to the pixel exactly but is the wrong ray, so unprojection must flag it."""
+    lens = models.get(name)
+    dist = np.array(dist)
+    rmax = lens.fold_radius(dist)
+    assert np.isfinite(rmax)
+    rng = np.random.default_rng(8)
+    m = rng.uniform(-4, 4, size=(3000, 2))
+    xy, ok = lens.undistort(m, dist)
+    assert ok.any() and not ok.all()
+    assert (np.hypot(xy[ok, 0], xy[ok, 1]) < rmax).all()
+    assert np.isnan(xy[~ok]).all()
+    np.testing.assert_allclose(lens.distort(xy[ok], dist), m[ok], rtol=0, atol=1e-12)
+    # every distorted radius inside the first lobe is inverted, on the inner branch
+    r = np.linspace(0, 0.999 * rmax, 200)
+    inner = lens.distort(np.c_[r, np.zeros_like(r)], dist)
+    back, ok = lens.undistort(inner, dist)
+    assert ok.all()
+    np.testing.assert_allclose(back[:, 0], r, rtol=0, atol=1e-11)

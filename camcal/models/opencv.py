@@ -21,10 +21,13 @@ intrinsic core (``cv2.projectPoints`` ignores ``K[0, 1]``; camcal applies it in
 
 from __future__ import annotations
 
+import functools
 from typing import ClassVar
 
 import numpy as np
+from numpy.polynomial import polynomial as P
 
+from camcal.models._solve import smallest_positive_root
 from camcal.models.base import PerspectiveModel, register
 
 __all__ = ["OpenCVModel", "tilt_matrix"]
@@ -86,13 +89,53 @@ def tilt_matrix(tau_x: float, tau_y: float, derivatives: bool = False):
     return T, dT_dx, dT_dy
 
 
+@functools.lru_cache(maxsize=64)
+def _fold_radius(k1, k2, k3, k4, k5, k6) -> float:
+    num = np.array([1.0, k1, k2, k3])
+    den = np.array([1.0, k4, k5, k6])
+    # d (r c(r^2)) / dr = Q(u) / den(u)^2 with u = r^2 and
+    # Q = num den + 2 u (num' den - num den'); the radial map folds where Q first vanishes.
+    cross = P.polysub(P.polymul(P.polyder(num), den), P.polymul(num, P.polyder(den)))
+    Q = P.polyadd(P.polymul(num, den), P.polymul([0.0, 2.0], cross))
+    u = min(smallest_positive_root(Q), smallest_positive_root(den))
+    return float(np.sqrt(u))
+
+
 class OpenCVModel(PerspectiveModel):
     """Brown-Conrady distortion as ``cv2.projectPoints``, first ``n_coeffs`` coefficients.
 
     Subclassed once per coefficient count by :func:`_declare`; not registered itself.
+
+    Projection is defined for every ``Z > 0`` exactly as OpenCV's. Unprojection is restricted
+    to the lens's physical branch: ideal radii below :meth:`fold_radius`, where the radial
+    map ``r c(r)`` stops increasing (or the rational denominator vanishes). Strong polynomial
+    fits (``k1 < 0 < k2``) rise again far outside the image; a Newton solution on that outer
+    branch reproduces the pixel exactly yet is the wrong ray, so it is flagged, not returned.
     """
 
     n_coeffs: ClassVar[int] = 14
+
+    def fold_radius(self, dist: np.ndarray) -> float:
+        """Ideal radius ``sqrt(x^2 + y^2)`` where the radial part first folds (``inf``: never).
+
+        The tangential, thin-prism and tilt terms are small perturbations and are left out.
+        """
+        d = np.zeros(8)
+        n = min(self.n_coeffs, 8)
+        d[:n] = np.asarray(dist, dtype=np.float64)[:n]
+        k1, k2, _, _, k3, k4, k5, k6 = (float(v) for v in d)
+        return _fold_radius(k1, k2, k3, k4, k5, k6)
+
+    def undistort(self, m, dist):
+        """Newton inverse (see :meth:`PerspectiveModel.undistort`) on the physical branch only:
+        solutions at or beyond :meth:`fold_radius` are flagged and NaN."""
+        xy, ok = super().undistort(m, dist)
+        rmax = self.fold_radius(dist)
+        if np.isfinite(rmax):
+            with np.errstate(invalid="ignore"):
+                ok &= np.sum(xy * xy, axis=-1) < rmax * rmax
+            xy[~ok] = np.nan
+        return xy, ok
 
     def _distort_xy(self, x, y, dist, jacobian):
         n = self.n_coeffs
