@@ -342,7 +342,7 @@ def normal_equations_local(problem: ReprojectionProblem, r, J, w) -> NormalEquat
         rT = rpad
     # U and its gradient from all rows at once (one GEMM); per view only the pose rows,
     # (V, 6, K) products that give W_v^T and V_v together.
-    JS = JT[:S].reshape(S, -1)
+    JS = JT[:S].reshape(S, JT[0].size)  # explicit width: S may be 0 (all intrinsics fixed)
     U = JS @ JS.T
     g_shared = -(JS @ rT.reshape(-1))
     Gp = np.zeros((V, 6, K))
