@@ -241,3 +241,14 @@ def test_undetermined_combination_is_named():
     assert len(out) == 1
     assert "fx" in out[0][0] and "fy" in out[0][0] and "cx" not in out[0][0]
     assert undetermined_combinations(np.eye(3), ["a", "b", "c"]) == []
+
+
+def test_pose_only_problem_with_every_intrinsic_fixed():
+    cam, prob, R, t = _scene(n_views=3)
+    p = ReprojectionProblem(prob.lens, cam.params, np.zeros((5, 0)), prob.X, prob.uv, prob.view,
+                            prob.n_views)
+    rng = np.random.default_rng(4)
+    res = solve(p, np.zeros(0), so3.exp(rng.normal(0, 0.02, (3, 3))) @ R, t + 0.01)
+    assert res.success and res.cost < 1e-16
+    np.testing.assert_allclose(res.t, t, atol=1e-9)
+    assert marginal_covariance(p, res).covariance.shape == (0, 0)
