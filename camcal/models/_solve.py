@@ -149,9 +149,11 @@ def _newton_2d_block(fun, tx, ty, x0, y0, x_out, y_out, ok_out):
         step = np.abs(dx) + np.abs(dy)
         small = step <= _STEP_TOL * (1.0 + np.abs(xa) + np.abs(ya))
         done = (small | (res == 0)) & (det > 0)
-        bad = ~np.isfinite(step)
+        # Converged onto an orientation-reversing solution (beyond a fold): give up now.
+        bad = ~np.isfinite(step) | (small & (det <= 0))
         if lam is not None:
-            bad |= lam < 1e-12
+            # 20 halvings without progress: a local minimum of |F - t| (a fold), not a root.
+            bad |= lam < 1e-6
             dx *= lam
             dy *= lam
         xn = xa - dx
