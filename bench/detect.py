@@ -4,7 +4,9 @@ For each image size (1280x960 and 4000x3000) 20 views of a 9x6 board are rendere
 mildly distorted lens (blur 0.7 px, noise 2 grey levels), plus 5 images with no board
 (grey noise, a dark frame, rectangle clutter, smooth texture, a board of the wrong size).
 Printed per method: detection rate, corner error RMS / max against the true corners (pixels),
-median time per image and throughput (images per second). Methods:
+median time per image, throughput from the median (workers / median seconds; the issue's
+figure) and from the wall clock (images / total seconds, which one slow image dominates).
+Methods:
 
 * ``camcal``       : ``camcal.detect`` with its process pool (one worker per core);
 * ``camcal x1``    : the same on one core (``workers=1``);
@@ -117,19 +119,21 @@ def run_opencv(name, fn, images, truths):
         if c is not None:
             found += 1
             errs.append(corner_errors(c, truth, either_order=True))
-    return row(name, found, len(images), errs, times, sum(times))
+    return row(name, found, len(images), errs, times, sum(times), 1)
 
 
 def run_camcal(name, images, truths, workers):
     t0 = time.perf_counter()
     dets = camcal.detect(images, SPEC, workers=workers)
+    used = min(len(images), workers or mp.cpu_count())
     wall = time.perf_counter() - t0
     errs = [corner_errors(d.pixels, t[d.ids], either_order=False)
             for d, t in zip(dets, truths, strict=True) if d.ok]
-    return row(name, sum(d.ok for d in dets), len(images), errs, [d.seconds for d in dets], wall)
+    return row(name, sum(d.ok for d in dets), len(images), errs, [d.seconds for d in dets], wall,
+               used)
 
 
-def row(name, found, n, errs, times, wall):
+def row(name, found, n, errs, times, wall, workers):
     e = np.concatenate(errs) if errs else np.array([np.nan])
     return {
         "method": name,
@@ -137,16 +141,18 @@ def row(name, found, n, errs, times, wall):
         "rms": float(np.sqrt(np.mean(e**2))),
         "max": float(np.max(e)),
         "median_s": float(np.median(times)),
-        "ips": n / wall,
+        "ips": workers / float(np.median(times)),
+        "ips_wall": n / wall,
     }
 
 
 def print_table(title, rows):
     print(f"\n{title}")
-    print(f"{'method':<12} {'found %':>8} {'RMS px':>8} {'max px':>8} {'median s':>9} {'img/s':>8}")
+    print(f"{'method':<12} {'found %':>8} {'RMS px':>8} {'max px':>8} {'median s':>9} "
+          f"{'img/s':>8} {'wall img/s':>11}")
     for r in rows:
         print(f"{r['method']:<12} {r['rate']:>8.1f} {r['rms']:>8.4f} {r['max']:>8.4f} "
-              f"{r['median_s']:>9.4f} {r['ips']:>8.2f}")
+              f"{r['median_s']:>9.4f} {r['ips']:>8.1f} {r['ips_wall']:>11.1f}")
 
 
 def bench_size(w, h, n_views, seed):
@@ -171,9 +177,10 @@ def bench_size(w, h, n_views, seed):
     ]
     print_table(f"{w}x{h}: {n_views} rendered boards (blur 0.7 px, noise 2)", rows)
     by = {r["method"]: r for r in rows}
-    ratio = by["camcal"]["ips"] / by["cv classic"]["ips"]
-    print(f"throughput camcal / cv classic = {ratio:.2f}x "
-          f"(one core: {by['camcal x1']['ips'] / by['cv classic']['ips']:.2f}x)")
+    c, c1, cv = by["camcal"], by["camcal x1"], by["cv classic"]
+    print(f"throughput camcal / cv classic = {c['ips'] / cv['ips']:.2f}x from medians "
+          f"({c['ips_wall'] / cv['ips_wall']:.2f}x wall clock; one core "
+          f"{c1['ips'] / cv['ips']:.2f}x / {c1['ips_wall'] / cv['ips_wall']:.2f}x)")
     return rows
 
 
