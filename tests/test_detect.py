@@ -142,3 +142,20 @@ def test_detect_rejects_bad_arguments(views):
 
 def test_camcal_detect_is_the_function():
     assert callable(camcal.detect) and camcal.detect is detect
+
+
+@pytest.mark.parametrize("legacy", [False, True])
+def test_charuco_legacy_pattern_is_detected_with_the_right_ids(cam, legacy):
+    """An even number of rows is where OpenCV's legacy pattern differs from the current one."""
+    t = parse("charuco:6x6:0.03:0.022:DICT_4X4_50" + (":legacy" if legacy else ""))
+    pose = random_poses(cam, t, 1, seed=4, fill=(0.5, 0.6))[0]
+    r = render(cam, t, pose, blur_px=0.6, noise=1.5)
+    d = detect_one(r.image, t)
+    assert d.ok, d.reason
+    assert d.n >= 20
+    assert np.linalg.norm(d.pixels - r.pixels[d.ids], axis=1).max() < 0.5
+    # the other pattern's detector must not read this board as itself with the same ids
+    other = parse("charuco:6x6:0.03:0.022:DICT_4X4_50" + ("" if legacy else ":legacy"))
+    e = detect_one(r.image, other)
+    if e.ok:
+        assert np.linalg.norm(e.pixels - r.pixels[e.ids], axis=1).max() > 1.0

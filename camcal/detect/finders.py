@@ -166,10 +166,13 @@ def _find_chessboard(gray, t: Chessboard, opt: FinderOptions):
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
     small, sx, sy = reduce(gray, opt.detect_side)
     found, corners = cv2.findChessboardCorners(small, size, flags=flags)
-    if not found:
-        # The sector-based detector (Duda & Frese 2018) copes better with blur, uneven light
-        # and small boards, and its time grows only linearly with the image.
-        small, sx, sy = reduce(gray, opt.fallback_side)
+    # The sector-based detector (Duda & Frese 2018) copes better with blur, uneven light,
+    # steep tilts and small boards, and its time grows only linearly with the image: tried
+    # on the same small copy, then on a larger one.
+    for side in (opt.detect_side, opt.fallback_side):
+        if found:
+            break
+        small, sx, sy = reduce(gray, side)
         sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE
         found, corners = cv2.findChessboardCornersSB(small, size, flags=sb_flags)
     scale = (sx, sy)
