@@ -386,10 +386,7 @@ def _pose(R: np.ndarray, t: np.ndarray) -> Pose:
     """A Pose from the optimiser's rotations, which are orthonormal by construction (products
     of exact exponentials): skips the per-pose re-validation, which costs more than the whole
     refinement step per view."""
-    pose = object.__new__(Pose)
-    object.__setattr__(pose, "R", np.array(R, dtype=np.float64))
-    object.__setattr__(pose, "t", np.array(t, dtype=np.float64))
-    return pose
+    return Pose._trusted(R, t)
 
 
 def _image_centre(size) -> np.ndarray:

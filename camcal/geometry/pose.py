@@ -50,6 +50,16 @@ class Pose:
 
     # --- constructors -------------------------------------------------------------------
     @classmethod
+    def _trusted(cls, R: np.ndarray, t: np.ndarray) -> Pose:
+        """A pose from a rotation known to be orthonormal (e.g. a product of exact exponentials
+        inside the optimiser), skipping the validation that costs more than the optimiser's
+        whole per-view step. Internal: public constructors always validate."""
+        pose = object.__new__(cls)
+        object.__setattr__(pose, "R", np.array(R, dtype=np.float64))
+        object.__setattr__(pose, "t", np.array(t, dtype=np.float64).reshape(3))
+        return pose
+
+    @classmethod
     def identity(cls) -> Pose:
         """The identity transform."""
         return cls(np.eye(3), np.zeros(3))

@@ -82,7 +82,9 @@ def _solve_b(V: np.ndarray, free: list[int], n_views: int) -> np.ndarray:
         raise DegenerateError(
             f"{n_views} view(s) give {Vs.shape[0]} constraints on {len(free) - 1} unknowns"
         )
-    _, s, Vt = np.linalg.svd(Vs, full_matrices=True)
+    # The full V^T is needed only when there are fewer rows than unknowns (its last rows span
+    # the null space); otherwise the thin SVD avoids a 2V x 2V factor.
+    _, s, Vt = np.linalg.svd(Vs, full_matrices=Vs.shape[0] < Vs.shape[1])
     s_full = np.zeros(len(free))
     s_full[: s.size] = s
     if s_full[-2] <= 1e-7 * s_full[0]:
