@@ -93,8 +93,15 @@ def _worker_init():
     cv2.setNumThreads(0)
 
 
+# Image lists handed to forked workers by inheritance (copy-on-write) instead of pickling
+# megabytes per image through a pipe; keyed so that concurrent detect() calls do not mix.
+_INHERITED: dict[int, list] = {}
+
+
 def _job(args):
-    k, image, spec, source, options = args
+    k, image, spec, source, options, token = args
+    if token is not None:
+        image = _INHERITED[token][k]
     return k, detect_one(image, spec, source, options)
 
 
@@ -107,7 +114,7 @@ def detect(
 ) -> list[Detection]:
     """Find a calibration target in each image.
 
-    Each image is first searched on a copy reduced to about 1000 pixels (bounded time on
+    Each image is first searched on a copy reduced to about 640 pixels (bounded time on
     empty, dark or huge images), then its points are refined with ``cv2.cornerSubPix`` at full
     resolution (see :mod:`camcal.detect.finders`). A failure on one image (missing file, not an
     image, no board) becomes ``ok=False`` with a ``reason``; the other images still finish.
@@ -153,7 +160,7 @@ def detect(
         raise InputError(f"workers must be a positive integer, got {workers!r}")
     workers = min(int(workers), max(1, n))
     out: list[Detection | None] = [None] * n
-    jobs = [(k, im, t.spec, k, options) for k, im in enumerate(items)]
+    jobs = [(k, im, t.spec, k, options, None) for k, im in enumerate(items)]
     if workers == 1:
         for done, job in enumerate(jobs, start=1):
             k, d = _job(job)
@@ -162,11 +169,20 @@ def detect(
                 progress(done, n, d)
         return out
     ctx = _pool_context()
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as ex:
-        futures = [ex.submit(_job, job) for job in jobs]
-        for done, fut in enumerate(as_completed(futures), start=1):
-            k, d = fut.result()
-            out[k] = d
-            if progress is not None:
-                progress(done, n, d)
+    token = None
+    if ctx.get_start_method() == "fork":
+        token = id(items)
+        _INHERITED[token] = items
+        jobs = [(k, None, t.spec, k, options, token) for k in range(n)]
+    try:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                 initializer=_worker_init) as ex:
+            futures = [ex.submit(_job, job) for job in jobs]
+            for done, fut in enumerate(as_completed(futures), start=1):
+                k, d = fut.result()
+                out[k] = d
+                if progress is not None:
+                    progress(done, n, d)
+    finally:
+        _INHERITED.pop(token, None)
     return out
