@@ -51,14 +51,18 @@ class FinderOptions:
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
 
 
-def reduce(gray: np.ndarray, max_side: int) -> tuple[np.ndarray, float, float]:
+def _factor(shape, max_side: int) -> int:
+    return max(1, int(np.ceil(max(shape) / max_side)))
+
+
+def reduce(gray: np.ndarray, max_side: int, factor: int | None = None):
     """Box-averaged copy reduced by the smallest integer factor ``k`` that brings the long side
     to at most ``max_side``; returns ``(small, 1/k, 1/k)`` (the image itself when already
     small). An integer factor keeps OpenCV's area resampling on its fast path and makes the
     pixel mapping exact: small pixel ``i`` averages full pixels ``k i .. k i + k - 1`` (a few
     trailing rows/columns are dropped)."""
     h, w = gray.shape
-    k = int(np.ceil(max(h, w) / max_side))
+    k = _factor(gray.shape, max_side) if factor is None else int(factor)
     if k <= 1:
         return gray, 1.0, 1.0
     sw, sh = w // k, h // k
@@ -162,17 +166,22 @@ def _canonical_chessboard(gray, P: np.ndarray, t: Chessboard) -> np.ndarray:
 
 def _find_chessboard(gray, t: Chessboard, opt: FinderOptions):
     size = (t.cols, t.rows)
-    # FAST_CHECK rejects images without a board in milliseconds.
-    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
+    # FAST_CHECK rejects images without a board in milliseconds. No adaptive threshold and no
+    # normalisation here: they find no more boards on the small copy but can make a hard view
+    # cost half a second (the classic search retries every threshold and dilation); the
+    # sector-based detector below covers those views.
+    flags = cv2.CALIB_CB_FAST_CHECK
     small, sx, sy = reduce(gray, opt.detect_side)
     found, corners = cv2.findChessboardCorners(small, size, flags=flags)
     # The sector-based detector (Duda & Frese 2018) copes better with blur, uneven light,
     # steep tilts and small boards, and its time grows only linearly with the image: tried
     # on the same small copy, then on a larger one.
-    for side in (opt.detect_side, opt.fallback_side):
+    k1 = _factor(gray.shape, opt.detect_side)
+    k2 = _factor(gray.shape, opt.fallback_side)
+    for k in (k1, k2 if k2 < k1 else max(1, k1 - 1)):  # the second copy is always finer
         if found:
             break
-        small, sx, sy = reduce(gray, side)
+        small, sx, sy = reduce(gray, 0, factor=k)
         sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE
         found, corners = cv2.findChessboardCornersSB(small, size, flags=sb_flags)
     scale = (sx, sy)
