@@ -241,13 +241,15 @@ def drop_inconsistent(pixels, obj, radius, tol_px=0.75, min_neighbours=6):
     """NaN out points that disagree with their neighbours.
 
     Each point is predicted by a homography (least median of squares, so a wrong neighbour
-    does not spoil it) fitted to the other points within ``radius`` on the board; lens
-    distortion is negligible over such a patch. A point farther than ``tol_px`` from its
-    prediction converged onto the wrong feature.
+    does not spoil it) fitted to the other points within ``radius`` on the board. A point
+    farther from its prediction than ``max(tol_px, 4 x the median miss over the image)``
+    converged onto the wrong feature; the median term absorbs what a homography cannot
+    model over the patch (strong lens distortion, a fisheye).
     """
     out = pixels.copy()
     fin = np.all(np.isfinite(pixels), axis=1)
     d_obj = np.linalg.norm(obj[:, None, :2] - obj[None, :, :2], axis=-1)
+    miss = np.full(pixels.shape[0], np.nan)
     for i in np.flatnonzero(fin):  # one small fit per point, not per pixel
         nb = fin & (d_obj[i] <= radius)
         nb[i] = False
@@ -257,8 +259,10 @@ def drop_inconsistent(pixels, obj, radius, tol_px=0.75, min_neighbours=6):
         if H is None:
             continue
         q = H @ np.array([obj[i, 0], obj[i, 1], 1.0])
-        if abs(q[2]) < 1e-12 or np.linalg.norm(q[:2] / q[2] - pixels[i]) > tol_px:
-            out[i] = np.nan
+        miss[i] = np.inf if abs(q[2]) < 1e-12 else np.linalg.norm(q[:2] / q[2] - pixels[i])
+    if np.any(np.isfinite(miss)):
+        tol = max(tol_px, 4.0 * float(np.median(miss[np.isfinite(miss)])))
+        out[~(np.isnan(miss) | (miss <= tol))] = np.nan
     return out
 
 
