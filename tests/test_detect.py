@@ -159,3 +159,26 @@ def test_charuco_legacy_pattern_is_detected_with_the_right_ids(cam, legacy):
     e = detect_one(r.image, other)
     if e.ok:
         assert np.linalg.norm(e.pixels - r.pixels[e.ids], axis=1).max() > 1.0
+
+
+def test_detection_through_a_fisheye_lens():
+    """Corners seen through a Kannala-Brandt fisheye land on the model's projection."""
+    if "fisheye" not in camcal.models.names():
+        pytest.skip("fisheye model not registered")
+    K = np.array([[300.0, 0, 399.5], [0, 300.0, 299.5], [0, 0, 1]])
+    cam = camcal.Camera("fisheye", K=K, dist=[0.05, -0.01, 0.002, 0.0], image_size=(800, 600))
+    t = parse(SPECS["chessboard"])
+    rs = [render(cam, t, p, blur_px=0.7, noise=2.0) for p in random_poses(cam, t, 2, seed=1)]
+    for r, d in zip(rs, detect([r.image for r in rs], t, workers=1), strict=True):
+        assert d.ok, d.reason
+        err = np.linalg.norm(d.pixels - r.pixels[d.ids], axis=1)
+        assert np.sqrt(np.mean(err**2)) < 0.08 and err.max() < 0.3
+
+
+def test_a_huge_empty_image_is_rejected_quickly():
+    rng = np.random.default_rng(0)
+    big = rng.integers(115, 126, (4000, 6000), dtype=np.uint8)
+    for spec in (SPECS["chessboard"], SPECS["aprilgrid"]):
+        d = detect_one(big, spec)
+        assert not d.ok and d.image_size == (6000, 4000)
+        assert d.seconds < 1.0, (spec, d.seconds)
