@@ -182,3 +182,24 @@ def test_a_huge_empty_image_is_rejected_quickly():
         d = detect_one(big, spec)
         assert not d.ok and d.image_size == (6000, 4000)
         assert d.seconds < 1.0, (spec, d.seconds)
+
+
+def test_render_detect_calibrate_recovers_the_camera():
+    """End to end: rendered views -> camcal.detect -> camcal.calibrate gives back the lens."""
+    if "opencv5" not in camcal.models.names() or not hasattr(camcal, "calibrate"):
+        pytest.skip("opencv5 model or calibrate() not available")
+    K = np.array([[820.0, 0, 402.3], [0, 818.0, 297.1], [0, 0, 1]])
+    true = camcal.Camera("opencv5", K=K, dist=[-0.2, 0.08, 0.0005, -0.0004, 0.0],
+                         image_size=(800, 600))
+    t = parse(SPECS["chessboard"])
+    rs = [render(true, t, p, blur_px=0.7, noise=2.0, seed=k)
+          for k, p in enumerate(random_poses(true, t, 12, seed=7))]
+    dets = detect([r.image for r in rs], t)
+    assert all(d.ok for d in dets)
+    res = camcal.calibrate([d.object_points for d in dets], [d.pixels for d in dets], (800, 600),
+                           model="opencv5")
+    assert res.rms < 0.08
+    got = res.camera
+    np.testing.assert_allclose(got.K[[0, 1], [0, 1]], [820.0, 818.0], rtol=3e-3)
+    np.testing.assert_allclose(got.K[:2, 2], [402.3, 297.1], atol=0.5)
+    np.testing.assert_allclose(got.dist[:2], [-0.2, 0.08], atol=0.02)
