@@ -203,3 +203,30 @@ def test_render_detect_calibrate_recovers_the_camera():
     np.testing.assert_allclose(got.K[[0, 1], [0, 1]], [820.0, 818.0], rtol=3e-3)
     np.testing.assert_allclose(got.K[:2, 2], [402.3, 297.1], atol=0.5)
     np.testing.assert_allclose(got.dist[:2], [-0.2, 0.08], atol=0.02)
+
+
+def test_a_crashing_worker_costs_only_its_own_image(monkeypatch):
+    """A worker that dies (as when OpenCV segfaults) or raises fails that image only."""
+    import multiprocessing as mp
+    import os
+    import sys
+
+    if "fork" not in mp.get_all_start_methods():
+        pytest.skip("needs fork so the workers see the patched function")
+    pipeline = sys.modules["camcal.detect.pipeline"]
+    real = pipeline.detect_one
+
+    def flaky(image, spec, source=0, options=None):
+        if source == 1:
+            os._exit(3)
+        if source == 2:
+            raise RuntimeError("kaboom")
+        return real(image, spec, source, options)
+
+    monkeypatch.setattr(pipeline, "detect_one", flaky)
+    ims = [np.full((60, 80), 128, np.uint8)] * 5
+    dets = detect(ims, SPECS["chessboard"], workers=2)
+    assert [d.source for d in dets] == [0, 1, 2, 3, 4]
+    assert "process died" in dets[1].reason
+    assert "RuntimeError: kaboom" in dets[2].reason
+    assert all("no 9x6 chessboard" in dets[k].reason for k in (0, 3, 4))

@@ -7,6 +7,7 @@ import os
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 
 import cv2
 import numpy as np
@@ -102,7 +103,24 @@ def _job(args):
     k, image, spec, source, options, token = args
     if token is not None:
         image = _INHERITED[token][k]
-    return k, detect_one(image, spec, source, options)
+    try:
+        return k, detect_one(image, spec, source, options)
+    except Exception as exc:  # noqa: BLE001 - one odd image must not cost the others' results
+        src = os.fspath(image) if isinstance(image, (str, os.PathLike)) else source
+        return k, Detection(src, None, ok=False, target=spec,
+                            reason=f"internal error on this image: {type(exc).__name__}: {exc}")
+
+
+def _isolated(job, image, ctx, spec) -> Detection:
+    """Run one job in a fresh one-worker pool; a Detection with a reason if it dies too."""
+    try:
+        with ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_worker_init) as ex:
+            return ex.submit(_job, job).result()[1]
+    except BrokenProcessPool:
+        src = os.fspath(image) if isinstance(image, (str, os.PathLike)) else job[0]
+        return Detection(src, None, ok=False, target=spec,
+                         reason="the detection worker process died on this image "
+                                "(OpenCV crashed or the system ran out of memory)")
 
 
 def detect(
@@ -177,9 +195,15 @@ def detect(
     try:
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                  initializer=_worker_init) as ex:
-            futures = [ex.submit(_job, job) for job in jobs]
+            futures = {ex.submit(_job, job): job[0] for job in jobs}
             for done, fut in enumerate(as_completed(futures), start=1):
-                k, d = fut.result()
+                try:
+                    k, d = fut.result()
+                except BrokenProcessPool:
+                    # A worker died (OpenCV crashed, or the OS killed it) and took the pool
+                    # with it: rerun this image alone, so only the culprit fails.
+                    k = futures[fut]
+                    d = _isolated(jobs[k], items[k], ctx, t.spec)
                 out[k] = d
                 if progress is not None:
                     progress(done, n, d)
