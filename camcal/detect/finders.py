@@ -1,15 +1,25 @@
 """Per-target finders: OpenCV's detectors on a reduced copy, refinement at full resolution.
 
 Every finder takes a uint8 grey image and a :class:`~camcal.targets.Target` and returns
-``(ids, pixels, ambiguous, reason)``. Detection runs on a copy reduced to at most
-``detect_side`` pixels on its long side (bounded time on huge, empty or dark images: OpenCV's
-chessboard search is super-linear in the number of quads), then each point is refined with
-``cv2.cornerSubPix`` (Forstner-style least squares on the image gradient: each pixel ``q`` in
-the window contributes ``grad I(q) . (q - p) = 0``) at full resolution, with a window sized from
-the local scale of the board so that it never reaches a neighbouring feature.
+``(ids, pixels, ambiguous, reason)``. Detection runs on box-reduced copies (integer factor):
 
-Coordinates between the reduced and the full image map by the pixel-centre convention:
-``u_full = (u_small + 0.5) / s - 0.5``.
+* chessboard: OpenCV's classic quad search (``findChessboardCorners`` with FAST_CHECK only) on
+  a copy of at most ``detect_side`` (640) pixels, then the sector-based detector
+  (``findChessboardCornersSB``, Duda & Frese, BMVC 2018) on that copy and on a finer one of at
+  most ``fallback_side`` (1024) pixels; the classic search is super-linear in the number of
+  quads and can take seconds on board-like clutter at full resolution;
+* ChArUco (Garrido-Jurado et al., Pattern Recognition 47(6), 2014) and AprilGrid (AprilTag
+  36h11, Olson, ICRA 2011, in Kalibr's layout, Furgale et al., IROS 2013): OpenCV's ArUco
+  detectors on a copy of at most ``2 fallback_side`` pixels;
+* circle grids: ``findCirclesGrid`` on a copy of at most ``fallback_side`` pixels.
+
+Each point is then refined at full resolution with ``cv2.cornerSubPix`` (Forstner & Gulch
+1987: the corner ``p`` minimises ``sum_q (grad I(q) . (q - p))^2`` over a window) with a
+half-window sized from the local scale of the board so that it never reaches a neighbouring
+feature, and for coded targets checked against a homography of its neighbours.
+
+Coordinates between a copy reduced by ``k`` and the full image follow the pixel-centre
+convention: ``u_full = k (u_small + 0.5) - 0.5``.
 """
 
 from __future__ import annotations
