@@ -36,7 +36,7 @@ def views(cam):
 
 
 @pytest.mark.parametrize("name, rms_max", [("chessboard", 0.06), ("charuco", 0.15),
-                                           ("aprilgrid", 0.1), ("circles", 0.5)])
+                                           ("aprilgrid", 0.1), ("circles", 0.05)])
 def test_detected_points_match_the_truth(views, name, rms_max):
     t, rs = views[name]
     dets = detect([r.image for r in rs], t, workers=2)

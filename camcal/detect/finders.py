@@ -374,10 +374,40 @@ def _find_circles(gray, t: CircleGrid, opt: FinderOptions):
     ey = pts[-t.cols] - pts[0]
     if ex[0] * ey[1] - ex[1] * ey[0] < 0 and not t.asymmetric:
         pts = pts.reshape(t.rows, t.cols, 2)[:, ::-1].reshape(-1, 2)
-    if sx < 1.0:
-        ppu = _px_per_unit(pts, t.object_points)
-        pts = _refine_circles(gray, pts, 0.5 * t.diameter * ppu)
+    ppu = _px_per_unit(pts, t.object_points)
+    pts = _refine_circles(gray, pts, 0.5 * t.diameter * ppu)
+    pts = _unbias_circle_centres(pts, t.object_points, 0.5 * t.diameter)
     return t.ids.copy(), pts, not t.orientation_unique, ""
+
+
+def _ellipse_centres(H: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
+    """Image centres of the ellipses that circles ``(centres, radius)`` on the board map to
+    under the homography ``H``: the conic ``C`` of each circle maps to ``H^-T C H^-1``, whose
+    centre solves ``A c = -b`` for its upper-left 2x2 block ``A`` and first two last-column
+    entries ``b``."""
+    Hi = np.linalg.inv(H)
+    out = np.empty((centres.shape[0], 2))
+    for k, (x0, y0) in enumerate(centres[:, :2]):  # a 3x3 conic per circle
+        C = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [-x0, -y0, x0 * x0 + y0 * y0 - radius**2]])
+        Q = Hi.T @ C @ Hi
+        out[k] = np.linalg.solve(Q[:2, :2], -Q[:2, 2])
+    return out
+
+
+def _unbias_circle_centres(pts, obj, radius):
+    """Remove the perspective bias of circle centres (Heikkila, PAMI 22(10) 2000, sec. 3).
+
+    A circle's image is an ellipse whose centre is not the image of the circle's centre. With
+    a homography fitted to the measured (ellipse) centres, the predicted offset between the
+    two is subtracted from each measurement; one fixed-point step suffices because the offset
+    changes slowly with the homography.
+    """
+    H, _ = cv2.findHomography(obj[:, :2], pts, 0)
+    if H is None:
+        return pts
+    proj = obj[:, :2] @ H[:2, :2].T + H[:2, 2]
+    proj /= (obj[:, :2] @ H[2, :2] + H[2, 2])[:, None]
+    return pts - (_ellipse_centres(H, obj, radius) - proj)
 
 
 _FINDERS = {
