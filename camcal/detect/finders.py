@@ -3,7 +3,7 @@
 Every finder takes a uint8 grey image and a :class:`~camcal.targets.Target` and returns
 ``(ids, pixels, ambiguous, reason)``. Detection runs on box-reduced copies (integer factor):
 
-* chessboard: OpenCV's classic quad search (``findChessboardCorners`` with FAST_CHECK only) on
+* chessboard: OpenCV's classic quad search (``findChessboardCorners``, plain flags) on
   a copy of at most ``detect_side`` (640) pixels, then the sector-based detector
   (``findChessboardCornersSB``, Duda & Frese, BMVC 2018) on that copy and on a finer one of at
   most ``fallback_side`` (1024) pixels; the classic search is super-linear in the number of
@@ -176,11 +176,13 @@ def _canonical_chessboard(gray, P: np.ndarray, t: Chessboard) -> np.ndarray:
 
 def _find_chessboard(gray, t: Chessboard, opt: FinderOptions):
     size = (t.cols, t.rows)
-    # FAST_CHECK rejects images without a board in milliseconds. No adaptive threshold and no
-    # normalisation here: they find no more boards on the small copy but can make a hard view
-    # cost half a second (the classic search retries every threshold and dilation); the
-    # sector-based detector below covers those views.
-    flags = cv2.CALIB_CB_FAST_CHECK
+    # The plain classic quad search on the reduced copy: its cost is bounded by the copy's
+    # size (under 0.1 s on a 640 px copy of dense clutter). No adaptive threshold and no
+    # normalisation: they find no more boards on the small copy but can make a hard view cost
+    # half a second (the search retries every threshold and dilation). Nor FAST_CHECK: on
+    # steep views it rejects boards the search then finds in a millisecond, and it costs more
+    # than the search itself (measured on rendered 46-49 degree views).
+    flags = 0
     small, sx, sy = reduce(gray, opt.detect_side)
     found, corners = cv2.findChessboardCorners(small, size, flags=flags)
     # The sector-based detector (Duda & Frese 2018) copes better with blur, uneven light,
