@@ -59,3 +59,24 @@ def as_matrix(a, shape: tuple[int, int], name: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{name} holds NaN or inf")
     return arr
+
+
+def as_view(object_points, image_points, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Validate view ``i`` of a calibration: board points ``(n, 3)`` (or ``(n, 2)`` on the plane
+    z = 0) and their pixels ``(n, 2)``; returns them as ``(n, 3)`` and ``(n, 2)`` float arrays.
+
+    Raises
+    ------
+    InputError
+        Wrong shapes, NaN/inf, or different point counts (the message names the view).
+    """
+    X = np.asarray(object_points, dtype=np.float64)
+    if X.ndim >= 2 and X.shape[-1] == 2:
+        X = np.concatenate([X, np.zeros(X.shape[:-1] + (1,))], axis=-1)
+    X = as_points(X, 3, f"object_points[{i}]").reshape(-1, 3)
+    uv = as_points(image_points, 2, f"image_points[{i}]").reshape(-1, 2)
+    if X.shape[0] != uv.shape[0]:
+        raise InputError(
+            f"image_points[{i}] has {uv.shape[0]} points but object_points[{i}] has {X.shape[0]}"
+        )
+    return X, uv

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from camcal import models
-from camcal._checks import as_points
+from camcal._checks import as_view
 from camcal.camera import Camera, project_camera_frame
 from camcal.errors import CalibrationError, DegenerateError, InputError
 from camcal.geometry.pose import Pose
@@ -255,16 +255,7 @@ def check_views(object_points, image_points, image_size) -> Views:
         return fast
     objs, imgs = [], []
     for i, (X, uv) in enumerate(zip(obj, img, strict=True)):
-        X = np.asarray(X, dtype=np.float64) if not isinstance(X, np.ndarray) else X
-        if X.ndim >= 2 and X.shape[-1] == 2:
-            X = np.concatenate([X, np.zeros(X.shape[:-1] + (1,))], axis=-1)
-        X = as_points(X, 3, f"object_points[{i}]").reshape(-1, 3)
-        uv = as_points(uv, 2, f"image_points[{i}]").reshape(-1, 2)
-        if X.shape[0] != uv.shape[0]:
-            raise InputError(
-                f"image_points[{i}] has {uv.shape[0]} points but object_points[{i}] has "
-                f"{X.shape[0]}"
-            )
+        X, uv = as_view(X, uv, i)
         lo, hi = uv.min(axis=0, initial=0.0), uv.max(axis=0, initial=0.0)
         if lo[0] < -1.0 or lo[1] < -1.0 or hi[0] > w or hi[1] > h:
             raise InputError(

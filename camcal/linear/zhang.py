@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from camcal._checks import as_matrix, as_points, as_vector
+from camcal._checks import as_matrix, as_vector, as_view
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry.pose import Pose
 
@@ -234,16 +234,7 @@ def zhang_distortion(K, poses: Sequence[Pose], object_points, image_points) -> n
         )
     rows, rhs = [], []
     for i, (pose, X, uv) in enumerate(zip(poses, obj, img, strict=True)):
-        X = np.asarray(X, dtype=np.float64)
-        if X.ndim == 2 and X.shape[1] == 2:
-            X = np.hstack([X, np.zeros((X.shape[0], 1))])
-        X = as_points(X, 3, f"object_points[{i}]").reshape(-1, 3)
-        uv = as_points(uv, 2, f"image_points[{i}]").reshape(-1, 2)
-        if X.shape[0] != uv.shape[0]:
-            raise InputError(
-                f"image_points[{i}] has {uv.shape[0]} points but object_points[{i}] has "
-                f"{X.shape[0]}"
-            )
+        X, uv = as_view(X, uv, i)
         Xc = pose.apply(X)
         if np.any(Xc[:, 2] <= 0):
             raise InputError(f"view {i}: some points are behind the camera; check poses[{i}]")

@@ -479,6 +479,19 @@ def _robust_cost(r, used, loss: Loss, all_used: bool = False) -> float:
     return 0.5 * float(np.sum(loss.rho(s if all_used else s[used])))
 
 
+
+def _weighted_system(problem, r, J, used, all_used: bool, plain: bool, loss):
+    """Zero the unused residuals, weight the rest by the IRLS weights of ``loss`` and form the
+    block normal equations; returns ``(r, J, w, ne)``."""
+    if not all_used:
+        r = np.where(used[:, None], r, 0.0)
+        J = np.where(used[:, None, None], J, 0.0)
+    if plain:
+        # least squares: unit weights, no reweighting pass over the Jacobian
+        return r, J, used.astype(np.float64), normal_equations_local(problem, r, J, None)
+    w = np.where(used, loss.weight(np.sum(r * r, axis=1)), 0.0)
+    return r, J, w, normal_equations_local(problem, r, J, w)
+
 def solve(
     problem: ReprojectionProblem,
     z0,
@@ -549,16 +562,7 @@ def solve(
     ne = None
     while it < max_iterations:
         it += 1
-        if not all_used:
-            r = np.where(used[:, None], r, 0.0)
-            J = np.where(used[:, None, None], J, 0.0)
-        if plain:
-            # least squares: unit weights, no reweighting pass over the Jacobian
-            w = used.astype(np.float64)
-            ne = normal_equations_local(problem, r, J, None)
-        else:
-            w = np.where(used, loss.weight(np.sum(r * r, axis=1)), 0.0)
-            ne = normal_equations_local(problem, r, J, w)
+        r, J, w, ne = _weighted_system(problem, r, J, used, all_used, plain, loss)
         d_shared = np.diag(ne.U).copy()
         d_pose = np.diagonal(ne.V, axis1=1, axis2=2).copy()
         # MINPACK's gtol: the cosine between the residual and each Jacobian column
@@ -619,15 +623,7 @@ def solve(
     if ne is None:
         # stopped right after an accepted step: the normal equations at the final point, for
         # the covariance, from the Jacobian already computed there
-        if not all_used:
-            r = np.where(used[:, None], r, 0.0)
-            J = np.where(used[:, None, None], J, 0.0)
-        if plain:
-            w = used.astype(np.float64)
-            ne = normal_equations_local(problem, r, J, None)
-        else:
-            w = np.where(used, loss.weight(np.sum(r * r, axis=1)), 0.0)
-            ne = normal_equations_local(problem, r, J, w)
+        r, J, w, ne = _weighted_system(problem, r, J, used, all_used, plain, loss)
     # otherwise ne is already at the final point (a gradient stop, or a rejected last trial)
     success = status in ("gradient", "cost", "step")
     r = np.where(used[:, None], r, 0.0) if not all_used else r
