@@ -80,6 +80,17 @@ def reduce(gray: np.ndarray, max_side: int, factor: int | None = None):
     return small, 1.0 / k, 1.0 / k
 
 
+def _resize_to(gray: np.ndarray, max_side: int):
+    """Area-resampled copy with its long side at most ``max_side`` (any scale, not only integer
+    factors); returns ``(copy, sx, sy)`` with the exact per-axis scales of the resize."""
+    h, w = gray.shape
+    s = min(1.0, max_side / max(h, w))
+    if s >= 1.0:
+        return gray, 1.0, 1.0
+    sw, sh = max(1, round(w * s)), max(1, round(h * s))
+    return cv2.resize(gray, (sw, sh), interpolation=cv2.INTER_AREA), sw / w, sh / h
+
+
 def _to_full(pts: np.ndarray, sx: float, sy: float) -> np.ndarray:
     out = np.empty_like(pts, dtype=np.float64)
     out[:, 0] = (pts[:, 0] + 0.5) / sx - 0.5
@@ -185,6 +196,12 @@ def _find_chessboard(gray, t: Chessboard, opt: FinderOptions):
     flags = 0
     small, sx, sy = reduce(gray, opt.detect_side)
     found, corners = cv2.findChessboardCorners(small, size, flags=flags)
+    if not found and max(gray.shape) > max(small.shape):
+        # Steep views lose their far squares on the small copy; the same search on a copy of
+        # at most fallback_side pixels finds them in a few ms (and stays bounded on clutter,
+        # unlike full resolution, where a dark frame alone costs 0.7 s at 1280x960).
+        medium, sx, sy = _resize_to(gray, opt.fallback_side)
+        found, corners = cv2.findChessboardCorners(medium, size, flags=flags)
     # The sector-based detector (Duda & Frese 2018) copes better with blur, uneven light,
     # steep tilts and small boards, and its time grows only linearly with the image: tried
     # on the same small copy, then on a larger one.
