@@ -40,10 +40,8 @@ CV_TIMEOUT = 20.0  # seconds allowed to OpenCV on a no-board image before we cal
 def make_camera(w: int, h: int) -> camcal.Camera:
     f = 0.78 * w
     K = np.array([[f, 0, (w - 1) / 2 + 3.0], [0, f, (h - 1) / 2 - 2.0], [0, 0, 1]])
-    if "opencv5" in camcal.models.names():
-        return camcal.Camera("opencv5", K=K, dist=[-0.12, 0.05, 0.0005, -0.0003, 0.0],
-                             image_size=(w, h))
-    return camcal.Camera("pinhole", K=K, image_size=(w, h))
+    return camcal.Camera("opencv5", K=K, dist=[-0.12, 0.05, 0.0005, -0.0003, 0.0],
+                         image_size=(w, h))
 
 
 def no_board_images(w: int, h: int, seed: int = 0) -> list[np.ndarray]:

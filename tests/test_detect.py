@@ -163,8 +163,6 @@ def test_charuco_legacy_pattern_is_detected_with_the_right_ids(cam, legacy):
 
 def test_detection_through_a_fisheye_lens():
     """Corners seen through a Kannala-Brandt fisheye land on the model's projection."""
-    if "fisheye" not in camcal.models.names():
-        pytest.skip("fisheye model not registered")
     K = np.array([[300.0, 0, 399.5], [0, 300.0, 299.5], [0, 0, 1]])
     cam = camcal.Camera("fisheye", K=K, dist=[0.05, -0.01, 0.002, 0.0], image_size=(800, 600))
     t = parse(SPECS["chessboard"])
@@ -186,8 +184,6 @@ def test_a_huge_empty_image_is_rejected_quickly():
 
 def test_render_detect_calibrate_recovers_the_camera():
     """End to end: rendered views -> camcal.detect -> camcal.calibrate gives back the lens."""
-    if "opencv5" not in camcal.models.names() or not hasattr(camcal, "calibrate"):
-        pytest.skip("opencv5 model or calibrate() not available")
     K = np.array([[820.0, 0, 402.3], [0, 818.0, 297.1], [0, 0, 1]])
     true = camcal.Camera("opencv5", K=K, dist=[-0.2, 0.08, 0.0005, -0.0004, 0.0],
                          image_size=(800, 600))

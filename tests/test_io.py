@@ -16,7 +16,7 @@ from camcal.errors import FormatError, InputError
 from camcal.io import colmap
 from camcal.io._table import _FAMILY, MODEL_TABLE
 
-TABLE_MODELS = [m for m in models.names() if m in _FAMILY]
+TABLE_MODELS = list(_FAMILY)
 FOREIGN = ["opencv", "ros", "kalibr", "colmap"]
 
 
@@ -43,8 +43,8 @@ def path_for(tmp_path: Path, fmt: str) -> Path:
 # --- the table ---
 def test_table_models_are_registered_with_the_lengths_the_table_assumes():
     for model, (_, n) in _FAMILY.items():
-        if model in models.names():
-            assert models.get(model).n_dist == n, model
+        assert model in models.names(), model
+        assert models.get(model).n_dist == n, model
     for row in MODEL_TABLE:
         assert row.format in io.FORMATS
 
@@ -144,8 +144,6 @@ def test_skew_is_refused_by_formats_without_skew():
 
 
 def test_radial_model_is_native_only():
-    if "radial" not in models.names():
-        pytest.skip("radial model not registered")
     cam = camcal.Camera("radial", K=np.diag([800.0, 800.0, 1.0]), image_size=(640, 480))
     assert io.formats_holding("radial") == ["native", "json"]
     with pytest.raises(FormatError, match="native, json"):
@@ -186,8 +184,6 @@ def test_opencv_file_written_by_cv2_is_read_by_vector_length(tmp_path):
 
 
 def test_fisheye_opencv_file_projects_like_cv2_fisheye(tmp_path):
-    if "fisheye" not in models.names():
-        pytest.skip("fisheye model not registered")
     cam = make_cam("fisheye")
     p = io.save_camera(cam, tmp_path / "cam.yaml", "opencv")
     fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
@@ -289,8 +285,6 @@ def test_reads_ros_file_without_distortion_model_as_plumb_bob(tmp_path):
 
 
 def test_reads_kalibr_sample(tmp_path):
-    if "fisheye" not in models.names():
-        pytest.skip("fisheye model not registered")
     p = tmp_path / "camchain.yaml"
     p.write_text(KALIBR_SAMPLE)
     cf = io.load_camera_file(p)

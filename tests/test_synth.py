@@ -124,8 +124,6 @@ def test_rendered_corners_agree_with_opencv_subpixel_through_distortion(model, d
     bias (cornerSubPix alone scatters by a few hundredths of a pixel on tilted views)."""
     import cv2
 
-    if model not in camcal.models.names():
-        pytest.skip(f"lens model {model} not registered")
     t = parse("chessboard:9x6:0.03")
     K = np.array([[700.0, 0, 330.0], [0, 700.0, 245.0], [0, 0, 1]])
     cam = camcal.Camera(model, K=K, dist=dist, image_size=(640, 480))
