@@ -3,26 +3,17 @@
 from __future__ import annotations
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _shared_data import dataset
 
 import camcal
-
-DATA = Path(__file__).resolve().parents[2] / "shared" / "datasets"
-
-
-def _need(name: str) -> Path:
-    d = DATA / name
-    if not d.is_dir():
-        pytest.skip(f"dataset {name} not available at {d}")
-    return d
 
 
 @pytest.fixture(scope="module")
 def zhang():
-    d = _need("zhang1998")
+    d = dataset("zhang1998")
     M = np.loadtxt(d / "Model.txt").reshape(-1, 2)
     obj = np.c_[M, np.zeros(len(M))]
     imgs = [np.loadtxt(d / f"data{i}.txt").reshape(-1, 2) for i in range(1, 6)]
@@ -69,7 +60,7 @@ def test_zhang_optimum_is_at_least_as_low_as_the_published_one(zhang):
 
 
 def _tsai():
-    d = _need("tsai_willson_v3.0b3")
+    d = dataset("tsai_willson_v3.0b3")
     D = np.loadtxt(d / "ncc_cd.dat")
     ref = np.loadtxt(d / "reference" / "ncc_cpcc.dat")
     return D[:, :3], D[:, 3:], ref
@@ -97,7 +88,7 @@ def test_tsai_non_coplanar_converges_from_its_own_start():
 
 
 def _vgg_view(v: int):
-    d = _need("vgg_model_house")
+    d = dataset("vgg_model_house")
     # VGG's reconstruction is a mirror image (left-handed relative to the cameras: the given
     # P have det < 0 with the points in front), so flip Z to get a rigid cam_from_world.
     X = np.loadtxt(d / "3D" / "house.p3d") * [1.0, 1.0, -1.0]

@@ -1,14 +1,14 @@
 """camcal.detect on OpenCV's real left/right chessboard images (skips without the dataset)."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _shared_data import DATASETS
 
 import camcal
 from camcal.targets import parse
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "opencv_stereo_left_right"
+DATA = DATASETS / "opencv_stereo_left_right"
 IMAGES = sorted((DATA / "images").glob("*.jpg")) if DATA.is_dir() else []
 
 pytestmark = pytest.mark.skipif(len(IMAGES) != 26, reason=f"dataset not found at {DATA}")

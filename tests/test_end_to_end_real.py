@@ -13,10 +13,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from _shared_data import DATASETS
 
 from camcal import cli, load_camera
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "opencv_stereo_left_right"
+DATA = DATASETS / "opencv_stereo_left_right"
 pytestmark = pytest.mark.skipif(not (DATA / "images").is_dir(), reason=f"{DATA} not present")
 
 # Bouguet's published individual calibrations (fc, cc, kc[0])

@@ -10,20 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _shared_data import dataset
 
 from camcal.linear.dlt import compose_projection, decompose_projection, dlt
 from camcal.linear.homography import homography
 from camcal.linear.tsai import TsaiSensor, tsai, tsai_parameters
 from camcal.linear.zhang import zhang_intrinsics
-
-DATASETS = Path(__file__).resolve().parents[2] / "shared" / "datasets"
-
-
-def dataset(name: str) -> Path:
-    path = DATASETS / name
-    if not path.is_dir():
-        pytest.skip(f"data set {name} not available at {path}")
-    return path
 
 
 def project(M, X):
