@@ -14,6 +14,13 @@ The 12 MP images are rendered by ``camcal.synth`` (a 4000x3000 opencv5 camera, a
 of 30 mm squares, 25 poses x 4 noise draws, JPEG quality 92) into a cache folder, reused by later
 runs (``--cache``).
 
+Each command is run once untimed before it is timed, with ``PYTHONDONTWRITEBYTECODE`` removed
+from the environment, so that both sides run from compiled bytecode as on a user's machine (an
+installed package and numpy and OpenCV have theirs; a sandbox that sets the variable would
+otherwise make camcal recompile each of its modules on every run, a cost no user pays). The two
+commands of an end-to-end figure are timed in turn, run by run, so that a load change on a shared
+machine touches both alike.
+
 Run: ``python bench/cli.py [--repeats 5] [--images DIR] [--skip-12mp] [--n-large 100]``.
 Prints tables. Timings on a shared machine are noisy: the minimum of the repeats is the figure
 to compare, the median shows the spread.
@@ -22,6 +29,7 @@ to compare, the median shows the spread.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -64,18 +72,37 @@ def _camcal_cmd() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "camcal.cli"]
 
 
+#: The environment of every timed process: bytecode is cached as on a user's machine.
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
+def _run_once(cmd: list[str], cwd: Path | None = None) -> tuple[float, str]:
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=ENV)
+    dt = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd[:3])} ... failed ({r.returncode}): {r.stderr[-500:]}")
+    return dt, r.stdout
+
+
 def _time(cmd: list[str], repeats: int, cwd: Path | None = None) -> tuple[list[float], str]:
-    """Wall times of ``repeats`` fresh runs of ``cmd`` and the last run's output."""
-    out = []
-    text = ""
+    """Wall times of ``repeats`` fresh runs of ``cmd`` (after one untimed run) and the last
+    run's output."""
+    return _time_pair([cmd], repeats, cwd)[0]
+
+
+def _time_pair(cmds: list[list[str]], repeats: int, cwd: Path | None = None
+               ) -> list[tuple[list[float], str]]:
+    """Like :func:`_time` for several commands, run in turn within each repeat."""
+    for cmd in cmds:
+        _run_once(cmd, cwd)
+    times: list[list[float]] = [[] for _ in cmds]
+    text = [""] * len(cmds)
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        r = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd)
-        out.append(time.perf_counter() - t0)
-        if r.returncode != 0:
-            raise SystemExit(f"{' '.join(cmd[:3])} ... failed ({r.returncode}): {r.stderr[-500:]}")
-        text = r.stdout
-    return out, text
+        for i, cmd in enumerate(cmds):
+            dt, text[i] = _run_once(cmd, cwd)
+            times[i].append(dt)
+    return list(zip(times, text, strict=True))
 
 
 def _row(name: str, times: list[float], goal: str = "") -> str:
@@ -105,9 +132,10 @@ def end_to_end(images: list[Path], repeats: int, label: str, goal_ratio: float) 
         script = Path(tmp) / "opencv_calibrate.py"
         script.write_text(OPENCV_SCRIPT)
         paths = [str(p) for p in images]
-        cv_t, cv_out = _time([sys.executable, str(script), *paths], repeats)
-        cc_t, cc_out = _time([*_camcal_cmd(), "calibrate", *paths, "--target", SPEC, "-o",
-                              str(Path(tmp) / "cam.yaml")], repeats)
+        (cv_t, cv_out), (cc_t, cc_out) = _time_pair(
+            [[sys.executable, str(script), *paths],
+             [*_camcal_cmd(), "calibrate", *paths, "--target", SPEC, "-o",
+              str(Path(tmp) / "cam.yaml")]], repeats)
     ratio = min(cv_t) / min(cc_t)
     print(f"\n## end to end: {label}")
     print(f"{'':<46} {'min s':>8} {'median s':>8}")

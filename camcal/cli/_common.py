@@ -119,6 +119,8 @@ def _check_format_holds(model: str, fmt: str) -> None:
     from camcal import io, models
     from camcal.camera import Camera
 
+    if fmt in io.NATIVE_FORMATS:  # the probe would only import PyYAML before detection
+        return
     lens = models.get(model)
     probe = Camera(
         lens,
@@ -149,11 +151,19 @@ def _progress(console, label: str):
 
 
 def _detect(images, spec: str, console, quiet: bool = False, workers: int | None = None):
-    """Run camcal.detect with a progress bar (on stderr)."""
+    """Run camcal.detect with a progress bar (on stderr when ``console`` is None)."""
+    import sys
+
     from camcal.detect import detect
 
     total = len(images)
-    if quiet or not console.is_terminal:
+    # no bar when stderr is no terminal: decided before rich is imported, which a script or a
+    # pipe then never pays for
+    if quiet or (console is None and not sys.stderr.isatty()):
+        return detect(images, spec, workers=workers)
+    if console is None:
+        console = _console(stderr=True)
+    if not console.is_terminal:
         return detect(images, spec, workers=workers)
     with _progress(console, "detecting") as prog:
         task = prog.add_task("detect", total=total)
@@ -162,6 +172,34 @@ def _detect(images, spec: str, console, quiet: bool = False, workers: int | None
             prog.update(task, completed=done)
 
         return detect(images, spec, workers=workers, progress=cb)
+
+
+def _detect_started(images, spec: str, console, quiet: bool = False,
+                    workers: int | None = None):
+    """:func:`_detect` started in a thread of its own; returns its future.
+
+    Detection spends its time in OpenCV, outside Python's lock, so the caller's thread can
+    import what the next stages need (the solver, YAML, the tables) meanwhile: on a few small
+    images those imports cost as much as the detection itself.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    ex = ThreadPoolExecutor(max_workers=1, thread_name_prefix="camcal-detect-main")
+    fut = ex.submit(_detect, images, spec, console, quiet, workers)
+    ex.shutdown(wait=False)
+    return fut
+
+
+def _warm(*modules: str) -> None:
+    """Import ``modules`` now (while detection runs in other threads); an import that fails is
+    left to raise where the module is used."""
+    import importlib
+
+    for m in modules:
+        try:
+            importlib.import_module(m)
+        except Exception:  # noqa: BLE001, S112 - the real import reports it
+            continue
 
 
 def _source_name(src) -> str:

@@ -14,8 +14,7 @@ from camcal.cli._common import (
     RAW,
     _check_format_holds,
     _check_output,
-    _console,
-    _detect,
+    _detect_started,
     _expand_images,
     _failures,
     _grammar,
@@ -27,6 +26,7 @@ from camcal.cli._common import (
     _print_failures,
     _source_name,
     _views,
+    _warm,
     _workers_option,
 )
 from camcal.errors import CalibrationError, InputError
@@ -60,12 +60,15 @@ def _worst(res, ok, n_views: int = 3, n_corners: int = 5):
         for i in order[:n_views]
         if np.isfinite(res.per_view_rms[i])
     ]
-    corners = []
-    for i, r in enumerate(res.residuals):
-        norms = np.linalg.norm(np.asarray(r, dtype=float), axis=1)
-        for j in np.flatnonzero(np.isfinite(norms)):
-            corners.append((float(norms[j]), _source_name(ok[i].source), int(ok[i].ids[j])))
-    corners.sort(reverse=True)
+    # the worst corners over every view at once: one norm per corner, one sort
+    norms = [np.linalg.norm(np.asarray(r, dtype=float).reshape(-1, 2), axis=1)
+             for r in res.residuals]
+    flat = np.nan_to_num(np.concatenate(norms) if norms else np.zeros(0), nan=-1.0)
+    view_of = np.repeat(np.arange(len(norms)), [len(n) for n in norms])
+    index_of = np.concatenate([np.arange(len(n)) for n in norms]) if norms else view_of
+    top = np.argsort(-flat, kind="stable")[:n_corners]
+    corners = [(float(flat[k]), _source_name(ok[view_of[k]].source),
+                int(ok[view_of[k]].ids[index_of[k]])) for k in top if flat[k] >= 0]
     return views, corners[:n_corners]
 
 
@@ -179,7 +182,6 @@ def run(args) -> int:
         if lens is not None:
             _check_format_holds(lens.name, fmt)
     robust = None if args.robust in (None, "none") else args.robust
-    err_con = _console(stderr=True)
     if args.corners:
         dets = _load_corners(args.corners, args.target)
         target = args.target or next((d.target for d in dets if d.target), None)
@@ -190,9 +192,12 @@ def run(args) -> int:
             )
         _parse_target(args.target)
         images = _expand_images(args.images)
-        dets = _detect(
-            [str(p) for p in images], args.target, err_con, quiet=args.json, workers=args.workers
+        job = _detect_started(
+            [str(p) for p in images], args.target, None, quiet=args.json, workers=args.workers
         )
+        _warm("camcal.calibrate", "camcal.calibrate.summary", "yaml", "rich.table",
+              *(["camcal.report"] if report is not None else []))
+        dets = job.result()
         target = args.target
     ok, size = _views(dets)
     _stop_if_board_larger(dets, args.workers)

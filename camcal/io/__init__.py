@@ -25,7 +25,13 @@ from camcal.errors import CalibrationError, FormatError, InputError
 from camcal.io import colmap, kalibr, native, ocam, opencv, ros
 from camcal.io._atomic import STDOUT, atomic_write_bytes, atomic_write_text, is_stdout
 from camcal.io._common import CameraFile, load_yaml, read_text
-from camcal.io._table import FORMATS, MODEL_TABLE, FormatModel, formats_holding
+from camcal.io._table import (
+    FORMATS,
+    MODEL_TABLE,
+    NATIVE_FORMATS,
+    FormatModel,
+    formats_holding,
+)
 from camcal.io.rig import (
     RIG_FORMATS,
     RigFile,
@@ -39,6 +45,7 @@ from camcal.io.rig import (
 __all__ = [
     "FORMATS",
     "MODEL_TABLE",
+    "NATIVE_FORMATS",
     "CameraFile",
     "FormatModel",
     "atomic_write_bytes",

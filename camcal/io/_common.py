@@ -6,6 +6,7 @@ naming the file and the field.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -13,7 +14,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from camcal.camera import Camera
 from camcal.errors import FormatError, InputError
@@ -134,6 +134,8 @@ def load_yaml(text: str, source: str) -> dict:
         # OpenCV writes a YAML 1.0 directive PyYAML rejects; the body is plain YAML 1.1.
         text = text.split("\n", 1)[1] if "\n" in text else ""
     text = _OPENCV_TAG.sub("", text)
+    import yaml
+
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -208,10 +210,6 @@ def yaml_float(x: float) -> str:
     return s
 
 
-class _Dumper(yaml.SafeDumper):
-    """Block mappings, flow lists of scalars, shortest round-tripping floats, no wrapping."""
-
-
 class FlowList(list):
     """A list written in flow style (``[1.0, 2.0]``)."""
 
@@ -239,11 +237,22 @@ def _opencv_matrix(dumper, m: OpenCVMatrix):
     return dumper.represent_mapping("tag:yaml.org,2002:opencv-matrix", node)
 
 
-_Dumper.add_representer(float, _float)
-_Dumper.add_representer(np.float64, _float)
-_Dumper.add_representer(list, _list)
-_Dumper.add_representer(FlowList, _list)
-_Dumper.add_representer(OpenCVMatrix, _opencv_matrix)
+# PyYAML is imported on first use, not with camcal.io: it costs a command-line run more than
+# the rest of camcal.io, and the command line imports it while detection is still running
+@functools.cache
+def _dumper():
+    """Block mappings, flow lists of scalars, shortest round-tripping floats, no wrapping."""
+    import yaml
+
+    class _Dumper(yaml.SafeDumper):
+        pass
+
+    _Dumper.add_representer(float, _float)
+    _Dumper.add_representer(np.float64, _float)
+    _Dumper.add_representer(list, _list)
+    _Dumper.add_representer(FlowList, _list)
+    _Dumper.add_representer(OpenCVMatrix, _opencv_matrix)
+    return _Dumper
 
 
 def dump_yaml(mapping: dict) -> str:
@@ -254,8 +263,10 @@ def dump_yaml(mapping: dict) -> str:
     FormatError
         A non-finite number.
     """
+    import yaml
+
     return yaml.dump(
-        mapping, Dumper=_Dumper, sort_keys=False, width=1 << 30, allow_unicode=True,
+        mapping, Dumper=_dumper(), sort_keys=False, width=1 << 30, allow_unicode=True,
         default_flow_style=False,
     )
 

@@ -101,6 +101,8 @@ HOLDS_SKEW: frozenset[str] = frozenset({"native", "json", "opencv", "ros", "ocam
 #: Formats that require the image size.
 NEEDS_IMAGE_SIZE: frozenset[str] = frozenset({"opencv", "ros", "kalibr", "colmap", "ocam"})
 _NATIVE = ("native", "json")
+#: The formats that hold every camcal model (camcal's own YAML and JSON).
+NATIVE_FORMATS = _NATIVE
 
 
 def _rows(fmt: str) -> list[FormatModel]:
