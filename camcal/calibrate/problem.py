@@ -184,6 +184,7 @@ class RigProblem:
             self.uniform = bool(np.all(counts == self.n_max))
             self.counts = counts
         self._JT = None
+        self._blocks = None  # (J, per-camera blocks) of the last linearize_local
         # columns of z each camera's rows depend on: its intrinsics, then its extrinsics
         self.cols = []
         for c in range(C):
@@ -283,6 +284,7 @@ class RigProblem:
                 self._JT = JT
         r = np.empty((M, 2))
         valid = np.empty(M, bool)
+        blocks = []
         for c, sub in enumerate(self.subs):
             Rc, tc = self.extrinsics(z, c)
             Rcf, tcf = self.composed_poses(z, R, t, c)
@@ -292,34 +294,47 @@ class RigProblem:
             valid[pos] = vc
             JTc = Jc.transpose(2, 1, 0)  # (S_c + 6, 2, M_c) component-major storage
             Sc = sub.n_shared
-            o = self.intr_offsets[c]
-            if Sc:
-                JT[o:o + Sc, :, pos] = JTc[:Sc]
+            e = self.ext_offsets[c]
+            # camera c's own block, component-major: its intrinsics, its extrinsics, the frame
+            # pose (the columns of self.cols[c], then the pose), kept for _normal_equations
+            n_c = Sc + (0 if e is None else 6)
+            blk = np.empty((n_c + 6, 2, JTc.shape[2]))
+            blk[:Sc] = JTc[:Sc]
             Jw, Jv = JTc[Sc:Sc + 3], JTc[Sc + 3:Sc + 6]
             # frame pose: w' = R_c w, v' = R_c v  =>  columns J_w' R_c and J_v' R_c
-            JT[S:S + 3, :, pos] = np.einsum("jcm,jk->kcm", Jw, Rc)
-            JT[S + 3:S + 6, :, pos] = np.einsum("jcm,jk->kcm", Jv, Rc)
-            e = self.ext_offsets[c]
-            if e is None:
-                continue
-            # camera extrinsics: w' = w_c, v' = v_c - [a]_x w_c with a = R_c t_f; the row
-            # j^T (-[a]_x) of each pixel row j of J_v' is (a x j)^T
-            a = (t[self.sub_frames[c]] @ Rc.T)[sub.view].T  # (3, M_c), rows in sub order
-            a0, a1, a2 = a[0], a[1], a[2]
-            j0, j1, j2 = Jv[0], Jv[1], Jv[2]
-            rot = np.stack([Jw[0] + a1 * j2 - a2 * j1,
-                            Jw[1] + a2 * j0 - a0 * j2,
-                            Jw[2] + a0 * j1 - a1 * j0])
-            w = z[e:e + 3]
-            if np.any(w):
-                rot = np.einsum("jcm,jk->kcm", rot, so3.left_jacobian(w))
-            JT[e:e + 3, :, pos] = rot
-            JT[e + 3:e + 6, :, pos] = Jv
+            blk[n_c:n_c + 3] = np.einsum("jcm,jk->kcm", Jw, Rc)
+            blk[n_c + 3:] = np.einsum("jcm,jk->kcm", Jv, Rc)
+            if e is not None:
+                # camera extrinsics: w' = w_c, v' = v_c - [a]_x w_c with a = R_c t_f; the row
+                # j^T (-[a]_x) of each pixel row j of J_v' is (a x j)^T
+                a = (t[self.sub_frames[c]] @ Rc.T)[sub.view].T  # (3, M_c), rows in sub order
+                a0, a1, a2 = a[0], a[1], a[2]
+                j0, j1, j2 = Jv[0], Jv[1], Jv[2]
+                rot = blk[Sc:Sc + 3]
+                rot[0] = Jw[0] + a1 * j2 - a2 * j1
+                rot[1] = Jw[1] + a2 * j0 - a0 * j2
+                rot[2] = Jw[2] + a0 * j1 - a1 * j0
+                w = z[e:e + 3]
+                if np.any(w):
+                    rot[:] = np.einsum("jcm,jk->kcm", rot, so3.left_jacobian(w))
+                blk[Sc + 3:Sc + 6] = Jv
+            bad_c = ~vc
+            if bad_c.any():
+                blk[:, :, bad_c] = np.nan
+            o = self.intr_offsets[c]
+            if Sc:
+                JT[o:o + Sc, :, pos] = blk[:Sc]
+            if e is not None:
+                JT[e:e + 6, :, pos] = blk[Sc:n_c]
+            JT[S:, :, pos] = blk[n_c:]
+            blocks.append(blk)
         bad = ~valid
         if bad.any():
             r[bad] = np.nan
             JT[:, :, bad] = np.nan
-        return r, valid, JT.transpose(2, 1, 0)
+        J = JT.transpose(2, 1, 0)
+        self._blocks = (J, blocks)
+        return r, valid, J
 
     def _normal_equations(self, r, J, w) -> NormalEquations:
         """The block normal equations, camera by camera: a camera's rows depend only on its own
@@ -333,11 +348,17 @@ class RigProblem:
         V = np.zeros((F, 6, 6))
         g_s = np.zeros(S)
         g_p = np.zeros((F, 6))
+        # the cameras' own blocks when J is the one linearize_local just returned (the solver
+        # passes it on unchanged when every observation is used), else cut from J
+        cached = self._blocks[1] if self._blocks is not None and self._blocks[0] is J else None
         for c, sub in enumerate(self.subs):
             cols = self.cols[c]
             pos = self.pos[c]
-            rows = np.concatenate([cols, np.arange(S, S + 6)])
-            Jc = JT[rows][:, :, pos].transpose(2, 1, 0)  # (M_c, 2, n_c + 6)
+            if cached is not None:
+                Jc = cached[c].transpose(2, 1, 0)  # (M_c, 2, n_c + 6)
+            else:
+                rows = np.concatenate([cols, np.arange(S, S + 6)])
+                Jc = JT[rows][:, :, pos].transpose(2, 1, 0)
             ne = normal_equations_local(sub, r[pos], Jc, None if w is None else w[pos])
             fr = self.sub_frames[c]
             U[np.ix_(cols, cols)] += ne.U

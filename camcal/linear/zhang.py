@@ -20,17 +20,20 @@ _B_NAMES = ("B11", "B12", "B22", "B13", "B23", "B33")
 
 
 def _v(H: np.ndarray, i: int, j: int) -> np.ndarray:
-    """Zhang's ``v_ij`` (eq. 7), so that ``h_i^T B h_j = v_ij^T b``; columns of ``H``."""
-    hi, hj = H[:, i], H[:, j]
-    return np.array(
+    """Zhang's ``v_ij`` (eq. 7), so that ``h_i^T B h_j = v_ij^T b``; columns of ``H``.
+
+    ``H`` is ``(3, 3)`` or a stack ``(V, 3, 3)`` (then ``(V, 6)``)."""
+    hi, hj = H[..., :, i], H[..., :, j]
+    return np.stack(
         [
-            hi[0] * hj[0],
-            hi[0] * hj[1] + hi[1] * hj[0],
-            hi[1] * hj[1],
-            hi[2] * hj[0] + hi[0] * hj[2],
-            hi[2] * hj[1] + hi[1] * hj[2],
-            hi[2] * hj[2],
-        ]
+            hi[..., 0] * hj[..., 0],
+            hi[..., 0] * hj[..., 1] + hi[..., 1] * hj[..., 0],
+            hi[..., 1] * hj[..., 1],
+            hi[..., 2] * hj[..., 0] + hi[..., 0] * hj[..., 2],
+            hi[..., 2] * hj[..., 1] + hi[..., 1] * hj[..., 2],
+            hi[..., 2] * hj[..., 2],
+        ],
+        axis=-1,
     )
 
 
@@ -43,9 +46,13 @@ def _check_homographies(homographies) -> list[np.ndarray]:
         raise InputError("homographies must be a list of 3x3 matrices") from None
     if not Hs:
         raise InputError("zhang_intrinsics needs at least one homography")
-    for i, H in enumerate(Hs):
-        if np.linalg.svd(H, compute_uv=False)[2] <= 1e-12 * np.linalg.norm(H):
-            raise DegenerateError(f"homographies[{i}] is singular (the board is seen edge-on)")
+    stack = np.stack(Hs)
+    # one batched SVD for every view's smallest singular value
+    smallest = np.linalg.svd(stack, compute_uv=False)[:, 2]
+    singular = np.flatnonzero(~(smallest > 1e-12 * np.linalg.norm(stack, axis=(1, 2))))
+    if singular.size:
+        raise DegenerateError(
+            f"homographies[{int(singular[0])}] is singular (the board is seen edge-on)")
     return Hs
 
 
@@ -73,12 +80,12 @@ def _conditioner(Hs: list[np.ndarray], principal_point) -> np.ndarray:
 
 def _constraint_matrix(Hs: list[np.ndarray]) -> np.ndarray:
     """Zhang eq. (8): two rows per view, ``v12^T b = 0`` and ``(v11 - v22)^T b = 0``."""
-    rows = []
-    for H in Hs:
-        Hn = H / np.linalg.norm(H)
-        rows.append(_v(Hn, 0, 1))
-        rows.append(_v(Hn, 0, 0) - _v(Hn, 1, 1))
-    return np.array(rows)
+    H = np.stack(Hs)
+    Hn = H / np.linalg.norm(H, axis=(1, 2))[:, None, None]
+    rows = np.empty((H.shape[0], 2, 6))
+    rows[:, 0] = _v(Hn, 0, 1)
+    rows[:, 1] = _v(Hn, 0, 0) - _v(Hn, 1, 1)
+    return rows.reshape(-1, 6)
 
 
 def _solve_b(V: np.ndarray, free: list[int], n_views: int) -> np.ndarray:
