@@ -17,7 +17,12 @@
    one ``fisheye`` seeing about 180 degrees, one ``opencv8``) where camera 3 never sees the board
    in a frame camera 0 sees; fixed poses, a new noise draw per seed. For every estimated
    intrinsic and extrinsic the table gives the mean reported sigma over the empirical spread of
-   the estimates (1.0 = honest).
+   the estimates (1.0 = honest), and the share of seeds whose error from the truth lies inside
+   their own +-2 sigma (0.95 = honest). Camera d's rational coefficients are not determined by
+   its 20 views (camcal warns so in every seed): their estimates, and fx and fy with them, are
+   heavy-tailed across seeds, with a large reported sigma in exactly the seeds that wander, so
+   the mean sigma cannot match the spread there; the per-seed coverage is the check that
+   holds for them.
 
 Usage: ``python bench/rig.py [--repeat 5] [--seeds 100] [--skip-speed] [--skip-mc]``
 """
@@ -186,7 +191,10 @@ def monte_carlo(seeds: int) -> None:
     models = {"a": "opencv5", "b": "opencv5", "c": "fisheye", "d": "opencv8"}
     fix = {"a": ("skew", "k3"), "b": ("skew", "k3"), "c": ("skew",), "d": ("skew", "k3")}
     _, poses = scene(cams, cfr, n, seed=7, drop=drop)
-    est, rep, rep_v = {}, {}, {}
+    est, rep, rep_v, z = {}, {}, {}, {}
+    truth = {}
+    for cam, c in cams.items():
+        truth.update({(cam, p): v for p, v in zip(c.param_names, c.params, strict=True)})
     t0 = time.perf_counter()
     fails = 0
     for s in range(seeds):
@@ -204,27 +212,35 @@ def monte_carlo(seeds: int) -> None:
                     est.setdefault((cam, p), []).append(v)
                     rep.setdefault((cam, p), []).append(res.std[cam][p])
                     rep_v.setdefault((cam, p), []).append(res.std_views[cam][p])
+                    z.setdefault((cam, p), []).append((v - truth[(cam, p)]) / res.std[cam][p])
             if cam != "a":
                 pose = res.rig.pose("a", cam)
                 rel = pose @ cfr[cam].inverse()
                 vals = list(np.degrees(rel.rvec)) + list(pose.t)
+                err = list(np.degrees(rel.rvec)) + list(pose.t - cfr[cam].t)
                 for k, p in enumerate(("rx", "ry", "rz", "tx", "ty", "tz")):
                     est.setdefault((cam, p), []).append(vals[k])
+                    z.setdefault((cam, p), []).append(err[k] / res.std[cam][p])
                     rep.setdefault((cam, p), []).append(res.std[cam][p])
                     rep_v.setdefault((cam, p), []).append(res.std_views[cam][p])
     dt = time.perf_counter() - t0
     print(f"\nMonte Carlo: 4-camera rig (opencv5, opencv5, fisheye ~180 deg, opencv8), {n} "
           f"frames, camera d never with camera a; {seeds} seeds ({fails} failed), {dt:.0f} s")
+    print("(ratio: mean reported sigma / spread of the estimates; view-robust: the same for "
+          "std_views; +-2 sigma: share of seeds whose error from the truth is inside their own "
+          "+-2 sigma, 0.95 when honest)")
     print(f"{'camera.param':>14} {'spread':>10} {'mean sigma':>11} {'ratio':>6} "
-          f"{'view-robust':>12}")
+          f"{'view-robust':>12} {'+-2 sigma':>10}")
     ratios = []
     for key in est:
         spread = float(np.std(est[key], ddof=1))
         m = float(np.nanmean(rep[key]))
         mv = float(np.nanmean(rep_v[key]))
+        zz = np.asarray(z[key])
+        cover = float(np.mean(np.abs(zz[np.isfinite(zz)]) <= 2.0))
         ratios.append(m / spread)
         print(f"{key[0] + '.' + key[1]:>14} {spread:10.4g} {m:11.4g} {m / spread:6.2f} "
-              f"{mv / spread:12.2f}")
+              f"{mv / spread:12.2f} {cover:10.2f}")
     r = np.array(ratios)
     se = 1.0 / np.sqrt(2 * (seeds - fails - 1))
     print(f"ratio sigma/spread: median {np.median(r):.3f}, min {r.min():.3f}, max {r.max():.3f}; "

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from camcal._stats import median
 from camcal.calibrate.views import Outlier, Views
 from camcal.camera import Camera
 from camcal.errors import DegenerateError, InputError
@@ -189,7 +190,7 @@ def _homography_rms(Hs, planes, pixels) -> float:
         with np.errstate(all="ignore"):
             fit = q[:, :2] / q[:, 2:3]
         out.append(np.sqrt(np.nanmean(np.sum((fit - uv) ** 2, axis=1))))
-    return float(np.median(out)) if out else float("nan")
+    return float(median(out)) if out else float("nan")
 
 
 def _zhang_start(Hs, planes, pixels, fixed, aspect, centre, size, notes):
@@ -250,7 +251,7 @@ def _init_dlt(views, idx, fixed, centre, K0, dropped):
         poses[i] = (pose.R, pose.t)
     if not poses:
         return None, {}
-    K = np.median(np.array(list(Ks.values())), axis=0) if K0 is None else K0.copy()
+    K = median(np.array(list(Ks.values())), axis=0) if K0 is None else K0.copy()
     if "skew" in fixed and K0 is None:
         K[0, 1] = 0.0
     if "cx" in fixed and "cy" in fixed and K0 is None:

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from camcal._stats import median, nanmedian
 from camcal.calibrate.problem import Observations
 
 __all__ = [
@@ -44,7 +45,7 @@ def robust_sigma(r: np.ndarray) -> float:
     r = r[np.all(np.isfinite(r), axis=1)]
     if r.size == 0:
         return float("nan")
-    return float(MAD_TO_SIGMA * np.median(np.abs(r)))
+    return float(MAD_TO_SIGMA * median(np.abs(r)))
 
 
 @dataclass
@@ -128,7 +129,7 @@ def _local_residuals(obs: Observations, r: np.ndarray, rows: np.ndarray, limit: 
     if k < 2:
         return R.copy()
     nb = _nearest(P, k)
-    med = np.nanmedian(R[nb], axis=1)
+    med = nanmedian(R[nb], axis=1)
     suspect = np.linalg.norm(R - med, axis=1) > limit
     # board coordinates of the plane the points span (planar targets: X, Y; else all three)
     d = 2 if np.ptp(P[:, 2]) <= 1e-9 * max(1.0, float(np.ptp(P))) else 3
@@ -179,7 +180,7 @@ def classify(obs: Observations, r: np.ndarray, n_cameras: int, threshold: float,
     vrms = np.array([np.sqrt(np.sum(sq[g]) / max(1, np.count_nonzero(finite[g])))
                      for g in groups])
     vcam = np.array([int(obs.cam[g[0]]) for g in groups])
-    med = {c: float(np.median(vrms[vcam == c])) if np.any(vcam == c) else np.nan
+    med = {c: float(median(vrms[vcam == c])) if np.any(vcam == c) else np.nan
            for c in range(n_cameras)}
     n_views_cam = {c: int(np.count_nonzero(vcam == c)) for c in range(n_cameras)}
     bad_views = {}

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from camcal._stats import median
 from camcal.geometry import so3
 from camcal.models.base import Model
 from camcal.optimize import ReprojectionProblem
@@ -245,7 +246,7 @@ class RigProblem:
         for c in range(1, self.n_cameras):
             e = dz[self.ext_offsets[c]:self.ext_offsets[c] + 6]
             steps.append(np.max(np.abs(e[:3])))
-            steps.append(np.linalg.norm(e[3:]) / (np.median(scale) + 1e-12))
+            steps.append(np.linalg.norm(e[3:]) / (median(scale) + 1e-12))
         steps.append(np.max(np.abs(dv[:, :3]), initial=0.0))
         steps.append(np.max(np.linalg.norm(dv[:, 3:], axis=1) / (scale + 1e-12), initial=0.0))
         return float(max(steps))

@@ -11,6 +11,7 @@ import warnings
 import numpy as np
 
 from camcal import models
+from camcal._stats import median
 from camcal.calibrate.fit import Fit, _residuals_all
 from camcal.calibrate.outliers import (
     peripheral_cluster_test,
@@ -195,7 +196,7 @@ class Summary:
         if core and determined and prob.n_views >= 6:
             ratio = np.sqrt(np.abs(np.diag(vw)[core]) / np.maximum(np.abs(np.diag(cl)[core]),
                                                                    1e-300))
-            med = float(np.median(ratio))
+            med = float(median(ratio))
             if np.isfinite(med) and med > _CORRELATED_RATIO:
                 out.append(
                     f"{who}the view-robust sigma of the intrinsics is {med:.1f} x the classical "
