@@ -17,7 +17,6 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
-import secrets
 import stat
 import sys
 from pathlib import Path
@@ -191,7 +190,8 @@ def _temporary(given: Path, folder: Path, name: str) -> tuple[Path, int]:
     applies the umask exactly as for a plain ``open()``."""
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
     for _ in range(100):
-        tmp = folder / f".{name}.{secrets.token_hex(4)}.tmp"
+        # os.urandom, not secrets: the name needs no more, and secrets imports hashlib and hmac
+        tmp = folder / f".{name}.{os.urandom(4).hex()}.tmp"
         try:
             return tmp, os.open(tmp, flags, 0o666)
         except FileExistsError:
