@@ -202,6 +202,32 @@ def _warm(*modules: str) -> None:
             continue
 
 
+def _each_image_job(jobs, label: str, work, describe) -> list[str]:
+    """Run ``work(job)`` for each job under a progress bar on stderr; a job whose image cannot
+    be read or written (:class:`InputError`) is listed as ``"{describe(job)}: {reason}"`` and
+    the others still run. Returns those lines."""
+    failed = []
+    with _progress(_console(stderr=True), label) as prog:
+        task = prog.add_task(label, total=len(jobs))
+        for job in jobs:
+            try:
+                work(job)
+            except InputError as exc:
+                failed.append(f"{describe(job)}: {exc}")
+            prog.advance(task)
+    return failed
+
+
+def _exit_after(command: str, failed: Sequence[str]) -> int:
+    """Exit code of a command that wrote what it could: 2 (bad input) when some inputs failed,
+    each named on stderr."""
+    import sys
+
+    for f in failed:
+        print(f"camcal {command}: {f}", file=sys.stderr)
+    return EXIT_BAD_INPUT if failed else EXIT_OK
+
+
 def _source_name(src) -> str:
     return Path(src).name if isinstance(src, str | os.PathLike) else f"image {src}"
 

@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from camcal import io
 from camcal.cli._common import (
-    EXIT_BAD_INPUT,
-    EXIT_OK,
     RAW,
-    _console,
+    _each_image_job,
     _encode_image,
+    _exit_after,
     _expand_images,
     _make_folder,
-    _progress,
     _read_image,
     frame_number,
 )
@@ -126,18 +123,15 @@ def run(args) -> int:
     alpha = 0.0 if args.alpha is None and args.fov is None else args.alpha
     rect = stereo_rectify(rig, a, b, alpha=alpha, fov=args.fov)
     _make_folder(out_dir)
-    con = _console(stderr=True)
-    failed = []
-    with _progress(con, "rectifying") as prog:
-        task = prog.add_task("rectify", total=len(pairs))
-        for (pa, pb), (oa, ob) in zip(pairs, outs, strict=True):
-            try:
-                ra, rb = rectify_images(rect, _read_image(pa), _read_image(pb))
-                io.atomic_write_bytes(oa, _encode_image(oa, ra))
-                io.atomic_write_bytes(ob, _encode_image(ob, rb))
-            except InputError as exc:
-                failed.append(f"{pa.name} / {pb.name}: {exc}")
-            prog.advance(task)
+
+    def work(job):
+        (pa, pb), (oa, ob) = job
+        ra, rb = rectify_images(rect, _read_image(pa), _read_image(pb))
+        io.atomic_write_bytes(oa, _encode_image(oa, ra))
+        io.atomic_write_bytes(ob, _encode_image(ob, rb))
+
+    failed = _each_image_job(list(zip(pairs, outs, strict=True)), "rectifying", work,
+                             lambda job: f"{job[0][0].name} / {job[0][1].name}")
     P1 = rect.P1
     kind = "vertical" if rect.vertical else "horizontal"
     print(
@@ -146,11 +140,7 @@ def run(args) -> int:
         f"baseline={rect.baseline:.6g}; valid pixels {a} {_rect_text(rect.valid1)}, "
         f"{b} {_rect_text(rect.valid2)}"
     )
-    if failed:
-        for f in failed:
-            print(f"camcal rectify: {f}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    return EXIT_OK
+    return _exit_after("rectify", failed)
 
 
 def _rect_text(r) -> str:

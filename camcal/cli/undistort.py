@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from camcal import io
 from camcal.cli._common import (
-    EXIT_BAD_INPUT,
-    EXIT_OK,
     RAW,
     _check_output,
-    _console,
+    _each_image_job,
     _encode_image,
+    _exit_after,
     _expand_images,
     _make_folder,
-    _progress,
     _read_image,
 )
 from camcal.errors import InputError
@@ -58,18 +55,14 @@ def run(args) -> int:
         raise InputError(f"{args.camera} has no image size; it is needed to undistort")
     maps = undistort_maps(cam, alpha=args.alpha, fov=args.fov)
     _make_folder(out_dir)
-    con = _console(stderr=True)
-    failed = []
-    with _progress(con, "undistorting") as prog:
-        task = prog.add_task("undistort", total=len(images))
-        for src, dst in zip(images, outs, strict=True):
-            try:
-                img = _read_image(src)
-                res, _ = undistort_image(img, cam, maps=maps)
-                io.atomic_write_bytes(dst, _encode_image(dst, res))
-            except InputError as exc:
-                failed.append(str(exc))
-            prog.advance(task)
+
+    def work(job):
+        src, dst = job
+        res, _ = undistort_image(_read_image(src), cam, maps=maps)
+        io.atomic_write_bytes(dst, _encode_image(dst, res))
+
+    failed = _each_image_job(list(zip(images, outs, strict=True)), "undistorting", work,
+                             lambda job: job[0].name)
     new = maps.camera
     print(
         f"wrote {len(images) - len(failed)} image(s) to {out_dir}; pinhole camera of the "
@@ -79,11 +72,7 @@ def run(args) -> int:
     if args.camera_out:
         io.save_camera(new, args.camera_out)
         print(f"wrote {args.camera_out}")
-    if failed:
-        for f in failed:
-            print(f"camcal undistort: {f}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    return EXIT_OK
+    return _exit_after("undistort", failed)
 
 
 def add_parser(sub) -> None:
