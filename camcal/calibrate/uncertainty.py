@@ -95,9 +95,12 @@ def _frame_scores(problem, result: LMResult, S_info: np.ndarray) -> np.ndarray:
     if J is None or r is None:
         r, valid, J = problem.linearize_local(result.z, result.R, result.t, reuse=True)
         used = used & valid
-    sw = np.sqrt(np.where(used, result.weights, 0.0))
-    rw = sw[:, None] * np.where(used[:, None], np.nan_to_num(r), 0.0)
-    Jw = sw[:, None, None] * np.nan_to_num(J)
+    if np.all(used) and np.all(result.weights == 1.0):
+        rw, Jw = r, J  # least squares on every corner: nothing to mask or weight (no copies)
+    else:
+        sw = np.sqrt(np.where(used, result.weights, 0.0))
+        rw = sw[:, None] * np.where(used[:, None], np.nan_to_num(r), 0.0)
+        Jw = sw[:, None, None] * np.nan_to_num(J)
     ne = result.normal_equations
     F, K = problem.n_views, S + 6
     # per-frame Gram matrices [[U_f, W_f], [W_f^T, V_f]] and gradients [J_z^T r, J_p^T r]
