@@ -184,6 +184,24 @@ class RigProblem:
             self.n_max = int(counts.max())
             self.uniform = bool(np.all(counts == self.n_max))
             self.counts = counts
+        # Every camera seeing every frame with the same rows at the same place in each frame's
+        # block (full boards, the usual stereo capture): a camera's rows are then a regular
+        # (frame, row) grid of the sorted order, scattered by strided slices, not by an index.
+        self._grid = None
+        if C > 1 and self.uniform:
+            grid = []
+            for c in range(C):
+                rows = self.pos[c]
+                n_c, rem = divmod(rows.size, self.n_views)
+                if rem or n_c == 0:
+                    break
+                local = rows.reshape(self.n_views, n_c) - (
+                    np.arange(self.n_views)[:, None] * self.n_max)
+                if not np.all(local == local[0]) or np.any(np.diff(local[0]) != 1):
+                    break
+                grid.append((int(local[0, 0]), n_c))
+            else:
+                self._grid = grid
         self._JT = None
         self._blocks = None  # (J, per-camera blocks) of the last linearize_local
         # columns of z each camera's rows depend on: its intrinsics, then its extrinsics
@@ -323,11 +341,19 @@ class RigProblem:
             if bad_c.any():
                 blk[:, :, bad_c] = np.nan
             o = self.intr_offsets[c]
+            if self._grid is not None:
+                off, n = self._grid[c]
+                # strided views: camera c's rows of every frame block, and the block by frame
+                dst = JT.reshape(S + 6, 2, self.n_views, self.n_max)[..., off:off + n]
+                src = blk.reshape(n_c + 6, 2, self.n_views, n)
+                cols = (slice(None),)
+            else:
+                dst, src, cols = JT, blk, (slice(None), pos)
             if Sc:
-                JT[o:o + Sc, :, pos] = blk[:Sc]
+                dst[(slice(o, o + Sc),) + cols] = src[:Sc]
             if e is not None:
-                JT[e:e + 6, :, pos] = blk[Sc:n_c]
-            JT[S:, :, pos] = blk[n_c:]
+                dst[(slice(e, e + 6),) + cols] = src[Sc:n_c]
+            dst[(slice(S, None),) + cols] = src[n_c:]
             blocks.append(blk)
         bad = ~valid
         if bad.any():
