@@ -248,24 +248,30 @@ def zhang_distortion(K, poses: Sequence[Pose], object_points, image_points) -> n
             f"got {len(poses)} poses, {len(obj)} object point sets and {len(img)} image point "
             "sets; give one of each per view"
         )
-    rows, rhs = [], []
-    for i, (pose, X, uv) in enumerate(zip(poses, obj, img, strict=True)):
-        X, uv = as_view(X, uv, i)
-        Xc = pose.apply(X)
-        if np.any(Xc[:, 2] <= 0):
-            raise InputError(f"view {i}: some points are behind the camera; check poses[{i}]")
-        xy = Xc[:, :2] / Xc[:, 2:]
-        r2 = np.sum(xy**2, axis=1)
-        d = xy @ K[:2, :2].T  # ideal pixel minus principal point
-        A = np.empty((2 * xy.shape[0], 2))
-        A[0::2, 0] = d[:, 0] * r2
-        A[0::2, 1] = d[:, 0] * r2**2
-        A[1::2, 0] = d[:, 1] * r2
-        A[1::2, 1] = d[:, 1] * r2**2
-        rows.append(A)
-        rhs.append((uv - (d + K[:2, 2])).reshape(-1))
-    A = np.vstack(rows)
-    y = np.concatenate(rhs)
+    if not poses:
+        raise InputError("zhang_distortion needs at least one view")
+    checked = [as_view(X, uv, i) for i, (X, uv) in enumerate(zip(obj, img, strict=True))]
+    counts = [X.shape[0] for X, _ in checked]
+    X = np.concatenate([X for X, _ in checked])
+    uv = np.concatenate([u for _, u in checked])
+    # every view at once: each point moved by its own view's pose
+    view = np.repeat(np.arange(len(checked)), counts)
+    R = np.stack([p.R for p in poses])
+    t = np.stack([p.t for p in poses])
+    Xc = np.einsum("nij,nj->ni", R[view], X) + t[view]
+    behind = np.flatnonzero(Xc[:, 2] <= 0)
+    if behind.size:
+        i = int(view[behind[0]])
+        raise InputError(f"view {i}: some points are behind the camera; check poses[{i}]")
+    xy = Xc[:, :2] / Xc[:, 2:]
+    r2 = np.sum(xy**2, axis=1)
+    d = xy @ K[:2, :2].T  # ideal pixel minus principal point
+    A = np.empty((2 * xy.shape[0], 2))
+    A[0::2, 0] = d[:, 0] * r2
+    A[0::2, 1] = d[:, 0] * r2**2
+    A[1::2, 0] = d[:, 1] * r2
+    A[1::2, 1] = d[:, 1] * r2**2
+    y = (uv - (d + K[:2, 2])).reshape(-1)
     if np.linalg.matrix_rank(A) < 2:
         raise DegenerateError(
             "the points do not spread radially (all at one distance from the principal point); "
