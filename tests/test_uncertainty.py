@@ -121,5 +121,14 @@ def test_uncertainty_map_shape_and_bad_input():
 def test_cross_validation_of_clean_halves_is_near_one():
     objs, uvs, _ = scene(CLEAN, 6)
     res, me = calibrate(objs, uvs, cross_validate=True)
-    assert 0.2 < res.cross_validation["ratio"] < 2.0
+    assert 0.5 < res.cross_validation["ratio"] < 2.0
+    assert res.cross_validation["dof"] == 9  # opencv5 less the skew
     assert not me
+
+
+def test_cross_validation_of_lean_halves_warns():
+    objs, uvs, _ = scene(LEAN, 6)
+    res, me = calibrate(objs, uvs, cross_validate=True)
+    assert res.cross_validation["ratio"] > 2.0
+    assert any("two halves of the views" in str(w.message) and "opencv8" in str(w.message)
+               for w in me)

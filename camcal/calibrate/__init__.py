@@ -145,28 +145,27 @@ def calibrate(
             raise InputError("model='auto' chooses the model; initial_camera fixes one - give "
                              "one or the other")
 
-        def judge(v, m, f, start=None, rej=reject):
-            return _calibrate_views(v, m, f, robust, rej, outlier_threshold, start, stages,
-                                    max_iterations)
+        def judge(v, m, f):
+            return fit_camera(v, m, f, robust, reject, outlier_threshold, None, stages,
+                              max_iterations)[3]
 
         model, ranking = rank_models(views, _as_fix(fix), judge)
     result = _calibrate_views(views, model, fix, robust, reject, outlier_threshold,
                               initial_camera, stages, max_iterations, stacklevel=4,
-                              jackknife=jackknife)
+                              jackknife=jackknife, halves=cross_validate)
     if ranking is not None:
         result.model_ranking = [s.to_dict() for s in ranking]
         note = (f"model 'auto' chose {model!r} by held-out reprojection error: "
                 + ", ".join(f"{s.model} {s.rms:.4f} px" for s in ranking if np.isfinite(s.rms)))
         result.warnings.append(note)
-    if cross_validate:
-        cv = run_cross_validation(views, model, fix, robust, reject, outlier_threshold, stages,
-                                  max_iterations)
-        result.cross_validation = cv.to_dict()
-        if cv.ratio > CROSS_RATIO:
+    cv = result.cross_validation
+    if cv is not None:
+        if cv["ratio"] > CROSS_RATIO:
             richer = next_richer_model(result.camera.model)
-            msg = (f"two halves of the views calibrated apart differ by {cv.ratio:.1f} x their "
-                   f"predicted uncertainty ({cv.difference_rms:.3g} px RMS over the central 80 %"
-                   f" of the image against {cv.predicted_rms:.3g} px predicted): the lens model "
+            msg = (f"two halves of the views calibrated apart differ by {cv['ratio']:.1f} x "
+                   f"their predicted uncertainty ({cv['difference_rms_px']:.3g} px RMS over the "
+                   f"central 80 % of the image against {cv['predicted_rms_px']:.3g} px "
+                   "predicted): the lens model "
                    f"is too lean, or the board not flat; "
                    + (f"try model {richer!r}" if richer else "try a model with more coefficients"))
             warnings.warn(msg, ModelErrorWarning, stacklevel=2)
@@ -181,7 +180,7 @@ def _as_fix(fix) -> tuple[str, ...]:
 
 def _calibrate_views(views, model, fix, robust, reject, outlier_threshold, initial_camera,
                      stages, max_iterations, stacklevel: int = 3,
-                     jackknife: bool = False) -> CalibrationResult:
+                     jackknife: bool = False, halves: bool = False) -> CalibrationResult:
     lens, fixed, init, fitted = fit_camera(views, model, fix, robust, reject, outlier_threshold,
                                            initial_camera, stages, max_iterations,
                                            stacklevel=stacklevel + 1)
@@ -191,14 +190,10 @@ def _calibrate_views(views, model, fix, robust, reject, outlier_threshold, initi
     result.views = views
     if jackknife:
         result.std_jackknife = jackknife_std(fitted.sol, fitted.loss)
+    if halves:
+        # the halves are warm-started from this fit (selection.cross_validate)
+        result.cross_validation = cross_validate(fitted, views).to_dict()
     return result
-
-
-def run_cross_validation(views, model, fix, robust, reject, outlier_threshold, stages,
-                         max_iterations):
-    """:func:`camcal.calibrate.selection.cross_validate` with the same settings."""
-    return cross_validate(views, lambda v: _calibrate_views(
-        v, model, fix, robust, reject, outlier_threshold, None, stages, max_iterations))
 
 
 def single_result(summ: Summary, views: Views, init: Initial, fixed) -> CalibrationResult:

@@ -99,6 +99,20 @@ class ProjectionModel:
         cov[:, :, ~ok] = np.nan
         return cov
 
+    def joint_factor(self, pixels, distance=None, which: str = "classical") -> np.ndarray:
+        """``(N, 2, K)`` factor ``A`` of :meth:`joint_covariance`: ``cov = A A^T`` over the
+        ``2 N`` coordinates, with ``K`` the number of shared parameters plus 9 (the frames'
+        term), so that sums and projections of joint covariances stay low-rank; NaN rows
+        where a pixel cannot be unprojected."""
+        if which not in ("classical", "views"):
+            raise InputError(f"which must be 'classical' or 'views', got {which!r}")
+        C = self.C_classical if which == "classical" else self.C_views
+        uv = as_points(pixels, 2, "pixels").reshape(-1, 2)
+        G, L, Z, ok = self._linearise(uv, distance)
+        A = np.concatenate([G @ _psd_root(C), self.sigma * (L @ _psd_root(Z))], axis=2)
+        A[~ok] = np.nan
+        return A
+
     def _chunk(self, uv, distance, C):
         G, L, Z, ok = self._linearise(uv, distance)
         T1 = np.matmul(np.matmul(L, Z), L.transpose(0, 2, 1))
@@ -179,6 +193,15 @@ class ProjectionModel:
         out = np.stack([worst, rms], axis=-1)
         out[~np.all(np.isfinite(cov), axis=(-2, -1))] = np.nan
         return out
+
+
+def _psd_root(M: np.ndarray) -> np.ndarray:
+    """``R`` with ``R R^T = M`` for a symmetric positive semi-definite ``M`` (negative rounding
+    in its eigenvalues clipped to zero)."""
+    if M.shape[0] == 0:
+        return M.copy()
+    lam, V = np.linalg.eigh(0.5 * (M + M.T))
+    return V * np.sqrt(np.maximum(lam, 0.0))
 
 
 def projection_model(summ, c: int) -> ProjectionModel:

@@ -2,30 +2,40 @@
 
 *Halves.* The views are split into two halves balanced for coverage (each view's corners
 centroid is put in a 3 x 3 cell of the image; the views of each cell are dealt out in turn), and
-each half is calibrated alone. If the model is right, the two calibrations differ only by noise:
-their projection difference (:func:`camcal.compare`, at infinity, after the implied rotation)
-over the central 80 % of the image is about their combined predicted uncertainty
-``sqrt(s_a^2 + s_b^2)`` (:meth:`CalibrationResult.projection_uncertainty`). A ratio above 2 says
-the model is too lean (or the board not flat): each half fits its own views' error.
+each half is calibrated alone, warm-started from the full calibration (:func:`fit_subset`: one
+Levenberg-Marquardt stage on the corners the full calibration kept; no closed form, restarts,
+outlier rounds, view-robust covariance or summary). If the model is right, the two calibrations
+differ only by noise: their projection difference (:func:`camcal.compare`, at infinity, after
+the implied rotation) over the central 80 % of the image, normalised by its predicted
+covariance (the halves' joint projection covariances, projected like the difference onto what
+the rotation fit leaves), is about 1 (:func:`compare_halves`). Above 2 says the model is too
+lean (or the board not flat): each half fits its own views' error.
 
-*Model selection* (``model="auto"``). Every registered model is fitted on one half and judged
-on the views of the other - their poses fitted with the intrinsics held, so only the lens model
-is tested - and the other way round. A model whose fit leaves a parameter combination
-undetermined is ruled out (its coefficients are not supported by the data). Among the rest the
-simplest model whose held-out error is not significantly above the best's (paired over held-out
-views, mean difference under 2 standard errors: the "one standard error" rule) is chosen.
+*Model selection* (``model="auto"``). The baseline model is calibrated on all the views; every
+candidate of the data's kind (:func:`suitable_models`) is then fitted on one half, warm-started
+from that solution, and judged on the views of the other - their poses fitted with the
+intrinsics held, so only the lens model is tested - and the other way round. A model whose fit
+leaves a parameter combination undetermined loses ties (its coefficients are not supported by
+the data). The baseline is kept unless another model is significantly better on the held-out
+views (paired over views, :func:`_better`); then the simplest of the significantly better
+models not significantly worse than the best is chosen.
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from camcal import models
-from camcal.calibrate.views import Views
-from camcal.errors import CalibrationError
+from camcal.calibrate.problem import CameraBlock
+from camcal.calibrate.refine import Solution, final_residuals, refine
+from camcal.calibrate.views import Views, resolve_fix
+from camcal.camera import Camera
+from camcal.errors import CalibrationError, InputError
+from camcal.models.base import Model
+from camcal.optimize.robust import Loss
 
 __all__ = ["CrossValidation", "ModelScore", "split_views", "cross_validate", "rank_models"]
 
@@ -55,6 +65,85 @@ def _subset(views: Views, ids) -> Views:
                  views.image_size)
 
 
+# --- warm-started fits on a subset of the views ----------------------------------------------
+def restrict(sol: Solution, views_in) -> Solution:
+    """``sol`` on the input views ``views_in`` only (those of them it kept), at its poses and
+    intrinsics: the warm start of a fit on a subset (its corners are those ``sol`` used)."""
+    pos = {f: k for k, f in enumerate(sol.obs.frames)}
+    kept = [pos[f] for f in views_in if f in pos]
+    if not kept:
+        raise CalibrationError("none of these views was kept by the full calibration")
+    sub = sol.obs.select(np.isin(sol.obs.frame, kept), frames_kept=kept)
+    return replace(sol, obs=sub, R=sol.R[kept], t=sol.t[kept], problem=None, result=None,
+                   stages=[])
+
+
+def with_model(sol: Solution, lens: Model, fix) -> Solution:
+    """``sol`` with camera 0's lens replaced by ``lens``: parameters carried over by name (the
+    intrinsic core, and the coefficients the two models share), the others at the undistorted
+    lens's values; free as ``fix`` says. A model whose coefficients extend the baseline's
+    (``opencv8`` over ``opencv5``) starts exactly at the baseline's solution."""
+    cb = sol.cameras[0]
+    fixed, aspect = resolve_fix(lens, fix)
+    p = np.concatenate([np.asarray(cb.params[:5], dtype=np.float64), lens.default_dist()])
+    old = dict(zip(cb.lens.param_names, cb.params, strict=True))
+    for k, n in enumerate(lens.param_names):
+        if k >= 5 and n in old:
+            p[k] = old[n]
+    free = tuple(n for n in lens.param_names if n not in fixed)
+    block = CameraBlock(cb.name, lens, p, free, aspect, cb.image_size)
+    return replace(sol, cameras=[block], problem=None, result=None, stages=[])
+
+
+def hold_intrinsics(sol: Solution, params) -> Solution:
+    """``sol`` with camera 0's intrinsics held at ``params``: only the poses are fitted."""
+    cb = sol.cameras[0]
+    block = replace(cb, params=np.asarray(params, dtype=np.float64), free=())
+    return replace(sol, cameras=[block], problem=None, result=None, stages=[])
+
+
+@dataclass
+class HalfFit:
+    """A warm-started fit of a subset of the views: what comparing it needs and no more
+    (the classical covariance only; no rejection, jackknife, summary or maps)."""
+
+    camera: Camera
+    projection: object  # ProjectionModel
+    sol: Solution
+    undetermined: str  # the first combination the data do not determine, or ""
+
+
+def fit_subset(sol: Solution, loss: Loss, max_iterations: int = 50) -> HalfFit:
+    """Refine a warm start (:func:`restrict`, :func:`with_model`) in one stage and give its
+    classical projection uncertainty.
+
+    Raises
+    ------
+    CalibrationError
+        The refinement cannot start or ends at a non-finite cost.
+    """
+    from types import SimpleNamespace
+
+    from camcal.calibrate.projection import projection_model
+    from camcal.calibrate.uncertainty import Uncertainty
+    from camcal.optimize import marginal_covariance, undetermined_combinations
+
+    out = refine(sol, loss, False, max_iterations)
+    if not np.isfinite(out.result.cost):
+        raise CalibrationError(f"the refinement could not start: {out.result.message}")
+    cb = out.cameras[0]
+    camera = Camera(cb.lens, params=cb.params, image_size=cb.image_size)
+    mc = marginal_covariance(out.problem, out.result)
+    cov = mc.covariance
+    if cov.shape[0] and not np.all(np.isfinite(cov)):
+        cov = mc.sigma**2 * np.linalg.pinv(mc.information, rcond=1e-12, hermitian=True)
+    # the view-robust covariance is not used by the comparison: NaN, not computed
+    unc = Uncertainty(cov, np.full_like(cov, np.nan), mc.information, mc.sigma, mc.dof)
+    proj = projection_model(SimpleNamespace(sol=out, unc=unc), 0)
+    und = undetermined_combinations(mc.information, out.problem.labels[0]) if cov.shape[0] else []
+    return HalfFit(camera, proj, out, und[0][0] if und else "")
+
+
 @dataclass
 class CrossValidation:
     """The halves' verdict.
@@ -62,67 +151,134 @@ class CrossValidation:
     Attributes
     ----------
     ratio : float
-        RMS over the central 80 % of the image of the halves' projection difference divided by
-        their combined predicted 1-sigma (about 1 when the model fits; above 2: model error).
+        The halves' normalised difference over the central 80 % of the image (about 1 when
+        the model fits; above 2: model error): ``sqrt(d^T D^+ d / k)`` with ``d`` the
+        difference field after the fitted rotation, ``D`` its predicted covariance (projected
+        the same way) and ``k`` its rank (see :func:`compare_halves`).
     difference_rms : float
-        RMS projection difference over the central 80 %, pixels.
+        RMS projection difference over the central 80 %, per axis, pixels.
     predicted_rms : float
-        RMS of the combined predicted 1-sigma there, pixels.
+        RMS of the combined predicted 1-sigma there, per axis, pixels.
     halves : tuple of two lists of int
         The view numbers of each half.
+    ratio_rms : float
+        ``difference_rms / predicted_rms``: the same expectation as ``ratio`` but dominated by
+        the one or two parameter directions that move the projection most, so it scatters
+        widely from seed to seed.
+    ratio_pixel : float
+        ``sqrt(mean over pixels of d_i^T B_i^-1 d_i / 2)`` with ``B_i`` the 2 x 2 block of
+        ``D`` at pixel ``i``.
+    dof : int
+        ``k``, the number of independent directions of the predicted difference.
     """
 
     ratio: float
     difference_rms: float
     predicted_rms: float
     halves: tuple
+    ratio_rms: float = float("nan")
+    ratio_pixel: float = float("nan")
+    dof: int = 0
 
     def to_dict(self) -> dict:
         return {"ratio": self.ratio, "difference_rms_px": self.difference_rms,
-                "predicted_rms_px": self.predicted_rms,
+                "predicted_rms_px": self.predicted_rms, "ratio_rms": self.ratio_rms,
+                "ratio_pixel": self.ratio_pixel, "dof": int(self.dof),
                 "halves": [list(map(int, h)) for h in self.halves]}
 
 
-def cross_validate(views: Views, calibrate_half) -> CrossValidation:
-    """Calibrate each balanced half with ``calibrate_half(Views) -> CalibrationResult`` and
-    compare them against their predicted uncertainty (see the module docstring).
+def compare_halves(ra, rb, image_size, halves=((), ())) -> CrossValidation:
+    """Compare two calibrations of disjoint views against their predicted uncertainty.
 
-    The prediction accounts for the rotation that :func:`camcal.compare` fits between the two:
-    with ``D = Sigma_a + Sigma_b`` the joint covariance of the two projections over the compared
-    pixels and ``P`` the least-squares projector onto the fitted rotation's directions, the
-    expected squared difference after the fit is ``trace((I - P) D (I - P)^T)``.
+    ``ra``, ``rb``: anything with ``.camera`` and ``.projection`` (a
+    :class:`~camcal.calibrate.result.CalibrationResult` or a :class:`HalfFit`).
+
+    The difference ``d`` is :func:`camcal.compare` at infinity over a 20 x 14 grid of the
+    central 80 % of the image, after the rotation it fits there. The two calibrations are
+    independent, so the projections' joint covariance over the compared pixels is
+    ``D = Sigma_a + Sigma_b`` (:meth:`ProjectionModel.joint_covariance`, the cross-pixel terms
+    included). The fitted rotation removes the part of the difference along the rotation's own
+    directions (``J_r``, pixels per radian, from camera a's rays), so the prediction is projected
+    the same way: with ``P = J_r J_r^+``, ``D' = (I - P) D (I - P)^T``. If the prediction is
+    honest, ``d ~ N(0, D')`` and ``d^T D'^+ d`` is chi-square with ``k = rank D'`` degrees of
+    freedom, so ``ratio = sqrt(d^T D'^+ d / k)`` is 1 within about ``1 / sqrt(2 k)``. At
+    infinity the projection depends on the intrinsics and the rotation of the boards' mean
+    frame, which the fit removes, so ``k`` is the number of free intrinsics (9 for ``opencv5``
+    with the skew fixed): the pseudo-inverse keeps the ``k`` largest eigen-directions of ``D'``
+    (those above ``1e-9`` of the largest); the rest of the spectrum, 3-4 orders of magnitude
+    lower, is second order (the two calibrations' Jacobians differ slightly). (A ratio of RMS
+    magnitudes, ``ratio_rms``, has the same expectation but is dominated by the one or two
+    directions that move the projection most: nearly chi-square with one or two degrees of
+    freedom.)
     """
     from camcal.compare import compare
     from camcal.geometry import so3
     from camcal.grid import central_mask, image_grid
 
-    ia, ib = split_views(views)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ra = calibrate_half(_subset(views, ia))
-        rb = calibrate_half(_subset(views, ib))
-    px = image_grid(views.image_size, (20, 14)).reshape(-1, 2)
-    px = px[central_mask(px, views.image_size, 0.8)]
+    px = image_grid(image_size, (20, 14)).reshape(-1, 2)
+    px = px[central_mask(px, image_size, 0.8)]
     cmp = compare(ra.camera, rb.camera, pixels=px, fit_region="all")
     ok = cmp.valid
     px = px[ok]
-    d2 = np.sum(cmp.diff[ok] ** 2, axis=-1)
-    D = ra.projection.joint_covariance(px) + rb.projection.joint_covariance(px)
+    d = cmp.diff[ok].reshape(-1)
     n = px.shape[0]
-    D = D.reshape(2 * n, 2 * n)
+    # D = A A^T with A = [A_a, A_b] (the halves are independent): everything below stays
+    # low-rank, 2 n x K with K ~ 2 (intrinsics + 9), instead of dense 2 n x 2 n algebra
+    A = np.concatenate([ra.projection.joint_factor(px), rb.projection.joint_factor(px)],
+                       axis=2).reshape(2 * n, -1)
     # directions of a small rotation of camera a's rays, in pixels
     cam = ra.camera
     rays = cam.unproject(px)
     jac = cam.project_jacobians(rays)
     Jr = -np.einsum("nij,njk->nik", np.ascontiguousarray(jac.d_points), so3.hat(rays))
-    Jr = Jr.reshape(2 * n, 3)
-    P = Jr @ np.linalg.pinv(Jr)
-    I_P = np.eye(2 * n) - P
-    expected = np.trace(I_P @ D @ I_P.T) / n
-    measured = float(np.mean(d2))
-    ratio = float(np.sqrt(measured / expected)) if expected > 0 else float("inf")
+    Q = np.linalg.qr(Jr.reshape(2 * n, 3))[0]
+    Ap = A - Q @ (Q.T @ A)  # (I - P) A, P = Q Q^T: D' = Ap Ap^T
+    expected = float(np.sum(Ap**2)) / n
+    measured = float(d @ d) / n
+    U, sv, _ = np.linalg.svd(Ap, full_matrices=False)
+    lam = sv**2  # eigenvalues of D', descending
+    # the rank: at most the free intrinsics (the rotation's directions are projected out); the
+    # eigenvalues beyond them are second-order (a's and b's Jacobians differ slightly) and
+    # would count directions that the difference does not have
+    n_intr = min(ra.projection.intr_cols.size, rb.projection.intr_cols.size)
+    keep = lam > 1e-9 * max(float(lam[0]), 1e-300) if lam.size else lam > 0
+    keep &= np.arange(lam.size) < n_intr
+    k = int(np.count_nonzero(keep))
+    z = U[:, keep].T @ d
+    ratio = float(np.sqrt(np.sum(z**2 / lam[keep]) / k)) if k else float("inf")
+    Ab = Ap.reshape(n, 2, -1)
+    B = np.matmul(Ab, Ab.transpose(0, 2, 1))  # (n, 2, 2) per-pixel blocks of D'
+    dd = d.reshape(n, 2)
+    q = np.einsum("ni,ni->n", dd, np.linalg.solve(B, dd[..., None])[..., 0])
+    ratio_pixel = float(np.sqrt(np.mean(q) / 2.0))
+    ratio_rms = float(np.sqrt(measured / expected)) if expected > 0 else float("inf")
     return CrossValidation(ratio, float(np.sqrt(measured / 2.0)), float(np.sqrt(expected / 2.0)),
-                           (ia, ib))
+                           tuple(list(h) for h in halves), ratio_rms, ratio_pixel, k)
+
+
+def cross_validate(fitted, views: Views, halves=None, max_iterations: int = 50
+                   ) -> CrossValidation:
+    """Calibrate each half of the views and compare them against their predicted uncertainty.
+
+    Each half is refined from the full calibration ``fitted`` (a
+    :class:`~camcal.calibrate.fit.Fit`): its intrinsics and its views' poses, on the corners the
+    full calibration kept (its outlier verdict stands), in one Levenberg-Marquardt stage with
+    the full fit's loss. The minimum it converges to is the half's own; the warm start only
+    saves the closed form, the stages, the restarts and the outlier rounds, and keeps the
+    half in the basin of the full solution. See :func:`compare_halves` for the statistic.
+
+    Parameters
+    ----------
+    fitted : Fit
+    views : Views
+        The input views (for the default split).
+    halves : pair of sequences of int, optional
+        Input view numbers of each half; default :func:`split_views` (balanced for coverage).
+    """
+    ia, ib = halves if halves is not None else split_views(views)
+    ra = fit_subset(restrict(fitted.sol, ia), fitted.loss, max_iterations)
+    rb = fit_subset(restrict(fitted.sol, ib), fitted.loss, max_iterations)
+    return compare_halves(ra, rb, views.image_size, (list(ia), list(ib)))
 
 
 @dataclass
@@ -141,19 +297,22 @@ class ModelScore:
                 "note": self.note}
 
 
-def _held_out(views: Views, train, test, model, fix, calibrate_fn):
-    """Fit ``model`` on ``train``; per-view mean squared residual on ``test`` with the poses
-    fitted and the intrinsics held (every held-out corner counts: rejecting some would judge
-    each model on different corners). Also whether the fit left a combination undetermined."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        res = calibrate_fn(_subset(views, train), model, fix)
-    undetermined = next((str(w.message).split(";")[0] for w in caught
-                         if "do not determine" in str(w.message)), "")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        held = calibrate_fn(_subset(views, test), model, ("intrinsics",), res.camera, False)
-    return np.asarray(held.per_view_rms, dtype=float) ** 2, undetermined
+def _held_out(start: Solution, train, test, loss: Loss, max_iterations: int):
+    """Fit ``start``'s model on the views ``train`` (warm, :func:`fit_subset`); per-view mean
+    squared residual on the views ``test`` with their poses fitted and the intrinsics held, so
+    that only the lens model is judged. Every model is judged on the same corners (those the
+    baseline calibration kept). Also the first combination the training fit left
+    undetermined ("" if none)."""
+    trained = fit_subset(restrict(start, train), loss, max_iterations)
+    held = refine(hold_intrinsics(restrict(start, test), trained.camera.params), loss, False,
+                  max_iterations)
+    if not np.isfinite(held.result.cost):
+        raise CalibrationError("the held-out views could not be fitted with these intrinsics")
+    sq = np.sum(final_residuals(held) ** 2, axis=1)
+    F = held.obs.n_frames
+    mse = (np.bincount(held.obs.frame, weights=sq, minlength=F)
+           / np.maximum(np.bincount(held.obs.frame, minlength=F), 1))
+    return mse, trained.undetermined
 
 
 def _better(a: ModelScore, b: ModelScore) -> bool:
@@ -165,15 +324,57 @@ def _better(a: ModelScore, b: ModelScore) -> bool:
     return bool(d.mean() > 2.0 * se and d.mean() > np.log(1.01))
 
 
-def rank_models(views: Views, fix, calibrate_fn, candidates=None,
-                baseline: str = "opencv5") -> tuple[str, list[ModelScore]]:
-    """Rank the candidate models (default: every registered model) by held-out error.
+# Largest angle off the axis (degrees) of the observed target points up to which the data
+# count as a normal lens: only the baseline's kind of model (perspective, for opencv5) is then
+# a candidate.
+_WIDE_DEG = 60.0
 
-    ``calibrate_fn(views, model, fix, initial_camera=None, reject=True) -> CalibrationResult``.
-    The ``baseline`` model (``calibrate``'s default) is kept unless another model is
-    significantly better (:func:`_better`); then the simplest of the significantly better
-    models that is not significantly worse than the best of them is chosen. A model whose fit
-    left a combination of its coefficients undetermined loses every tie.
+
+def suitable_models(fitted, baseline: Model) -> list[str]:
+    """The registered models whose kind suits the data: those initialised like ``baseline``
+    (perspective models, for ``opencv5``), and every registered model when the observed
+    target points, placed by the baseline fit's poses, lie more than 60 degrees off the axis
+    (a wide-angle lens) or when there is no baseline fit.
+
+    The angle is the data's, not the fitted lens's at the image corners: a lean model's
+    distortion can fold near the corners of a normal lens (and fail to unproject there) without
+    the lens being wide.
+    """
+    if fitted is None:
+        return list(models.names())
+    sol = fitted.sol
+    f = sol.obs.frame
+    Xc = np.einsum("mij,mj->mi", sol.R[f], sol.obs.X) + sol.t[f]
+    angle = np.degrees(np.arctan2(np.hypot(Xc[:, 0], Xc[:, 1]), Xc[:, 2]))
+    if angle.size and float(np.max(angle)) < _WIDE_DEG:
+        return [n for n in models.names()
+                if models.get(n).initialisation == baseline.initialisation]
+    return list(models.names())
+
+
+def _model_fix(lens: Model, fix) -> tuple[str, ...]:
+    """The names of ``fix`` that ``lens`` has (``k3`` means nothing to ``opencv4``)."""
+    names = set(lens.param_names)
+    return tuple(x for x in fix if x in names or x in lens.groups or x == "aspect")
+
+
+def rank_models(views: Views, fix, fit_fn, candidates=None, baseline: str = "opencv5",
+                max_iterations: int = 50) -> tuple[str, list[ModelScore]]:
+    """Rank the candidate models by held-out error.
+
+    ``fit_fn(views, model, fix) -> Fit`` is the full calibration (closed form, stages,
+    outlier stage). The baseline model (``calibrate``'s default) is calibrated on all the views
+    once; every candidate of its kind is then fitted on each balanced half (:func:`split_views`)
+    warm-started from that solution (:func:`with_model`: a richer model of the family starts
+    exactly at the baseline's solution, with its extra coefficients at zero) and judged on the
+    other half (:func:`_held_out`). A candidate of another kind (a wide-angle model, for data
+    that need one: :func:`suitable_models`) is calibrated in full first and warm-started from
+    its own solution. Default candidates: :func:`suitable_models`.
+
+    The ``baseline`` is kept unless another model is significantly better (:func:`_better`);
+    then the simplest of the significantly better models that is not significantly worse than
+    the best of them is chosen. A model whose fit left a combination of its coefficients
+    undetermined loses every tie.
 
     Returns
     -------
@@ -185,22 +386,39 @@ def rank_models(views: Views, fix, calibrate_fn, candidates=None,
     CalibrationError
         No model could be fitted.
     """
+    base_lens = models.get(baseline)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            base_fit = fit_fn(views, baseline, _model_fix(base_lens, fix))
+        except CalibrationError:
+            base_fit = None
+    if candidates is None:
+        candidates = suitable_models(base_fit, base_lens)
     ia, ib = split_views(views)
     scores = []
-    for name in candidates or models.names():
+    for name in candidates:
         lens = models.get(name)
         try:
-            names = set(lens.param_names)
-            f = tuple(x for x in fix if x in names or x in lens.groups or x == "aspect")
-            m1, u1 = _held_out(views, ia, ib, name, f, calibrate_fn)
-            m2, u2 = _held_out(views, ib, ia, name, f, calibrate_fn)
+            f = _model_fix(lens, fix)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                if base_fit is not None and lens.initialisation == base_lens.initialisation:
+                    own = base_fit
+                    start = with_model(base_fit.sol, lens, f)
+                else:
+                    own = fit_fn(views, name, f)
+                    start = own.sol
+                m1, u1 = _held_out(start, ia, ib, own.loss, max_iterations)
+                m2, u2 = _held_out(start, ib, ia, own.loss, max_iterations)
             mse = np.concatenate([m1, m2])
-            if not np.all(np.isfinite(mse)):
+            if not np.all(np.isfinite(mse)) or np.any(mse <= 0):
                 raise CalibrationError("some held-out views could not be fitted")
             note = u1 or u2
             scores.append(ModelScore(name, lens.n_params, float(np.sqrt(mse.mean())),
-                                     f"loses ties: {note}" if note else "", mse))
-        except (CalibrationError, ValueError, np.linalg.LinAlgError) as exc:
+                                     f"loses ties: the data do not determine {note}"
+                                     if note else "", mse))
+        except (CalibrationError, InputError, ValueError, np.linalg.LinAlgError) as exc:
             scores.append(ModelScore(name, lens.n_params, float("nan"),
                                      f"ruled out: {str(exc)[:160]}"))
     fitted = [s for s in scores if np.isfinite(s.rms)]
