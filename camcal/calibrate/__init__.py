@@ -82,10 +82,11 @@ def calibrate(
         Their pixels (OpenCV convention: ``(0, 0)`` is the centre of the top-left pixel).
     image_size : (width, height)
     model : str or Model
-        A name from ``camcal.models.names()``, or ``"auto"``: every registered model is judged
-        by its reprojection error on held-out views (:mod:`camcal.calibrate.selection`) and the
-        simplest one not significantly worse than the best is used; the ranking is in
-        ``model_ranking``.
+        A name from ``camcal.models.names()``, or ``"auto"``: every registered model of the
+        data's kind (perspective models for a normal lens; all of them for a wide one) is
+        judged by its reprojection error on held-out views, warm-started from one ``opencv5``
+        calibration (:mod:`camcal.calibrate.selection`), and ``opencv5`` is kept unless another
+        is significantly better; the ranking is in ``model_ranking``.
     fix : sequence of str
         Parameters held at their initial value: names and groups (see :func:`resolve_fix`):
         ``"skew"``, ``"principal_point"`` (held at the image centre), ``"aspect"``,
@@ -109,9 +110,11 @@ def calibrate(
     max_iterations : int
         Per stage.
     cross_validate : bool
-        Also calibrate two halves of the views (balanced for coverage) and compare them against
-        their predicted uncertainty (``cross_validation``); halves that differ by more than
-        twice it raise :class:`~camcal.errors.ModelErrorWarning`.
+        Also calibrate two halves of the views (balanced for coverage; each warm-started from
+        this calibration, on the corners it kept) and compare them against their predicted
+        uncertainty (``cross_validation``, :func:`camcal.calibrate.selection.compare_halves`);
+        halves that differ by more than twice it raise
+        :class:`~camcal.errors.ModelErrorWarning`.
     jackknife : bool
         Also estimate the intrinsics' sigma by the leave-one-view-out jackknife, warm-started
         from the solution (``std_jackknife``; :mod:`camcal.calibrate.jackknife`).
