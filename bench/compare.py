@@ -9,21 +9,45 @@ Rows:
 * ``valid_region``: ``camcal.validity.valid_region(cam)`` on every model's example lens (which
   covers the image) and on lenses whose distortion folds inside the image.
 
+* ``halves``: the issue's check "two calibrations from disjoint halves of clean synthetic data
+  differ by 0.5-2 times their predicted combined uncertainty over the central 80 % of the
+  image; with model error, by more than 2 times". The scene of ``bench/uncertainty.py``
+  (25 views of a 10x7 board at 1280x960, centres anywhere, tilt up to 45 degrees, 0.3 px noise,
+  rejection on): clean ``opencv5``, and an ``opencv8`` lens (k4, k5, k6 = 0.5, -0.2, 0.1) fitted
+  with ``opencv5``. Three ways to halve the views: balanced for coverage (what
+  ``cross_validate=True`` does), by capture order (first 13 / last 12) and at random; and two
+  ways to calibrate them: warm-started from the full calibration (``cross_validate=True``) and
+  from scratch with ``camcal.calibrate`` on each half (what a user does by hand). The figure
+  is :func:`camcal.calibrate.selection.compare_halves`' ``ratio``, the normalised difference
+  ``sqrt(d^T D'^+ d / k)`` (1 when the predicted uncertainty is honest, chi-square based);
+  the per-pixel form ``ratio_pixel`` and the ratio of RMS magnitudes ``ratio_rms`` are shown
+  for comparison. Each row: median, range, and the share of seeds in the goal (clean: 0.5-2,
+  model error: > 2).
+
 Each timing is the median of ``--repeat`` runs after a warm-up; single process.
 
-Usage: ``python bench/compare.py [--repeat 15]``
+Usage: ``python bench/compare.py [--repeat 15] [--halves-seeds 50] [--skip speed halves]``
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 import time
+import warnings
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import camcal
-from camcal.compare import compare
-from camcal.validity import valid_region
+import numpy as np  # noqa: E402
+
+import camcal  # noqa: E402
+from camcal.calibrate import selection  # noqa: E402
+from camcal.calibrate.start import fit_camera  # noqa: E402
+from camcal.calibrate.views import check_views  # noqa: E402
+from camcal.compare import compare  # noqa: E402
+from camcal.synth import observe, random_poses  # noqa: E402
+from camcal.validity import valid_region  # noqa: E402
 
 SIZE = (640, 480)
 
@@ -51,18 +75,81 @@ def perturbed(cam: camcal.Camera) -> camcal.Camera:
     return cam.with_params(p)
 
 
+# the scene of bench/uncertainty.py
+BIG = (1280, 960)
+CLEAN = camcal.Camera("opencv5", K=[[1000, 0, 645], [0, 1000, 480], [0, 0, 1]],
+                      dist=[-0.2, 0.08, 0.001, -0.0005, -0.01], image_size=BIG)
+LEAN = camcal.Camera("opencv8", K=[[1000, 0, 645], [0, 1000, 480], [0, 0, 1]],
+                     dist=[-0.2, 0.08, 0.001, -0.0005, -0.01, 0.5, -0.2, 0.1], image_size=BIG)
+
+
+def board(nx=10, ny=7, step=0.03):
+    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * step
+    return np.c_[g, np.zeros(len(g))]
+
+
+def halves(seeds: int) -> None:
+    obj = board()
+    rows: dict = {}
+    t0 = time.perf_counter()
+    for s in range(seeds):
+        for case, cam in (("clean", CLEAN), ("model error", LEAN)):
+            poses = random_poses(cam, obj, 25, seed=300 + s, tilt_deg=(0, 45), fill=(0.5, 0.9))
+            uvs = observe(cam, obj, poses, 0.3, seed=900 + s)
+            views = check_views([obj] * 25, uvs, BIG)
+            perm = np.random.default_rng(s).permutation(25)
+            splits = {"balanced": selection.split_views(views),
+                      "capture order": (list(range(13)), list(range(13, 25))),
+                      "random": (sorted(perm[:13]), sorted(perm[13:]))}
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                _, _, _, fitted = fit_camera(views, "opencv5", ("skew",), None, True, 5.5, None,
+                                             True, 100)
+                for split, h in splits.items():
+                    cv = selection.cross_validate(fitted, views, h)
+                    rows.setdefault((case, split, "warm"), []).append(cv)
+                    ra = camcal.calibrate([obj] * len(h[0]), [uvs[i] for i in h[0]], BIG)
+                    rb = camcal.calibrate([obj] * len(h[1]), [uvs[i] for i in h[1]], BIG)
+                    rows.setdefault((case, split, "scratch"), []).append(
+                        selection.compare_halves(ra, rb, BIG, h))
+        if (s + 1) % 10 == 0:
+            print(f"   ... {s + 1} seeds, {time.perf_counter() - t0:.0f} s", flush=True)
+    print(f"\nhalves of 25 views, {seeds} seeds ({time.perf_counter() - t0:.0f} s): normalised "
+          "difference over the central 80 %; median [range] share-in-goal")
+    print(f"{'case':12s} {'split':14s} {'halves fit':10s} {'ratio (goal)':>30s} "
+          f"{'ratio_pixel':>26s} {'ratio_rms':>26s} {'k':>3s}")
+    for (case, split, how), cvs in rows.items():
+        cells = []
+        for attr in ("ratio", "ratio_pixel", "ratio_rms"):
+            x = np.array([getattr(c, attr) for c in cvs])
+            share = np.mean((x >= 0.5) & (x <= 2.0)) if case == "clean" else np.mean(x > 2.0)
+            cells.append(f"{np.median(x):6.2f} [{x.min():5.2f}, {x.max():6.2f}] {share:5.2f}")
+        k = int(np.median([c.dof for c in cvs]))
+        print(f"{case:12s} {split:14s} {how:10s} {cells[0]:>30s} {cells[1]:>26s} "
+              f"{cells[2]:>26s} {k:3d}")
+    print("   goal: clean within 0.5-2 (share of seeds), model error above 2")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=15)
+    ap.add_argument("--halves-seeds", type=int, default=50)
+    ap.add_argument("--skip", nargs="*", default=(), choices=["speed", "halves"])
     args = ap.parse_args()
+    if "speed" not in args.skip:
+        speed(args.repeat)
+    if "halves" not in args.skip:
+        halves(args.halves_seeds)
 
+
+def speed(repeat: int) -> None:
     print("compare(a, b), 60 x 40 grid, median ms")
     print(f"{'model':10s} {'infinity':>9s} {'d = 2':>9s} {'rms px':>9s}")
     for name in camcal.models.names():
         a = example(name)
         b = perturbed(a)
-        t_inf = median_ms(lambda a=a, b=b: compare(a, b), args.repeat)
-        t_fin = median_ms(lambda a=a, b=b: compare(a, b, 2.0), args.repeat)
+        t_inf = median_ms(lambda a=a, b=b: compare(a, b), repeat)
+        t_fin = median_ms(lambda a=a, b=b: compare(a, b, 2.0), repeat)
         print(f"{name:10s} {t_inf:9.1f} {t_fin:9.1f} {compare(a, b).rms:9.4f}")
 
     print()
@@ -79,10 +166,10 @@ def main() -> None:
     ]
     print(f"{'lens':18s} {'ms':>7s} {'fraction':>9s} {'radius px':>11s}")
     for label, cam in cases:
-        t = median_ms(lambda cam=cam: valid_region(cam), max(3, args.repeat // 3))
+        t = median_ms(lambda cam=cam: valid_region(cam), max(3, repeat // 3))
         r = valid_region(cam)
         print(f"{label:18s} {t:7.1f} {r.fraction:9.3f} {r.radius:11.4f}")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

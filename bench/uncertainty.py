@@ -16,12 +16,16 @@ Gaussian noise. Two lenses:
    seen at the pixel (tied to the mean of the boards) projects, against the predicted 1-sigma.
 3. Model-error detection with the default rejection on: the share of seeds that raise
    ``ModelErrorWarning`` for the lean and the clean lens (new poses every seed).
-4. ``model="auto"``: the share of lean seeds choosing ``opencv8`` or richer and of clean seeds
-   choosing ``opencv5``; after the choice, the coverage of +-2 sigma for fx, fy, cx, cy.
+4. ``model="auto"`` (new poses every seed, rejection on): the share of lean seeds choosing
+   ``opencv8`` or richer and of clean seeds choosing ``opencv5``; after the choice, the
+   coverage of +-2 sigma (classical and view-robust) of every intrinsic the chosen model shares
+   with the truth; seconds per calibration. Progress every 10 seeds.
 5. Cost: the view-robust covariance against the whole calibration at 100 views; a 60 x 40
-   projection-uncertainty map; ``cross_validate=True`` against the plain calibration.
+   projection-uncertainty map; ``cross_validate=True`` against the plain calibration (clean and
+   lean lens, interleaved runs).
 
 Usage: ``python bench/uncertainty.py [--seeds 200] [--auto-seeds 200] [--skip ...]``
+(``--skip sigma detection auto cost`` runs only the cross-validation cost).
 """
 
 from __future__ import annotations
@@ -147,23 +151,46 @@ def detection(seeds: int) -> None:
 
 
 def auto(seeds: int) -> None:
-    picks = {"lean": 0, "clean": 0}
-    cover = {n: 0 for n in CORE}
+    """``model="auto"`` on the issue's scene; coverage of +-2 sigma (classical and view-robust)
+    of every intrinsic the chosen model shares with the truth."""
+    picks = {"lean": [], "clean": []}
+    cover = {"lean": {}, "clean": {}}
+    times = {"lean": [], "clean": []}
     t0 = time.perf_counter()
     for s in range(seeds):
         for name, cam in (("lean", LEAN), ("clean", CLEAN)):
+            t1 = time.perf_counter()
             res, _ = run(cam, poses_for(cam, 20 + s), 7000 + s, model="auto")
-            n_par = camcal.models.get(res.camera.model).n_params
-            if name == "lean":
-                picks[name] += n_par >= camcal.models.get("opencv8").n_params
-                for n in CORE:
-                    cover[n] += abs(res.camera[n] - cam[n]) <= 2 * res.std[n]
-            else:
-                picks[name] += res.camera.model == "opencv5"
+            times[name].append(time.perf_counter() - t1)
+            picks[name].append(res.camera.model)
+            for n in res.std:
+                if n not in cam.param_names:
+                    continue
+                err = abs(res.camera[n] - cam[n])
+                c = cover[name].setdefault(n, [[], []])
+                c[0].append(err <= 2 * res.std[n])
+                c[1].append(err <= 2 * res.std_views[n])
+        if (s + 1) % 10 == 0 or s + 1 == seeds:
+            rich = np.mean([camcal.models.get(m).n_params >= camcal.models.get("opencv8").n_params
+                            for m in picks["lean"]])
+            c5 = np.mean([m == "opencv5" for m in picks["clean"]])
+            print(f"   ... {s + 1} seeds, {time.perf_counter() - t0:.0f} s: lean opencv8 or "
+                  f"richer {rich:.3f}, clean opencv5 {c5:.3f}", flush=True)
+    n8 = camcal.models.get("opencv8").n_params
+    rich = np.mean([camcal.models.get(m).n_params >= n8 for m in picks["lean"]])
+    c5 = np.mean([m == "opencv5" for m in picks["clean"]])
     print(f"\n4. model='auto', {seeds} seeds each ({time.perf_counter() - t0:.0f} s): lean chose "
-          f"opencv8 or richer {picks['lean'] / seeds:.3f} (goal >= 0.9), clean chose opencv5 "
-          f"{picks['clean'] / seeds:.3f} (goal >= 0.9); +-2 sigma coverage after the choice "
-          "(lean): " + ", ".join(f"{n} {cover[n] / seeds:.2f}" for n in CORE) + " (goal >= 0.9)")
+          f"opencv8 or richer {rich:.3f} (goal >= 0.9), clean chose opencv5 {c5:.3f} "
+          "(goal >= 0.9)")
+    for name in ("lean", "clean"):
+        counts = {m: picks[name].count(m) for m in sorted(set(picks[name]))}
+        t = np.array(times[name])
+        print(f"   {name}: choices {counts}; {np.median(t):.2f} s per calibration "
+              f"(range {t.min():.2f}-{t.max():.2f})")
+        print(f"   {name}: +-2 sigma coverage after the choice, classical / view-robust "
+              "(goal >= 0.9):")
+        print("     " + ", ".join(f"{n} {np.mean(c[0]):.2f}/{np.mean(c[1]):.2f} (n={len(c[0])})"
+                                  for n, c in cover[name].items()))
 
 
 def cost() -> None:
@@ -212,20 +239,30 @@ def cost() -> None:
         res.uncertainty_map()
         tm.append(time.perf_counter() - t0)
     print(f"   60 x 40 projection-uncertainty map: {np.median(tm) * 1e3:.1f} ms (goal <= 100 ms)")
-    poses = poses_for(CLEAN, 1)
-    uvs = observe(CLEAN, OBJ, poses, 0.3, seed=2)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    cross_validation_cost()
+
+
+def cross_validation_cost(repeat: int = 7) -> None:
+    """``cross_validate=True`` against the plain calibration, 25 views, clean and lean lens
+    (interleaved runs; median and range of the per-pair ratio)."""
+    for name, cam in (("clean", CLEAN), ("lean", LEAN)):
+        poses = poses_for(cam, 1)
+        uvs = observe(cam, OBJ, poses, 0.3, seed=2)
         a, b = [], []
-        for _ in range(5):
-            t0 = time.perf_counter()
-            camcal.calibrate([OBJ] * 25, uvs, SIZE)
-            a.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
             camcal.calibrate([OBJ] * 25, uvs, SIZE, cross_validate=True)
-            b.append(time.perf_counter() - t0)
-    print(f"   cross_validate at 25 views: {np.median(b) / np.median(a):.2f} x the plain "
-          f"calibration ({np.median(b) * 1e3:.0f} / {np.median(a) * 1e3:.0f} ms; goal <= 3)")
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                camcal.calibrate([OBJ] * 25, uvs, SIZE)
+                a.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                camcal.calibrate([OBJ] * 25, uvs, SIZE, cross_validate=True)
+                b.append(time.perf_counter() - t0)
+        r = np.array(b) / np.array(a)
+        print(f"   cross_validate at 25 views, {name}: {np.median(b) / np.median(a):.2f} x the "
+              f"plain calibration ({np.median(b) * 1e3:.0f} / {np.median(a) * 1e3:.0f} ms; "
+              f"per-pair ratios {r.min():.2f}-{r.max():.2f}; goal <= 3)")
 
 
 def main(argv=None) -> int:
@@ -233,7 +270,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=200)
     ap.add_argument("--auto-seeds", type=int, default=200)
     ap.add_argument("--skip", nargs="*", default=(),
-                    choices=["sigma", "detection", "auto", "cost"])
+                    choices=["sigma", "detection", "auto", "cost", "cv-cost"])
     args = ap.parse_args(argv)
     if "sigma" not in args.skip:
         sigma_vs_spread(args.seeds)
@@ -243,6 +280,8 @@ def main(argv=None) -> int:
         auto(args.auto_seeds)
     if "cost" not in args.skip:
         cost()
+    elif "cv-cost" not in args.skip:
+        cross_validation_cost()
     return 0
 
 
