@@ -169,7 +169,7 @@ def _bisect(ok_at, lo, hi, tol):
     return lo, hi
 
 
-def _edge(cam, pp, phi, lo, hi, tol):
+def _edge(cam, pp, phi, lo, hi, tol, precision=_BISECT_TOL):
     """The first invalid radius along azimuths ``phi`` in brackets ``[lo, hi]`` (valid at
     ``lo``, invalid at ``hi``), to ``_BISECT_TOL``.
 
@@ -185,7 +185,9 @@ def _edge(cam, pp, phi, lo, hi, tol):
     def ok_at(ph):
         return lambda r: _criteria(cam, _along(pp, ph, r), tol)[0]
 
-    lo, hi = _bisect(ok_at(phi), lo, hi, _COARSE_TOL)
+    lo, hi = _bisect(ok_at(phi), lo, hi, max(_COARSE_TOL, precision))
+    if precision >= _COARSE_TOL:  # a coarse outline is all that was asked for
+        return lo
     out = lo.copy()
     r_fold = _forward_fold(cam, pp, phi, lo)
     polished = np.isfinite(r_fold) & (r_fold >= lo) & (r_fold <= hi + _BISECT_TOL)
@@ -202,7 +204,7 @@ def _edge(cam, pp, phi, lo, hi, tol):
     out[polished] = r_fold[polished]
     rest = np.flatnonzero(~polished)
     if rest.size:
-        out[rest] = _bisect(ok_at(phi[rest]), lo[rest], hi[rest], _BISECT_TOL)[0]
+        out[rest] = _bisect(ok_at(phi[rest]), lo[rest], hi[rest], precision)[0]
     return out
 
 
@@ -287,7 +289,7 @@ def _forward_fold(cam, pp, phi, rho):
     return out
 
 
-def _boundary(cam, pp, phi, r_max, tol):
+def _boundary(cam, pp, phi, r_max, tol, precision=_BISECT_TOL):
     """First-failure radius along each azimuth (``inf``: none up to ``r_max``).
 
     The march goes outwards in chunks and drops an azimuth at its first failure, so the
@@ -312,11 +314,11 @@ def _boundary(cam, pp, phi, r_max, tol):
     j = np.flatnonzero(first_bad > 0)
     if j.size:
         k = first_bad[j]
-        out[j] = _edge(cam, pp, phi[j], rho[k - 1], rho[k], tol)
+        out[j] = _edge(cam, pp, phi[j], rho[k - 1], rho[k], tol, precision)
     return out
 
 
-def _refine_min(cam, pp, phi, boundary, tol):
+def _refine_min(cam, pp, phi, boundary, tol, precision=_BISECT_TOL):
     """The smallest boundary radius, re-sampling azimuths around the smallest sample."""
     j = int(np.argmin(boundary))
     best, best_phi = float(boundary[j]), float(phi[j])
@@ -337,7 +339,7 @@ def _refine_min(cam, pp, phi, boundary, tol):
         use = ok_lo & ~ok_hi
         if not use.any():
             break
-        r = _edge(cam, pp, cand[use], lo[use], hi[use], tol)
+        r = _edge(cam, pp, cand[use], lo[use], hi[use], tol, precision)
         k = int(np.argmin(r))
         if r[k] < best:
             best, best_phi = float(r[k]), float(cand[use][k])
@@ -487,6 +489,7 @@ def valid_region(
     grid=DEFAULT_GRID,
     n_azimuths: int = 360,
     tol: float = 1e-6,
+    precision: float = _BISECT_TOL,
 ) -> ValidRegion:
     """Where ``camera``'s lens model is monotonic and invertible (see the module docstring).
 
@@ -501,6 +504,10 @@ def valid_region(
         Rays from the principal point along which the boundary is searched.
     tol : float, default 1e-6
         Round-trip tolerance ``|project(unproject(q)) - q|``, pixels.
+    precision : float, default 1e-9
+        How closely each azimuth's boundary radius is located, pixels. From 1e-3 up the
+        boundary is bisected on the pointwise tests only (no fold polish): an outline for a
+        warning or a picture, several times faster where the model folds inside the image.
 
     Returns
     -------
@@ -528,14 +535,17 @@ def valid_region(
     tol = float(tol)
     if not tol > 0:
         raise InputError(f"tol must be a positive number of pixels, got {tol}")
+    precision = float(precision)
+    if not precision > 0:
+        raise InputError(f"precision must be a positive number of pixels, got {precision}")
 
     pp = np.array(camera.params[2:4], dtype=np.float64)
     w, h = size
     corners = np.array([[-0.5, -0.5], [w - 0.5, -0.5], [-0.5, h - 0.5], [w - 0.5, h - 0.5]])
     r_max = float(np.max(np.hypot(*(corners - pp).T)))
     phi = -np.pi + 2.0 * np.pi * np.arange(n_azimuths) / n_azimuths
-    boundary = _boundary(camera, pp, phi, r_max, tol)
-    radius = _refine_min(camera, pp, phi, boundary, tol)
+    boundary = _boundary(camera, pp, phi, r_max, tol, precision)
+    radius = _refine_min(camera, pp, phi, boundary, tol, precision)
     border = _border_distance(pp, phi, size)
     # The star-shaped outline (radius beyond the farthest corner where nothing failed, so that
     # its sides clear the corners) clipped to the image rectangle.

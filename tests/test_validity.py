@@ -260,3 +260,21 @@ def test_rational_fit_whose_meridians_have_no_fold_angle():
     reg = valid_region(cam)
     assert 0.5 < reg.fraction < 1.0
     assert not reg.covers_image
+
+
+def test_coarse_precision_outline_matches_the_precise_one():
+    # a lean model folding inside the image: the outline a calibration summary stores
+    cam = camcal.Camera("opencv5", K=[[1000, 0, 640], [0, 1000, 480], [0, 0, 1]],
+                        dist=[0.2, -0.8, 0.001, 0.0005, 0.1], image_size=(1280, 960))
+    fine = valid_region(cam)
+    coarse = valid_region(cam, n_azimuths=180, precision=0.05)
+    assert not fine.covers_image and not coarse.covers_image
+    assert abs(coarse.radius - fine.radius) <= 0.1
+    assert abs(coarse.fraction - fine.fraction) <= 1e-3
+    # the coarse boundary lies inside the fine one, by at most the bracket it stopped at
+    fine_at = np.interp(coarse.azimuths, fine.azimuths, fine.boundary, period=2 * np.pi)
+    ok = np.isfinite(coarse.boundary) & np.isfinite(fine_at)
+    assert np.all(coarse.boundary[ok] <= fine_at[ok] + 1e-6)
+    assert np.all(coarse.boundary[ok] >= fine_at[ok] - 0.5)
+    with pytest.raises(InputError, match="precision"):
+        valid_region(cam, precision=0.0)

@@ -232,7 +232,9 @@ def validity_check(camera: Camera, grid=(12, 9)):
     px = image_grid(camera.image_size, grid).reshape(-1, 2)
     if np.all(valid_pixels(camera, px)):
         return None, None
-    region = valid_region(camera)
+    # to 0.05 px on 180 azimuths: ample for the warning and the stored outline, and about six
+    # times faster than the full precision where a lean model folds inside the image
+    region = valid_region(camera, n_azimuths=180, precision=0.05)
     return validity_warning(region), region.to_dict()
 
 
