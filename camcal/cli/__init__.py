@@ -20,14 +20,21 @@ import os
 import sys
 from collections.abc import Sequence
 
-from camcal.cli._common import (
+# A command line process is camcal's own: its linear algebra is on matrices of tens of
+# parameters, where a BLAS thread pool only costs start-up and competes with the detection
+# threads (measured: small LAPACK calls many times slower on a loaded machine). Set before
+# NumPy loads; a value the user set wins.
+for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from camcal.cli._common import (  # noqa: E402 - after the thread settings, as NumPy may load
     EXIT_BAD_INPUT,
     EXIT_CLOSED_PIPE,
     EXIT_FAILED,
     _Parser,
     _UsageError,
 )
-from camcal.errors import CalibrationError, DetectionError, FormatError, InputError
+from camcal.errors import CalibrationError, DetectionError, FormatError, InputError  # noqa: E402
 
 __all__ = ["main", "build_parser"]
 
