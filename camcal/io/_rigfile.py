@@ -91,6 +91,11 @@ class RigFile:
     overlaps : dict name -> tuple of names, optional
         Cameras whose fields of view overlap (Kalibr's ``cam_overlaps``).
     camcal_version, date : str, optional
+    calibration : dict, optional
+        What the calibration found beyond the rig (native files only), as plain lists and
+        numbers: ``frames`` (each frame's ``rig_from_board`` and the image each camera saw
+        it in), ``corners`` (each camera's corners file), ``outliers``, ``fixed``,
+        ``noise_sigma``, ``dof``, ``covariance``, ``warnings``; see :mod:`camcal.io.native`.
     source : tuple of Path
         The file(s) it was read from.
     """
@@ -106,11 +111,12 @@ class RigFile:
     overlaps: dict[str, tuple[str, ...]] | None = None
     camcal_version: str | None = None
     date: str | None = None
+    calibration: dict | None = None
     source: tuple[Path, ...] = field(default=())
 
     def __eq__(self, other) -> bool:
         keys = ("rig", "format", "std", "rms", "per_camera_rms", "n_frames", "target",
-                "rectification", "overlaps")
+                "rectification", "overlaps", "calibration")
         return isinstance(other, RigFile) and all(
             getattr(self, k) == getattr(other, k) for k in keys
         )

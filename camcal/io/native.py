@@ -24,6 +24,27 @@ Layout (``format_version: 1``)::
 
 Numbers are written with Python's shortest round-tripping ``repr``, so reading gives back the
 exact same floats.
+
+The rig file (``format: camcal-rig``, ``format_version: 1``; see :mod:`camcal.io.rig`) has an
+optional ``calibration`` block too, added within version 1 (a reader that does not know it
+ignores it; a file without it reads as before)::
+
+    calibration:
+      fixed: {left: [skew, k3], right: [skew, k3]}
+      noise_sigma: 0.2                # px per coordinate
+      dof: 1834
+      sigma_view_robust: {left: {fx: 0.7, ...}, right: {...}}
+      covariance: {names: [left.fx, ..., right.rx, ...], matrix: [[...], ...]}
+      warnings: [...]
+      corners: {left: left.corners.json, right: right.corners.json}  # relative to this file
+      frames:                         # one per frame the calibration was given, in its order
+        - rig_from_board: {R: [[...], [...], [...]], t: [...]}   # null: frame not used
+          sources: {left: left01.png, right: right01.png}        # null: camera did not see it
+      outliers: {left: [{frame: 3, index: 17, reason: ...}, {frame: 5, index: null, ...}]}
+
+With ``frames`` and the corners files a report re-projects every corner through the saved rig
+and frame poses (``cam_from_rig[c] @ rig_from_board[f]``), which gives the calibration's own
+residuals without solving anything again.
 """
 
 from __future__ import annotations
@@ -58,7 +79,8 @@ from camcal.io._rigfile import (
 from camcal.io._table import make_camera
 from camcal.rig import Rig
 
-__all__ = ["FORMAT_VERSION", "to_mapping", "from_mapping", "dumps", "loads", "sniff"]
+__all__ = ["FORMAT_VERSION", "to_mapping", "from_mapping", "dumps", "loads", "sniff",
+           "rig_calibration_from_result", "rig_frames"]
 
 FORMAT_VERSION = 1
 
@@ -328,7 +350,137 @@ def rig_to_mapping(rf: RigFile) -> dict:
                 out["rectification"][k] = [FlowList(float(v) for v in row) for row in a]
     if rf.overlaps is not None:
         out["overlaps"] = {n: FlowList(v) for n, v in rf.overlaps.items()}
+    if rf.calibration:
+        out["calibration"] = rf.calibration
     return out
+
+
+def _pose_mapping(p) -> dict | None:
+    if p is None:
+        return None
+    return {"R": [FlowList(float(v) for v in row) for row in p.R],
+            "t": FlowList(float(v) for v in p.t)}
+
+
+def _source_text(d) -> str | None:
+    src = getattr(d, "source", None) if d is not None and getattr(d, "ok", True) else None
+    return None if src is None else (str(src) if not isinstance(src, int | np.integer)
+                                     else f"#{int(src)}")
+
+
+def rig_calibration_from_result(res, views=None, corners=None) -> dict | None:
+    """The ``calibration`` block of a native rig file from a rig calibration result (None for a
+    bare rig).
+
+    Parameters
+    ----------
+    res : RigResult (anything with ``rig`` and ``rig_from_board``)
+    views : dict name -> list of Detection or None, optional
+        What the calibration was given, one entry per frame: gives each frame's image per
+        camera (``frames[f].sources``), by which a report finds the frame in a corners file.
+    corners : dict name -> str, optional
+        Each camera's corners file, as it should be written (relative to the rig file).
+
+    Returns
+    -------
+    dict or None
+        Plain lists and floats, finite values only.
+    """
+    rig = getattr(res, "rig", None)
+    rfb = getattr(res, "rig_from_board", None)
+    if rig is None or rfb is None:
+        return None
+    names = list(rig.names)
+
+    def finite(v):
+        return None if v is None or not np.isfinite(v) else float(v)
+
+    out: dict = {}
+    fixed = getattr(res, "fixed", None)
+    if isinstance(fixed, dict):
+        out["fixed"] = {n: [str(p) for p in fixed.get(n, ())] for n in names}
+    for key, attr in (("noise_sigma", "sigma"), ("dof", "dof")):
+        v = getattr(res, attr, None)
+        if v is not None and np.isfinite(v):
+            out[key] = int(v) if key == "dof" else float(v)
+    sv = getattr(res, "std_views", None)
+    if isinstance(sv, dict) and sv:
+        out["sigma_view_robust"] = {n: {k: finite(x) for k, x in (sv.get(n) or {}).items()}
+                                    for n in names if sv.get(n)}
+    cov = getattr(res, "covariance", None)
+    cov_names = [str(n) for n in getattr(res, "covariance_names", ()) or ()]
+    if cov is not None:
+        cov = np.asarray(cov, dtype=np.float64)
+        if cov.ndim == 2 and len(cov_names) == cov.shape[0] and np.all(np.isfinite(cov)):
+            out["covariance"] = {"names": FlowList(cov_names),
+                                 "matrix": [FlowList(float(x) for x in row) for row in cov]}
+    w = getattr(res, "warnings", None)
+    if w:
+        out["warnings"] = [str(x) for x in w]
+    if corners:
+        out["corners"] = {str(n): str(p) for n, p in corners.items() if p is not None}
+    frames = []
+    for f, p in enumerate(rfb):
+        e: dict = {"rig_from_board": _pose_mapping(p)}
+        if views is not None:
+            e["sources"] = {n: _source_text(views[n][f] if f < len(views[n]) else None)
+                            for n in names if n in views}
+        frames.append(e)
+    out["frames"] = frames
+    outl = getattr(res, "outliers", None)
+    if isinstance(outl, dict):
+        out["outliers"] = {
+            n: [{"frame": int(o.view), "index": None if o.index is None else int(o.index),
+                 "reason": str(o.reason)} for o in outl.get(n) or ()]
+            for n in names}
+    return out
+
+
+def rig_frames(rf: RigFile) -> tuple[list, list | None]:
+    """The frames of a native rig file's ``calibration`` block.
+
+    Returns
+    -------
+    rig_from_board : list of Pose or None, one per frame (empty when the file has none)
+    sources : list of dict name -> str or None, or None when the file does not name them
+
+    Raises
+    ------
+    FormatError
+        A malformed ``calibration.frames`` (the message names the entry and the field).
+    """
+    cal = rf.calibration or {}
+    src = str(rf.source[0]) if rf.source else "rig file"
+    frames = cal.get("frames")
+    if frames is None:
+        return [], None
+    if not isinstance(frames, list):
+        raise FormatError(f"{src}: calibration.frames must be a list, one entry per frame")
+    poses, sources = [], []
+    for f, e in enumerate(frames):
+        where = f"calibration.frames[{f}]"
+        if not isinstance(e, dict):
+            raise FormatError(f"{src}: {where} must be a mapping (rig_from_board, sources)")
+        p = e.get("rig_from_board")
+        if p is None:
+            poses.append(None)
+        else:
+            if not isinstance(p, dict):
+                raise FormatError(f"{src}: {where}.rig_from_board must be a mapping with R, t")
+            R = rows(need(p, "R", src, f"{where}.rig_from_board."), 3, 3,
+                     f"{where}.rig_from_board.R", src)
+            t = as_float(need(p, "t", src, f"{where}.rig_from_board."),
+                         f"{where}.rig_from_board.t", src, 3)
+            poses.append(pose_or_error(R, t, f"{where}.rig_from_board", src))
+        s = e.get("sources")
+        if s is not None and (not isinstance(s, dict) or any(
+                k not in rf.rig.names or not (v is None or isinstance(v, str))
+                for k, v in s.items())):
+            raise FormatError(f"{src}: {where}.sources must map the rig's camera names to "
+                              "image names (or null)")
+        sources.append(s)
+    have = [s is not None for s in sources]
+    return poses, (sources if all(have) and have else None)
 
 
 def rig_from_mapping(d: dict, src: str, fmt: str = "native") -> RigFile:
@@ -382,7 +534,16 @@ def rig_from_mapping(d: dict, src: str, fmt: str = "native") -> RigFile:
         overlaps=_native_overlaps(d.get("overlaps"), rig, src),
         camcal_version=optional_str(d, "camcal_version", src),
         date=optional_str(d, "date", src),
+        calibration=_native_calibration(d.get("calibration"), src),
     )
+
+
+def _native_calibration(c, src: str) -> dict | None:
+    if c is None:
+        return None
+    if not isinstance(c, dict):
+        raise FormatError(f"{src}: calibration must be a mapping, got {type(c).__name__}")
+    return c
 
 
 def _native_rectification(r, rig: Rig, src: str) -> RigRectification | None:

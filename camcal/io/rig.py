@@ -89,9 +89,12 @@ _NAME_HINTS = {
 
 # --- what is being written -----------------------------------------------------------------
 
-def _as_rig_file(rig, std=None, rectification=None, target=None) -> RigFile:
+def _as_rig_file(rig, std=None, rectification=None, target=None, views=None,
+                 corners=None) -> RigFile:
     """A :class:`RigFile` from a Rig, a RigFile or a result with ``.rig`` (and optionally
-    ``.std``, ``.rms``, ``.per_camera_rms``, ``.rig_from_board``, ``.per_frame_rms``)."""
+    ``.std``, ``.rms``, ``.per_camera_rms``, ``.rig_from_board``, ``.per_frame_rms``; a
+    result also gives the ``calibration`` block, with ``views`` and ``corners`` as
+    :func:`camcal.io.native.rig_calibration_from_result` takes them)."""
     if isinstance(rig, RigFile):
         rf = rig
     elif isinstance(rig, Rig):
@@ -109,6 +112,7 @@ def _as_rig_file(rig, std=None, rectification=None, target=None) -> RigFile:
                 str(k): float(v) for k, v in per_cam.items() if np.isfinite(v)},
             n_frames=None if frames is None else sum(p is not None for p in frames),
             overlaps=_overlaps_of(res.rig, getattr(res, "per_frame_rms", None)),
+            calibration=native.rig_calibration_from_result(res, views, corners),
         )
     else:
         raise InputError(
@@ -299,13 +303,13 @@ def rig_format_from_path(path: str | os.PathLike) -> str:
 
 
 def dumps_rig(rig, format: str = "native", *, std=None, rectification=None,
-              target=None) -> str:
+              target=None, views=None, corners=None) -> str:
     """The text :func:`save_rig` would write in a single-file format (``native``, ``json``,
-    ``kalibr``, or ``opencv`` in one file)."""
+    ``kalibr``, or ``opencv`` in one file); ``corners`` paths are written as given."""
     fmt = _check_format(format)
     if fmt == "ros":
         raise InputError("ROS writes one file per camera; use save_rig with a folder")
-    rf = _as_rig_file(rig, std, rectification, target)
+    rf = _as_rig_file(rig, std, rectification, target, views, corners)
     (text,) = _dumps(rf, fmt, Path("rig.yaml")).values()
     return text
 
@@ -326,6 +330,8 @@ def save_rig(
     std=None,
     rectification=None,
     target: str | None = None,
+    views=None,
+    corners=None,
 ) -> list[Path]:
     """Write a rig file (each file atomically, through :func:`camcal.io.atomic_write_bytes`).
 
@@ -348,6 +354,15 @@ def save_rig(
         anything with ``R1, R2, P1, P2, Q``); computed by ``camcal.stereo_rectify`` when a
         format holds it and none is given.
     target : str, optional
+    views : dict name -> list of Detection or None, optional
+        What a rig result was calibrated from (``calibrate_rig``'s ``views``): the native
+        file then names each frame's image per camera, so that ``camcal report`` finds the
+        frames in the corners files.
+    corners : dict name -> path, optional
+        Each camera's corners file (``camcal detect``'s); the native file records them
+        relative to its own folder. With a result, the native file also holds every frame's
+        ``rig_from_board`` and the outliers (the ``calibration`` block), from which ``camcal
+        report`` rebuilds the residuals.
 
     Returns
     -------
@@ -364,8 +379,11 @@ def save_rig(
         Unknown format, a path the format cannot use, an unwritable path.
     """
     fmt = _check_format(format) if format is not None else rig_format_from_path(path)
-    rf = _as_rig_file(rig, std, rectification, target)
     dest = Path(path)
+    if corners is not None:
+        corners = {n: None if c is None else _relative_to(Path(c), dest, is_stdout(path))
+                   for n, c in corners.items()}
+    rf = _as_rig_file(rig, std, rectification, target, views, corners)
     files = _dumps(rf, fmt, dest)
     if fmt in ("opencv", "ros") and not is_stdout(path) and "{camera}" not in str(path) \
             and _is_folder(dest) and not dest.is_dir():
@@ -378,6 +396,18 @@ def save_rig(
     for p, text in files.items():
         atomic_write_text(p, text)
     return list(files)
+
+
+def _relative_to(corners: Path, dest: Path, stdout: bool) -> str:
+    """``corners`` as the rig file at ``dest`` should name it: relative to its folder when
+    both are on the same drive, else absolute (standard output: absolute)."""
+    c = corners.resolve()
+    if stdout:
+        return str(c)
+    try:
+        return os.path.relpath(c, dest.resolve().parent)
+    except ValueError:  # another drive (Windows)
+        return str(c)
 
 
 def _mkdir(p: Path) -> None:
