@@ -12,7 +12,10 @@ def run(args) -> int:
 
     out = _check_output(args.output, "report")
     t0 = time.perf_counter()
-    data = load_result(args.result, corners=args.corners)
+    corners = args.corners
+    if corners is not None and len(corners) == 1 and "=" not in corners[0]:
+        corners = corners[0]  # one camera's corners file
+    data = load_result(args.result, corners=corners)
     if args.title:
         data.title = args.title
     path = write_report(data, out, max_thumbnails=args.max_thumbnails)
@@ -34,21 +37,29 @@ def add_parser(sub) -> None:
         description="Write one HTML page with the pictures that judge a calibration: summary and "
         "warnings, parameters +- sigma, per-view RMS and thumbnails, residual vector field, "
         "histogram, regional map, residual against radius, coverage, distortion, board poses, "
-        "and a machine-readable appendix. RESULT is the JSON of `camcal calibrate --json` (saved "
-        "to a file) or a camera file written by camcal; the residual sections need the corners "
-        "file of the calibration (--corners; default: the one the JSON names, or corners.json "
-        "beside RESULT). Images are shown when the paths in the corners file exist. The page "
-        "loads nothing from the network.",
+        "and a machine-readable appendix; for a rig also the cameras, baselines, observation "
+        "graph and a rectified pair with epipolar lines. RESULT is the JSON of `camcal "
+        "calibrate --json` (saved to a file), a camera file or a native rig file written by "
+        "camcal; the residual sections need the corners file of the calibration (--corners; "
+        "default: the one the JSON names, or corners.json beside RESULT; for a rig file the "
+        "corners files it names, which `camcal calibrate --camera ...` records, or --corners "
+        "NAME=FILE per camera). Images are shown when the paths in the corners file exist. The "
+        "page loads nothing from the network.",
         epilog="examples:\n"
         "  camcal calibrate --corners corners.json --json > result.json\n"
         "  camcal report result.json -o report.html\n"
         "  camcal report camcal-demo/camera.yaml --corners camcal-demo/corners.json "
-        "-o report.html",
+        "-o report.html\n"
+        "  camcal calibrate --camera left 'left*.png' --camera right 'right*.png' "
+        "--target chessboard:9x6:0.025 -o rig.yaml\n"
+        "  camcal report rig.yaml -o rig.html",
     )
     d.add_argument("result", metavar="RESULT",
-                   help="result JSON of camcal calibrate --json, or a camera file")
+                   help="result JSON of camcal calibrate --json, a camera file or a rig file")
     d.add_argument("-o", "--output", required=True, help="HTML file to write")
-    d.add_argument("--corners", help="corners file of the calibration (camcal detect)")
+    d.add_argument("--corners", action="append", metavar="FILE",
+                   help="corners file of the calibration (camcal detect); for a rig NAME=FILE, "
+                   "once per camera")
     d.add_argument("--title", help="page title")
     d.add_argument("--max-thumbnails", type=_positive_int, default=36, metavar="N",
                    help="per-view thumbnails at most (the worst views first; default 36)")

@@ -82,16 +82,19 @@ def match_frames(per_camera: dict, allow_unpaired: bool = False):
 
 def _sources(args, con):
     """Detections per camera from ``--camera NAME SOURCE`` (an image pattern or a corners
-    file)."""
+    file), the target, and each camera's corners file (None where SOURCE was images)."""
     names = [c[0] for c in args.camera]
     if len(set(names)) != len(names):
         raise InputError(f"camera names must differ, got {names}")
     per = {}
+    files = {}
     target = args.target
     for name, source in args.camera:
+        files[name] = None
         if source.endswith(".json"):
             dets = _load_corners(source)
             target = target or next((d.target for d in dets if d.target), None)
+            files[name] = source
         else:
             if not args.target:
                 raise InputError("--target SPEC is needed with images, e.g. "
@@ -101,7 +104,33 @@ def _sources(args, con):
             dets = _detect([str(p) for p in images], args.target, con, quiet=args.json,
                            workers=args.workers)
         per[name] = dets
-    return per, target
+    return per, target, files
+
+
+def _corners_files(out: Path, fmt, per: dict, files: dict) -> tuple[dict, list[Path]]:
+    """Each camera's corners file for the native rig file, so that ``camcal report rig.yaml``
+    can rebuild the residuals: the one given as SOURCE, else the detections written beside
+    the rig file as ``<rig>.<camera>.corners.json``. Other formats hold no such reference:
+    nothing is written for them."""
+    from camcal.io.rig import rig_format_from_path
+
+    try:
+        f = fmt or rig_format_from_path(out)
+    except InputError:  # a folder: the formats that write one hold no corners reference
+        return {}, []
+    if f not in ("native", "json") or str(out) == "-":
+        return {}, []
+    from camcal.detect import save_corners
+
+    written = []
+    out_files = dict(files)
+    for name, dets in per.items():
+        if files.get(name) is None:
+            p = out.with_name(f"{out.stem}.{name}.corners.json")
+            save_corners(dets, p)
+            written.append(p)
+            out_files[name] = str(p)
+    return out_files, written
 
 
 def _per_camera_option(value: str, names: list[str], option: str):
@@ -161,8 +190,9 @@ def run_rig(args) -> int:
     else:
         out = _check_output(args.output)
     fmt = args.format
+    report = _check_output(getattr(args, "report", None), "report")
     err_con = _console(stderr=True)
-    per, target = _sources(args, err_con)
+    per, target, files = _sources(args, err_con)
     numbers, views = match_frames(per, args.allow_unpaired)
     if not numbers:
         raise InputError("no frame number is shared by every camera; name the images like "
@@ -174,16 +204,28 @@ def run_rig(args) -> int:
         warnings.simplefilter("always")
         res = calibrate_rig(views, None, models=model, fix=fix, robust=robust)
     notes = [str(w.message) for w in caught]
+    written = []
     if out is not None:
         from camcal.io import save_rig
 
-        save_rig(res, out, fmt, target=target)
+        corners, written = _corners_files(out, fmt, per, files)
+        save_rig(res, out, fmt, target=target, views=views, corners=corners or None)
+    if report is not None:
+        from camcal.cli.calibrate import _command_line
+        from camcal.report import write_report
+
+        write_report(res, report, corners=views, command=_command_line())
     if args.json:
         print(json.dumps(_rig_json(res, numbers, out, fmt), indent=2))
         return EXIT_OK
     _print_rig(_console(), res, numbers, notes)
+    con = _console()
+    for p in written:
+        con.print(f"wrote {p} (the detections, for camcal report and recalibration)")
     if out is not None:
-        _console().print(f"wrote {out}")
+        con.print(f"wrote {out}")
+    if report is not None:
+        con.print(f"wrote the report {report}")
     return EXIT_OK
 
 

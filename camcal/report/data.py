@@ -277,6 +277,9 @@ def _views_pixels(result, n_views: int):
     return img, obj
 
 
+_NO_REASON = "dropped by the calibration (no reason recorded)"
+
+
 def _camera_from_single(result, name, poses, residuals, per_view_rms, outliers, dets,
                         images, pixels=None, object_points=None, ids=None) -> tuple:
     cam = result.camera
@@ -302,7 +305,7 @@ def _camera_from_single(result, name, poses, residuals, per_view_rms, outliers, 
             rejected.append((int(v), int(idx), reason))
     for i, p in enumerate(poses):
         if p is None and i not in drop:
-            drop[i] = "dropped by the calibration (no reason recorded)"
+            drop[i] = _NO_REASON
     cd = CameraData(name=name, camera=cam)
     cd.poses = list(poses)
     cd.sources = sources
@@ -569,8 +572,12 @@ def _from_rig(result, corners, images, command) -> ReportData:
                 cd.images = image_paths(cd.sources)
         for f in range(F):
             if poses[f] is None:
-                cd.drop_reasons[f] = ("not seen by this camera" if not seen[f]
-                                      else cd.drop_reasons.get(f, "frame dropped"))
+                prior = cd.drop_reasons.get(f)
+                if prior and prior != _NO_REASON:
+                    continue  # the outlier stage's reason for dropping the view
+                saw = seen[f] or (dets is not None and dets[f] is not None
+                                  and getattr(dets[f], "ok", True))
+                cd.drop_reasons[f] = "frame dropped" if saw else "not seen by this camera"
         std_n = _per_camera(std_all, n, k) if isinstance(std_all, Mapping) and n in std_all \
             else {key.split(".", 1)[1]: v for key, v in (std_all or {}).items()
                   if isinstance(key, str) and key.startswith(n + ".")}
@@ -796,12 +803,18 @@ def load_result(path, corners=None, images=None, command: str | None = None) -> 
     path : path
         The JSON that ``camcal calibrate --json`` prints (saved to a file), or a camera file
         written by camcal (native YAML/JSON; any format :func:`camcal.load_camera` reads), or a
-        rig file when this camcal reads rigs (``camcal.load_rig``).
+        native rig file (``camcal.save_rig``).
     corners : path, optional
         The corners file of the calibration. Default: the one the JSON names
         (``corners_file``), else ``corners.json`` beside ``path`` when its target and image size
         match. With corners but without per-corner details in the JSON, each view's pose is
         re-estimated with the file's intrinsics held fixed, which gives the residuals.
+        For a rig file: a mapping camera name -> corners file, or ``"NAME=FILE"`` strings;
+        default: the corners files the rig file names (``camcal calibrate --camera ...``
+        records them). A rig file written by this camcal stores every frame's
+        ``rig_from_board``, so each corner is re-projected through the saved rig and frame
+        pose: the calibration's own residuals, with nothing solved again (a re-solve would
+        give a different fit's residuals, and cost seconds per rig).
     images : list of paths, optional
     command : str, optional
 
@@ -826,7 +839,7 @@ def load_result(path, corners=None, images=None, command: str | None = None) -> 
         cf = io.native.from_mapping(d["camera"], str(path))
         kind = "json"
     elif "cameras" in d and "parameters" not in d:
-        return _load_rig_file(path, d, command)
+        return _load_rig_file(path, d, command, corners, images)
     else:
         cf = io.load_camera_file(path)
         kind = "camera"
@@ -960,22 +973,208 @@ class _ViewsLike:
         self.object_points = object_points
 
 
-def _load_rig_file(path: Path, d: dict, command) -> ReportData:
-    import camcal
+def _rig_corner_paths(corners, names) -> dict:
+    """``--corners`` for a rig: a mapping name -> path, or ``NAME=FILE`` strings."""
+    if corners is None:
+        return {}
+    if isinstance(corners, Mapping):
+        items = list(corners.items())
+    else:
+        items = []
+        for c in [corners] if isinstance(corners, str | os.PathLike) else list(corners):
+            name, sep, file = str(c).partition("=")
+            if not sep:
+                raise InputError(f"corners {c!r}: for a rig give each camera's corners file as "
+                                 f"NAME=FILE (cameras: {', '.join(names)})")
+            items.append((name.strip(), file.strip()))
+    out = {}
+    for name, file in items:
+        if name not in names:
+            raise InputError(f"corners names camera {name!r}; the rig's cameras are "
+                             f"{', '.join(names)}")
+        p = Path(file)
+        if not p.exists():
+            raise InputError(f"corners file {p} of camera {name} does not exist; check the path")
+        out[name] = p
+    return out
 
-    load_rig = getattr(camcal, "load_rig", None)
-    if load_rig is None:
-        raise FormatError(f"{path} looks like a rig file, but this camcal cannot read rig files "
-                          "yet (camcal.load_rig)")
-    rig = load_rig(path)
-    rig = getattr(rig, "rig", rig)
-    data = ReportData(cameras=[], rig=rig, rig_from_board=[], command=command,
-                      version=_version(), inputs=[str(path)])
-    for n in rig.names:
-        cd = CameraData(name=n, camera=rig.camera(n))
-        cd.missing_why = "a rig file holds no corners"
-        data.cameras.append(cd)
-    data.notes.append("no residual, per-view, coverage or pose sections: a rig file holds no "
-                      "corners (report on the JSON of camcal calibrate --json instead)")
+
+def _align_rig_corners(dets, sources, name: str, F: int, cpath: Path) -> tuple[list | None, str]:
+    """Camera ``name``'s detections aligned with the rig's frames: by the image each frame
+    names (``sources``), else by position when the file has exactly one entry per frame.
+    Returns ``(list per frame of Detection or None, why not)``."""
+    from camcal.io.native import _source_text
+
+    if sources is not None:
+        table = {}
+        for d in dets:
+            if d.ok:
+                table.setdefault(_source_text(d), d)
+        out, missing = [], []
+        for s in sources:
+            want = s.get(name)
+            if want is None:
+                out.append(None)
+            elif want in table:
+                out.append(table[want])
+            else:
+                out.append(None)
+                missing.append(want)
+        if missing:
+            return None, (f"{cpath.name} does not hold {len(missing)} of the images the rig "
+                          f"was calibrated from (e.g. {missing[0]}); give the corners file of "
+                          "the calibration")
+        return out, ""
+    if len(dets) == F:
+        return [d if d.ok else None for d in dets], ""
+    return None, (f"{cpath.name} has {len(dets)} detections and the rig file names no images "
+                  f"for its {F} frames, so they cannot be matched")
+
+
+class _FileRig:
+    """A rig result rebuilt from a native rig file, shaped like ``RigResult``."""
+
+    def __init__(self, rig, **kw):
+        self.rig = rig
+        self.cameras = dict(rig.cameras)
+        self.cam_from_rig = dict(rig.cam_from_rig)
+        self.__dict__.update(kw)
+
+
+def _rig_residuals(rig, poses, aligned: dict, outliers: dict) -> tuple[dict, np.ndarray]:
+    """Each corner re-projected through the saved rig and frame pose,
+    ``cam_from_rig[c] @ rig_from_board[f]``, minus the observed pixel; and the RMS per frame
+    and camera over the corners the calibration kept. One projection per view (vectorised
+    over its corners)."""
+    names = list(rig.names)
+    F = len(poses)
+    rms = np.full((F, len(names)), np.nan)
+    residuals = {}
+    for c, n in enumerate(names):
+        if n not in aligned:
+            continue
+        cam = rig.camera(n)
+        whole = {o.view for o in outliers.get(n, ()) if o.index is None}
+        rejected: dict = {}
+        for o in outliers.get(n, ()):
+            if o.index is not None:
+                rejected.setdefault(o.view, []).append(o.index)
+        res_n = []
+        for f, d in enumerate(aligned[n]):
+            if d is None or poses[f] is None or f in whole:
+                res_n.append(None)
+                continue
+            uv = cam.project(np.asarray(d.object_points, float), rig.cam_from_rig[n] @ poses[f])
+            r = uv - np.asarray(d.pixels, float).reshape(-1, 2)
+            res_n.append(r)
+            keep = np.ones(r.shape[0], bool)
+            idx = [i for i in rejected.get(f, ()) if i < r.shape[0]]
+            keep[idx] = False
+            k = r[keep & np.all(np.isfinite(r), axis=1)]
+            if k.size:
+                rms[f, c] = float(np.sqrt(np.mean(np.sum(k**2, axis=1))))
+        residuals[n] = res_n
+    return residuals, rms
+
+
+def _rig_outliers(cal: dict, names, src: str) -> dict:
+    raw = cal.get("outliers") or {}
+    if not isinstance(raw, Mapping):
+        raise FormatError(f"{src}: calibration.outliers must map camera names to lists")
+    out = {}
+    for n in names:
+        lst = []
+        for k, o in enumerate(raw.get(n) or ()):
+            try:
+                idx = o.get("index")
+                lst.append(_Outlier(int(o["frame"]), None if idx is None else int(idx),
+                                    str(o.get("reason", ""))))
+            except (AttributeError, KeyError, TypeError, ValueError):
+                raise FormatError(f"{src}: calibration.outliers.{n}[{k}] must have frame, "
+                                  "index (or null) and reason") from None
+        out[n] = lst
+    return out
+
+
+def _load_rig_file(path: Path, d: dict, command, corners=None, images=None) -> ReportData:
+    """A rig report from a native rig file: the cameras and extrinsics from the file; with
+    the frame poses it stores (``calibration.frames``) and each camera's corners file (the one
+    it names, or ``corners``), every corner is re-projected through the saved rig - the
+    calibration's own residuals, with nothing solved again. A camera whose corners file is
+    missing keeps its parameter and rig sections; the notes at the top say what is left out.
+    """
+    from camcal.detect import load_corners
+    from camcal.io.native import rig_frames
+    from camcal.io.rig import load_rig_file
+
+    rf = load_rig_file(path)
+    rig = rf.rig
+    names = list(rig.names)
+    cal = rf.calibration or {}
+    src = str(path)
+    poses, sources = rig_frames(rf)
+    given = _rig_corner_paths(corners, names)
+    named = cal.get("corners") or {}
+    if not isinstance(named, Mapping):
+        raise FormatError(f"{src}: calibration.corners must map camera names to files")
+    inputs = [str(path)]
+    why: dict = {}
+    aligned: dict = {}
+    cfolder: dict = {}
+    for n in names:
+        if n in given:
+            cpath = given[n]
+        elif named.get(n):
+            c = Path(str(named[n]))
+            cpath = c if c.is_absolute() else path.parent / c
+            if not cpath.exists():
+                why[n] = f"its corners file {named[n]} (named in {path.name}) is gone"
+                continue
+        else:
+            why[n] = (f"{path.name} names no corners file for it (pass --corners "
+                      f"{n}=FILE, the corners file it was calibrated from)")
+            continue
+        if not poses:
+            continue
+        dets = load_corners(cpath)
+        al, w = _align_rig_corners(dets, sources, n, len(poses), cpath)
+        if al is None:
+            why[n] = w
+            continue
+        aligned[n] = al
+        cfolder[n] = cpath.parent
+        inputs.append(str(cpath))
+    if not poses:
+        common = (f"{path.name} does not store the frame poses (it was written by an older "
+                  "camcal, from a bare rig, or converted from another format); calibrate "
+                  "again with this camcal to get a rig file the report can rebuild")
+        why = dict.fromkeys(names, common)
+    outliers = _rig_outliers(cal, names, src)
+    residuals, pfr = _rig_residuals(rig, poses, aligned, outliers) if poses else ({}, None)
+    cov = cal.get("covariance") or {}
+    res = _FileRig(
+        rig, rig_from_board=list(poses), residuals=residuals, per_frame_rms=pfr,
+        outliers=outliers, std=rf.std or {}, std_views=cal.get("sigma_view_robust"),
+        covariance=cov.get("matrix"), covariance_names=tuple(cov.get("names") or ()),
+        per_camera_rms=rf.per_camera_rms or {}, sigma=cal.get("noise_sigma"),
+        dof=cal.get("dof"), fixed=cal.get("fixed") or {},
+        warnings=[str(w) for w in cal.get("warnings") or ()])
+    data = _from_rig(res, {n: aligned[n] for n in aligned},
+                     images if isinstance(images, Mapping) else None, command)
+    for cd in data.cameras:
+        if cd.name in cfolder and not (isinstance(images, Mapping) and cd.name in images):
+            cd.images = image_paths(cd.sources, cfolder[cd.name])
+        if cd.name in why:
+            # no corners: the parameters and the rig sections stay, the per-view ones go
+            cd.poses, cd.per_view_rms, cd.drop_reasons, cd.rejected = [], np.zeros(0), {}, []
+            cd.has_residuals = False
+            cd.missing_why = why[cd.name]
+    if why:
+        data.notes.append("no residual, per-view, coverage or pose sections for "
+                          + "; ".join(f"{n}: {w}" for n, w in why.items()))
+    if poses and not aligned:
+        data.observations = None
+    data.inputs = inputs
+    data.target = rf.target
+    data.result_version = rf.camcal_version
     return data
-
