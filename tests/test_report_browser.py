@@ -106,3 +106,29 @@ def test_rig_page(browser, tmp_path):
               for n, c in result.cameras.items()}
     out = _check_page(browser, path, params, tmp_path / "rig.png")
     assert out["figures"] >= 14
+
+
+def test_rig_page_from_the_rig_file(browser, tmp_path):
+    """``camcal report rig.yaml``: the page rebuilt from the native rig file and the corners
+    files it names (residuals re-projected through the saved frame poses)."""
+    import camcal
+    from camcal.detect import save_corners
+    from camcal.report import load_result
+
+    result, corners = make_rig(tmp_path, images=True)
+    for n, dets in corners.items():
+        save_corners([d for d in dets if d is not None], tmp_path / f"{n}.json")
+    camcal.save_rig(result, tmp_path / "rig.yaml", views=corners,
+                    corners={n: tmp_path / f"{n}.json" for n in corners})
+    data = load_result(tmp_path / "rig.yaml")
+    assert all(cd.has_residuals for cd in data.cameras) and data.notes == []
+    path = write_report(data, tmp_path / "rig_file.html")
+    params = {n: dict(zip(c.param_names, c.params, strict=True))
+              for n, c in result.cameras.items()}
+    out = _check_page(browser, path, params, tmp_path / "rig_file.png")
+    assert out["figures"] >= 14
+    page, _, _ = _open(browser, path)
+    for fid in ("rig-graph", "rig-rectified", "field-left", "field-right", "geometry-rig"):
+        box = page.eval_on_selector(f"#{fid} img", "e => e.getBoundingClientRect().width")
+        assert box > 300, fid
+    page.close()
