@@ -154,6 +154,22 @@ class _Page:
             f'{_b64(fig.png)}" width="{fig.width}" height="{fig.height}" alt="{_e(alt)}">'
             f"<figcaption>{caption}</figcaption></figure>")
 
+    def svg_figure(self, make, caption: str, alt: str, fid: str) -> None:
+        """An inline SVG figure: ``make()`` returns ``(svg text, width, height)``."""
+        try:
+            svg, _, _ = make()
+        except Exception as exc:  # noqa: BLE001 - one broken figure must not lose the report
+            if os.environ.get("CAMCAL_DEBUG"):
+                raise
+            msg = f"{alt}: {type(exc).__name__}: {exc}"
+            self.failures.append(msg)
+            self.parts.append(f'<div class="box error">figure could not be drawn - {_e(msg)}'
+                              "</div>")
+            return
+        self.n_figures += 1
+        self.parts.append(f'<figure id="{_e(fid)}" class="plot">{svg}'
+                          f"<figcaption>{caption}</figcaption></figure>")
+
     def html(self, title: str) -> str:
         nav = " ".join(f'<a href="#{_e(a)}">{_e(t)}</a>' for a, t in self.toc)
         body = "\n".join(self.parts)
@@ -337,16 +353,17 @@ def _correlation_table(cd: CameraData) -> str:
 
 
 def _views(page: _Page, data: ReportData, cd: CameraData, anchor: str, max_thumbs: int) -> None:
-    from camcal.report import plots
+    from camcal.report import svg
 
     if not cd.n_views:
         return
     page.add(f"<h3 id=\"{anchor}\">Per-view RMS" + (f" - {_e(cd.name)}" if cd.name else "")
              + "</h3>")
-    page.figure(lambda: plots.per_view_rms(cd),
+    page.svg_figure(lambda: svg.per_view_rms(cd),
                 "Bars: each view's RMS over the corners it kept; orange: views with rejected "
                 "corners; red crosses: dropped views. One view far above the others usually "
-                "means a wrong detection, motion blur or a bent board.",
+                "means a wrong detection, motion blur or a bent board. Hover a bar for its "
+                "view and value.",
                 f"per-view RMS {cd.label}", f"views-{cd.label}")
     rows, cls = [], []
     rej_n = {}

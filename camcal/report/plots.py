@@ -21,7 +21,6 @@ from camcal.report import metrics
 
 __all__ = [
     "Figure",
-    "per_view_rms",
     "residual_field",
     "residual_histogram",
     "regional_map",
@@ -58,6 +57,9 @@ def _mpl():
         "xtick.labelsize": 8, "ytick.labelsize": 8, "axes.grid": False,
         "figure.facecolor": "white", "savefig.facecolor": "white",
         "image.cmap": "viridis", "axes.spines.top": False, "axes.spines.right": False,
+        # a fixed title position: matplotlib otherwise measures every tick label of the
+        # axes to place the title, which cost a quarter of the report's drawing time
+        "axes.titley": 1.0,
     })
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure as MplFigure
@@ -80,16 +82,23 @@ def _new(w_in: float, h_in: float, margins=(0.75, 0.2, 0.55, 0.35), wspace=None,
 
 def _done(fig) -> Figure:
     buf = _io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI)
+    # zlib level 3 instead of 6: a third less encoding time for about 10 % more bytes (the
+    # page stays far below its size goal); the picture is the same, PNG is lossless
+    fig.savefig(buf, format="png", dpi=DPI, pil_kwargs={"compress_level": 3})
     w, h = fig.canvas.get_width_height()
     return Figure(buf.getvalue(), int(w), int(h))
 
 
 def _image_axes(ax, image_size, title: str = "") -> None:
+    from matplotlib.ticker import MaxNLocator
+
     w, h = image_size
     ax.set_xlim(-0.5, w - 0.5)
     ax.set_ylim(h - 0.5, -0.5)
     ax.set_aspect("equal")
+    # six pixel ticks are plenty on an image, and every tick is an artist matplotlib builds
+    ax.xaxis.set_major_locator(MaxNLocator(6))
+    ax.yaxis.set_major_locator(MaxNLocator(5))
     ax.set_xlabel("u (px)")
     ax.set_ylabel("v (px)")
     for s in ("top", "right"):
@@ -125,46 +134,6 @@ def _image_fig(image_size, width_in: float = 7.4, cols: int = 1, cbar: bool = Fa
             x += cb_gap + cb_w + cb_lab
         x += gap
     return fig, axes, cbs
-
-
-# --- per-view -------------------------------------------------------------------------------
-def per_view_rms(cd) -> Figure:
-    """Bar per view (its RMS over the corners it kept); dropped views as red marks with their
-    reason in the table below the figure; views with rejected corners in orange; the median
-    and three times the median as lines."""
-    V = cd.n_views
-    fig = _new(7.4, 3.0, margins=(0.7, 0.15, 0.5, 0.3))
-    ax = fig.add_subplot()
-    x = np.arange(V)
-    vr = np.asarray(cd.per_view_rms, float)
-    if vr.size != V:
-        vr = np.full(V, np.nan)
-    rej_views = {v for v, _, _ in cd.rejected}
-    colors = [_WARN if i in rej_views else _KEPT for i in range(V)]
-    ax.bar(x, np.nan_to_num(vr, nan=0.0), width=0.8 if V < 200 else 1.0, color=colors,
-           linewidth=0)
-    finite = vr[np.isfinite(vr)]
-    top = float(finite.max()) if finite.size else 1.0
-    dropped = [i for i in range(V) if i in cd.drop_reasons]
-    if dropped:
-        ax.scatter(dropped, np.full(len(dropped), 0.03 * top), marker="x", color=_REJECTED,
-                   s=28, zorder=3, label=f"dropped view ({len(dropped)})")
-    if finite.size:
-        med = float(np.median(finite))
-        ax.axhline(med, color="k", lw=0.8, ls="--", label=f"median {med:.3f} px")
-        if 3 * med < 1.15 * top:
-            ax.axhline(3 * med, color=_REJECTED, lw=0.8, ls=":", label="3 x median")
-    if rej_views:
-        ax.bar([np.nan], [0], color=_WARN, label="view with rejected corners")
-    ax.set_xlim(-0.6, V - 0.4)
-    ax.set_ylim(0, 1.3 * top if top > 0 else 1.0)  # room for the legend above the bars
-    ax.set_xlabel("view")
-    ax.set_ylabel("RMS reprojection error (px)")
-    ax.set_title("Per-view RMS over the corners each view kept")
-    if V <= 40:
-        ax.set_xticks(x)
-    ax.legend(loc="upper right", frameon=False, ncols=2)
-    return _done(fig)
 
 
 # --- residuals ------------------------------------------------------------------------------
@@ -585,8 +554,9 @@ def thumbnail_jpeg(gray: np.ndarray, width: int = 320, quality: int = 72) -> tup
     H, W = (g.shape[0] // k) * k, (g.shape[1] // k) * k
     small = g[:H, :W].reshape(H // k, k, W // k, k).mean(axis=(1, 3))
     buf = _io.BytesIO()
-    mimage.imsave(buf, small.astype(np.uint8) if small.max() > 1.5 else small, cmap="gray",
-                  vmin=0, vmax=255 if small.max() > 1.5 else 1, format="jpeg",
+    # grey bytes repeated into RGB: imsave then skips its colour map (a float RGBA image)
+    g8 = np.clip(small * (255.0 if small.max() <= 1.5 else 1.0) + 0.5, 0, 255).astype(np.uint8)
+    mimage.imsave(buf, np.repeat(g8[..., None], 3, axis=2), format="jpeg",
                   pil_kwargs={"quality": quality})
     return buf.getvalue(), float(k)
 
