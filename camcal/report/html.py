@@ -205,15 +205,14 @@ def _unit(data: ReportData) -> str:
 
 
 # --- sections -------------------------------------------------------------------------------
-def _summary(page: _Page, data: ReportData) -> None:
+def _summary(page: _Page, data: ReportData, sums: list) -> None:
     page.h2("summary", "Summary")
     cams = data.cameras
     items = []
     if data.is_rig:
         items.append(("cameras", ", ".join(f"{c.name} ({c.camera.model})" for c in cams)))
         items.append(("frames", str(len(data.rig_from_board or ()))))
-    for cd in cams:
-        s = metrics.summary(cd)
+    for cd, s in zip(cams, sums, strict=True):
         pre = f"{cd.name}: " if data.is_rig else ""
         if not data.is_rig:
             items.append(("model", _e(cd.camera.model)))
@@ -726,13 +725,14 @@ def _rectified(page: _Page, data: ReportData, names) -> None:
                 "rig-rectified")
 
 
-def _appendix(page: _Page, data: ReportData) -> None:
+def _appendix(page: _Page, data: ReportData, sums: list) -> None:
     from camcal.io import native
     from camcal.io._common import CameraFile
 
     page.h2("appendix", "Appendix: the numbers")
     details = details_from_data(data)
-    details["summary"] = {(cd.name or "camera"): metrics.summary(cd) for cd in data.cameras}
+    details["summary"] = {(cd.name or "camera"): s for cd, s in zip(data.cameras, sums,
+                                                                     strict=True)}
     details["warnings"] = list(data.warnings)
     details["camcal_version"] = data.version
     details["command"] = data.command
@@ -794,7 +794,8 @@ def render(data: ReportData, max_thumbnails: int = MAX_THUMBNAILS) -> tuple[str,
     if notes:
         page.add('<div class="box notes"><b>Not in this report</b><ul>'
                  + "".join(f"<li>{n}</li>" for n in notes) + "</ul></div>")
-    _summary(page, data)
+    sums = [metrics.summary(cd) for cd in cams]  # shown at the top and in the appendix
+    _summary(page, data, sums)
     _parameters(page, data)
     if any(cd.n_views for cd in cams):
         page.h2("views", "Views")
@@ -816,7 +817,7 @@ def render(data: ReportData, max_thumbnails: int = MAX_THUMBNAILS) -> tuple[str,
         _rig(page, data)
     if data.is_rig or cams[0].n_views:
         _geometry(page, data)
-    _appendix(page, data)
+    _appendix(page, data, sums)
     page.add(f"<footer>Written by camcal {_e(data.version)}. One self-contained file: it loads "
              "nothing from the network and runs no script.</footer>")
     return page.html(title), page.failures
