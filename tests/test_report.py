@@ -452,3 +452,37 @@ def test_result_report_method_writes_the_page(scene, tmp_path):
     text = Path(out).read_text()
     assert 'id="field-camera"' in text and "valid region of the fitted distortion" in text
     assert "figure could not be drawn" not in text
+
+
+def test_svg_bars_and_histogram_follow_the_numbers(scene):
+    """The inline-SVG figures: each bar's height is its view's RMS on the axis scale, every
+    dropped view has a cross, and the histogram's areas are the densities numpy computes."""
+    from camcal.report import svg
+
+    res, dets, _ = scene
+    cd = from_result(res, corners=dets).cameras[0]
+    text, w, h = svg.per_view_rms(cd)
+    bars = re.findall(r'<rect x="[-\d.]+" y="([-\d.]+)" width="[\d.]+" height="([\d.]+)" '
+                      r'fill="[^"]+"><title>view (\d+)[^<]*: ([\d.]+) px</title>', text)
+    used = np.isfinite(cd.per_view_rms)
+    assert len(bars) == int(used.sum()) and text.count("dropped:") == len(cd.drop_reasons)
+    heights = {int(v): float(hh) for _, hh, v, _ in bars}
+    k = max(heights, key=heights.get)
+    for v, hh in heights.items():
+        assert hh / heights[k] == pytest.approx(cd.per_view_rms[v] / cd.per_view_rms[k],
+                                                rel=2e-3, abs=2e-3)
+    text, _, _ = svg.residual_histogram(cd)
+    assert text.count('fill="#d62728" fill-opacity="0.8"') == 1 and "rejected (2 corners)" in text
+    # the linear panel: the filled area over the axis is the fraction of residuals in range
+    path = re.search(r'<path d="([^"]+)" fill="#1f5fa8"', text).group(1)
+    boxes = re.findall(r"M([\d.]+) ([\d.]+)V([\d.]+)H([\d.]+)V", path)
+    area = sum((float(x1) - float(x0)) * (float(b) - float(t)) for x0, b, t, x1 in boxes)
+    r = cd.r[cd.kept].reshape(-1)
+    sigma = cd.sigma
+    lim = max(4.5 * sigma, float(np.percentile(np.abs(r), 99.9)))
+    peak = metrics.gaussian_pdf(np.array([0.0]), sigma)[0]
+    dens, _ = np.histogram(r, np.linspace(-lim, lim, 61), density=False)
+    top = 1.08 * max(dens.max() / (r.size * (2 * lim / 60)), peak)
+    pw, ph = (814 - 62 - 14 - 70) / 2, 320 - 34 - 46
+    expected = dens.sum() / r.size / (2 * lim * top) * pw * ph
+    assert area == pytest.approx(expected, rel=2e-3)

@@ -1,12 +1,13 @@
 """The calibration report: one self-contained HTML page.
 
 Everything is inline: CSS in a ``<style>`` element, figures as PNG data URIs drawn by
-:mod:`camcal.report.plots`, thumbnails as inline SVG over a JPEG data URI (the corners and
-residuals stay sharp at any zoom), the machine-readable appendix as a ``data:`` download link.
-The page loads nothing from the network and runs no script, so it opens anywhere, offline,
-and prints as it shows. It is built with Python's own string formatting and
-:func:`html.escape`: a dozen fixed sections do not need a template engine, and camcal keeps its
-dependency list short.
+:mod:`camcal.report.plots` (matplotlib) or as inline SVG written by :mod:`camcal.report.svg`
+(the bar chart and the histogram, which matplotlib is slow to build), thumbnails as inline
+SVG over a JPEG data URI (the corners and residuals stay sharp at any zoom), the
+machine-readable appendix as a ``data:`` download link. The page loads nothing from the
+network and runs no script, so it opens anywhere, offline, and prints as it shows. It is
+built with Python's own string formatting and :func:`html.escape`: a dozen fixed sections do
+not need a template engine, and camcal keeps its dependency list short.
 """
 
 from __future__ import annotations
@@ -488,7 +489,7 @@ def _thumbnails(page: _Page, cd: CameraData, max_thumbs: int) -> None:
 
 
 def _residuals(page: _Page, cd: CameraData, anchor: str) -> None:
-    from camcal.report import plots
+    from camcal.report import plots, svg
 
     if cd.name:
         page.add(f'<h3 id="{anchor}">Residuals - {_e(cd.name)}</h3>')
@@ -497,7 +498,7 @@ def _residuals(page: _Page, cd: CameraData, anchor: str) -> None:
                 "together. Random directions are noise; swirls, radial patterns or one region "
                 "pointing one way mean the lens model or the board geometry does not fit.",
                 f"residual vectors {cd.label}", f"field-{cd.label}")
-    page.figure(lambda: plots.residual_histogram(cd),
+    page.svg_figure(lambda: svg.residual_histogram(cd),
                 "The residual coordinates of the kept corners against the Gaussian of the noise "
                 "level the calibration estimated. Heavier tails than the curve (right, log "
                 "scale) are outliers or model error.",

@@ -22,7 +22,6 @@ from camcal.report import metrics
 __all__ = [
     "Figure",
     "residual_field",
-    "residual_histogram",
     "regional_map",
     "radial_plot",
     "coverage_map",
@@ -187,55 +186,6 @@ def residual_field(cd) -> Figure:
     ax.text(0.03 * w + gain * key + 0.01 * w, 0.05 * h, f"{key:g} px", va="center", fontsize=8)
     _image_axes(ax, size, f"Residual vectors, all views, magnified {gain:.0f}x "
                 f"({int(kept.sum())} kept; {int(rej.sum())} rejected, red, capped)")
-    return _done(fig)
-
-
-def _density(x: np.ndarray, bins: np.ndarray, n: int | None = None) -> np.ndarray:
-    """Histogram of ``x`` as a density over ``n`` samples (default ``x.size``)."""
-    c, _ = np.histogram(x, bins)
-    return c / (max(n or x.size, 1) * np.diff(bins))
-
-
-def residual_histogram(cd) -> Figure:
-    """Histogram of the residual coordinates (u and v pooled, kept corners) against the
-    Gaussian of the estimated noise; the log panel shows the tails, where outliers and model
-    error live."""
-    r = cd.r[cd.kept].reshape(-1)
-    r = r[np.isfinite(r)]
-    sigma = cd.sigma if cd.sigma else metrics.robust_sigma(r)
-    lim = max(4.5 * sigma, float(np.percentile(np.abs(r), 99.9)) if r.size else 1.0)
-    all_r = cd.r[np.all(np.isfinite(cd.r), axis=1)].reshape(-1)
-    lim_all = max(lim, float(np.abs(all_r).max()) if all_r.size else lim)
-    fig = _new(7.4, 2.9, margins=(0.6, 0.15, 0.5, 0.3), wspace=0.25)
-    a1, a2 = fig.subplots(1, 2)
-    bins = np.linspace(-lim, lim, 61)
-    x = np.linspace(-lim_all, lim_all, 400)
-    a1.stairs(_density(r, bins), bins, fill=True, color=_KEPT, alpha=0.75,
-              label="residuals (u and v)")
-    a1.plot(x, metrics.gaussian_pdf(x, sigma), "k", lw=1.2,
-            label=f"N(0, {sigma:.3g}$^2$)")
-    a1.set_xlim(-lim, lim)
-    a1.set_xlabel("residual coordinate (px)")
-    a1.set_ylabel("density")
-    a1.set_title("Residuals against the estimated noise")
-    a1.legend(frameon=False, loc="upper left")
-    bins2 = np.linspace(-lim_all, lim_all, 81)
-    a2.stairs(_density(r, bins2), bins2, fill=True, color=_KEPT, alpha=0.75)
-    rej = cd.r[~cd.kept & np.all(np.isfinite(cd.r), axis=1)].reshape(-1)
-    if rej.size:
-        # on the kept corners' density scale, so that each rejected corner is one count
-        a2.stairs(_density(rej, bins2, r.size), bins2, fill=True, color=_REJECTED, alpha=0.8,
-                  label=f"rejected ({rej.size // 2} corners)")
-        a2.legend(frameon=False, loc="upper right")
-    a2.plot(x, metrics.gaussian_pdf(x, sigma), "k", lw=1.2)
-    a2.set_yscale("log")
-    from matplotlib.ticker import NullLocator
-
-    a2.yaxis.set_minor_locator(NullLocator())
-    dens = metrics.gaussian_pdf(np.array([0.0]), sigma)[0]
-    a2.set_ylim(dens * 1e-5, dens * 3)
-    a2.set_xlabel("residual coordinate (px)")
-    a2.set_title("The same, log scale (tails)")
     return _done(fig)
 
 
@@ -552,7 +502,12 @@ def thumbnail_jpeg(gray: np.ndarray, width: int = 320, quality: int = 72) -> tup
         g = g[..., :3].mean(axis=2)
     k = max(1, int(round(g.shape[1] / width)))
     H, W = (g.shape[0] // k) * k, (g.shape[1] // k) * k
-    small = g[:H, :W].reshape(H // k, k, W // k, k).mean(axis=(1, 3))
+    # block mean as k * k strided sums (a mean over a 4-D reshape is several times slower)
+    small = np.zeros((H // k, W // k))
+    for dy in range(k):
+        for dx in range(k):
+            small += g[dy:H:k, dx:W:k]
+    small /= k * k
     buf = _io.BytesIO()
     # grey bytes repeated into RGB: imsave then skips its colour map (a float RGBA image)
     g8 = np.clip(small * (255.0 if small.max() <= 1.5 else 1.0) + 0.5, 0, 255).astype(np.uint8)

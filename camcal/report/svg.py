@@ -1,4 +1,5 @@
-"""Figures simple enough to write as inline SVG without matplotlib: the per-view RMS bars.
+"""Figures simple enough to write as inline SVG without matplotlib: the per-view RMS bars and
+the residual histogram.
 
 A bar chart is a few hundred rectangles and a handful of labels. matplotlib spends about a
 tenth of a second per figure building its axes, ticks and text before it draws anything; the
@@ -12,7 +13,9 @@ import html as _html
 
 import numpy as np
 
-__all__ = ["per_view_rms"]
+from camcal.report import metrics
+
+__all__ = ["per_view_rms", "residual_histogram"]
 
 _KEPT = "#1f5fa8"
 _REJECTED = "#d62728"
@@ -138,3 +141,154 @@ def per_view_rms(cd, width: int = 814, height: int = 330) -> tuple[str, int, int
         out.append(f'<text x="{x + 28}" y="{y + 1}" font-size="11">{_e(label)}</text>')
     out.append("</svg>")
     return "".join(out), width, height
+
+
+def _density(x: np.ndarray, bins: np.ndarray, n: int | None = None) -> np.ndarray:
+    """Histogram of ``x`` as a density over ``n`` samples (default ``x.size``)."""
+    c, _ = np.histogram(x, bins)
+    return c / (max(n or x.size, 1) * np.diff(bins))
+
+
+class _Panel:
+    """One plot area of an SVG figure: data limits to user units, axes with ticks."""
+
+    def __init__(self, x0, y0, w, h, xlim, ylim, log_y: bool = False):
+        self.x0, self.y0, self.w, self.h = x0, y0, w, h
+        self.xlim, self.log = xlim, log_y
+        self.ylim = tuple(np.log10(ylim)) if log_y else ylim
+
+    def X(self, v):
+        a, b = self.xlim
+        return self.x0 + (np.asarray(v, float) - a) / (b - a) * self.w
+
+    def Y(self, v):
+        v = np.asarray(v, float)
+        if self.log:
+            v = np.log10(np.maximum(v, 10.0 ** (self.ylim[0] - 1)))
+        a, b = self.ylim
+        return self.y0 + self.h * (1.0 - (v - a) / (b - a))
+
+    def clip_y(self, y):
+        return np.clip(y, self.y0, self.y0 + self.h)
+
+    def stairs(self, dens, bins, color, opacity=0.75) -> str:
+        """Filled histogram bars (zero bars left out; on a log axis they have no height)."""
+        base = self.y0 + self.h
+        xs, ys = self.X(bins), self.clip_y(self.Y(dens))
+        d = "".join(f"M{xs[i]:.1f} {base:.1f}V{ys[i]:.1f}H{xs[i + 1]:.1f}V{base:.1f}Z"
+                    for i in range(dens.size) if dens[i] > 0)
+        return f'<path d="{d}" fill="{color}" fill-opacity="{opacity}"/>' if d else ""
+
+    def line(self, x, y, color="#000", width=1.4) -> str:
+        X, Y = self.X(x), self.Y(y)
+        ok = (Y >= self.y0 - 0.5) & (Y <= self.y0 + self.h + 0.5)
+        d, pen = [], "M"
+        for xv, yv, k in zip(X, Y, ok, strict=True):
+            if k:
+                d.append(f"{pen}{xv:.1f} {yv:.1f}")
+                pen = "L"
+            else:
+                pen = "M"
+        return (f'<path d="{"".join(d)}" fill="none" stroke="{color}" '
+                f'stroke-width="{width}"/>')
+
+    def axes(self, xticks, yticks, xlabel: str, ylabel: str, title: str) -> str:
+        x0, y0, w, h = self.x0, self.y0, self.w, self.h
+        out = [f'<path d="M{x0} {y0}V{y0 + h}H{x0 + w}" fill="none" stroke="#000"/>']
+        for v in xticks:
+            x = float(self.X(v))
+            out.append(f'<line x1="{x:.1f}" x2="{x:.1f}" y1="{y0 + h}" y2="{y0 + h + 4}" '
+                       f'stroke="#000"/><text x="{x:.1f}" y="{y0 + h + 16}" '
+                       f'text-anchor="middle" font-size="11">{v:g}</text>')
+        for v in yticks:
+            y = float(self.Y(v))
+            if self.log:
+                e = int(round(np.log10(v)))
+                label = f'10<tspan dy="-5" font-size="8">{e}</tspan>'
+            else:
+                label = f"{v:g}"
+            out.append(f'<line x1="{x0 - 4}" x2="{x0}" y1="{y:.1f}" y2="{y:.1f}" '
+                       f'stroke="#000"/><text x="{x0 - 6}" y="{y + 4:.1f}" text-anchor="end" '
+                       f'font-size="11">{label}</text>')
+        out.append(f'<text x="{x0 + w / 2:.0f}" y="{y0 + h + 34}" text-anchor="middle">'
+                   f"{_e(xlabel)}</text>")
+        if ylabel:
+            out.append(f'<text transform="translate({x0 - 44} {y0 + h / 2:.0f}) rotate(-90)" '
+                       f'text-anchor="middle">{_e(ylabel)}</text>')
+        out.append(f'<text x="{x0 + w / 2:.0f}" y="{y0 - 10}" text-anchor="middle" '
+                   f'font-size="13">{_e(title)}</text>')
+        return "".join(out)
+
+
+def _legend(x, y, items) -> str:
+    out = []
+    for k, (kind, c, label) in enumerate(items):
+        yy = y + 17 * k
+        if kind == "box":
+            out.append(f'<rect x="{x}" y="{yy - 8}" width="18" height="10" fill="{c}" '
+                       'fill-opacity="0.75"/>')
+        else:
+            out.append(f'<line x1="{x}" x2="{x + 18}" y1="{yy - 3}" y2="{yy - 3}" '
+                       f'stroke="{c}" stroke-width="1.4"/>')
+        out.append(f'<text x="{x + 24}" y="{yy + 1}" font-size="11">{label}</text>')
+    return "".join(out)
+
+
+def residual_histogram(cd, width: int = 814, height: int = 320) -> tuple[str, int, int]:
+    """Histogram of the residual coordinates (u and v pooled, kept corners) against the
+    Gaussian of the estimated noise (left); the same on a log scale over every residual, the
+    rejected corners in red (right): the tails, where outliers and model error live.
+
+    Returns ``(svg, width, height)`` as :func:`per_view_rms`.
+    """
+    r = cd.r[cd.kept].reshape(-1)
+    r = r[np.isfinite(r)]
+    sigma = cd.sigma if cd.sigma else metrics.robust_sigma(r)
+    if not (sigma and np.isfinite(sigma) and sigma > 0):
+        sigma = 1.0
+    lim = max(4.5 * sigma, float(np.percentile(np.abs(r), 99.9)) if r.size else 1.0)
+    all_r = cd.r[np.all(np.isfinite(cd.r), axis=1)].reshape(-1)
+    lim_all = max(lim, float(np.abs(all_r).max()) if all_r.size else lim)
+    bins = np.linspace(-lim, lim, 61)
+    bins2 = np.linspace(-lim_all, lim_all, 81)
+    x = np.linspace(-lim_all, lim_all, 400)
+    g = metrics.gaussian_pdf(x, sigma)
+    peak = float(metrics.gaussian_pdf(np.array([0.0]), sigma)[0])
+    d1 = _density(r, bins)
+    top = 1.08 * max(float(d1.max()) if d1.size else 0.0, peak)
+    T, B, gap, L, R = 34, 46, 70, 62, 14
+    pw = (width - L - R - gap) / 2
+    ph = height - T - B
+    p1 = _Panel(L, T, pw, ph, (-lim, lim), (0.0, top))
+    p2 = _Panel(L + pw + gap, T, pw, ph, (-lim_all, lim_all), (peak * 1e-5, peak * 3), True)
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width} {height}" '
+           f'width="{width}" height="{height}" role="img" aria-label="residual histogram" '
+           f'{_FONT} font-size="12"><rect width="100%" height="100%" fill="#fff"/>']
+    out.append(p1.stairs(d1, bins, _KEPT))
+    inside = np.abs(x) <= lim
+    out.append(p1.line(x[inside], g[inside]))
+    out.append(p1.axes(_sym_ticks(lim), _ticks(top, 4)[:-1] if _ticks(top, 4)[-1] > top
+                       else _ticks(top, 4), "residual coordinate (px)", "density",
+                       "Residuals against the estimated noise"))
+    out.append(_legend(L + 10, T + 14, [("box", _KEPT, "residuals (u and v)"),
+                                         ("line", "#000", f"N(0, {sigma:.3g}&#178;)")]))
+    out.append(p2.stairs(_density(r, bins2), bins2, _KEPT))
+    rej = cd.r[~cd.kept & np.all(np.isfinite(cd.r), axis=1)].reshape(-1)
+    if rej.size:
+        # on the kept corners' density scale, so that each rejected corner is one count
+        out.append(p2.stairs(_density(rej, bins2, r.size), bins2, _REJECTED, 0.8))
+        out.append(_legend(p2.x0 + pw - 150, T + 14,
+                           [("box", _REJECTED, f"rejected ({rej.size // 2} corners)")]))
+    out.append(p2.line(x, g))
+    e0, e1 = int(np.ceil(np.log10(peak * 1e-5))), int(np.floor(np.log10(peak * 3)))
+    out.append(p2.axes(_sym_ticks(lim_all), [10.0**e for e in range(e0, e1 + 1)],
+                       "residual coordinate (px)", "", "The same, log scale (tails)"))
+    out.append("</svg>")
+    return "".join(out), width, height
+
+
+def _sym_ticks(lim: float) -> list:
+    """Ticks symmetric about 0 within ``[-lim, lim]``."""
+    t = _ticks(lim, 3)
+    t = t[t <= lim * 1.0001]
+    return sorted({-float(v) for v in t if v > 0} | {float(v) for v in t})
