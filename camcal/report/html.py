@@ -646,7 +646,7 @@ def _identity():
 
 
 def _rig(page: _Page, data: ReportData, max_lines: int = 12) -> None:
-    from camcal.report import plots
+    from camcal.report import svg
 
     rig = data.rig
     page.h2("rig", "Rig")
@@ -676,7 +676,7 @@ def _rig(page: _Page, data: ReportData, max_lines: int = 12) -> None:
     page.add(_table(["from", "to", "baseline (board units)", "relative rotation (deg)"], pairs,
                     left=2))
     if data.observations is not None and data.observations.size:
-        page.figure(lambda: plots.observation_graph(data.observations, names),
+        page.svg_figure(lambda: svg.observation_graph(data.observations, names),
                     "Which camera saw the board in which frame (colour: corners). Every camera "
                     "must be joined to the others through shared frames; more shared frames "
                     "give better extrinsics.", "observation graph", "rig-graph")

@@ -28,7 +28,6 @@ __all__ = [
     "distortion_map",
     "uncertainty_maps",
     "board_poses",
-    "observation_graph",
     "rectified_pair",
     "thumbnail_jpeg",
 ]
@@ -445,29 +444,6 @@ def board_poses(outlines: list, cameras: list, unit: str = "", title: str = "") 
     top.set_xlabel("x" + u)
     top.set_ylabel("z (forward)" + u)
     top.set_title("Seen from above (numbers: view)")
-    return _done(fig)
-
-
-def observation_graph(obs: np.ndarray, names) -> Figure:
-    """Corners seen by each camera (row) in each frame (column); white: not seen. Cameras are
-    joined through the frames they share."""
-    C, F = obs.shape
-    fig = _new(7.4, 0.95 + 0.35 * C, margins=(0.8, 1.2, 0.5, 0.3))
-    ax = fig.add_subplot()
-    im = ax.imshow(np.ma.masked_equal(obs, 0), aspect="auto", cmap="Blues", vmin=0,
-                   interpolation="nearest", extent=(-0.5, F - 0.5, C - 0.5, -0.5))
-    ax.set_yticks(range(C))
-    ax.set_yticklabels(list(names))
-    ax.set_xlabel("frame")
-    shared = int(np.sum(np.count_nonzero(obs, axis=0) >= 2))
-    if F <= 40:
-        for c in range(C):
-            for f in range(F):
-                if obs[c, f]:
-                    ax.text(f, c, str(int(obs[c, f])), ha="center", va="center", fontsize=6,
-                            color="w" if obs[c, f] > 0.6 * obs.max() else "k")
-    ax.set_title(f"Corners per camera and frame: {shared} of {F} frames seen by 2+ cameras")
-    fig.colorbar(im, ax=ax, label="corners", pad=0.01, fraction=0.05)
     return _done(fig)
 
 

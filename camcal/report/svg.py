@@ -1,5 +1,5 @@
-"""Figures simple enough to write as inline SVG without matplotlib: the per-view RMS bars and
-the residual histogram.
+"""Figures simple enough to write as inline SVG without matplotlib: the per-view RMS bars, the
+residual histogram and a rig's observation graph.
 
 A bar chart is a few hundred rectangles and a handful of labels. matplotlib spends about a
 tenth of a second per figure building its axes, ticks and text before it draws anything; the
@@ -15,7 +15,7 @@ import numpy as np
 
 from camcal.report import metrics
 
-__all__ = ["per_view_rms", "residual_histogram"]
+__all__ = ["observation_graph", "per_view_rms", "residual_histogram"]
 
 _KEPT = "#1f5fa8"
 _REJECTED = "#d62728"
@@ -292,3 +292,74 @@ def _sym_ticks(lim: float) -> list:
     t = _ticks(lim, 3)
     t = t[t <= lim * 1.0001]
     return sorted({-float(v) for v in t if v > 0} | {float(v) for v in t})
+
+
+# matplotlib's "Blues" at 0, 0.5 and 1
+_BLUES = np.array([[247, 251, 255], [107, 174, 214], [8, 48, 107]], float)
+
+
+def _blue(a: float) -> str:
+    a = float(np.clip(a, 0.0, 1.0))
+    k = 0 if a < 0.5 else 1
+    w = (a - 0.5 * k) / 0.5
+    c = (1 - w) * _BLUES[k] + w * _BLUES[k + 1]
+    return "#" + "".join(f"{int(round(v)):02x}" for v in c)
+
+
+def observation_graph(obs: np.ndarray, names, width: int = 814) -> tuple[str, int, int]:
+    """Corners seen by each camera (row) in each frame (column), shaded by the count (the count
+    written in each cell up to 40 frames); white: not seen. Cameras are joined through the
+    frames they share.
+
+    Returns ``(svg, width, height)`` as :func:`per_view_rms`.
+    """
+    obs = np.asarray(obs, int)
+    C, F = obs.shape
+    L, R, T, B = 80, 120, 34, 46
+    row = 34
+    height = T + B + row * C
+    pw = width - L - R
+    cw = pw / max(F, 1)
+    top = max(int(obs.max()), 1)
+    shared = int(np.sum(np.count_nonzero(obs, axis=0) >= 2))
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width} {height}" '
+           f'width="{width}" height="{height}" role="img" aria-label="observation graph" '
+           f'{_FONT} font-size="12"><rect width="100%" height="100%" fill="#fff"/>']
+    for c in range(C):
+        y = T + row * c
+        out.append(f'<text x="{L - 8}" y="{y + row / 2 + 4:.1f}" text-anchor="end">'
+                   f"{_e(names[c])}</text>")
+        for f in range(F):
+            n = int(obs[c, f])
+            if not n:
+                continue
+            x = L + f * cw
+            out.append(f'<rect x="{x:.2f}" y="{y}" width="{cw:.2f}" height="{row}" '
+                       f'fill="{_blue(0.15 + 0.85 * n / top)}"><title>{_e(names[c])}, frame '
+                       f"{f}: {n} corners</title></rect>")
+            if F <= 40:
+                fg = "#fff" if n > 0.6 * top else "#000"
+                out.append(f'<text x="{x + cw / 2:.1f}" y="{y + row / 2 + 4:.1f}" '
+                           f'text-anchor="middle" font-size="10" fill="{fg}">{n}</text>')
+    out.append(f'<rect x="{L}" y="{T}" width="{pw}" height="{row * C}" fill="none" '
+               'stroke="#000"/>')
+    step = 1 if F <= 40 else max(1, int(_ticks(F, 8)[1]))
+    for f in range(0, F, step):
+        x = L + (f + 0.5) * cw
+        out.append(f'<text x="{x:.1f}" y="{T + row * C + 15}" text-anchor="middle" '
+                   f'font-size="{10 if F > 25 else 11}">{f}</text>')
+    out.append(f'<text x="{L + pw / 2:.0f}" y="{height - 10}" text-anchor="middle">frame'
+               "</text>")
+    out.append(f'<text x="{L + pw / 2:.0f}" y="20" text-anchor="middle" font-size="13">'
+               f"Corners per camera and frame: {shared} of {F} frames seen by 2+ cameras"
+               "</text>")
+    # the colour scale: five swatches from one corner to the most seen in a view
+    x0 = L + pw + 18
+    for k, v in enumerate(np.linspace(top, 1, 5)):
+        y = T + k * 15
+        out.append(f'<rect x="{x0}" y="{y}" width="16" height="14" '
+                   f'fill="{_blue(0.15 + 0.85 * v / top)}" stroke="#ccc"/>'
+                   f'<text x="{x0 + 22}" y="{y + 11}" font-size="11">{int(round(v))}</text>')
+    out.append(f'<text x="{x0}" y="{T + 5 * 15 + 14}" font-size="11">corners</text>')
+    out.append("</svg>")
+    return "".join(out), width, height
