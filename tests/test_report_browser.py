@@ -129,6 +129,7 @@ def test_rig_page_from_the_rig_file(browser, tmp_path):
     assert out["figures"] >= 14
     page, _, _ = _open(browser, path)
     for fid in ("rig-graph", "rig-rectified", "field-left", "field-right", "geometry-rig"):
-        box = page.eval_on_selector(f"#{fid} img", "e => e.getBoundingClientRect().width")
+        box = page.eval_on_selector(f"#{fid} img, #{fid} svg",
+                                    "e => e.getBoundingClientRect().width")
         assert box > 300, fid
     page.close()
