@@ -220,3 +220,30 @@ def test_calibrate_rig_report_option_writes_the_rig_page(tmp_path, capsys):
     assert "wrote the report" in capsys.readouterr().out
     text = page.read_text()
     assert 'id="field-right"' in text and 'id="rig-graph"' in text
+
+
+def test_report_from_the_rig_json(tmp_path, capsys):
+    """`camcal calibrate --camera ... --json > result.json` then `camcal report result.json`:
+    the JSON carries the native rig file's content (frame poses, corners files)."""
+    result, corners = make_rig()
+    dets = _numbered(corners)
+    for n in dets:
+        save_corners(dets[n], tmp_path / f"{n}.json")
+    assert main(["calibrate", "--camera", "left", str(tmp_path / "left.json"), "--camera",
+                 "right", str(tmp_path / "right.json"), "--allow-unpaired", "--json"]) == 0
+    (tmp_path / "result.json").write_text(capsys.readouterr().out)
+    data = load_result(tmp_path / "result.json")
+    assert [cd.has_residuals for cd in data.cameras] == [True, True]
+    assert data.command.startswith("camcal ")
+    # the same records as from the result itself
+    numbers, views = match_frames({n: load_corners(tmp_path / f"{n}.json") for n in dets},
+                                  allow_unpaired=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = camcal.calibrate_rig(views)
+    mem = from_result(res, corners=views)
+    for a, b in zip(data.cameras, mem.cameras, strict=True):
+        np.testing.assert_allclose(a.r, b.r, atol=1e-8, equal_nan=True)
+    page = tmp_path / "r.html"
+    assert main(["report", str(tmp_path / "result.json"), "-o", str(page)]) == 0
+    assert 'id="field-right"' in page.read_text()

@@ -205,6 +205,7 @@ def run_rig(args) -> int:
         res = calibrate_rig(views, None, models=model, fix=fix, robust=robust)
     notes = [str(w.message) for w in caught]
     written = []
+    corners: dict = {}
     if out is not None:
         from camcal.io import save_rig
 
@@ -216,7 +217,17 @@ def run_rig(args) -> int:
 
         write_report(res, report, corners=views, command=_command_line())
     if args.json:
-        print(json.dumps(_rig_json(res, numbers, out, fmt), indent=2))
+        from camcal.cli.calibrate import _command_line
+        from camcal.io.rig import dumps_rig
+
+        d = _rig_json(res, numbers, out, fmt)
+        # the native rig file's content, with every frame's pose and the corners files by
+        # absolute path: `camcal report result.json` rebuilds the rig report from it
+        here = {n: str(Path(c).resolve()) for n, c in (corners or files).items() if c}
+        d["rig_file"] = json.loads(dumps_rig(res, "json", target=target, views=views,
+                                             corners=here or None))
+        d["command"] = _command_line()
+        print(json.dumps(d, indent=2))
         return EXIT_OK
     _print_rig(_console(), res, numbers, notes)
     con = _console()

@@ -838,6 +838,13 @@ def load_result(path, corners=None, images=None, command: str | None = None) -> 
     if "camera" in d and isinstance(d["camera"], dict) and "views" in d:
         cf = io.native.from_mapping(d["camera"], str(path))
         kind = "json"
+    elif "cameras" in d and "rig_file" in d:
+        rf = _rig_in_json(path, d)
+        return _load_rig_file(path, d, command, corners, images, rf)
+    elif "cameras" in d and "frames" in d and "cam_from_rig" not in d:
+        raise FormatError(f"{path}: this rig JSON (camcal calibrate --camera ... --json) holds "
+                          "no rig_file (an older camcal wrote it); report on the rig file "
+                          "(-o rig.yaml) instead")
     elif "cameras" in d and "parameters" not in d:
         return _load_rig_file(path, d, command, corners, images)
     else:
@@ -1096,7 +1103,8 @@ def _rig_outliers(cal: dict, names, src: str) -> dict:
     return out
 
 
-def _load_rig_file(path: Path, d: dict, command, corners=None, images=None) -> ReportData:
+def _load_rig_file(path: Path, d: dict, command, corners=None, images=None,
+                   rf=None) -> ReportData:
     """A rig report from a native rig file: the cameras and extrinsics from the file; with
     the frame poses it stores (``calibration.frames``) and each camera's corners file (the one
     it names, or ``corners``), every corner is re-projected through the saved rig - the
@@ -1107,7 +1115,8 @@ def _load_rig_file(path: Path, d: dict, command, corners=None, images=None) -> R
     from camcal.io.native import rig_frames
     from camcal.io.rig import load_rig_file
 
-    rf = load_rig_file(path)
+    if rf is None:
+        rf = load_rig_file(path)
     rig = rf.rig
     names = list(rig.names)
     cal = rf.calibration or {}
@@ -1177,4 +1186,21 @@ def _load_rig_file(path: Path, d: dict, command, corners=None, images=None) -> R
     data.inputs = inputs
     data.target = rf.target
     data.result_version = rf.camcal_version
+    if d.get("command") and command is None:
+        data.command = str(d["command"])
+    if d.get("status"):
+        data.status = str(d["status"])
     return data
+
+
+def _rig_in_json(path: Path, d: dict):
+    """The native rig mapping that ``camcal calibrate --camera ... --json`` carries
+    (``rig_file``), as a RigFile; None when the JSON has none (an older camcal)."""
+    from camcal.io import native
+
+    m = d.get("rig_file")
+    if not isinstance(m, dict):
+        return None
+    from dataclasses import replace
+
+    return replace(native.rig_from_mapping(m, f"{path}: rig_file", "json"), source=(path,))
