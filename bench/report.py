@@ -9,12 +9,17 @@ so the page carries thumbnails (views beyond N reuse those files: the thumbnails
 calibration is not counted): the first run in a fresh process (it includes importing
 matplotlib, as a ``camcal report`` run does; its CPU time too) and the best of ``--repeat``.
 
+``--rig N`` adds a stereo rig of N frames (two ``opencv5`` cameras 12 cm apart, every view
+rendered): the page from the ``RigResult`` and, as ``camcal report rig.yaml`` does, from the
+native rig file and its corners files (reading them and re-projecting every corner through the
+saved frame poses is counted). The issue sets no goal for rigs.
+
 With ``--real 'left*.jpg' --target chessboard:9x6:0.025`` the script detects and calibrates
 those images instead and reports on them; ``--screenshot PATH`` saves a full-page screenshot of
 the last page with headless Chromium (``/usr/bin/chromium``, driven by playwright), as
 ``docs/report.png`` was made.
 
-Usage: ``python bench/report.py [--views 25 400] [--images 25] [--repeat 2]``
+Usage: ``python bench/report.py [--views 25 400] [--images 25] [--repeat 2] [--rig 25]``
 """
 
 from __future__ import annotations
@@ -69,6 +74,65 @@ def scene(n_views: int, n_images: int, folder: Path):
     return res, dets
 
 
+def rig_scene(n_frames: int, folder: Path):
+    """A stereo pair seeing a 9x6 board: ``(RigResult, detections per camera and frame, rig
+    file)``; the rig file and one corners file per camera are written to ``folder``."""
+    import cv2
+
+    from camcal.detect import save_corners
+    from camcal.synth import random_poses, render
+    from camcal.targets import parse
+
+    left = camcal.Camera("opencv5", K=[[620.0, 0, 322.0], [0, 618.0, 241.0], [0, 0, 1]],
+                         dist=[-0.28, 0.09, 0.0012, -0.0008, 0.0], image_size=(640, 480))
+    right = camcal.Camera("opencv5", K=[[615.0, 0, 318.0], [0, 616.0, 238.0], [0, 0, 1]],
+                          dist=[-0.26, 0.08, 0.0, 0.0, 0.0], image_size=(640, 480))
+    cam_from_rig = {"left": camcal.Pose.identity(),
+                    "right": camcal.Pose.from_rvec([0.0, 0.03, 0.01], [-0.12, 0.0, 0.002])}
+    target = parse(SPEC)
+    rng = np.random.default_rng(2)
+    views: dict = {"left": [], "right": []}
+    poses = random_poses(left, target, n_frames, seed=3, fill=(0.3, 0.45))
+    for f, p in enumerate(poses):
+        for name, cam in (("left", left), ("right", right)):
+            cfb = cam_from_rig[name] @ p
+            uv = cam.project(target.object_points, cfb)
+            inside = np.all((uv > 0) & (uv < np.array(cam.image_size) - 1), axis=1)
+            if inside.sum() < 20:
+                views[name].append(None)
+                continue
+            path = folder / f"rig_{name}{f:03d}.png"
+            if not path.exists():
+                cv2.imwrite(str(path), render(cam, target, cfb, blur_px=0.6, noise=2.0,
+                                              seed=f).image)
+            views[name].append(Detection(
+                str(path), cam.image_size, ids=target.ids[inside],
+                pixels=uv[inside] + rng.normal(0, 0.2, (int(inside.sum()), 2)),
+                object_points=target.object_points[inside], ok=True, target=SPEC))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = camcal.calibrate_rig(views, fix=("skew", "k3"))
+    files = {}
+    for name, dets in views.items():
+        files[name] = folder / f"rig_{name}.corners.json"
+        save_corners([d for d in dets if d is not None], files[name])
+    (rig_file,) = camcal.io.save_rig(res, folder / "rig.yaml", views=views, corners=files)
+    return res, views, rig_file
+
+
+def timed_file(rig_file: Path, out: Path, repeat: int):
+    """As :func:`timed`, for ``load_result(rig file)`` + ``write_report``."""
+    from camcal.report import load_result
+
+    times, cpu = [], []
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        write_report(load_result(rig_file), out)
+        times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return times, cpu
+
+
 def real(pattern: str, spec: str):
     from camcal.detect import detect
 
@@ -112,6 +176,8 @@ def main() -> None:
     ap.add_argument("--views", type=int, nargs="+", default=[25, 400])
     ap.add_argument("--images", type=int, default=25, help="rendered views with images")
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--rig", type=int, default=0, metavar="N",
+                    help="also a stereo rig of N frames (0: none)")
     ap.add_argument("--real", help="glob of real images to calibrate and report on instead")
     ap.add_argument("--target", default=SPEC)
     ap.add_argument("--out", help="folder for the pages (default: a temporary one)")
@@ -135,6 +201,15 @@ def main() -> None:
             out = folder / f"report_{n}.html"
             t = timed(res, dets, out, args.repeat)
             rows.append((f"{n} views", t, out.stat().st_size / 1e6, GOALS.get(n)))
+            last = out
+        if args.rig:
+            res, views, rig_file = rig_scene(args.rig, folder)
+            out = folder / "report_rig.html"
+            t = timed(res, views, out, args.repeat)
+            rows.append((f"rig {args.rig} frames", t, out.stat().st_size / 1e6, None))
+            out = folder / "report_rig_file.html"
+            t = timed_file(rig_file, out, args.repeat)
+            rows.append(("  from rig.yaml", t, out.stat().st_size / 1e6, None))
             last = out
     print(f"camcal {camcal.__version__}, {os.cpu_count()} cores (shared, noisy machine); "
           "write_report only, calibration not counted")
