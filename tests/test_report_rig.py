@@ -247,3 +247,13 @@ def test_report_from_the_rig_json(tmp_path, capsys):
     page = tmp_path / "r.html"
     assert main(["report", str(tmp_path / "result.json"), "-o", str(page)]) == 0
     assert 'id="field-right"' in page.read_text()
+
+
+def test_frames_a_camera_did_not_see_are_not_counted_as_dropped():
+    from camcal.report import metrics
+
+    result, corners = make_rig()
+    right = from_result(result, corners=corners).cameras[1]
+    s = metrics.summary(right)
+    assert (s["views"], s["views_used"], s["views_dropped"], s["frames_not_seen"]) == (8, 8, 0,
+                                                                                       2)

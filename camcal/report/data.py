@@ -26,6 +26,7 @@ import numpy as np
 from camcal.camera import Camera
 from camcal.errors import FormatError, InputError
 from camcal.geometry.pose import Pose
+from camcal.report.metrics import NOT_SEEN
 
 __all__ = [
     "CameraData",
@@ -392,7 +393,7 @@ def _outlier_warnings(cd: CameraData, have: list[str]) -> list[str]:
     out = []
     pre = f"{cd.name}: " if cd.name else ""
     for i, why in sorted(cd.drop_reasons.items()):
-        if why == "not seen by this camera":
+        if why == NOT_SEEN:
             continue
         line = f"{pre}view {i} dropped: {why}"
         if not any(line in h or f"view {i} dropped" in h for h in have):
@@ -577,7 +578,7 @@ def _from_rig(result, corners, images, command) -> ReportData:
                     continue  # the outlier stage's reason for dropping the view
                 saw = seen[f] or (dets is not None and dets[f] is not None
                                   and getattr(dets[f], "ok", True))
-                cd.drop_reasons[f] = "frame dropped" if saw else "not seen by this camera"
+                cd.drop_reasons[f] = "frame dropped" if saw else NOT_SEEN
         std_n = _per_camera(std_all, n, k) if isinstance(std_all, Mapping) and n in std_all \
             else {key.split(".", 1)[1]: v for key, v in (std_all or {}).items()
                   if isinstance(key, str) and key.startswith(n + ".")}

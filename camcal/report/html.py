@@ -221,7 +221,9 @@ def _summary(page: _Page, data: ReportData, sums: list) -> None:
         items.append((pre + "image size", f"{size[0]} x {size[1]} px"))
         if cd.n_views:
             items.append((pre + "views used", f"{s['views_used']} of {s['views']}"
-                          + (f" ({s['views_dropped']} dropped)" if s["views_dropped"] else "")))
+                          + (f" ({s['views_dropped']} dropped)" if s["views_dropped"] else "")
+                          + (f"; {s['frames_not_seen']} frame(s) not seen"
+                             if s["frames_not_seen"] else "")))
         if s["corners"] is not None:
             items.append((pre + "corners kept", f"{s['corners_kept']} of {s['corners']} "
                           f"({s['corners_rejected']} rejected)"))
@@ -259,7 +261,7 @@ def _summary(page: _Page, data: ReportData, sums: list) -> None:
     dropped_rows = []
     for cd in cams:
         for i, why in sorted(cd.drop_reasons.items()):
-            if data.is_rig and why == "not seen by this camera":
+            if data.is_rig and why == metrics.NOT_SEEN:
                 continue
             dropped_rows.append(([_e(cd.label)] if data.is_rig else []) + [
                 str(i), _e(_name(cd.sources[i] if i < len(cd.sources) else None)), _e(why)])

@@ -56,14 +56,21 @@ def robust_sigma(r: np.ndarray) -> float:
     return float(_MAD_TO_SIGMA * np.median(np.abs(r))) if r.size else float("nan")
 
 
+#: The drop reason of a rig frame in which the camera did not see the board.
+NOT_SEEN = "not seen by this camera"
+
+
 def summary(cd) -> dict:
     """Counts and RMS of one camera: views used/dropped, corners kept/rejected, RMS over the
     kept corners and over all corners of the used views (rejected ones included)."""
     used = cd.used
+    # a rig camera that did not see a frame has no view of it: neither used nor dropped
+    unseen = sum(1 for why in cd.drop_reasons.values() if why == NOT_SEEN)
     out = {
-        "views": int(used.size),
+        "views": int(used.size) - unseen,
         "views_used": int(used.sum()),
-        "views_dropped": int((~used).sum()),
+        "views_dropped": int((~used).sum()) - unseen,
+        "frames_not_seen": unseen,
         "corners": int(cd.r.shape[0]) if cd.has_residuals else None,
         "corners_kept": int(cd.kept.sum()) if cd.has_residuals else None,
         "corners_rejected": len(cd.rejected),
