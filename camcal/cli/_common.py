@@ -174,34 +174,6 @@ def _detect(images, spec: str, console, quiet: bool = False, workers: int | None
         return detect(images, spec, workers=workers, progress=cb)
 
 
-def _detect_started(images, spec: str, console, quiet: bool = False,
-                    workers: int | None = None):
-    """:func:`_detect` started in a thread of its own; returns its future.
-
-    Detection spends its time in OpenCV, outside Python's lock, so the caller's thread can
-    import what the next stages need (the solver, YAML, the tables) meanwhile: on a few small
-    images those imports cost as much as the detection itself.
-    """
-    from concurrent.futures import ThreadPoolExecutor
-
-    ex = ThreadPoolExecutor(max_workers=1, thread_name_prefix="camcal-detect-main")
-    fut = ex.submit(_detect, images, spec, console, quiet, workers)
-    ex.shutdown(wait=False)
-    return fut
-
-
-def _warm(*modules: str) -> None:
-    """Import ``modules`` now (while detection runs in other threads); an import that fails is
-    left to raise where the module is used."""
-    import importlib
-
-    for m in modules:
-        try:
-            importlib.import_module(m)
-        except Exception:  # noqa: BLE001, S112 - the real import reports it
-            continue
-
-
 def _each_image_job(jobs, label: str, work, describe) -> list[str]:
     """Run ``work(job)`` for each job under a progress bar on stderr; a job whose image cannot
     be read or written (:class:`InputError`) is listed as ``"{describe(job)}: {reason}"`` and

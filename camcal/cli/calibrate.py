@@ -14,7 +14,7 @@ from camcal.cli._common import (
     RAW,
     _check_format_holds,
     _check_output,
-    _detect_started,
+    _detect,
     _expand_images,
     _failures,
     _grammar,
@@ -26,7 +26,6 @@ from camcal.cli._common import (
     _print_failures,
     _source_name,
     _views,
-    _warm,
     _workers_option,
 )
 from camcal.errors import CalibrationError, InputError
@@ -192,12 +191,9 @@ def run(args) -> int:
             )
         _parse_target(args.target)
         images = _expand_images(args.images)
-        job = _detect_started(
+        dets = _detect(
             [str(p) for p in images], args.target, None, quiet=args.json, workers=args.workers
         )
-        _warm("camcal.calibrate", "camcal.calibrate.summary", "yaml", "rich.table",
-              *(["camcal.report"] if report is not None else []))
-        dets = job.result()
         target = args.target
     ok, size = _views(dets)
     _stop_if_board_larger(dets, args.workers)
