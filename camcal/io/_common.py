@@ -237,8 +237,8 @@ def _opencv_matrix(dumper, m: OpenCVMatrix):
     return dumper.represent_mapping("tag:yaml.org,2002:opencv-matrix", node)
 
 
-# PyYAML is imported on first use, not with camcal.io: it costs a command-line run more than
-# the rest of camcal.io, and the command line imports it while detection is still running
+# PyYAML is imported on first use, not with camcal.io: it costs more than the rest of
+# camcal.io, and a command that writes no YAML (a JSON output, a report) need not pay for it
 @functools.cache
 def _dumper():
     """Block mappings, flow lists of scalars, shortest round-tripping floats, no wrapping."""
