@@ -66,24 +66,23 @@ class Summary:
             self.per_frame_rms = np.sqrt(ss_k / n_k).reshape(C, n_frames_in).T
         # every corner of every kept view, rejected ones included
         all_obs = fitted.all_obs
-        r_all = _residuals_all(all_obs, sol, None)
+        # no corner rejected: the used corners are all of them, their residuals known
+        r_all = (r_used if all_obs is obs and np.all(res.used)
+                 else _residuals_all(all_obs, sol, None))
         af = np.asarray(all_obs.frames)[all_obs.frame]
-        live = {(int(k) // n_frames_in, int(k) % n_frames_in)
-                for k in np.unique(obs.cam * n_frames_in + frames)}
-        # NaN for a view that was dropped, None where the camera did not see the board
-        self.residuals = [[None if counts[c][f] is None else np.full((counts[c][f], 2), np.nan)
-                           for f in range(n_frames_in)] for c in range(C)]
+        live_keys = np.unique(obs.cam * n_frames_in + frames)
+        # NaN for a view that was dropped, None where the camera did not see the board: one
+        # array holds every view's rows (views of it by np.split), filled in one assignment
+        n_view = np.array([[0 if counts[c][f] is None else counts[c][f]
+                            for f in range(n_frames_in)] for c in range(C)]).reshape(-1)
+        start = np.concatenate([[0], np.cumsum(n_view)])
+        flat = np.full((int(start[-1]), 2), np.nan)
         akey = all_obs.cam * n_frames_in + af
-        order = np.argsort(akey, kind="stable")
-        cuts = np.flatnonzero(np.diff(akey[order])) + 1
-        for rows in np.split(order, cuts):
-            if rows.size == 0:
-                continue
-            c, f = int(all_obs.cam[rows[0]]), int(af[rows[0]])
-            if (c, f) not in live or counts[c][f] is None:
-                continue
-            self.residuals[c][f][all_obs.corner[rows]] = r_all[rows]
-        kept_all = np.isin(akey, [c * n_frames_in + f for c, f in live])
+        kept_all = np.isin(akey, live_keys)
+        flat[start[akey[kept_all]] + all_obs.corner[kept_all]] = r_all[kept_all]
+        views = np.split(flat, start[1:-1])
+        self.residuals = [[None if counts[c][f] is None else views[c * n_frames_in + f]
+                           for f in range(n_frames_in)] for c in range(C)]
         ra = r_all[kept_all]
         ra = ra[np.all(np.isfinite(ra), axis=1)]
         self.rms_all = float(np.sqrt(np.mean(np.sum(ra**2, axis=1)))) if ra.size else np.nan
