@@ -173,23 +173,28 @@ def classify(obs: Observations, r: np.ndarray, n_cameras: int, threshold: float,
     views = obs.cam.astype(np.int64) * (obs.n_frames + 1) + obs.frame
     order = np.argsort(views, kind="stable")
     bounds = np.flatnonzero(np.diff(views[order])) + 1
-    groups = [g for g in np.split(order, bounds) if g.size]
-    # plain view RMS over the projectable corners; the neighbour test runs only on views that
-    # have candidates or a suspicious RMS, so a clean calibration pays nothing for it
-    sq = np.where(finite, norm, 0.0) ** 2
-    vrms = np.array([np.sqrt(np.sum(sq[g]) / max(1, np.count_nonzero(finite[g])))
-                     for g in groups])
-    vcam = np.array([int(obs.cam[g[0]]) for g in groups])
+    starts = np.concatenate([[0], bounds])
+    # plain view RMS over the projectable corners, every view at once; the neighbour test runs
+    # only on views that have candidates or a suspicious RMS, so a clean calibration pays
+    # nothing for it
+    sq = np.where(finite, norm, 0.0)[order] ** 2
+    n_fin = np.add.reduceat(finite[order].astype(np.int64), starts) if M else np.zeros(0, int)
+    vrms = np.sqrt(np.add.reduceat(sq, starts) / np.maximum(n_fin, 1)) if M else np.zeros(0)
+    vcam = obs.cam[order][starts].astype(int) if M else np.zeros(0, int)
     med = {c: float(median(vrms[vcam == c])) if np.any(vcam == c) else np.nan
            for c in range(n_cameras)}
-    n_views_cam = {c: int(np.count_nonzero(vcam == c)) for c in range(n_cameras)}
+    n_views_cam = np.bincount(vcam, minlength=n_cameras)
+    med_of = np.array([med[c] for c in range(n_cameras)])[vcam]
+    sig_of = np.maximum(np.asarray(sigma, dtype=np.float64), 1e-9)[vcam]
+    suspicious_v = ((n_views_cam[vcam] >= min_views) & (vrms > 3.0 * med_of)
+                    & (vrms > 0.5 * threshold * sig_of))
+    has_cand = (np.add.reduceat((cand & finite)[order].astype(np.int64), starts) > 0
+                if M else np.zeros(0, bool))
     bad_views = {}
-    for g, rows in enumerate(groups):
+    for g in np.flatnonzero(suspicious_v | has_cand):
+        rows = order[starts[g]:(starts[g + 1] if g + 1 < starts.size else M)]
         c = int(vcam[g])
-        suspicious = (n_views_cam[c] >= min_views and vrms[g] > 3.0 * med[c]
-                      and vrms[g] > 0.5 * threshold * max(sigma[c], 1e-9))
-        if not (suspicious or np.any(cand[rows] & finite[rows])):
-            continue
+        suspicious = bool(suspicious_v[g])
         ok = finite[rows]
         loc = np.full((rows.size, 2), np.nan)
         if ok.sum() > 2:
