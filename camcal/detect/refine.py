@@ -41,7 +41,6 @@ dropped (NaN, with a reason) when that fails too.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import NamedTuple
 
 import cv2
@@ -367,13 +366,14 @@ def _radius_px(frames: LocalFrames, win: Window, cap: int, sel) -> np.ndarray:
 # --- bilinear patches --------------------------------------------------------------------------
 
 
-@lru_cache(maxsize=32)
-def _offsets(R: int, w: int) -> np.ndarray:
-    """Flat-index offsets of the ``(2R+2)^2`` pixels a ``[-R, R]^2`` bilinear grid reads."""
-    off = np.arange(-R, R + 2)
-    out = off[:, None] * w + off[None, :]
-    out.setflags(write=False)
-    return out
+def _windows(img: np.ndarray, k: int) -> np.ndarray:
+    """Read-only view ``(h - k + 1, w - k + 1, k, k)`` of every ``k x k`` block of ``img``:
+    indexing it by the blocks' top-left pixels gathers all patches in one copy, without an
+    index array per sample."""
+    h, w = img.shape
+    s0, s1 = img.strides
+    return np.lib.stride_tricks.as_strided(img, (h - k + 1, w - k + 1, k, k), (s0, s1, s0, s1),
+                                           writeable=False)
 
 
 def _samples(img: np.ndarray, c: np.ndarray, R: int):
@@ -386,18 +386,19 @@ def _samples(img: np.ndarray, c: np.ndarray, R: int):
     lo, hi = base.min(axis=0), base.max(axis=0)
     inside = lo[0] >= R and lo[1] >= R and hi[0] + R + 1 < w and hi[1] + R + 1 < h
     if inside:
-        flat = (base[:, 1] * w + base[:, 0])[:, None, None] + _offsets(R, w)
+        P = _windows(img, 2 * R + 2)[base[:, 1] - R, base[:, 0] - R].astype(np.float32)
     else:
         off = np.arange(-R, R + 2)
         ys = np.clip(base[:, 1, None] + off, 0, h - 1)
         xs = np.clip(base[:, 0, None] + off, 0, w - 1)
-        flat = ys[:, :, None] * w + xs[:, None, :]
-    P = np.take(img.reshape(-1), flat).astype(np.float32)
-    # separable: along x on every row, then along y
-    q = P[:, :, :-1]
-    q = q + f[:, 0, None, None] * (P[:, :, 1:] - q)
-    top = q[:, :-1]
-    value = top + f[:, 1, None, None] * (q[:, 1:] - top)
+        P = img[ys[:, :, None], xs[:, None, :]].astype(np.float32)
+    # separable: along x on every row, then along y (in place: these are the hot arrays)
+    q = np.subtract(P[:, :, 1:], P[:, :, :-1])
+    q *= f[:, 0, None, None]
+    q += P[:, :, :-1]
+    value = np.subtract(q[:, 1:], q[:, :-1])
+    value *= f[:, 1, None, None]
+    value += q[:, :-1]
     if inside:
         return value, None
     off = np.arange(-R, R + 2)
