@@ -53,7 +53,7 @@ import cv2
 import numpy as np
 
 from camcal.detect.images import Grey
-from camcal.detect.refine import METHODS, Window, _apply, _fit_homographies, refine
+from camcal.detect.refine import METHODS, Window, _apply, _fit_homographies, _windows, refine
 from camcal.targets import AprilGrid, Charuco, Chessboard, CircleGrid, Target
 
 __all__ = [
@@ -184,11 +184,25 @@ def sharpness(gray: np.ndarray, pixels: np.ndarray, r: int = 4) -> float:
         return float("nan")
     h, w = gray.shape
     c = np.rint(pixels).astype(np.int64)
-    off = np.arange(-r, r + 1)
-    ys = np.clip(c[:, 1, None, None] + off[None, :, None], 0, h - 1)
-    xs = np.clip(c[:, 0, None, None] + off[None, None, :], 0, w - 1)
-    patch = gray[ys, xs].astype(np.float64)
-    gy, gx = np.gradient(patch, axis=(1, 2))
+    if c.min() >= r and c[:, 0].max() + r < w and c[:, 1].max() + r < h:
+        patch = _windows(gray, 2 * r + 1)[c[:, 1] - r, c[:, 0] - r].astype(np.float64)
+    else:
+        off = np.arange(-r, r + 1)
+        ys = np.clip(c[:, 1, None, None] + off[None, :, None], 0, h - 1)
+        xs = np.clip(c[:, 0, None, None] + off[None, None, :], 0, w - 1)
+        patch = gray[ys, xs].astype(np.float64)
+    # np.gradient's differences (central inside, one-sided on the patch's rim), without its
+    # per-call overhead: the slope is the largest of |grad| over the patch.
+    gx = np.empty_like(patch)
+    gy = np.empty_like(patch)
+    gx[:, :, 1:-1] = patch[:, :, 2:] - patch[:, :, :-2]
+    gx[:, :, 1:-1] /= 2.0
+    gx[:, :, 0] = patch[:, :, 1] - patch[:, :, 0]
+    gx[:, :, -1] = patch[:, :, -1] - patch[:, :, -2]
+    gy[:, 1:-1] = patch[:, 2:] - patch[:, :-2]
+    gy[:, 1:-1] /= 2.0
+    gy[:, 0] = patch[:, 1] - patch[:, 0]
+    gy[:, -1] = patch[:, -1] - patch[:, -2]
     slope = np.hypot(gx, gy).max(axis=(1, 2))
     contrast = patch.max(axis=(1, 2)) - patch.min(axis=(1, 2))
     keep = contrast > 8
@@ -412,14 +426,22 @@ def _is_chessboard(g: np.ndarray, min_contrast: float = 10.0) -> float:
     apart). A detector asked for the wrong size can return a grid through every other line or
     along the board's edge, whose cells are not alternately black and white. Returns the
     contrast between the classes, or 0 when it is not a chessboard."""
-    j, i = np.mgrid[0 : g.shape[0], 0 : g.shape[1]]
-    even = (i + j) % 2 == 0
+    even = _parity(g.shape)
     a, b = float(np.median(g[even])), float(np.median(g[~even]))
     if abs(a - b) < min_contrast:
         return 0.0
     mid = 0.5 * (a + b)
     right = np.where(even, (g - mid) * (a - mid) > 0, (g - mid) * (b - mid) > 0)
     return abs(a - b) if np.mean(right) >= 0.9 else 0.0
+
+
+@lru_cache(maxsize=16)
+def _parity(shape) -> np.ndarray:
+    """``(rows, cols)`` bool: the cells ``(j, i)`` with ``i + j`` even."""
+    j, i = np.indices(shape)
+    even = (i + j) % 2 == 0
+    even.setflags(write=False)
+    return even
 
 
 _MAX_DROPPED = 0.1  # a detection that loses more of its corners in refinement is rejected
@@ -490,12 +512,16 @@ def grid_continues(gray: np.ndarray, pixels: np.ndarray, t: Chessboard,
     x = np.abs(g[..., 0] + g[..., 1] - g[..., 2] - g[..., 3]) / 2.0
     asym = np.abs(g[..., 0] - g[..., 1]) + np.abs(g[..., 2] - g[..., 3])
     score = (x - asym) / contrast
-    out = []
-    for k, side in enumerate(sides):
-        sk = score[k, inside[k]]
-        if sk.size >= 3 and np.median(sk) > min_score and np.mean(sk > 0.5 * min_score) >= 0.7:
-            out.append(side)
-    return tuple(out)
+    # Per side, the median and the share of good points over the points inside the image
+    # (sorted with the outside ones last: the median is the middle one or two of the first n).
+    n = inside.sum(axis=1)
+    srt = np.sort(np.where(inside, score, np.inf), axis=1)
+    lo = srt[np.arange(4), np.maximum(n - 1, 0) // 2]
+    hi = srt[np.arange(4), n // 2]
+    med = np.where(n % 2 == 1, lo, (lo + hi) / 2.0)
+    share = ((score > 0.5 * min_score) & inside).sum(axis=1) / np.maximum(n, 1)
+    ok = (n >= 3) & (med > min_score) & (share >= 0.7)
+    return tuple(side for side, yes in zip(sides, ok, strict=True) if yes)
 
 
 @lru_cache(maxsize=16)

@@ -97,12 +97,13 @@ def _sharpness(gray, pixels, t) -> float:
     return sharpness(gray, pixels)
 
 
-def _job(k, image, spec, options, bit_depth):
+def _job(k, image, t, options, bit_depth):
+    # The parsed target, not its spec: parsing builds the board's points again for each image.
     try:
-        return k, detect_one(image, spec, k, options, bit_depth=bit_depth)
+        return k, detect_one(image, t, k, options, bit_depth=bit_depth)
     except Exception as exc:  # noqa: BLE001 - one odd image must not cost the others' results
         src = os.fspath(image) if isinstance(image, (str, os.PathLike)) else k
-        return k, Detection(src, None, ok=False, target=spec,
+        return k, Detection(src, None, ok=False, target=t.spec,
                             reason=f"internal error on this image: {type(exc).__name__}: {exc}")
 
 
@@ -177,13 +178,13 @@ def detect(
     out: list[Detection | None] = [None] * n
     if workers == 1:
         for done, (k, im) in enumerate(enumerate(items), start=1):
-            out[k] = _job(k, im, t.spec, options, bit_depth)[1]
+            out[k] = _job(k, im, t, options, bit_depth)[1]
             if progress is not None:
                 progress(done, n, out[k])
         return out
     ex = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="camcal-detect")
     try:
-        futures = [ex.submit(_job, k, im, t.spec, options, bit_depth)
+        futures = [ex.submit(_job, k, im, t, options, bit_depth)
                    for k, im in enumerate(items)]
         for done, fut in enumerate(as_completed(futures), start=1):
             k, d = fut.result()
