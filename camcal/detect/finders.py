@@ -16,9 +16,11 @@ the machine's load):
    squares on the small copy);
 3. the sector-based detector (``findChessboardCornersSB``, Duda & Frese, BMVC 2018), which
    copes better with blur, uneven light and steep tilts, with histogram normalisation, on the
-   small copy and then on a finer one; on an image no larger than the small copy (nothing
-   finer exists) with its sub-pixel ``ACCURACY`` flag instead, which found more than twice as
-   many steep views of rendered 640x480 images;
+   small copy and then on the medium copy of rung 2 (at most ``fallback_side`` pixels: SB's
+   cost grows with the pixel count, and on an image without a board this is the costliest
+   search of the ladder); on an image no larger than the small copy (nothing finer exists)
+   with its sub-pixel ``ACCURACY`` flag instead, which found more than twice as many steep
+   views of rendered 640x480 images;
 4. both detectors on a copy undistorted by a generic barrel model and shrunk inside a margin:
    strong barrel distortion bends the rows beyond what the detectors accept, and both reject
    boards whose corners come within a few pixels of the frame (a board cut by the image
@@ -171,6 +173,18 @@ def _resize_to(gray: np.ndarray, max_side: int):
     return cv2.resize(gray, (sw, sh), interpolation=cv2.INTER_AREA), sw / w, sh / h
 
 
+def _medium(gray: np.ndarray, max_side: int):
+    """The copy of at most ``max_side`` pixels the second classic search and the finer SB
+    search share: reduced by an integer factor where that keeps at least three quarters of
+    ``max_side`` (a 4000 px image: 1000 px, three times faster to make than an area resize to
+    1024 px), else area-resampled to ``max_side`` (a 1280 px image: 1024 px, where the integer
+    factor 2 would give no more than the small copy). Returns ``(copy, sx, sy)``."""
+    k = _factor(gray.shape, max_side)
+    if k > 1 and max(gray.shape) // k >= 0.75 * max_side:
+        return reduce(gray, max_side, factor=k)
+    return _resize_to(gray, max_side)
+
+
 def _to_full(pts: np.ndarray, sx: float, sy: float) -> np.ndarray:
     out = np.empty_like(pts, dtype=np.float64)
     out[:, 0] = (pts[:, 0] + 0.5) / sx - 0.5
@@ -312,23 +326,20 @@ def _ladder(gray: np.ndarray, t: Chessboard, opt: FinderOptions):
     seen = _count(corners)
     if found:
         yield _to_full(_pts(corners), sx, sy), "classic"
-    if max(gray.shape) > max(small.shape):
-        medium, mx, my = _resize_to(gray, opt.fallback_side)
+    if k1 > 1:
+        medium, mx, my = _medium(gray, opt.fallback_side)
         found, corners = _classic(medium, size)
         seen = max(seen, _count(corners))
         if found:
             yield _to_full(_pts(corners), mx, my), "classic-fine"
-    # 3. The sector-based detector on the small copy, then on a finer one.
+    # 3. The sector-based detector on the small copy, then on the medium one.
     found, corners = _sb(small, size, cv2.CALIB_CB_NORMALIZE_IMAGE)
     if found:
         yield _to_full(_pts(corners), sx, sy), "sb"
     if k1 > 1:
-        k2 = _factor(gray.shape, opt.fallback_side)
-        k = k2 if k2 < k1 else k1 - 1
-        finer, fx, fy = reduce(gray, 0, factor=k)
-        found, corners = _sb(finer, size, cv2.CALIB_CB_NORMALIZE_IMAGE)
+        found, corners = _sb(medium, size, cv2.CALIB_CB_NORMALIZE_IMAGE)
         if found:
-            yield _to_full(_pts(corners), fx, fy), "sb-fine"
+            yield _to_full(_pts(corners), mx, my), "sb-fine"
     else:
         found, corners = _sb(gray, size, cv2.CALIB_CB_ACCURACY)
         if found:
