@@ -249,3 +249,43 @@ def test_images_of_any_bit_depth_are_scaled_by_their_range():
     assert bad is None and "bit_depth" in why
     nan, why = to_gray(np.full((10, 10), np.nan))
     assert nan is None and "NaN" in why
+
+
+def test_the_median_helper_equals_numpy_median():
+    """camcal.detect's median (which avoids np.median's first-call import of numpy.ma) gives
+    np.median's value, odd and even counts, float64 and float32."""
+    from camcal.detect.refine import _median
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 8, 27, 54):
+        for dtype in (np.float64, np.float32):
+            a = rng.normal(size=n).astype(dtype)
+            assert _median(a) == float(np.median(a))
+    assert np.isnan(_median(np.zeros(0)))
+
+
+def test_a_first_detection_does_not_import_numpy_ma():
+    """np.median and np.unique import numpy.ma on first use (tens of milliseconds on a cold
+    call of camcal.detect); detection of every board type stays clear of them. Run in a fresh
+    interpreter: other tests may have imported it already."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "import camcal\n"
+        "from camcal.synth import random_poses, render\n"
+        "from camcal.targets import parse\n"
+        "assert 'numpy.ma' not in sys.modules\n"
+        f"for spec in {list(SPECS.values())!r}:\n"
+        "    t = parse(spec)\n"
+        "    cam = camcal.Camera('pinhole', K=[[760, 0, 399.5], [0, 760, 299.5], [0, 0, 1]],\n"
+        "                        image_size=(800, 600))\n"
+        "    r = render(cam, t, random_poses(cam, t, 1, seed=11, fill=(0.45, 0.7))[0])\n"
+        "    d = camcal.detect([r.image], t, workers=1)[0]\n"
+        "    assert d.ok, d.reason\n"
+        "assert 'numpy.ma' not in sys.modules, 'numpy.ma was imported by a detection'\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]

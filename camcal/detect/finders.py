@@ -55,7 +55,15 @@ import cv2
 import numpy as np
 
 from camcal.detect.images import Grey
-from camcal.detect.refine import METHODS, Window, _apply, _fit_homographies, _windows, refine
+from camcal.detect.refine import (
+    METHODS,
+    Window,
+    _apply,
+    _fit_homographies,
+    _median,
+    _windows,
+    refine,
+)
 from camcal.targets import AprilGrid, Charuco, Chessboard, CircleGrid, Target
 
 __all__ = [
@@ -220,7 +228,7 @@ def sharpness(gray: np.ndarray, pixels: np.ndarray, r: int = 4) -> float:
     slope = np.hypot(gx, gy).max(axis=(1, 2))
     contrast = patch.max(axis=(1, 2)) - patch.min(axis=(1, 2))
     keep = contrast > 8
-    return float(np.median(slope[keep] / contrast[keep])) if np.any(keep) else float("nan")
+    return _median(slope[keep] / contrast[keep]) if np.any(keep) else float("nan")
 
 
 def _bilinear(gray: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -438,7 +446,7 @@ def _is_chessboard(g: np.ndarray, min_contrast: float = 10.0) -> float:
     along the board's edge, whose cells are not alternately black and white. Returns the
     contrast between the classes, or 0 when it is not a chessboard."""
     even = _parity(g.shape)
-    a, b = float(np.median(g[even])), float(np.median(g[~even]))
+    a, b = _median(g[even]), _median(g[~even])
     if abs(a - b) < min_contrast:
         return 0.0
     mid = 0.5 * (a + b)
@@ -554,7 +562,7 @@ def _beyond_geometry(cols: int, rows: int):
         if side[0] == "+":
             lines = n_lines - 1 - lines
         nxt = -1 if side[0] == "-" else n_lines
-        idx = np.flatnonzero(np.isin(i if along_x else j, lines))
+        idx = np.flatnonzero(((i if along_x else j)[:, None] == lines[None, :]).any(axis=1))
         sel[k, : idx.size] = idx
         src[k, : idx.size] = np.stack([i[idx], j[idx]], -1)
         valid[k, : idx.size] = True
@@ -640,7 +648,7 @@ def drop_inconsistent(pixels, obj, radius, tol_px=0.75, min_neighbours=6):
         q = H @ np.array([obj[i, 0], obj[i, 1], 1.0])
         miss[i] = np.inf if abs(q[2]) < 1e-12 else np.linalg.norm(q[:2] / q[2] - pixels[i])
     if np.any(np.isfinite(miss)):
-        tol = max(tol_px, 4.0 * float(np.median(miss[np.isfinite(miss)])))
+        tol = max(tol_px, 4.0 * _median(miss[np.isfinite(miss)]))
         out[~(np.isnan(miss) | (miss <= tol))] = np.nan
     return out
 
@@ -703,7 +711,7 @@ def _grow_quads(gray, pts, obj, win, opt: FinderOptions):
     ratio = np.linalg.norm(ref - c, axis=-1) / np.maximum(np.linalg.norm(q - c, axis=-1), 1e-9)
     if not np.any(ok):
         return pts
-    s = float(np.clip(np.median(ratio[ok]), 0.9, 1.2))
+    s = float(np.clip(_median(ratio[ok]), 0.9, 1.2))
     return (c + (q - c) * s).reshape(-1, 2)
 
 

@@ -111,6 +111,20 @@ class LocalFrames(NamedTuple):
     ok: np.ndarray
 
 
+def _median(a) -> float:
+    """``np.median`` of a finite array (NaN when empty), the same value, without its first
+    call's import of ``numpy.ma`` (about 25 ms, paid by the first detection of a process)."""
+    a = np.asarray(a).ravel()
+    n = a.size
+    if n == 0:
+        return float("nan")
+    h = n // 2
+    if n % 2:
+        return float(np.partition(a, h)[h])
+    p = np.partition(a, (h - 1, h))
+    return float((p[h - 1] + p[h]) / 2)
+
+
 # --- neighbourhoods and local homographies ----------------------------------------------------
 
 
@@ -290,7 +304,7 @@ def local_frames(pixels: np.ndarray, obj: np.ndarray, nb: np.ndarray) -> LocalFr
     fin = np.all(np.isfinite(pixels), axis=1)
     bad = ~ok & fin
     if np.any(bad):
-        s = float(np.median(scale[ok])) if np.any(ok) else 10.0
+        s = _median(scale[ok]) if np.any(ok) else 10.0
         H[bad] = np.diag([s, s, 1.0])
         J[bad] = np.diag([s, s])
         scale[bad] = s
@@ -536,7 +550,7 @@ def _subpix_half_windows(frames: LocalFrames, win: Window, cap: int, sel) -> np.
 def _subpix(img, c0, hw):
     out = c0.astype(np.float64).copy()
     src = img if img.dtype in (np.uint8, np.float32) else img.astype(np.float32)
-    for size in np.unique(hw):
+    for size in sorted(set(hw.tolist())):  # not np.unique: see _median
         sel = hw == size
         p = out[sel].astype(np.float32).reshape(-1, 1, 2)
         p = cv2.cornerSubPix(src, p, (int(size), int(size)), (-1, -1), _SUBPIX_CRITERIA)
@@ -547,7 +561,7 @@ def _subpix(img, c0, hw):
 def _classes(radius: np.ndarray, cap: int) -> np.ndarray:
     """Round each half-size up to one of three classes (the mask trims each corner's window
     to its own size), so an image costs at most three vectorised batches."""
-    edges = np.unique(np.minimum([4, 8, cap], cap))
+    edges = np.array(sorted({min(4, cap), min(8, cap), cap}))
     return edges[np.searchsorted(edges, np.minimum(radius, cap))]
 
 
@@ -559,7 +573,7 @@ def _run(method, img, c0, frames, win, cap, margin_px, sel):
     out = c0.astype(np.float64).copy()
     conv = np.zeros(len(sel), bool)
     radius = _classes(_radius_px(frames, win, cap, sel), cap)
-    for R in np.unique(radius):  # a few size classes; each is one vectorised batch
+    for R in sorted(set(radius.tolist())):  # a few size classes, each one vectorised batch
         k = np.flatnonzero(radius == R)
         mask = _window_mask(frames, win, int(R), margin_px, sel[k])
         if method == "symmetry":
