@@ -34,7 +34,12 @@ Methods:
 OpenCV's corner order may start at either end of the board; its error is taken over the
 better of the two orders (camcal's order is canonical and compared as is).
 
-Run:  python bench/detect.py [--views 20] [--quick] [--refine] [--pools]
+``--repeat N`` runs every timed call N times and keeps, per image, the fastest run (and the
+fastest wall clock): on a shared machine the other users' load only ever adds time, so the
+minimum is the steadiest estimate of what the code costs (the default, one run, is what the
+figures of issue 12 were taken with).
+
+Run:  python bench/detect.py [--views 20] [--quick] [--repeat N] [--refine] [--pools]
 """
 
 from __future__ import annotations
@@ -56,6 +61,7 @@ from camcal.targets import parse
 
 SPEC = "chessboard:9x6:0.025"
 CV_TIMEOUT = 20.0  # seconds allowed to OpenCV on a no-board image before we call it a hang
+REPEAT = 1  # runs per timed call; per image the fastest is kept (--repeat)
 
 
 def make_camera(w: int, h: int) -> camcal.Camera:
@@ -132,9 +138,12 @@ def time_with_timeout(fn, img, timeout):
 def run_opencv(name, fn, images, truths):
     times, errs, found = [], [], 0
     for img, truth in zip(images, truths, strict=True):
-        t0 = time.perf_counter()
-        c = fn(img)
-        times.append(time.perf_counter() - t0)
+        best = np.inf
+        for _ in range(REPEAT):
+            t0 = time.perf_counter()
+            c = fn(img)
+            best = min(best, time.perf_counter() - t0)
+        times.append(best)
         if c is not None:
             found += 1
             errs.append(corner_errors(c, truth, either_order=True))
@@ -142,14 +151,16 @@ def run_opencv(name, fn, images, truths):
 
 
 def run_camcal(name, images, truths, workers):
-    t0 = time.perf_counter()
-    dets = camcal.detect(images, SPEC, workers=workers)
+    wall, seconds = np.inf, np.full(len(images), np.inf)
+    for _ in range(REPEAT):
+        t0 = time.perf_counter()
+        dets = camcal.detect(images, SPEC, workers=workers)
+        wall = min(wall, time.perf_counter() - t0)
+        seconds = np.minimum(seconds, [d.seconds for d in dets])
     used = min(len(images), workers or os.cpu_count())
-    wall = time.perf_counter() - t0
     errs = [corner_errors(d.pixels, t[d.ids], either_order=False)
             for d, t in zip(dets, truths, strict=True) if d.ok]
-    return row(name, sum(d.ok for d in dets), len(images), errs, [d.seconds for d in dets], wall,
-               used)
+    return row(name, sum(d.ok for d in dets), len(images), errs, list(seconds), wall, used)
 
 
 def row(name, found, n, errs, times, wall, workers):
@@ -207,16 +218,19 @@ def bench_no_board(w, h):
     images = no_board_images(w, h)
     names = ["grey noise", "dark", "clutter", "texture", "7x5 board"]
     dets = camcal.detect(images, SPEC, workers=1)
-    print(f"\n{w}x{h}: 5 images with no 9x6 board (seconds per image; "
-          f"OpenCV stopped after {CV_TIMEOUT:.0f} s)")
+    seconds = [d.seconds for d in dets]
+    for _ in range(REPEAT - 1):
+        seconds = np.minimum(seconds, [d.seconds for d in camcal.detect(images, SPEC, workers=1)])
+    print(f"\n{w}x{h}: 5 images with no 9x6 board (seconds per image, camcal's fastest of "
+          f"{REPEAT}; OpenCV stopped after {CV_TIMEOUT:.0f} s)")
     print(f"{'image':<12} {'camcal':>8} {'cv classic':>11} {'cv SB':>8}  camcal reason")
     worst = 0.0
-    for name, img, d in zip(names, images, dets, strict=True):
+    for name, img, d, sec in zip(names, images, dets, seconds, strict=True):
         tc, _ = time_with_timeout(cv_classic, img, CV_TIMEOUT)
         ts, _ = time_with_timeout(cv_sb, img, CV_TIMEOUT)
-        worst = max(worst, d.seconds)
+        worst = max(worst, sec)
         fmt = lambda s: f">{CV_TIMEOUT:.0f}" if not np.isfinite(s) else f"{s:.3f}"  # noqa: E731
-        print(f"{name:<12} {d.seconds:>8.3f} {fmt(tc):>11} {fmt(ts):>8}  "
+        print(f"{name:<12} {sec:>8.3f} {fmt(tc):>11} {fmt(ts):>8}  "
               f"{'FOUND?!' if d.ok else d.reason}")
     print(f"camcal worst no-board time: {worst:.3f} s")
 
@@ -351,12 +365,17 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--views", type=int, default=20)
     ap.add_argument("--quick", action="store_true", help="5 views, skip 4000x3000 no-board")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="runs per timed call, the fastest kept per image (shared machines)")
     ap.add_argument("--refine", action="store_true", help="compare the refinements only")
     ap.add_argument("--pools", action="store_true", help="compare the parallel executors only")
     a = ap.parse_args()
     n = 5 if a.quick else a.views
+    global REPEAT
+    REPEAT = max(1, a.repeat)
     print(f"camcal {camcal.__version__}, OpenCV {cv2.__version__}, "
-          f"{os.cpu_count()} cores (shared machine: timings are indicative)")
+          f"{os.cpu_count()} cores (shared machine: timings are indicative; "
+          f"{f'fastest of {REPEAT} runs per image' if REPEAT > 1 else 'one run per image'})")
     if a.refine or a.pools:
         if a.refine:
             bench_refine()
