@@ -15,12 +15,14 @@ the machine's load):
 2. the same on a copy of at most ``fallback_side`` (1024) pixels (steep views lose their far
    squares on the small copy);
 3. the sector-based detector (``findChessboardCornersSB``, Duda & Frese, BMVC 2018), which
-   copes better with blur, uneven light and steep tilts, with histogram normalisation, on the
-   small copy and then on the medium copy of rung 2 (at most ``fallback_side`` pixels: SB's
-   cost grows with the pixel count, and on an image without a board this is the costliest
-   search of the ladder); on an image no larger than the small copy (nothing finer exists)
-   with its sub-pixel ``ACCURACY`` flag instead, which found more than twice as many steep
-   views of rendered 640x480 images;
+   copes better with blur, uneven light and steep tilts, with histogram normalisation, once,
+   on the medium copy of rung 2 (at most ``fallback_side`` pixels): on rendered views (the
+   hard sets scaled to 1024-1280 px, blurred and distant boards at 1280 and 4000 px) it found
+   every board SB found on the small copy, and more, and an image without a board pays for
+   one SB search instead of two (SB is the costliest search of the ladder, growing with the
+   pixel count). On an image no larger than the small copy (nothing finer exists): with
+   normalisation, then with its sub-pixel ``ACCURACY`` flag, which found more than twice as
+   many steep views of rendered 640x480 images;
 4. both detectors on a copy undistorted by a generic barrel model and shrunk inside a margin:
    strong barrel distortion bends the rows beyond what the detectors accept, and both reject
    boards whose corners come within a few pixels of the frame (a board cut by the image
@@ -340,15 +342,16 @@ def _ladder(gray: np.ndarray, t: Chessboard, opt: FinderOptions):
         seen = max(seen, _count(corners))
         if found:
             yield _to_full(_pts(corners), mx, my), "classic-fine"
-    # 3. The sector-based detector on the small copy, then on the medium one.
-    found, corners = _sb(small, size, cv2.CALIB_CB_NORMALIZE_IMAGE)
-    if found:
-        yield _to_full(_pts(corners), sx, sy), "sb"
+    # 3. The sector-based detector: once, on the medium copy, where there is one (it found
+    # every board that SB found on the small copy, and more); else twice on the image itself.
     if k1 > 1:
         found, corners = _sb(medium, size, cv2.CALIB_CB_NORMALIZE_IMAGE)
         if found:
             yield _to_full(_pts(corners), mx, my), "sb-fine"
     else:
+        found, corners = _sb(small, size, cv2.CALIB_CB_NORMALIZE_IMAGE)
+        if found:
+            yield _to_full(_pts(corners), sx, sy), "sb"
         found, corners = _sb(gray, size, cv2.CALIB_CB_ACCURACY)
         if found:
             yield _pts(corners), "sb-accuracy"
