@@ -289,3 +289,42 @@ def test_a_first_detection_does_not_import_numpy_ma():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert res.returncode == 0, res.stderr[-2000:]
+
+
+def test_the_detection_lock_is_released_around_native_calls_only():
+    """camcal.detect._serial: inside serial() another thread cannot enter serial() except
+    while this one is in native(); native() outside serial() does nothing; an error inside
+    either leaves the lock free."""
+    import threading
+
+    from camcal.detect._serial import native, serial
+
+    def other_enters(timeout=0.2):
+        entered = threading.Event()
+
+        def run():
+            with serial():
+                entered.set()
+
+        th = threading.Thread(target=run)
+        th.start()
+        ok = entered.wait(timeout)
+        return ok, th
+
+    with native():  # not holding the lock: a no-op
+        pass
+    with serial():
+        ok, th = other_enters()
+        assert not ok  # blocked while this thread holds the lock
+        with native():
+            th.join(5.0)  # ... and free to run while this thread is in a native call
+            assert not th.is_alive()
+        with serial():  # re-entrant within a thread
+            pass
+    with pytest.raises(RuntimeError):
+        with serial():
+            with native():
+                raise RuntimeError("boom")
+    ok, th = other_enters(5.0)
+    th.join(5.0)
+    assert ok

@@ -56,6 +56,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from camcal.detect._serial import native
 from camcal.detect.images import Grey
 from camcal.detect.refine import (
     METHODS,
@@ -168,7 +169,8 @@ def reduce(gray: np.ndarray, max_side: int, factor: int | None = None):
     if k <= 1:
         return gray, 1.0, 1.0
     sw, sh = w // k, h // k
-    small = cv2.resize(gray[: sh * k, : sw * k], (sw, sh), interpolation=cv2.INTER_AREA)
+    with native():
+        small = cv2.resize(gray[: sh * k, : sw * k], (sw, sh), interpolation=cv2.INTER_AREA)
     return small, 1.0 / k, 1.0 / k
 
 
@@ -180,7 +182,9 @@ def _resize_to(gray: np.ndarray, max_side: int):
     if s >= 1.0:
         return gray, 1.0, 1.0
     sw, sh = max(1, round(w * s)), max(1, round(h * s))
-    return cv2.resize(gray, (sw, sh), interpolation=cv2.INTER_AREA), sw / w, sh / h
+    with native():
+        out = cv2.resize(gray, (sw, sh), interpolation=cv2.INTER_AREA)
+    return out, sw / w, sh / h
 
 
 def _medium(gray: np.ndarray, max_side: int):
@@ -252,13 +256,15 @@ def _bilinear(gray: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def _classic(img, size):
-    found, corners = cv2.findChessboardCorners(img, size, flags=0)
+    with native():
+        found, corners = cv2.findChessboardCorners(img, size, flags=0)
     return bool(found), corners
 
 
 def _sb(img, size, flags):
     cv2.setRNGSeed(_SB_SEED)
-    found, corners = cv2.findChessboardCornersSB(img, size, flags=flags)
+    with native():
+        found, corners = cv2.findChessboardCornersSB(img, size, flags=flags)
     return bool(found), corners
 
 
@@ -362,7 +368,8 @@ def _ladder(gray: np.ndarray, t: Chessboard, opt: FinderOptions):
     # (SB costs 0.03-0.1 s on an empty 640 px copy, and every image without a board pays it).
     h, w = small.shape
     map_x, map_y, scale = _barrel_maps(w, h, _BARREL, _PAD)
-    und = cv2.remap(small, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    with native():
+        und = cv2.remap(small, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     found, corners = _classic(und, size)
     seen = max(seen, _count(corners))
     if found:
@@ -608,7 +615,9 @@ def _charuco_window(t: Charuco, ids: np.ndarray) -> Window:
 
 def _find_charuco(img: Grey, t: Charuco, opt: FinderOptions) -> Found:
     small, sx, sy = reduce(img.u8, 2 * opt.fallback_side)
-    corners, ids, _, mids = _charuco_detector(t.spec).detectBoard(small)
+    detector = _charuco_detector(t.spec)
+    with native():
+        corners, ids, _, mids = detector.detectBoard(small)
     if ids is None or len(ids) == 0:
         nm = 0 if mids is None else len(mids)
         return _none(f"no ChArUco corners found ({nm} markers of {t.dictionary} seen)")
@@ -677,7 +686,9 @@ def _april_window(t: AprilGrid) -> Window:
 
 def _find_aprilgrid(img: Grey, t: AprilGrid, opt: FinderOptions) -> Found:
     small, sx, sy = reduce(img.u8, 2 * opt.fallback_side)
-    corners, tag_ids, _ = _april_detector().detectMarkers(small)
+    detector = _april_detector()
+    with native():
+        corners, tag_ids, _ = detector.detectMarkers(small)
     if tag_ids is None or len(tag_ids) == 0:
         return _none("no tag36h11 tags found")
     tag_ids = np.asarray(tag_ids, dtype=np.int64).reshape(-1)
@@ -763,7 +774,8 @@ def _find_circles(img: Grey, t: CircleGrid, opt: FinderOptions) -> Found:
     # OpenCV's default blob detector; the clustering grid finder copes better with
     # perspective, the plain one with clutter, so try both.
     for f in (flags | cv2.CALIB_CB_CLUSTERING, flags):
-        found, centres = cv2.findCirclesGrid(small, (t.cols, t.rows), flags=f)
+        with native():
+            found, centres = cv2.findCirclesGrid(small, (t.cols, t.rows), flags=f)
         if found:
             break
     if not found:

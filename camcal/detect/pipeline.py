@@ -10,6 +10,11 @@ threads 0.08-0.09 s per call, fork 0.11-0.13 s, forkserver 1.1-1.2 s and spawn 1
 pool per call, as ``detect`` would need). A detection depends on its image only (see the
 seeding in :mod:`camcal.detect.finders`), so the result is the same for any worker count; a
 hard crash inside OpenCV ends the whole process, as in any script calling OpenCV.
+
+The numpy part of each detection runs under one lock, released around OpenCV's detectors and
+resizes (:mod:`camcal.detect._serial`): two threads interleaving many short numpy operations
+pass the GIL back and forth at each of them, which made each image of 1280x960 take about
+twice as long on two threads as on one.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 import cv2
 import numpy as np
 
+from camcal.detect._serial import serial
 from camcal.detect.detection import Detection
 from camcal.detect.finders import FinderOptions, find, sharpness
 from camcal.detect.images import as_detection_image, read_detection_image
@@ -61,6 +67,11 @@ def detect_one(image, target, source=0, options: FinderOptions | None = None, *,
     if img is None:
         return Detection(source, None, ok=False, reason=reason, target=t.spec,
                          seconds=time.perf_counter() - t0)
+    with serial():  # see camcal.detect._serial: one image's numpy part at a time
+        return _detect_grey(img, t, source, options, t0)
+
+
+def _detect_grey(img, t, source, options, t0) -> Detection:
     size = (int(img.u8.shape[1]), int(img.u8.shape[0]))
     try:
         r = find(img, t, options)

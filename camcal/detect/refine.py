@@ -46,6 +46,8 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from camcal.detect._serial import native
+
 __all__ = [
     "METHODS",
     "Window",
@@ -553,7 +555,8 @@ def _subpix(img, c0, hw):
     for size in sorted(set(hw.tolist())):  # not np.unique: see _median
         sel = hw == size
         p = out[sel].astype(np.float32).reshape(-1, 1, 2)
-        p = cv2.cornerSubPix(src, p, (int(size), int(size)), (-1, -1), _SUBPIX_CRITERIA)
+        with native():
+            p = cv2.cornerSubPix(src, p, (int(size), int(size)), (-1, -1), _SUBPIX_CRITERIA)
         out[sel] = np.asarray(p, dtype=np.float64).reshape(-1, 2)
     return out, np.ones(out.shape[0], bool)
 
