@@ -460,8 +460,8 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
         vf = v[:, ::-1, ::-1]
         M = v + vf  # twice the symmetric part; its central differences are 2 grad M
         J = np.zeros((ia.size, 2, R + 1, n), np.float32)
-        J[:, 0, :, 1:-1] = M[:, : R + 1, 2:] - M[:, : R + 1, :-2]
-        J[:, 1, 1:] = M[:, 2 : R + 2] - M[:, 0:R]
+        np.subtract(M[:, : R + 1, 2:], M[:, : R + 1, :-2], out=J[:, 0, :, 1:-1])
+        np.subtract(M[:, 2 : R + 2], M[:, 0:R], out=J[:, 1, 1:])
         J = J.reshape(ia.size, 2, -1)
         wgt = base_w[ia]
         if valid is not None:
