@@ -1,22 +1,24 @@
-"""Medians without ``numpy.median``'s first-call cost.
+"""Medians and set operations on indices without NumPy's first-call cost.
 
-``np.median`` imports ``numpy.ma`` the first time it runs (its NaN check asks whether the
-result is a masked array), which costs a command-line run 10-15 ms, and it has a large
-per-call overhead on the small arrays the calibration stages use. These are the same
-statistics from ``np.partition`` / ``np.sort``.
+``np.median``, ``np.unique`` and ``np.isin`` import ``numpy.ma`` the first time they run
+(they ask whether an array is masked), which costs a command-line run several milliseconds,
+and ``np.median`` has a large per-call overhead on the small arrays the calibration stages
+use. These give the same values from ``np.partition`` / ``np.sort`` / ``np.bincount``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["median", "nanmedian"]
+__all__ = ["median", "nanmedian", "unique_indices", "isin_indices"]
 
 
 def median(a, axis: int | None = None):
     """Median of ``a`` (over all values, or along ``axis``), NaN where a NaN is present, as
     ``np.median``; a float for ``axis=None``. An empty input gives NaN."""
-    a = np.asarray(a, dtype=np.float64)
+    a = np.asarray(a)
+    if not np.issubdtype(a.dtype, np.floating):
+        a = a.astype(np.float64)  # floats keep their precision, as in np.median
     if axis is None:
         a = a.reshape(-1)
         axis = 0
@@ -45,3 +47,19 @@ def nanmedian(a, axis: int = -1) -> np.ndarray:
     hi = np.take_along_axis(a, np.maximum(n // 2, 0) - (n == 0), axis=axis)
     m = np.where(n > 0, 0.5 * (lo + hi), np.nan)
     return np.squeeze(m, axis=axis)
+
+
+def unique_indices(a) -> np.ndarray:
+    """The sorted distinct values of non-negative integers ``a``, as ``np.unique``."""
+    a = np.asarray(a, dtype=np.intp).reshape(-1)
+    return np.flatnonzero(np.bincount(a)) if a.size else np.zeros(0, dtype=np.intp)
+
+
+def isin_indices(a, values) -> np.ndarray:
+    """``np.isin(a, values)`` for non-negative integers ``a`` and ``values``."""
+    a = np.asarray(a, dtype=np.intp)
+    v = np.asarray(values, dtype=np.intp).reshape(-1)
+    size = int(max(a.max(initial=-1), v.max(initial=-1))) + 1
+    mark = np.zeros(size, dtype=bool)
+    mark[v] = True
+    return mark[a] if a.size else np.zeros(a.shape, dtype=bool)

@@ -254,7 +254,7 @@ def test_images_of_any_bit_depth_are_scaled_by_their_range():
 def test_the_median_helper_equals_numpy_median():
     """camcal.detect's median (which avoids np.median's first-call import of numpy.ma) gives
     np.median's value, odd and even counts, float64 and float32."""
-    from camcal.detect.refine import _median
+    from camcal._stats import median as _median
 
     rng = np.random.default_rng(3)
     for n in (1, 2, 3, 8, 27, 54):

@@ -37,3 +37,20 @@ def test_nanmedian_matches_numpy():
         ref0 = np.nanmedian(a, axis=0)
     np.testing.assert_array_equal(nanmedian(a, axis=1), ref1)
     np.testing.assert_array_equal(nanmedian(a, axis=0), ref0)
+
+
+def test_median_keeps_float32_as_numpy_does():
+    a = np.random.default_rng(5).normal(size=10).astype(np.float32)
+    assert median(a) == float(np.median(a))
+
+
+def test_index_set_operations_match_numpy():
+    from camcal._stats import isin_indices, unique_indices
+
+    rng = np.random.default_rng(8)
+    a = rng.integers(0, 40, size=200)
+    np.testing.assert_array_equal(unique_indices(a), np.unique(a))
+    v = rng.integers(0, 60, size=15)
+    np.testing.assert_array_equal(isin_indices(a, v), np.isin(a, v))
+    np.testing.assert_array_equal(isin_indices(a.reshape(20, 10), []), np.zeros((20, 10), bool))
+    assert unique_indices([]).size == 0 and isin_indices([], [3]).size == 0

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from camcal._stats import median
+from camcal._stats import median, unique_indices
 from camcal.calibrate.views import Outlier, Views
 from camcal.camera import Camera
 from camcal.errors import DegenerateError, InputError
@@ -75,7 +75,7 @@ def _subset(ids: list[int], n: int) -> list[int]:
     """Up to ``n`` views spread evenly over ``ids``."""
     if len(ids) <= n:
         return list(ids)
-    pick = np.unique(np.linspace(0, len(ids) - 1, n).round().astype(int))
+    pick = unique_indices(np.linspace(0, len(ids) - 1, n).round().astype(int))
     return [ids[k] for k in pick]
 
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from camcal._stats import median
+from camcal._stats import median, unique_indices
 from camcal.geometry import so3
 from camcal.models.base import Model
 from camcal.optimize import ReprojectionProblem
@@ -108,7 +108,7 @@ class Observations:
         (kept-frame indices, default: the frames that still have observations)."""
         frame = self.frame[keep]
         if frames_kept is None:
-            frames_kept = np.unique(frame)
+            frames_kept = unique_indices(frame)
         frames_kept = np.asarray(frames_kept, dtype=np.intp)
         remap = np.full(self.n_frames, -1, dtype=np.intp)
         remap[frames_kept] = np.arange(frames_kept.size)
@@ -164,7 +164,7 @@ class RigProblem:
         for c, cb in enumerate(self.cameras):
             rows = np.nonzero(gcam == c)[0]
             fr = gframe[rows]
-            frames_c = np.unique(fr)
+            frames_c = unique_indices(fr)
             local = np.searchsorted(frames_c, fr)
             sub = ReprojectionProblem(cb.lens, cb.params, bases[c], obs.X[order][rows],
                                       obs.uv[order][rows], local, int(frames_c.size))

@@ -29,6 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from camcal import models
+from camcal._stats import isin_indices
 from camcal.calibrate.problem import CameraBlock
 from camcal.calibrate.refine import Solution, final_residuals, refine
 from camcal.calibrate.views import Views, resolve_fix
@@ -73,7 +74,7 @@ def restrict(sol: Solution, views_in) -> Solution:
     kept = [pos[f] for f in views_in if f in pos]
     if not kept:
         raise CalibrationError("none of these views was kept by the full calibration")
-    sub = sol.obs.select(np.isin(sol.obs.frame, kept), frames_kept=kept)
+    sub = sol.obs.select(isin_indices(sol.obs.frame, kept), frames_kept=kept)
     return replace(sol, obs=sub, R=sol.R[kept], t=sol.t[kept], problem=None, result=None,
                    stages=[])
 

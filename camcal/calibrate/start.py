@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 
 from camcal import models
+from camcal._stats import unique_indices
 from camcal.calibrate.fit import fit
 from camcal.calibrate.initialise import Initial, initialise
 from camcal.calibrate.problem import CameraBlock, Observations
@@ -40,7 +41,7 @@ def observations(per_camera: list[Views | None], keep: list[dict[int, int] | lis
             fs.append(np.full(n, i))
             ks.append(np.arange(n))
     frame_in = np.concatenate(fs)
-    frames = np.unique(frame_in)
+    frames = unique_indices(frame_in)
     return Observations(np.concatenate(Xs), np.concatenate(us), np.concatenate(cs),
                         np.searchsorted(frames, frame_in), np.concatenate(ks),
                         [int(f) for f in frames])

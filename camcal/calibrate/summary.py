@@ -11,7 +11,7 @@ import warnings
 import numpy as np
 
 from camcal import models
-from camcal._stats import median
+from camcal._stats import isin_indices, median, unique_indices
 from camcal.calibrate.fit import Fit, _residuals_all
 from camcal.calibrate.outliers import (
     peripheral_cluster_test,
@@ -70,7 +70,7 @@ class Summary:
         r_all = (r_used if all_obs is obs and np.all(res.used)
                  else _residuals_all(all_obs, sol, None))
         af = np.asarray(all_obs.frames)[all_obs.frame]
-        live_keys = np.unique(obs.cam * n_frames_in + frames)
+        live_keys = unique_indices(obs.cam * n_frames_in + frames)
         # NaN for a view that was dropped, None where the camera did not see the board: one
         # array holds every view's rows (views of it by np.split), filled in one assignment
         n_view = np.array([[0 if counts[c][f] is None else counts[c][f]
@@ -78,7 +78,7 @@ class Summary:
         start = np.concatenate([[0], np.cumsum(n_view)])
         flat = np.full((int(start[-1]), 2), np.nan)
         akey = all_obs.cam * n_frames_in + af
-        kept_all = np.isin(akey, live_keys)
+        kept_all = isin_indices(akey, live_keys)
         flat[start[akey[kept_all]] + all_obs.corner[kept_all]] = r_all[kept_all]
         views = np.split(flat, start[1:-1])
         self.residuals = [[None if counts[c][f] is None else views[c * n_frames_in + f]
@@ -97,7 +97,7 @@ class Summary:
         if v is not None:
             for (c, f), why in sorted(v.bad_views.items()):
                 self.outliers[c].append(Outlier(int(f), None, why))
-            dropped_rows = np.isin(akey, [c * n_frames_in + f for c, f in v.bad_views])
+            dropped_rows = isin_indices(akey, [c * n_frames_in + f for c, f in v.bad_views])
             self.dropped_rows = dropped_rows
             for j in np.nonzero(v.bad & ~dropped_rows)[0]:
                 c = int(all_obs.cam[j])

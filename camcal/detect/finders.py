@@ -56,6 +56,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from camcal._stats import median
 from camcal.detect._serial import native
 from camcal.detect.images import Grey
 from camcal.detect.refine import (
@@ -63,7 +64,6 @@ from camcal.detect.refine import (
     Window,
     _apply,
     _fit_homographies,
-    _median,
     _windows,
     refine,
 )
@@ -234,7 +234,7 @@ def sharpness(gray: np.ndarray, pixels: np.ndarray, r: int = 4) -> float:
     slope = np.hypot(gx, gy).max(axis=(1, 2))
     contrast = patch.max(axis=(1, 2)) - patch.min(axis=(1, 2))
     keep = contrast > 8
-    return _median(slope[keep] / contrast[keep]) if np.any(keep) else float("nan")
+    return median(slope[keep] / contrast[keep]) if np.any(keep) else float("nan")
 
 
 def _bilinear(gray: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -456,7 +456,7 @@ def _is_chessboard(g: np.ndarray, min_contrast: float = 10.0) -> float:
     along the board's edge, whose cells are not alternately black and white. Returns the
     contrast between the classes, or 0 when it is not a chessboard."""
     even = _parity(g.shape)
-    a, b = _median(g[even]), _median(g[~even])
+    a, b = median(g[even]), median(g[~even])
     if abs(a - b) < min_contrast:
         return 0.0
     mid = 0.5 * (a + b)
@@ -660,7 +660,7 @@ def drop_inconsistent(pixels, obj, radius, tol_px=0.75, min_neighbours=6):
         q = H @ np.array([obj[i, 0], obj[i, 1], 1.0])
         miss[i] = np.inf if abs(q[2]) < 1e-12 else np.linalg.norm(q[:2] / q[2] - pixels[i])
     if np.any(np.isfinite(miss)):
-        tol = max(tol_px, 4.0 * _median(miss[np.isfinite(miss)]))
+        tol = max(tol_px, 4.0 * median(miss[np.isfinite(miss)]))
         out[~(np.isnan(miss) | (miss <= tol))] = np.nan
     return out
 
@@ -725,7 +725,7 @@ def _grow_quads(gray, pts, obj, win, opt: FinderOptions):
     ratio = np.linalg.norm(ref - c, axis=-1) / np.maximum(np.linalg.norm(q - c, axis=-1), 1e-9)
     if not np.any(ok):
         return pts
-    s = float(np.clip(_median(ratio[ok]), 0.9, 1.2))
+    s = float(np.clip(median(ratio[ok]), 0.9, 1.2))
     return (c + (q - c) * s).reshape(-1, 2)
 
 

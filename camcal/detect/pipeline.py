@@ -27,11 +27,11 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 import cv2
 import numpy as np
 
+from camcal._stats import median
 from camcal.detect._serial import serial
 from camcal.detect.detection import Detection
 from camcal.detect.finders import FinderOptions, find, sharpness
 from camcal.detect.images import as_detection_image, read_detection_image
-from camcal.detect.refine import _median
 from camcal.errors import InputError
 from camcal.targets import CircleGrid, parse
 
@@ -104,7 +104,7 @@ def _sharpness(gray, pixels, t) -> float:
         # distance to the nearest circle).
         d = np.linalg.norm(pixels[:, None] - pixels[None], axis=-1)
         np.fill_diagonal(d, np.inf)
-        r = int(np.clip(round(0.45 * _median(d.min(axis=1))), 3, 40))
+        r = int(np.clip(round(0.45 * median(d.min(axis=1))), 3, 40))
         return sharpness(gray, pixels, r)
     return sharpness(gray, pixels)
 

@@ -46,6 +46,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from camcal._stats import median
 from camcal.detect._serial import native
 
 __all__ = [
@@ -111,20 +112,6 @@ class LocalFrames(NamedTuple):
     J: np.ndarray
     scale: np.ndarray
     ok: np.ndarray
-
-
-def _median(a) -> float:
-    """``np.median`` of a finite array (NaN when empty), the same value, without its first
-    call's import of ``numpy.ma`` (about 25 ms, paid by the first detection of a process)."""
-    a = np.asarray(a).ravel()
-    n = a.size
-    if n == 0:
-        return float("nan")
-    h = n // 2
-    if n % 2:
-        return float(np.partition(a, h)[h])
-    p = np.partition(a, (h - 1, h))
-    return float((p[h - 1] + p[h]) / 2)
 
 
 # --- neighbourhoods and local homographies ----------------------------------------------------
@@ -306,7 +293,7 @@ def local_frames(pixels: np.ndarray, obj: np.ndarray, nb: np.ndarray) -> LocalFr
     fin = np.all(np.isfinite(pixels), axis=1)
     bad = ~ok & fin
     if np.any(bad):
-        s = _median(scale[ok]) if np.any(ok) else 10.0
+        s = median(scale[ok]) if np.any(ok) else 10.0
         H[bad] = np.diag([s, s, 1.0])
         J[bad] = np.diag([s, s])
         scale[bad] = s
@@ -552,7 +539,7 @@ def _subpix_half_windows(frames: LocalFrames, win: Window, cap: int, sel) -> np.
 def _subpix(img, c0, hw):
     out = c0.astype(np.float64).copy()
     src = img if img.dtype in (np.uint8, np.float32) else img.astype(np.float32)
-    for size in sorted(set(hw.tolist())):  # not np.unique: see _median
+    for size in sorted(set(hw.tolist())):  # not np.unique: see camcal._stats
         sel = hw == size
         p = out[sel].astype(np.float32).reshape(-1, 1, 2)
         with native():
