@@ -110,14 +110,14 @@ def _rotation_median(Rs: np.ndarray, iterations: int = 8) -> np.ndarray:
 
 
 def _geometric_median(P: np.ndarray, iterations: int = 50) -> np.ndarray:
-    """Geometric median of points ``(n, 3)`` by Weiszfeld iterations, to 1e-9 relative: far
-    below what the joint refinement starts from (Weiszfeld converges linearly, so a tighter
-    stop only costs iterations)."""
+    """Geometric median of points ``(n, 3)`` by Weiszfeld iterations, to 1e-6 relative (a
+    micrometre a metre away): far below what the joint refinement starts from (Weiszfeld
+    converges linearly, so a tighter stop only costs iterations)."""
     x = median(P, axis=0)
     for _ in range(iterations):
         d = np.maximum(np.linalg.norm(P - x, axis=1), 1e-12)
         x_new = (P / d[:, None]).sum(axis=0) / (1.0 / d).sum()
-        if np.linalg.norm(x_new - x) < 1e-9 * (1.0 + np.linalg.norm(x)):
+        if np.linalg.norm(x_new - x) < 1e-6 * (1.0 + np.linalg.norm(x)):
             return x_new
         x = x_new
     return x

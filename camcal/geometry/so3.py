@@ -54,20 +54,27 @@ def hat(v: np.ndarray) -> np.ndarray:
     return out
 
 
-def _coefficients(theta: np.ndarray):
-    """Return a = sin t / t, b = (1 - cos t) / t^2, c = a'/t, d = b'/t, stable at t -> 0."""
+def _coefficients(theta: np.ndarray, need: int = 4):
+    """Return a = sin t / t, b = (1 - cos t) / t^2, c = a'/t, d = b'/t, stable at t -> 0;
+    only the first ``need`` of them (the rest None): the solver calls this for every step."""
     t2 = theta * theta
     small = theta < _SMALL
-    ts = np.where(small, 1.0, theta)  # avoid 0/0 in the branch np.where discards
+    any_small = bool(np.any(small))
+    ts = np.where(small, 1.0, theta) if any_small else theta  # no 0/0 in a discarded branch
     s, co = np.sin(ts), np.cos(ts)
-    a = np.where(small, 1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42)), s / ts)
-    b = np.where(small, 0.5 - t2 / 24 * (1 - t2 / 30 * (1 - t2 / 56)), (1 - co) / ts**2)
-    c = np.where(small, -1 / 3 + t2 / 30 - t2 * t2 / 840 + t2**3 / 45360, (ts * co - s) / ts**3)
-    d = np.where(
-        small,
-        -1 / 12 + t2 / 180 - t2 * t2 / 6720 + t2**3 / 453600,
-        (ts * s - 2 * (1 - co)) / ts**4,
-    )
+
+    def pick(series, closed):
+        return np.where(small, series(), closed) if any_small else closed
+
+    a = pick(lambda: 1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42)), s / ts)
+    b = c = d = None
+    if need >= 2:
+        b = pick(lambda: 0.5 - t2 / 24 * (1 - t2 / 30 * (1 - t2 / 56)), (1 - co) / ts**2)
+    if need >= 3:
+        c = pick(lambda: -1 / 3 + t2 / 30 - t2 * t2 / 840 + t2**3 / 45360, (ts * co - s) / ts**3)
+    if need >= 4:
+        d = pick(lambda: -1 / 12 + t2 / 180 - t2 * t2 / 6720 + t2**3 / 453600,
+                 (ts * s - 2 * (1 - co)) / ts**4)
     return a, b, c, d
 
 
@@ -89,7 +96,7 @@ def rotvec_to_matrix(rvec: np.ndarray, jacobian: bool = False):
     """
     r = np.asarray(rvec, dtype=np.float64)
     theta = np.linalg.norm(r, axis=-1)
-    a, b, c, d = _coefficients(theta)
+    a, b, c, d = _coefficients(theta, 4 if jacobian else 2)
     K = hat(r)
     K2 = K @ K
     eye = np.eye(3)
@@ -132,7 +139,7 @@ def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
     s = np.linalg.norm(w, axis=-1)
     co = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
     theta = np.arctan2(s, co)
-    a, *_ = _coefficients(theta)
+    a, *_ = _coefficients(theta, 1)
     out = w / a[..., None]
 
     near_pi = co < -0.5
@@ -170,7 +177,7 @@ def left_jacobian(rvec: np.ndarray) -> np.ndarray:
     """
     r = np.asarray(rvec, dtype=np.float64)
     theta = np.linalg.norm(r, axis=-1)
-    a, b, _, _ = _coefficients(theta)
+    a, b, _, _ = _coefficients(theta, 2)
     t2 = theta * theta
     small = theta < _SMALL
     ts = np.where(small, 1.0, theta)

@@ -65,14 +65,15 @@ def _conditioner(Hs: list[np.ndarray], principal_point) -> np.ndarray:
     The scale comes from the images of the board origins; a view whose origin lies in the
     camera's focal plane (``H[2, 2] = 0``: its image is at infinity) is left out of it.
     """
-    finite = [H for H in Hs if abs(H[2, 2]) > 1e-9 * np.linalg.norm(H)]
-    if not finite:
+    stack = np.stack(Hs)
+    finite = stack[np.abs(stack[:, 2, 2]) > 1e-9 * np.linalg.norm(stack, axis=(1, 2))]
+    if not finite.shape[0]:
         raise DegenerateError(
             "every homography has H[2, 2] = 0: the board origin lies in the camera's focal "
             "plane in every view (its image is at infinity); the views cannot be from a board "
             "in front of the camera - check the homographies (board -> pixel, not the inverse)"
         )
-    centres = np.array([H[:2, 2] / H[2, 2] for H in finite])  # images of the board origin
+    centres = finite[:, :2, 2] / finite[:, 2:3, 2]  # images of the board origin
     c = centres.mean(axis=0) if principal_point is None else principal_point
     s = max(1.0, float(np.mean(np.abs(centres))))
     return np.array([[1.0 / s, 0.0, -c[0] / s], [0.0, 1.0 / s, -c[1] / s], [0.0, 0.0, 1.0]])
