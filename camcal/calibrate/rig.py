@@ -123,6 +123,51 @@ def _geometric_median(P: np.ndarray, iterations: int = 50) -> np.ndarray:
     return x
 
 
+def spanning_tree(names, seen: dict) -> list:
+    """The edges ``(src, dst, shared frames)`` of the maximum spanning tree of the camera graph
+    from camera 0 (Prim's algorithm, weighted by the number of frames two cameras share), in
+    the order they join it.
+
+    Parameters
+    ----------
+    names : sequence of str
+    seen : dict name -> set of frame numbers the camera saw
+
+    Raises
+    ------
+    DegenerateError
+        The graph is not connected; the message names the cameras that are cut off and the
+        view that would join them.
+    """
+    names = list(names)
+    shared = {}
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            common = sorted(seen[a] & seen[b])
+            if common:
+                shared[(a, b)] = common
+    done = {names[0]}
+    edges = []
+    while len(done) < len(names):
+        best = None
+        for (a, b), common in shared.items():
+            for src, dst in ((a, b), (b, a)):
+                if src in done and dst not in done and (best is None or len(common) > best[2]):
+                    best = (src, dst, len(common), common)
+        if best is None:
+            cut = [n for n in names if n not in done]
+            joined = [n for n in names if n in done]
+            raise DegenerateError(
+                f"cameras {cut} are not connected to camera {names[0]!r} through mutual "
+                f"observations: no frame shows the board to one of {cut} and one of {joined} at "
+                f"the same time; add a frame in which the board is seen by {cut[0]!r} and "
+                f"{joined[-1]!r} together (the board in their overlapping field of view)")
+        src, dst, _, common = best
+        done.add(dst)
+        edges.append((src, dst, common))
+    return edges
+
+
 def connect_cameras(names, poses: dict) -> dict:
     """``cam_from_rig`` of every camera from per-camera ``cam_from_board`` poses.
 
@@ -144,29 +189,8 @@ def connect_cameras(names, poses: dict) -> dict:
         the view that would join them.
     """
     names = list(names)
-    shared = {}
-    for i, a in enumerate(names):
-        for b in names[i + 1:]:
-            common = sorted(set(poses[a]) & set(poses[b]))
-            if common:
-                shared[(a, b)] = common
-    # Prim's maximum spanning tree from camera 0, weighted by the number of shared frames
     done = {names[0]: (np.eye(3), np.zeros(3))}
-    while len(done) < len(names):
-        best = None
-        for (a, b), common in shared.items():
-            for src, dst in ((a, b), (b, a)):
-                if src in done and dst not in done and (best is None or len(common) > best[2]):
-                    best = (src, dst, len(common), common)
-        if best is None:
-            cut = [n for n in names if n not in done]
-            joined = [n for n in names if n in done]
-            raise DegenerateError(
-                f"cameras {cut} are not connected to camera {names[0]!r} through mutual "
-                f"observations: no frame shows the board to one of {cut} and one of {joined} at "
-                f"the same time; add a frame in which the board is seen by {cut[0]!r} and "
-                f"{joined[-1]!r} together (the board in their overlapping field of view)")
-        src, dst, _, common = best
+    for src, dst, common in spanning_tree(names, {n: set(poses[n]) for n in names}):
         Rs = np.stack([poses[src][f][0] for f in common])
         ts = np.stack([poses[src][f][1] for f in common])
         Rd = np.stack([poses[dst][f][0] for f in common])
@@ -234,8 +258,7 @@ def calibrate_rig(views, image_sizes=None, models="opencv5", fix=None, robust=No
     per, F = _camera_views(views, names, sizes)
     # 0. the camera graph must be connected: checked on which frames each camera sees, before
     # any work (the poses do not matter for it)
-    connect_cameras(names, {n: dict.fromkeys(per[n][1], (np.eye(3), np.zeros(3)))
-                            for n in names})
+    spanning_tree(names, {n: set(per[n][1]) for n in names})
     # 1. each camera on its own
     own, blocks, inits, fixed_of = {}, [], [], {}
     for n in names:
