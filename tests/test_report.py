@@ -377,6 +377,12 @@ def test_rig_page_has_cameras_baselines_and_observation_graph(tmp_path):
         assert cd.std["fx"] == pytest.approx(result.std[n]["fx"])
         assert cd.covariance.shape == (len(cd.covariance_names),) * 2
         assert "fx" in cd.covariance_names
+        # each camera's projection-uncertainty maps, from the rig's own frame covariances
+        assert f'id="uncertainty-{n}"' in text
+        px = np.array([[320.0, 240.0], [10.0, 10.0]])
+        np.testing.assert_allclose(cd.projection_uncertainty(px, distance=None),
+                                   result.projection_uncertainty(px, None, camera=n))
+    assert "Projection-uncertainty maps: not shown" not in text
     assert set(right.extrinsic_std) == {"rx", "ry", "rz", "tx", "ty", "tz"}
 
 

@@ -585,7 +585,7 @@ def _from_rig(result, corners, images, command) -> ReportData:
         cov_n, cov_names = _camera_block(result, n, k, cam.param_names)
         sub = _Sub(std_n, _per_camera(getattr(result, "std_views", None), n, k), cov_n,
                    _float_or_none(_per_camera(getattr(result, "per_camera_rms", None), n, k)),
-                   getattr(result, "sigma", None))
+                   getattr(result, "sigma", None), _rig_projection(result, n))
         _fill_uncertainty(cd, sub, cam.param_names)
         if cov_names:
             cd.covariance_names = cov_names
@@ -624,12 +624,24 @@ class _Single:
 class _Sub:
     """One rig camera's uncertainty, shaped like a single-camera result."""
 
-    def __init__(self, std, std_views, covariance, rms, sigma):
+    def __init__(self, std, std_views, covariance, rms, sigma, projection_uncertainty=None):
         self.std = std
         self.std_views = std_views
         self.covariance = covariance if _as_matrix(covariance) is not None else None
         self.rms = rms
         self.sigma = sigma
+        self.projection_uncertainty = projection_uncertainty
+
+
+def _rig_projection(result, name: str):
+    """Camera ``name``'s ``projection_uncertainty(pixels, distance=None)`` of a rig result that
+    has the frame covariances (a :class:`~camcal.calibrate.result.RigResult`), else None (a rig
+    file holds no frame covariances)."""
+    pu = getattr(result, "projection_uncertainty", None)
+    proj = getattr(result, "projection", None)
+    if not callable(pu) or not isinstance(proj, Mapping) or name not in proj:
+        return None
+    return lambda pixels, distance=None: pu(pixels, distance, camera=name)
 
 
 # --- the machine-readable details -----------------------------------------------------------
