@@ -65,6 +65,9 @@ def _frame_map(all_obs, sol: Solution) -> np.ndarray:
 
 
 def _residuals_all(all_obs, sol: Solution, previous: np.ndarray | None) -> np.ndarray:
+    if previous is None and all_obs is sol.obs and np.all(sol.result.used):
+        # every corner in the fit and used: the solver's own residuals at the solution
+        return final_residuals(sol)
     fmap = _frame_map(all_obs, sol)[all_obs.frame]
     live = fmap >= 0
     r = np.full((all_obs.X.shape[0], 2), np.nan) if previous is None else previous.copy()

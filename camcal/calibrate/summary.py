@@ -66,9 +66,7 @@ class Summary:
             self.per_frame_rms = np.sqrt(ss_k / n_k).reshape(C, n_frames_in).T
         # every corner of every kept view, rejected ones included
         all_obs = fitted.all_obs
-        # no corner rejected: the used corners are all of them, their residuals known
-        r_all = (r_used if all_obs is obs and np.all(res.used)
-                 else _residuals_all(all_obs, sol, None))
+        r_all = _residuals_all(all_obs, sol, None)
         af = np.asarray(all_obs.frames)[all_obs.frame]
         live_keys = unique_indices(obs.cam * n_frames_in + frames)
         # NaN for a view that was dropped, None where the camera did not see the board: one
