@@ -106,11 +106,16 @@ def _frame_scores(problem, result: LMResult, S_info: np.ndarray) -> np.ndarray:
     # per-frame Gram matrices [[U_f, W_f], [W_f^T, V_f]] and gradients [J_z^T r, J_p^T r]
     P = np.zeros((F, K, K))
     g = np.zeros((F, K))
+    JT = Jw.transpose(2, 1, 0)  # (K, 2, M): the solver's component-major storage
     for c in range(2):
-        A = problem.pad(np.ascontiguousarray(Jw[:, c, :]))  # (F, n_max, K)
+        if problem.uniform and JT[:, c, :].strides[-1] == JT.itemsize:
+            # each Jacobian row's pixels are contiguous: the frames' (K, n_max) blocks are views
+            A = JT[:, c, :].reshape(K, F, -1).transpose(1, 0, 2)  # (F, K, n_max)
+        else:
+            A = problem.pad(np.ascontiguousarray(Jw[:, c, :])).transpose(0, 2, 1)
         rc = problem.pad(np.ascontiguousarray(rw[:, c]))  # (F, n_max)
-        P += np.matmul(A.transpose(0, 2, 1), A)
-        g += np.einsum("fnk,fn->fk", A, rc)
+        P += np.matmul(A, A.transpose(0, 2, 1))
+        g += np.einsum("fkn,fn->fk", A, rc)
     Vinv = np.linalg.inv(ne.V)
     B = np.matmul(Vinv, ne.W.transpose(0, 2, 1))  # (F, 6, S): V_f^-1 W_f^T
     # [Jt, J_p] = [J_z, J_p] T_f with T_f = [[I, 0], [-B_f, I]]
