@@ -204,6 +204,9 @@ class RigProblem:
                 self._grid = grid
         self._JT = None
         self._blocks = None  # (J, per-camera blocks) of the last linearize_local
+        # cameras whose cam_from_rig is exactly the identity and not a parameter (camera 0)
+        self._is_rig_frame = [self.ext_offsets[c] is None and np.array_equal(
+            self.cam_R0[c], np.eye(3)) and not np.any(self.cam_t0[c]) for c in range(C)]
         # columns of z each camera's rows depend on: its intrinsics, then its extrinsics
         self.cols = []
         for c in range(C):
@@ -271,8 +274,11 @@ class RigProblem:
 
     def composed_poses(self, z, R, t, c: int):
         """``cam_from_board`` of camera ``c`` for each frame it sees: ``(V_c, 3, 3), (V_c, 3)``."""
-        Rc, tc = self.extrinsics(z, c)
         fr = self.sub_frames[c]
+        if self._is_rig_frame[c]:
+            # the rig frame itself (camera 0): the frame poses as they are
+            return (R, t) if fr.size == R.shape[0] else (R[fr], t[fr])
+        Rc, tc = self.extrinsics(z, c)
         return Rc @ R[fr], t[fr] @ Rc.T + tc
 
     def residuals(self, z, R, t):
@@ -321,8 +327,12 @@ class RigProblem:
             blk[:Sc] = JTc[:Sc]
             Jw, Jv = JTc[Sc:Sc + 3], JTc[Sc + 3:Sc + 6]
             # frame pose: w' = R_c w, v' = R_c v  =>  columns J_w' R_c and J_v' R_c
-            blk[n_c:n_c + 3] = np.einsum("jcm,jk->kcm", Jw, Rc)
-            blk[n_c + 3:] = np.einsum("jcm,jk->kcm", Jv, Rc)
+            if self._is_rig_frame[c]:
+                blk[n_c:n_c + 3] = Jw
+                blk[n_c + 3:] = Jv
+            else:
+                blk[n_c:n_c + 3] = np.einsum("jcm,jk->kcm", Jw, Rc)
+                blk[n_c + 3:] = np.einsum("jcm,jk->kcm", Jv, Rc)
             if e is not None:
                 # camera extrinsics: w' = w_c, v' = v_c - [a]_x w_c with a = R_c t_f; the row
                 # j^T (-[a]_x) of each pixel row j of J_v' is (a x j)^T
