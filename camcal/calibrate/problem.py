@@ -203,6 +203,7 @@ class RigProblem:
             else:
                 self._grid = grid
         self._JT = None
+        self._JT_nan = False  # the reused Jacobian storage holds NaN rows
         self._blocks = None  # (J, per-camera blocks) of the last linearize_local
         # cameras whose cam_from_rig is exactly the identity and not a parameter (camera 0)
         self._is_rig_frame = [self.ext_offsets[c] is None and np.array_equal(
@@ -302,7 +303,11 @@ class RigProblem:
         S, M = self.n_shared, self.n_obs
         if reuse and self._JT is not None:
             JT = self._JT
-            JT[:S] = 0.0
+            # every call writes the same entries (each camera's columns at its own rows, the
+            # pose at all): the zeros elsewhere stand unless invalid rows were filled with NaN
+            if self._JT_nan:
+                JT[:S] = 0.0
+                self._JT_nan = False
         else:
             JT = np.zeros((S + 6, 2, M))
             if reuse:
@@ -366,7 +371,10 @@ class RigProblem:
             dst[(slice(S, None),) + cols] = src[n_c:]
             blocks.append(blk)
         bad = ~valid
-        if bad.any():
+        any_bad = bool(bad.any())
+        if JT is self._JT:
+            self._JT_nan = any_bad
+        if any_bad:
             r[bad] = np.nan
             JT[:, :, bad] = np.nan
         J = JT.transpose(2, 1, 0)
