@@ -30,18 +30,13 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 import camcal  # noqa: E402
-from camcal.synth import observe, random_poses  # noqa: E402
+from camcal.synth import board_points, observe, random_poses  # noqa: E402
 
 SIZE = (1280, 960)
 TRUE = camcal.Camera("opencv5", K=[[1000.0, 0, 640.0], [0, 1000.0, 480.0], [0, 0, 1]],
                      dist=[-0.2, 0.08, 0.001, -0.0005, -0.01], image_size=SIZE)
 NOISE = 0.3
 FREE = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
-
-
-def board() -> np.ndarray:
-    g = np.stack(np.meshgrid(np.arange(10), np.arange(7)), -1).reshape(-1, 2) * 0.03
-    return np.c_[g, np.zeros(len(g))]
 
 
 def crlb(obj: np.ndarray, poses, h: float = 1e-6) -> np.ndarray:
@@ -83,7 +78,7 @@ def main(argv=None) -> None:
     ap.add_argument("--seeds", type=int, default=200)
     ap.add_argument("--views", type=int, default=25)
     args = ap.parse_args(argv)
-    obj = board()
+    obj = board_points()
     poses = random_poses(TRUE, obj, args.views, seed=7)
     bound = crlb(obj, poses)
     est = np.empty((args.seeds, len(FREE)))

@@ -38,20 +38,15 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 import camcal  # noqa: E402
-from camcal.synth import observe, random_poses  # noqa: E402
+from camcal.synth import board_points, observe, random_poses  # noqa: E402
 
 SIZE = (1280, 960)
 TRUE = camcal.Camera("opencv5", K=[[1000.0, 0, 640.0], [0, 1000.0, 480.0], [0, 0, 1]],
                      dist=[-0.2, 0.08, 0.001, -0.0005, -0.01], image_size=SIZE)
 
 
-def board() -> np.ndarray:
-    g = np.stack(np.meshgrid(np.arange(10), np.arange(7)), -1).reshape(-1, 2) * 0.03
-    return np.c_[g, np.zeros(len(g))]
-
-
 def scene(n_views: int, seed: int = 1):
-    obj = board()
+    obj = board_points()
     poses = random_poses(TRUE, obj, n_views, seed=seed)
     return [obj] * n_views, observe(TRUE, obj, poses, 0.3, seed=seed + 1)
 

@@ -46,7 +46,7 @@ from camcal.calibrate import selection  # noqa: E402
 from camcal.calibrate.start import fit_camera  # noqa: E402
 from camcal.calibrate.views import check_views  # noqa: E402
 from camcal.compare import compare  # noqa: E402
-from camcal.synth import observe, random_poses  # noqa: E402
+from camcal.synth import board_points, observe, random_poses  # noqa: E402
 from camcal.validity import valid_region  # noqa: E402
 
 SIZE = (640, 480)
@@ -83,13 +83,8 @@ LEAN = camcal.Camera("opencv8", K=[[1000, 0, 645], [0, 1000, 480], [0, 0, 1]],
                      dist=[-0.2, 0.08, 0.001, -0.0005, -0.01, 0.5, -0.2, 0.1], image_size=BIG)
 
 
-def board(nx=10, ny=7, step=0.03):
-    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * step
-    return np.c_[g, np.zeros(len(g))]
-
-
 def halves(seeds: int) -> None:
-    obj = board()
+    obj = board_points()
     rows: dict = {}
     t0 = time.perf_counter()
     for s in range(seeds):

@@ -42,16 +42,11 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 import camcal  # noqa: E402
-from camcal.synth import random_poses  # noqa: E402
+from camcal.synth import board_points, random_poses  # noqa: E402
 from camcal.synth.scene import in_image  # noqa: E402
 
 cv2.setNumThreads(1)
 SIZE = (1280, 960)
-
-
-def board(nx=10, ny=7, step=0.03):
-    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * step
-    return np.c_[g, np.zeros(len(g))]
 
 
 def opencv5(f, cx, cy, k1, k2):
@@ -61,7 +56,7 @@ def opencv5(f, cx, cy, k1, k2):
 
 def scene(cams, cam_from_rig, n_frames, noise=0.3, seed=0, drop=(), poses=None):
     names = list(cams)
-    obj = board()
+    obj = board_points()
     if poses is None:
         poses = random_poses(cams[names[0]], obj, n_frames, seed=seed, fill=(0.3, 0.5))
     rng = np.random.default_rng(seed + 1000)

@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 
 import camcal  # noqa: E402
 from camcal.errors import ModelErrorWarning  # noqa: E402
-from camcal.synth import observe, random_poses  # noqa: E402
+from camcal.synth import board_points, observe, random_poses  # noqa: E402
 
 SIZE = (1280, 960)
 CLEAN = camcal.Camera("opencv5", K=[[1000, 0, 645], [0, 1000, 480], [0, 0, 1]],
@@ -52,12 +52,7 @@ LEAN = camcal.Camera("opencv8", K=[[1000, 0, 645], [0, 1000, 480], [0, 0, 1]],
 CORE = ("fx", "fy", "cx", "cy")
 
 
-def board(nx=10, ny=7, step=0.03):
-    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * step
-    return np.c_[g, np.zeros(len(g))]
-
-
-OBJ = board()
+OBJ = board_points()
 
 
 def poses_for(cam, seed, n=25):

@@ -12,20 +12,15 @@ import camcal
 from camcal.calibrate import check_views, resolve_fix
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry import so3
-from camcal.synth import observe, random_poses
+from camcal.synth import board_points, observe, random_poses
 
 SIZE = (1280, 960)
 TRUE = camcal.Camera("opencv5", K=[[1000, 0, 640], [0, 1000, 480], [0, 0, 1]],
                      dist=[-0.2, 0.08, 0.001, -0.0005, -0.01], image_size=SIZE)
 
 
-def board(nx=10, ny=7, step=0.03):
-    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * step
-    return np.c_[g, np.zeros(len(g))]
-
-
 def scene(n_views=12, noise=0.3, seed=3, camera=TRUE, **kw):
-    obj = board()
+    obj = board_points()
     poses = random_poses(camera, obj, n_views, seed=seed, **kw)
     uvs = observe(camera, obj, poses, noise, seed=seed + 100)
     return [obj] * n_views, uvs, poses

@@ -11,20 +11,15 @@ import pytest
 import camcal
 from camcal.calibrate.summary import implausible
 from camcal.errors import InputError
-from camcal.synth import observe, random_poses
+from camcal.synth import board_points, observe, random_poses
 
 SIZE = (1280, 960)
 TRUE = camcal.Camera("opencv5", K=[[1000, 0, 640], [0, 1000, 480], [0, 0, 1]],
                      dist=[-0.2, 0.08, 0.001, -0.0005, -0.01], image_size=SIZE)
 
 
-def board(nx=10, ny=7, step=0.03):
-    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * step
-    return np.c_[g, np.zeros(len(g))]
-
-
 def scene(n, seed=0, **kw):
-    obj = board()
+    obj = board_points()
     poses = random_poses(TRUE, obj, n, seed=seed, **kw)
     return [obj] * n, observe(TRUE, obj, poses, 0.3, seed=seed + 1)
 

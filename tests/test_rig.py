@@ -12,22 +12,17 @@ from _shared_data import dataset
 
 import camcal
 from camcal.errors import DegenerateError, InputError
-from camcal.synth import random_poses
+from camcal.synth import board_points, random_poses
 from camcal.synth.scene import in_image
 
 SIZE = (1280, 960)
-
-
-def board(nx=10, ny=7, step=0.03):
-    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * step
-    return np.c_[g, np.zeros(len(g))]
 
 
 def rig_scene(cams: dict, cam_from_rig: dict, n_frames=20, noise=0.3, seed=0, drop=None):
     """Board poses chosen for the first camera; every camera sees a frame when the whole
     board is inside its image. ``drop``: (camera, frame) pairs to hide."""
     names = list(cams)
-    obj = board()
+    obj = board_points()
     poses = random_poses(cams[names[0]], obj, n_frames, seed=seed)
     rng = np.random.default_rng(seed + 1)
     views = {n: [] for n in names}

@@ -13,7 +13,7 @@ import camcal
 from camcal.calibrate import selection
 from camcal.calibrate.start import fit_camera
 from camcal.calibrate.views import check_views
-from camcal.synth import observe, random_poses
+from camcal.synth import board_points, observe, random_poses
 
 SIZE = (1280, 960)
 CLEAN = camcal.Camera("opencv5", K=[[1000, 0, 645], [0, 1000, 480], [0, 0, 1]],
@@ -22,12 +22,7 @@ LEAN = camcal.Camera("opencv8", K=[[1000, 0, 645], [0, 1000, 480], [0, 0, 1]],
                      dist=[-0.2, 0.08, 0.001, -0.0005, -0.01, 0.5, -0.2, 0.1], image_size=SIZE)
 
 
-def board(nx=10, ny=7, step=0.03):
-    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * step
-    return np.c_[g, np.zeros(len(g))]
-
-
-OBJ = board()
+OBJ = board_points()
 
 
 def full_fit(cam, seed, model="opencv5"):

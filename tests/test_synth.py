@@ -228,3 +228,14 @@ def test_hard_sets_have_the_stated_geometry():
     assert 30 <= np.percentile(low, 99) - np.percentile(low, 1) <= 60
     with pytest.raises(InputError, match="steep"):
         hard_set("glare")
+
+
+def test_board_points_are_the_chessboard_targets_corners():
+    from camcal.synth import board_points
+    from camcal.targets import parse
+
+    P = board_points(10, 7, 0.03)
+    np.testing.assert_array_equal(P, parse("chessboard:10x7:0.03").object_points)
+    assert P.shape == (70, 3) and np.all(P[:, 2] == 0)
+    np.testing.assert_allclose(P[1] - P[0], [0.03, 0, 0])  # x runs fastest
+    np.testing.assert_allclose(P[10] - P[0], [0, 0.03, 0])

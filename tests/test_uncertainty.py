@@ -11,7 +11,7 @@ from _shared_data import dataset
 
 import camcal
 from camcal.errors import ModelErrorWarning
-from camcal.synth import observe, random_poses
+from camcal.synth import board_points, observe, random_poses
 
 SIZE = (1280, 960)
 CLEAN = camcal.Camera("opencv5", K=[[1000, 0, 645], [0, 1000, 480], [0, 0, 1]],
@@ -21,13 +21,8 @@ LEAN = camcal.Camera("opencv8", K=[[1000, 0, 645], [0, 1000, 480], [0, 0, 1]],
                      dist=[-0.2, 0.08, 0.001, -0.0005, -0.01, 0.5, -0.2, 0.1], image_size=SIZE)
 
 
-def board(nx=10, ny=7, step=0.03):
-    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny)), -1).reshape(-1, 2) * step
-    return np.c_[g, np.zeros(len(g))]
-
-
 def scene(cam, seed, noise=0.3, n=25, poses=None):
-    obj = board()
+    obj = board_points()
     if poses is None:
         poses = random_poses(cam, obj, n, seed=seed, tilt_deg=(0, 45), fill=(0.5, 0.9))
     return [obj] * len(poses), observe(cam, obj, poses, noise, seed=seed + 500), poses

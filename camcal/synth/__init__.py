@@ -2,11 +2,12 @@
 
 from camcal.synth.hard import HardSet, hard_set
 from camcal.synth.render import Rendering, pattern_labels, render
-from camcal.synth.scene import in_image, observe, random_poses
+from camcal.synth.scene import board_points, in_image, observe, random_poses
 
 __all__ = [
     "HardSet",
     "Rendering",
+    "board_points",
     "hard_set",
     "in_image",
     "observe",

@@ -14,9 +14,22 @@ from camcal.camera import Camera
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry import so3
 from camcal.geometry.pose import Pose
-from camcal.targets import Target
+from camcal.targets import Target, parse
 
-__all__ = ["random_poses", "observe", "in_image"]
+__all__ = ["board_points", "random_poses", "observe", "in_image"]
+
+
+def board_points(nx: int = 10, ny: int = 7, step: float = 0.03) -> np.ndarray:
+    """The ``(nx * ny, 3)`` inner corners of a chessboard on the plane ``z = 0`` (the target's
+    unit, ``x`` fastest), as ``camcal.targets.parse(f"chessboard:{nx}x{ny}:{step}")`` orders
+    them: the board of the synthetic scenes in the tests and benchmarks.
+
+    Raises
+    ------
+    InputError
+        A board size or square size the target grammar refuses.
+    """
+    return parse(f"chessboard:{int(nx)}x{int(ny)}:{float(step)!r}").object_points.copy()
 
 
 def in_image(uv: np.ndarray, image_size: tuple[int, int], margin: float = 0.0) -> np.ndarray:
