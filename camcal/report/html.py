@@ -136,18 +136,26 @@ class _Page:
     def note(self, text: str) -> None:
         self.parts.append(f'<div class="box notes">{text}</div>')
 
-    def figure(self, make, caption: str, alt: str, fid: str) -> None:
-        """Draw a figure with ``make()``; a failure becomes a visible error box, never a
-        broken page."""
+    def _drawn(self, make, alt: str, trace: bool):
+        """``make()``, or None after a visible error box in its place: one broken figure must
+        not lose the report."""
         try:
-            fig = make()
-        except Exception as exc:  # noqa: BLE001 - one broken figure must not lose the report
+            return make()
+        except Exception as exc:  # noqa: BLE001
             if os.environ.get("CAMCAL_DEBUG"):
                 raise
             msg = f"{alt}: {type(exc).__name__}: {exc}"
             self.failures.append(msg)
+            tb = f"<pre>{_e(traceback.format_exc(limit=3))}</pre>" if trace else ""
             self.parts.append(f'<div class="box error">figure could not be drawn - {_e(msg)}'
-                              f'<pre>{_e(traceback.format_exc(limit=3))}</pre></div>')
+                              f"{tb}</div>")
+            return None
+
+    def figure(self, make, caption: str, alt: str, fid: str) -> None:
+        """Draw a figure with ``make()``; a failure becomes a visible error box, never a
+        broken page."""
+        fig = self._drawn(make, alt, trace=True)
+        if fig is None:
             return
         self.n_figures += 1
         self.parts.append(
@@ -157,18 +165,11 @@ class _Page:
 
     def svg_figure(self, make, caption: str, alt: str, fid: str) -> None:
         """An inline SVG figure: ``make()`` returns ``(svg text, width, height)``."""
-        try:
-            svg, _, _ = make()
-        except Exception as exc:  # noqa: BLE001 - one broken figure must not lose the report
-            if os.environ.get("CAMCAL_DEBUG"):
-                raise
-            msg = f"{alt}: {type(exc).__name__}: {exc}"
-            self.failures.append(msg)
-            self.parts.append(f'<div class="box error">figure could not be drawn - {_e(msg)}'
-                              "</div>")
+        drawn = self._drawn(make, alt, trace=False)
+        if drawn is None:
             return
         self.n_figures += 1
-        self.parts.append(f'<figure id="{_e(fid)}" class="plot">{svg}'
+        self.parts.append(f'<figure id="{_e(fid)}" class="plot">{drawn[0]}'
                           f"<figcaption>{caption}</figcaption></figure>")
 
     def html(self, title: str) -> str:
