@@ -82,3 +82,25 @@ def test_nearly_fronto_parallel_captures_reach_the_lower_minimum():
                                          [u.astype(np.float32) for u in uvs], SIZE, None, None)
         worse += res.rms > rms_cv * (1 + 1e-6)
     assert worse == 0
+
+
+def test_a_view_of_noise_stays_dropped_though_it_reaches_the_periphery():
+    """A view whose every corner is off by 3 px of independent noise (a blurred or misdetected
+    view) is dropped whole. Its corners crowd the periphery of a 640x480 image, where the
+    peripheral-cluster test gives rejected corners back as lens-model evidence: this view must
+    not come back with them, whole or in part (its corners were rejected all over the board)."""
+    from camcal.targets import parse
+
+    truth = camcal.Camera("opencv5", K=[[620.0, 0, 322.0], [0, 618.0, 241.0], [0, 0, 1]],
+                          dist=[-0.28, 0.09, 0.0012, -0.0008, -0.01], image_size=(640, 480))
+    target = parse("chessboard:9x6:0.025")
+    poses = random_poses(truth, target, 25, seed=1)
+    uvs = observe(truth, target.object_points, poses, noise_px=0.2, seed=1)
+    uvs[-1] = uvs[-1] + np.random.default_rng(0).normal(0, 3.0, uvs[-1].shape)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = camcal.calibrate([target.object_points] * 25, uvs, truth.image_size)
+    assert any(o.view == 24 and o.index is None for o in res.outliers), res.outliers
+    assert not np.isfinite(res.per_view_rms[24])
+    assert res.rms < 0.35
+    assert abs(res.camera["fx"] - 620.0) < 4 * res.std["fx"]

@@ -170,13 +170,18 @@ def _restore_peripheral(all_obs, verdict: Classification, sol: Solution) -> bool
         corners = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1]], dtype=np.float64)
         outer = 2.0 / 3.0 * np.max(np.linalg.norm(corners - pp, axis=1))
         back = rej & (np.linalg.norm(all_obs.uv - pp, axis=1) > outer)
-        # a view dropped for its peripheral corners comes back whole
-        own = rej & ~_rows_of_views(all_obs, verdict.bad_views)  # rejected for their residual
+        # a view dropped for its peripheral corners comes back whole: judged by the corners the
+        # neighbour test rejected on their own (a dropped view's other corners carry only the
+        # view's reason), so a view whose bad corners lie anywhere stays dropped
+        dropped_only = np.array([str(t).startswith("view dropped") for t in verdict.reasons])
+        own = rej & ~dropped_only  # rejected for their own residual
         for key in [key for key in verdict.bad_views if key[0] == c]:
             rows = m & (frames == key[1])
             if np.count_nonzero(back & rows & own) >= 0.5 * np.count_nonzero(own & rows):
                 back |= rows
                 del verdict.bad_views[key]
+        # the corners of a view that stays dropped stay out with it
+        back &= ~_rows_of_views(all_obs, verdict.bad_views)
         if np.any(back):
             verdict.bad[back] = False
             verdict.consistent[back] = True
