@@ -19,20 +19,21 @@ __all__ = ["DEFAULT_GRID", "check_image_size", "image_grid", "central_mask"]
 DEFAULT_GRID: tuple[int, int] = (60, 40)
 
 
-def check_image_size(image_size, name: str = "image_size") -> tuple[int, int]:
-    """``image_size`` as ``(width, height)`` positive ints.
+def check_image_size(image_size, name: str = "image_size", minimum: int = 1) -> tuple[int, int]:
+    """``image_size`` as ``(width, height)`` ints of at least ``minimum`` pixels each.
 
     Raises
     ------
     InputError
-        Not two positive integers.
+        Not two integers of at least ``minimum``.
     """
     try:
         w, h = (int(s) for s in image_size)
     except (TypeError, ValueError):
         raise InputError(f"{name} must be (width, height) in pixels, got {image_size!r}") from None
-    if w <= 0 or h <= 0:
-        raise InputError(f"{name} must be positive (width, height), got {image_size!r}")
+    if w < minimum or h < minimum:
+        least = "positive" if minimum <= 1 else f"at least {minimum}x{minimum} pixels"
+        raise InputError(f"{name} must be {least} (width, height), got {image_size!r}")
     return w, h
 
 

@@ -48,7 +48,9 @@ from camcal._checks import as_points
 from camcal.camera import Camera
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry import so3
+from camcal.grid import check_image_size
 from camcal.rig import Rig
+from camcal.undistort import check_fov
 
 __all__ = [
     "RectificationErrors",
@@ -375,13 +377,7 @@ def _check_alpha_fov(alpha, fov):
                 f"give either alpha (a zoom between valid pixels and all pixels) or fov (a fixed "
                 f"field of view), not both; got alpha={alpha!r} and fov={fov!r}"
             )
-        try:
-            fov = float(fov)
-        except (TypeError, ValueError):
-            raise InputError(f"fov must be a number of degrees, got {fov!r}") from None
-        if not 0.0 < fov < 180.0:
-            raise InputError(f"fov must be in (0, 180) degrees for a pinhole view, got {fov}")
-        return None, fov
+        return None, check_fov(fov)
     if alpha is None:
         return None, None
     try:
@@ -398,13 +394,7 @@ def _check_alpha_fov(alpha, fov):
 def _check_size(image_size, default) -> tuple[int, int]:
     if image_size is None:
         return default
-    try:
-        w, h = (int(s) for s in image_size)
-    except (TypeError, ValueError):
-        raise InputError(f"image_size must be (width, height), got {image_size!r}") from None
-    if w < 2 or h < 2:
-        raise InputError(f"image_size must be at least 2x2 pixels, got {image_size!r}")
-    return w, h
+    return check_image_size(image_size, minimum=2)
 
 
 def _projections(f, c1, c2, axis, t_axis):

@@ -22,6 +22,7 @@ import numpy as np
 from camcal._checks import as_points
 from camcal.camera import Camera
 from camcal.errors import InputError
+from camcal.grid import check_image_size
 
 __all__ = [
     "MAX_ANGLE_DEG",
@@ -62,13 +63,24 @@ def _size(camera: Camera, image_size) -> tuple[int, int]:
         raise InputError(
             "the camera has no image_size; pass image_size=(width, height) of the images"
         )
+    return check_image_size(size, minimum=2)
+
+
+def check_fov(fov) -> float:
+    """A pinhole view's horizontal field of view ``fov`` in degrees, as a float.
+
+    Raises
+    ------
+    InputError
+        Not a number in (0, 180).
+    """
     try:
-        w, h = (int(s) for s in size)
+        fov = float(fov)
     except (TypeError, ValueError):
-        raise InputError(f"image_size must be (width, height), got {size!r}") from None
-    if w <= 1 or h <= 1:
-        raise InputError(f"image_size must be at least 2x2 pixels, got {size!r}")
-    return w, h
+        raise InputError(f"fov must be a number of degrees, got {fov!r}") from None
+    if not 0.0 < fov < 180.0:
+        raise InputError(f"fov must be in (0, 180) degrees for a pinhole view, got {fov}")
+    return fov
 
 
 def _border_rays(camera: Camera) -> dict[str, np.ndarray]:
@@ -159,12 +171,7 @@ def pinhole_view(camera: Camera, fov: float, image_size=None) -> Camera:
     InputError
         ``fov`` not in (0, 180) or no image size.
     """
-    try:
-        fov = float(fov)
-    except (TypeError, ValueError):
-        raise InputError(f"fov must be a number of degrees, got {fov!r}") from None
-    if not 0.0 < fov < 180.0:
-        raise InputError(f"fov must be in (0, 180) degrees for a pinhole view, got {fov}")
+    fov = check_fov(fov)
     w, h = _size(camera, image_size)
     # the horizontal field spans the outer edges of the outermost pixels: w pixels wide
     f = 0.5 * w / np.tan(np.radians(fov) / 2.0)
