@@ -32,7 +32,7 @@ import numpy as np
 
 import camcal
 from camcal.camera import project_camera_frame
-from camcal.geometry import Pose, so3
+from camcal.synth import wide_angle_views
 
 SIZE = (1280, 960)
 RADIUS = 470.0
@@ -56,37 +56,6 @@ def truth_camera(model: str, fov_deg: float, dist=None) -> camcal.Camera:
                          image_size=SIZE)
 
 
-def scene(cam: camcal.Camera, fov_deg: float, n_views: int = 20, seed: int = 0,
-          noise: float = 0.3):
-    """Boards all around the lens (a third near the rim of the field of view), corners inside
-    the image and the field of view only, as tests/test_fisheye_calibrate.py builds them."""
-    th = np.radians(fov_deg / 2)
-    g = np.stack(np.meshgrid(np.arange(10), np.arange(7)), -1).reshape(-1, 2) * 0.04
-    obj = np.c_[g - g.mean(0), np.zeros(len(g))]
-    rng = np.random.default_rng(seed)
-    objs, uvs = [], []
-    while len(objs) < n_views:
-        rim = len(objs) % 3 == 0
-        ang = th * (rng.uniform(0.8, 0.98) if rim else np.sqrt(rng.uniform()))
-        az = rng.uniform(0, 2 * np.pi)
-        d = np.array([np.sin(ang) * np.cos(az), np.sin(ang) * np.sin(az), np.cos(ang)])
-        x = np.cross([0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0], d)
-        x /= np.linalg.norm(x)
-        R = np.column_stack([x, np.cross(d, x), d])
-        R = R @ so3.exp(rng.normal(0, 1, 3) * np.radians(rng.uniform(10, 40)) / np.sqrt(3))
-        R = R @ so3.exp([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
-        pose = Pose(R, d * rng.uniform(0.35, 0.6))
-        uv = cam.project(obj, pose)
-        Xc = pose.apply(obj)
-        off = np.arccos(np.clip(Xc[:, 2] / np.linalg.norm(Xc, axis=1), -1, 1))
-        ok = (np.isfinite(uv).all(1) & np.all((uv > 0) & (uv < np.array(SIZE) - 1), axis=1)
-              & (off <= th))
-        if ok.sum() >= 30:
-            objs.append(obj[ok])
-            uvs.append(uv[ok] + rng.normal(0, noise, (ok.sum(), 2)))
-    return objs, uvs
-
-
 def calibrate_quiet(objs, uvs, model, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -96,7 +65,7 @@ def calibrate_quiet(objs, uvs, model, **kw):
 # --- 1. approximation of a 190-degree Kannala-Brandt lens ------------------------------------
 def approximation(n_views: int = 30) -> None:
     kb = truth_camera("fisheye", 190.0)
-    objs, uvs = scene(kb, 190.0, n_views=n_views, seed=11, noise=0.0)
+    objs, uvs = wide_angle_views(kb, 190.0, n_views=n_views, seed=11, noise=0.0)
     print(f"\n1. Fit to a 190-degree Kannala-Brandt lens ({n_views} noise-free views, "
           f"{sum(len(o) for o in objs)} corners, 1280x960)")
     print(f"{'model':9s} {'params':>6s} {'RMS px':>9s} {'max px':>9s}  status")
@@ -176,7 +145,7 @@ def convergence(seeds: int) -> None:
             cam = truth_camera(model, fov)
             conv, z_all, worst, times, omni = 0, [], 0.0, [], []
             for s in range(seeds):
-                objs, uvs = scene(cam, fov, seed=s)
+                objs, uvs = wide_angle_views(cam, fov, seed=s)
                 t0 = time.perf_counter()
                 try:
                     res = calibrate_quiet(objs, uvs, model)

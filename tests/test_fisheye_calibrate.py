@@ -7,7 +7,7 @@ import pytest
 
 import camcal
 from camcal.calibrate import check_views, initialise_fisheye
-from camcal.geometry import Pose, so3
+from camcal.synth import wide_angle_views
 
 SIZE = (1280, 960)
 DIST = np.array([0.03, -0.01, 0.002, -0.0003])
@@ -21,26 +21,7 @@ def fisheye_scene(fov_deg: float, n_views=20, seed=0, noise=0.3):
     f = 470.0 / r_max
     cam = camcal.Camera("fisheye", K=[[f, 0, 639.5], [0, f, 479.5], [0, 0, 1]], dist=DIST,
                         image_size=SIZE)
-    g = np.stack(np.meshgrid(np.arange(10), np.arange(7)), -1).reshape(-1, 2) * 0.04
-    obj = np.c_[g - g.mean(0), np.zeros(len(g))]
-    rng = np.random.default_rng(seed)
-    objs, uvs = [], []
-    while len(objs) < n_views:
-        rim = len(objs) % 3 == 0
-        ang = th * (rng.uniform(0.8, 0.98) if rim else np.sqrt(rng.uniform()))
-        az = rng.uniform(0, 2 * np.pi)
-        d = np.array([np.sin(ang) * np.cos(az), np.sin(ang) * np.sin(az), np.cos(ang)])
-        x = np.cross([0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0], d)
-        x /= np.linalg.norm(x)
-        R = np.column_stack([x, np.cross(d, x), d])
-        R = R @ so3.exp(rng.normal(0, 1, 3) * np.deg2rad(rng.uniform(10, 40)) / np.sqrt(3))
-        R = R @ so3.exp([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
-        pose = Pose(R, d * rng.uniform(0.35, 0.6))
-        uv = cam.project(obj, pose)
-        ok = np.isfinite(uv).all(1) & np.all((uv > 0) & (uv < np.array(SIZE) - 1), axis=1)
-        if ok.sum() >= 30:
-            objs.append(obj[ok])
-            uvs.append(uv[ok] + rng.normal(0, noise, (ok.sum(), 2)))
+    objs, uvs = wide_angle_views(cam, fov_deg, n_views, seed, noise, within_fov=False)
     return cam, objs, uvs
 
 

@@ -18,6 +18,7 @@ import camcal
 from camcal import io, models
 from camcal.errors import FormatError, InputError
 from camcal.models import ucm as ucm_mod
+from camcal.synth import wide_angle_views
 from camcal.undistort import pinhole_view, undistort_maps, undistort_points
 
 pytestmark = pytest.mark.filterwarnings("error")
@@ -389,28 +390,7 @@ def wide_scene(model: str, fov_deg: float, seed: int, n_views: int = 20, noise: 
     f = 470.0 / lens.project(np.array([np.sin(th), 0.0, np.cos(th)]), TRUTH[model])[0][0]
     cam = camcal.Camera(model, params=[f, 0.998 * f, 642.6, 477.2, 0.0, *TRUTH[model]],
                         image_size=SIZE)
-    g = np.stack(np.meshgrid(np.arange(10), np.arange(7)), -1).reshape(-1, 2) * 0.04
-    obj = np.c_[g - g.mean(0), np.zeros(len(g))]
-    rng = np.random.default_rng(seed)
-    objs, uvs = [], []
-    while len(objs) < n_views:
-        ang = th * (rng.uniform(0.8, 0.98) if len(objs) % 3 == 0 else np.sqrt(rng.uniform()))
-        az = rng.uniform(0, 2 * np.pi)
-        d = np.array([np.sin(ang) * np.cos(az), np.sin(ang) * np.sin(az), np.cos(ang)])
-        x = np.cross([0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0], d)
-        x /= np.linalg.norm(x)
-        R = np.column_stack([x, np.cross(d, x), d])
-        R = R @ camcal.so3.exp(rng.normal(0, 1, 3) * np.radians(rng.uniform(10, 40)) / np.sqrt(3))
-        R = R @ camcal.so3.exp([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
-        pose = camcal.Pose(R, d * rng.uniform(0.35, 0.6))
-        uv = cam.project(obj, pose)
-        Xc = pose.apply(obj)
-        off = np.arccos(np.clip(Xc[:, 2] / np.linalg.norm(Xc, axis=1), -1, 1))
-        ok = (np.isfinite(uv).all(1) & np.all((uv > 0) & (uv < np.array(SIZE) - 1), axis=1)
-              & (off <= th))
-        if ok.sum() >= 30:
-            objs.append(obj[ok])
-            uvs.append(uv[ok] + rng.normal(0, noise, (ok.sum(), 2)))
+    objs, uvs = wide_angle_views(cam, fov_deg, n_views, seed, noise)
     return cam, objs, uvs
 
 

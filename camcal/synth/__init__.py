@@ -2,7 +2,7 @@
 
 from camcal.synth.hard import HardSet, hard_set
 from camcal.synth.render import Rendering, pattern_labels, render
-from camcal.synth.scene import board_points, in_image, observe, random_poses
+from camcal.synth.scene import board_points, in_image, observe, random_poses, wide_angle_views
 
 __all__ = [
     "HardSet",
@@ -14,4 +14,5 @@ __all__ = [
     "pattern_labels",
     "random_poses",
     "render",
+    "wide_angle_views",
 ]

@@ -16,7 +16,7 @@ from camcal.geometry import so3
 from camcal.geometry.pose import Pose
 from camcal.targets import Target, parse
 
-__all__ = ["board_points", "random_poses", "observe", "in_image"]
+__all__ = ["board_points", "random_poses", "observe", "in_image", "wide_angle_views"]
 
 
 def board_points(nx: int = 10, ny: int = 7, step: float = 0.03) -> np.ndarray:
@@ -286,3 +286,57 @@ def observe(
             uv = uv + rng.normal(0.0, noise_px, uv.shape)
         out.append(uv)
     return out
+
+
+def wide_angle_views(camera: Camera, fov_deg: float, n_views: int = 20, seed: int = 0,
+                     noise: float = 0.3, within_fov: bool = True):
+    """Views of a 10x7 board of 4 cm squares all around a wide-angle lens, a third of them near
+    the rim of its field of view (80-98 % of the half angle), each tilted 10-40 degrees and
+    rolled at random, 0.35-0.6 target units away.
+
+    Only the corners inside the image are observed (partial views), and with ``within_fov``
+    only those within ``fov_deg / 2`` of the optical axis; a view needs 30 of them.
+
+    Parameters
+    ----------
+    camera : Camera
+        The truth (with an image size).
+    fov_deg : float
+        Full field of view the views fill, degrees.
+    n_views, seed : int
+    noise : float
+        Gaussian pixel noise, pixels per coordinate.
+    within_fov : bool
+
+    Returns
+    -------
+    object_points : list of (n_i, 3) arrays
+    pixels : list of (n_i, 2) arrays
+    """
+    size = np.array(_check_camera(camera))
+    th = np.radians(fov_deg / 2)
+    obj = board_points(10, 7, 0.04)
+    obj[:, :2] -= obj[:, :2].mean(axis=0)
+    rng = np.random.default_rng(seed)
+    objs, uvs = [], []
+    while len(objs) < n_views:
+        rim = len(objs) % 3 == 0
+        ang = th * (rng.uniform(0.8, 0.98) if rim else np.sqrt(rng.uniform()))
+        az = rng.uniform(0, 2 * np.pi)
+        d = np.array([np.sin(ang) * np.cos(az), np.sin(ang) * np.sin(az), np.cos(ang)])
+        x = np.cross([0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0], d)
+        x /= np.linalg.norm(x)
+        R = np.column_stack([x, np.cross(d, x), d])
+        R = R @ so3.exp(rng.normal(0, 1, 3) * np.radians(rng.uniform(10, 40)) / np.sqrt(3))
+        R = R @ so3.exp([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
+        pose = Pose(R, d * rng.uniform(0.35, 0.6))
+        uv = camera.project(obj, pose)
+        ok = np.isfinite(uv).all(1) & np.all((uv > 0) & (uv < size - 1), axis=1)
+        if within_fov:
+            Xc = pose.apply(obj)
+            off = np.arccos(np.clip(Xc[:, 2] / np.linalg.norm(Xc, axis=1), -1, 1))
+            ok &= off <= th
+        if ok.sum() >= 30:
+            objs.append(obj[ok])
+            uvs.append(uv[ok] + rng.normal(0, noise, (ok.sum(), 2)))
+    return objs, uvs
