@@ -40,6 +40,7 @@ import warnings
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from _timing import median_time  # noqa: E402
 
 import camcal  # noqa: E402
 from camcal.calibrate import selection  # noqa: E402
@@ -50,16 +51,6 @@ from camcal.synth import board_points, observe, random_poses  # noqa: E402
 from camcal.validity import valid_region  # noqa: E402
 
 SIZE = (640, 480)
-
-
-def median_ms(fn, repeat: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
 
 
 def example(name: str) -> camcal.Camera:
@@ -143,8 +134,8 @@ def speed(repeat: int) -> None:
     for name in camcal.models.names():
         a = example(name)
         b = perturbed(a)
-        t_inf = median_ms(lambda a=a, b=b: compare(a, b), repeat)
-        t_fin = median_ms(lambda a=a, b=b: compare(a, b, 2.0), repeat)
+        t_inf = 1e3 * median_time(lambda a=a, b=b: compare(a, b), repeat)
+        t_fin = 1e3 * median_time(lambda a=a, b=b: compare(a, b, 2.0), repeat)
         print(f"{name:10s} {t_inf:9.1f} {t_fin:9.1f} {compare(a, b).rms:9.4f}")
 
     print()
@@ -161,7 +152,7 @@ def speed(repeat: int) -> None:
     ]
     print(f"{'lens':18s} {'ms':>7s} {'fraction':>9s} {'radius px':>11s}")
     for label, cam in cases:
-        t = median_ms(lambda cam=cam: valid_region(cam), max(3, repeat // 3))
+        t = 1e3 * median_time(lambda cam=cam: valid_region(cam), max(3, repeat // 3))
         r = valid_region(cam)
         print(f"{label:18s} {t:7.1f} {r.fraction:9.3f} {r.radius:11.4f}")
 

@@ -15,22 +15,12 @@ Usage: ``python bench/project.py [--n 1000000] [--repeat 7]``
 from __future__ import annotations
 
 import argparse
-import time
 
 import cv2
 import numpy as np
+from _timing import median_time
 
 import camcal
-
-
-def median_time(fn, repeat: int) -> float:
-    fn()  # warm up (page faults, caches)
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def setup(n: int, seed: int = 0):

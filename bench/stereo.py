@@ -18,12 +18,12 @@ Usage: ``python bench/stereo.py [--repeat 3]`` (timings on a shared machine are 
 from __future__ import annotations
 
 import argparse
-import time
 import warnings
 from pathlib import Path
 
 import cv2
 import numpy as np
+from _timing import median_time
 
 import camcal
 from camcal.stereo import rectification_errors, stereo_rectify
@@ -108,39 +108,30 @@ def agreement():
               f"{no_source(*om, o0[5 + k], size)}")
 
 
-def timed(fn, repeat):
-    best = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best.append(time.perf_counter() - t0)
-    return float(np.median(best))
-
-
 def speed(repeat):
     print(f"\n2. time, median of {repeat} runs, ms (shared machine: indicative)")
     print(f"{'image':<11}{'camcal rectify':>15}{'float maps':>12}{'fixed maps':>12}"
           f"{'cv2 rectify':>13}{'cv2 float maps':>16}{'cv2 fixed maps':>16}")
     for size, scale in (((640, 480), 1.0), ((1280, 960), 2.0)):
         rig = pair(size, D1, D2, scale)
-        t_r = timed(lambda rig=rig: stereo_rectify(rig, "left", "right"), repeat)
+        t_r = median_time(lambda rig=rig: stereo_rectify(rig, "left", "right"), repeat)
         rect = stereo_rectify(rig, "left", "right")
 
         def maps(fixed, rig=rig):
             stereo_rectify(rig, "left", "right").maps(fixed)
 
-        t_mf = timed(lambda: maps(False), repeat) - t_r
-        t_mi = timed(lambda: maps(True), repeat) - t_r
+        t_mf = median_time(lambda: maps(False), repeat) - t_r
+        t_mi = median_time(lambda: maps(True), repeat) - t_r
         o = cv2_rect(rig, 0.0, size)
-        t_o = timed(lambda rig=rig, size=size: cv2_rect(rig, 0.0, size), repeat)
+        t_o = median_time(lambda rig=rig, size=size: cv2_rect(rig, 0.0, size), repeat)
         cams = (rig.camera("left"), rig.camera("right"))
 
         def cv_maps(kind, o=o, cams=cams, size=size):
             for k in (0, 1):
                 cv2.initUndistortRectifyMap(cams[k].K, cams[k].dist, o[k], o[2 + k], size, kind)
 
-        t_of = timed(lambda: cv_maps(cv2.CV_32FC1), repeat)
-        t_oi = timed(lambda: cv_maps(cv2.CV_16SC2), repeat)
+        t_of = median_time(lambda: cv_maps(cv2.CV_32FC1), repeat)
+        t_oi = median_time(lambda: cv_maps(cv2.CV_16SC2), repeat)
         del rect
         print(f"{size[0]}x{size[1]:<7}{1e3 * t_r:>15.1f}{1e3 * t_mf:>12.1f}{1e3 * t_mi:>12.1f}"
               f"{1e3 * t_o:>13.1f}{1e3 * t_of:>16.1f}{1e3 * t_oi:>16.1f}")

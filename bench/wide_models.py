@@ -29,6 +29,7 @@ import time
 import warnings
 
 import numpy as np
+from _timing import median_time
 
 import camcal
 from camcal.camera import project_camera_frame
@@ -82,16 +83,6 @@ def approximation(n_views: int = 30) -> None:
 
 
 # --- 2. projection time ------------------------------------------------------------------
-def median_time(fn, repeat: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
-
-
 def timing(n: int, repeat: int) -> None:
     rng = np.random.default_rng(0)
     th = np.arccos(rng.uniform(np.cos(np.radians(95)), 1.0, n))  # within 95 degrees
