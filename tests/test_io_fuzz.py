@@ -163,18 +163,23 @@ def test_yaml_readers_on_damaged_fields(files, tmp_path, fmt, data):
         assert any(n in msg for n in _field_names(path)) or "image size" in msg, (path, msg)
 
 
-@pytest.mark.parametrize("fmt", ["json"])
-@SETTINGS
-@given(data=st.data())
-def test_json_reader_on_damaged_fields(files, tmp_path, fmt, data):
-    tree = json.loads(files[fmt].read_text())
-    d, path, action = _mutated_mapping(tree, data.draw, None)
+def _damaged_json(good, tmp_path, data, reader):
+    """``reader`` on a JSON file ``good`` with one field damaged: ``(exception or None, the
+    damaged field's path, the kind of damage)``."""
+    d, path, action = _mutated_mapping(json.loads(good.read_text()), data.draw, None)
     bad = tmp_path / "bad.json"
     try:
         bad.write_text(json.dumps(d))
     except (ValueError, RecursionError):
         assume(False)
-    exc = _check(bad, io.load_camera_file)
+    return _check(bad, reader), path, action
+
+
+@pytest.mark.parametrize("fmt", ["json"])
+@SETTINGS
+@given(data=st.data())
+def test_json_reader_on_damaged_fields(files, tmp_path, fmt, data):
+    exc, path, action = _damaged_json(files[fmt], tmp_path, data, io.load_camera_file)
     if exc is not None and action == "junk":
         msg = str(exc)
         assert any(n in msg for n in _field_names(path)) or "image size" in msg, (path, msg)
@@ -319,14 +324,7 @@ def corners_file(tmp_path_factory):
 @SETTINGS
 @given(data=st.data())
 def test_corners_reader_on_damaged_fields(corners_file, tmp_path, data):
-    tree = json.loads(corners_file.read_text())
-    d, path, action = _mutated_mapping(tree, data.draw, None)
-    bad = tmp_path / "bad.json"
-    try:
-        bad.write_text(json.dumps(d))
-    except (ValueError, RecursionError):
-        assume(False)
-    exc = _check(bad, camcal.load_corners)
+    exc, path, action = _damaged_json(corners_file, tmp_path, data, camcal.load_corners)
     if exc is not None and action == "junk":
         msg = str(exc)
         assert any(n in msg for n in _field_names(path)) or "format" in msg, (path, msg)
