@@ -518,10 +518,14 @@ def test_tsai_full_refinement_takes_no_unused_image_size():
 
 
 # --- 17. start-up: the command line does not import the heavy libraries ---------------------
-def test_top_level_help_imports_not_even_numpy():
+@pytest.mark.parametrize("parser, modules", [
+    ("build_parser(None)", ("numpy", "yaml", "scipy", "cv2")),  # camcal --help
+    ("build_parser()", ("yaml", "scipy", "cv2", "rich", "matplotlib")),  # every command's help
+])
+def test_help_imports_no_heavy_library(parser, modules):
     code = (
-        "import sys; from camcal import cli; cli.build_parser(None).format_help(); "
-        "print(sorted(m for m in ('numpy', 'yaml', 'scipy', 'cv2') if m in sys.modules))"
+        f"import sys; from camcal import cli; cli.{parser}.format_help(); "
+        f"print(sorted(m for m in {modules!r} if m in sys.modules))"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
@@ -538,16 +542,6 @@ def test_lazy_command_list_matches_the_commands_own_help():
         return {a.dest: a.help for a in sub._choices_actions}
 
     assert lines(cli.build_parser()) == lines(cli.build_parser(None)) == cli.COMMANDS
-
-
-def test_help_imports_no_heavy_library():
-    code = (
-        "import sys; from camcal import cli; cli.build_parser().format_help(); "
-        "print(sorted(m for m in ('scipy', 'cv2', 'rich', 'matplotlib') if m in sys.modules))"
-    )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == "[]"
 
 
 def test_lazy_package_keeps_the_public_names():
