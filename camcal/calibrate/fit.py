@@ -135,6 +135,7 @@ def fit(sol: Solution, robust=None, reject: bool = True, threshold: float = 5.5,
         again.bad |= gone
         again.consistent &= ~gone
         again.reasons[gone] = verdict.reasons[gone]
+        again.alone[gone] = verdict.alone[gone]
         if np.array_equal(again.bad, verdict.bad):
             verdict = again
             break
@@ -170,11 +171,10 @@ def _restore_peripheral(all_obs, verdict: Classification, sol: Solution) -> bool
         corners = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1]], dtype=np.float64)
         outer = 2.0 / 3.0 * np.max(np.linalg.norm(corners - pp, axis=1))
         back = rej & (np.linalg.norm(all_obs.uv - pp, axis=1) > outer)
-        # a view dropped for its peripheral corners comes back whole: judged by the corners the
-        # neighbour test rejected on their own (a dropped view's other corners carry only the
-        # view's reason), so a view whose bad corners lie anywhere stays dropped
-        dropped_only = np.array([str(t).startswith("view dropped") for t in verdict.reasons])
-        own = rej & ~dropped_only  # rejected for their own residual
+        # a view dropped for its peripheral corners comes back whole: judged by the corners
+        # rejected on their own (not those rejected only with their view), so a view whose bad
+        # corners lie anywhere stays dropped
+        own = rej & verdict.alone
         for key in [key for key in verdict.bad_views if key[0] == c]:
             rows = m & (frames == key[1])
             if np.count_nonzero(back & rows & own) >= 0.5 * np.count_nonzero(own & rows):
@@ -186,6 +186,7 @@ def _restore_peripheral(all_obs, verdict: Classification, sol: Solution) -> bool
             verdict.bad[back] = False
             verdict.consistent[back] = True
             verdict.reasons[back] = ""
+            verdict.alone[back] = False
             changed = True
     return changed
 

@@ -62,6 +62,9 @@ class Classification:
     bad_views : dict (camera index, frame number) -> reason
     sigma : (C,) array
         Robust noise per camera, pixels per coordinate.
+    alone : (M,) bool
+        The outlier corners judged on their own (beyond the noise and their neighbours, or not
+        projectable), as opposed to those rejected only with their view.
     """
 
     bad: np.ndarray
@@ -69,6 +72,7 @@ class Classification:
     reasons: np.ndarray
     bad_views: dict
     sigma: np.ndarray
+    alone: np.ndarray
 
 
 def _nearest(P: np.ndarray, k: int) -> np.ndarray:
@@ -167,6 +171,7 @@ def classify(obs: Observations, r: np.ndarray, n_cameras: int, threshold: float,
     sig = np.maximum(np.nan_to_num(sigma, nan=1.0), 1e-9)[obs.cam]
     cand = ~finite | (norm > threshold * sig)
     bad = ~finite
+    alone = ~finite
     consistent = np.zeros(M, bool)
     reasons = np.full(M, "", dtype=object)
     reasons[~finite] = "cannot be projected (behind the camera or outside the lens model's domain)"
@@ -204,6 +209,7 @@ def classify(obs: Observations, r: np.ndarray, n_cameras: int, threshold: float,
         # beyond the noise, and beyond it too from what the neighbourhood predicts
         is_bad = cm & (lnorm > threshold * sig[rows])
         bad[rows[is_bad]] = True
+        alone[rows[is_bad]] = True
         consistent[rows[cm & ~is_bad]] = True
         for j, rn, ln in zip(rows[is_bad], norm[rows[is_bad]], lnorm[is_bad], strict=True):
             reasons[j] = (f"residual {rn:.2f} px, {ln:.2f} px from its neighbours' > "
@@ -230,7 +236,7 @@ def classify(obs: Observations, r: np.ndarray, n_cameras: int, threshold: float,
         for j in rows:
             if not reasons[j]:
                 reasons[j] = f"view dropped: {why}"
-    return Classification(bad, consistent, reasons, bad_views, sigma)
+    return Classification(bad, consistent, reasons, bad_views, sigma, alone)
 
 
 def region_summary(uv: np.ndarray, image_size, principal_point) -> str:
