@@ -1,4 +1,5 @@
-"""camcal._stats: the medians agree with numpy's."""
+"""camcal._stats: the medians agree with numpy's; camcal._rows: its row reductions give
+numpy's bits."""
 
 import warnings
 
@@ -54,3 +55,30 @@ def test_index_set_operations_match_numpy():
     np.testing.assert_array_equal(isin_indices(a, v), np.isin(a, v))
     np.testing.assert_array_equal(isin_indices(a.reshape(20, 10), []), np.zeros((20, 10), bool))
     assert unique_indices([]).size == 0 and isin_indices([], [3]).size == 0
+
+
+# --- camcal._rows: row-wise reductions by components --------------------------------------------
+
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_row_reductions_equal_numpy_bit_for_bit(d):
+    from camcal._rows import finite_rows, norms, sq_norms
+
+    rng = np.random.default_rng(d)
+    a = rng.normal(scale=1e3, size=(500, d)) * rng.choice([1e-8, 1.0, 1e8], size=(500, d))
+    a[3, 0] = np.nan
+    a[7, -1] = np.inf
+    a[11] = -np.inf
+    assert np.array_equal(sq_norms(a), np.sum(a**2, axis=1), equal_nan=True)
+    assert np.array_equal(norms(a), np.linalg.norm(a, axis=1), equal_nan=True)
+    assert np.array_equal(finite_rows(a), np.all(np.isfinite(a), axis=1))
+    b = a.reshape(50, 10, d)
+    assert np.array_equal(sq_norms(b), np.sum(b**2, axis=-1), equal_nan=True)
+
+
+def test_select_rows_copies_only_a_real_selection():
+    from camcal._rows import select_rows
+
+    a = np.arange(12.0).reshape(6, 2)
+    assert select_rows(a, np.ones(6, bool)) is a
+    keep = np.array([1, 0, 1, 0, 0, 1], bool)
+    assert np.array_equal(select_rows(a, keep), a[keep])

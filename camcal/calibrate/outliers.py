@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from camcal._rows import finite_rows, norms, select_rows
 from camcal._stats import median, nanmedian
 from camcal.calibrate.problem import Observations
 
@@ -42,7 +43,7 @@ _NEIGHBOURS = 8
 
 def robust_sigma(r: np.ndarray) -> float:
     """Noise per coordinate from residuals ``(M, 2)`` by the median absolute deviation."""
-    r = r[np.all(np.isfinite(r), axis=1)]
+    r = select_rows(r, finite_rows(r))
     if r.size == 0:
         return float("nan")
     return float(MAD_TO_SIGMA * median(np.abs(r)))
@@ -165,9 +166,9 @@ def classify(obs: Observations, r: np.ndarray, n_cameras: int, threshold: float,
     (what no smooth lens error explains).
     """
     M = r.shape[0]
-    norm = np.linalg.norm(r, axis=1)
+    norm = norms(r)
     finite = np.isfinite(norm)
-    sigma = np.array([robust_sigma(r[obs.cam == c]) for c in range(n_cameras)])
+    sigma = np.array([robust_sigma(select_rows(r, obs.cam == c)) for c in range(n_cameras)])
     sig = np.maximum(np.nan_to_num(sigma, nan=1.0), 1e-9)[obs.cam]
     cand = ~finite | (norm > threshold * sig)
     bad = ~finite
@@ -248,7 +249,7 @@ def region_summary(uv: np.ndarray, image_size, principal_point) -> str:
     pp = np.asarray(principal_point, dtype=np.float64)
     corners = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1]], dtype=np.float64)
     rmax = np.max(np.linalg.norm(corners - pp, axis=1))
-    rad = np.linalg.norm(uv - pp, axis=1) / rmax
+    rad = norms(uv - pp) / rmax
     counts = np.histogram(np.clip(rad, 0, 1), bins=[0, 1 / 3, 2 / 3, 1.0 + 1e-9])[0]
     left = uv[:, 0] < pp[0]
     top = uv[:, 1] < pp[1]
@@ -273,8 +274,8 @@ def regional_test(uv: np.ndarray, r: np.ndarray, image_size, sigma: float,
     -------
     statistic, dof, p_value : float, int, float
     """
-    ok = np.all(np.isfinite(r), axis=1)
-    uv, r = uv[ok], r[ok]
+    ok = finite_rows(r)
+    uv, r = select_rows(uv, ok), select_rows(r, ok)
     if uv.shape[0] == 0 or not (sigma > 0):
         return 0.0, 0, 1.0
     w, h = image_size
@@ -315,8 +316,8 @@ def peripheral_cluster_test(uv_rejected: np.ndarray, uv_all: np.ndarray, princip
     corners = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1]], dtype=np.float64)
     rmax = np.max(np.linalg.norm(corners - pp, axis=1))
     outer = 2.0 / 3.0 * rmax
-    p0 = float(np.mean(np.linalg.norm(uv_all - pp, axis=1) > outer))
-    k = int(np.count_nonzero(np.linalg.norm(uv_rejected - pp, axis=1) > outer))
+    p0 = float(np.mean(norms(uv_all - pp) > outer))
+    k = int(np.count_nonzero(norms(uv_rejected - pp) > outer))
     if p0 <= 0.0:
         return k, n, 0.0 if k else 1.0
     return k, n, _binom_sf(k, n, p0)

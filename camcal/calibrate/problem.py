@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from camcal._rows import norms
 from camcal._stats import median, unique_indices
 from camcal.geometry import so3
 from camcal.models.base import Model
@@ -264,13 +265,13 @@ class RigProblem:
             p = sub.params(self.camera_z(z, c))
             dp = sub.basis @ self.camera_z(dz, c)
             steps.append(np.max(np.abs(dp) / (np.abs(p) + 1e-6), initial=0.0))
-        scale = np.linalg.norm(t, axis=1)
+        scale = norms(t)
         for c in range(1, self.n_cameras):
             e = dz[self.ext_offsets[c]:self.ext_offsets[c] + 6]
             steps.append(np.max(np.abs(e[:3])))
             steps.append(np.linalg.norm(e[3:]) / (median(scale) + 1e-12))
         steps.append(np.max(np.abs(dv[:, :3]), initial=0.0))
-        steps.append(np.max(np.linalg.norm(dv[:, 3:], axis=1) / (scale + 1e-12), initial=0.0))
+        steps.append(np.max(norms(dv[:, 3:]) / (scale + 1e-12), initial=0.0))
         return float(max(steps))
 
     def composed_poses(self, z, R, t, c: int):

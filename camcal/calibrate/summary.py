@@ -11,6 +11,7 @@ import warnings
 import numpy as np
 
 from camcal import models
+from camcal._rows import finite_rows, select_rows, sq_norms
 from camcal._stats import isin_indices, median, unique_indices
 from camcal.calibrate.fit import Fit, _residuals_all
 from camcal.calibrate.outliers import (
@@ -52,7 +53,7 @@ class Summary:
         self.unc: Uncertainty = covariances(prob, res)
         r_used = final_residuals(sol)
         self.r_used = r_used
-        sq = np.sum(r_used**2, axis=1)
+        sq = sq_norms(r_used)
         self.rms = float(np.sqrt(np.mean(sq)))
         obs = sol.obs
         frames = np.asarray(obs.frames)[obs.frame]
@@ -77,16 +78,18 @@ class Summary:
         flat = np.full((int(start[-1]), 2), np.nan)
         akey = all_obs.cam * n_frames_in + af
         kept_all = isin_indices(akey, live_keys)
-        flat[start[akey[kept_all]] + all_obs.corner[kept_all]] = r_all[kept_all]
-        views = np.split(flat, start[1:-1])
+        at = start[select_rows(akey, kept_all)] + select_rows(all_obs.corner, kept_all)
+        flat[at] = select_rows(r_all, kept_all)
+        bounds = start.tolist()
+        views = [flat[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         self.residuals = [[None if counts[c][f] is None else views[c * n_frames_in + f]
                            for f in range(n_frames_in)] for c in range(C)]
-        ra = r_all[kept_all]
-        ra = ra[np.all(np.isfinite(ra), axis=1)]
-        self.rms_all = float(np.sqrt(np.mean(np.sum(ra**2, axis=1)))) if ra.size else np.nan
+        ra = select_rows(r_all, kept_all)
+        ra = select_rows(ra, finite_rows(ra))
+        self.rms_all = float(np.sqrt(np.mean(sq_norms(ra)))) if ra.size else np.nan
         self.poses = [None] * n_frames_in
-        for k, f in enumerate(obs.frames):
-            self.poses[f] = Pose._trusted(sol.R[k], sol.t[k])
+        for f, pose in zip(obs.frames, Pose._trusted_many(sol.R, sol.t), strict=True):
+            self.poses[f] = pose
         self.outliers: list[list[Outlier]] = [[] for _ in range(C)]
         self.rejected_regions = ["none"] * C
         self.evidence = [0] * C
@@ -163,8 +166,9 @@ class Summary:
                 f"model is too lean for this lens (they were kept, not rejected); {advice}")
         obs = self.sol.obs
         m = obs.cam == c
-        r_used = self.r_used[m]
-        stat, dof, p = regional_test(obs.uv[m], r_used, cb.image_size, robust_sigma(r_used))
+        r_used = select_rows(self.r_used, m)
+        stat, dof, p = regional_test(select_rows(obs.uv, m), r_used, cb.image_size,
+                                     robust_sigma(r_used))
         if p < _REGIONAL_P:
             out.append(
                 f"{who}the mean residual over the image (20 x 14 cells) is structured beyond "
@@ -175,7 +179,7 @@ class Summary:
             all_obs = self.fit.all_obs
             ma = all_obs.cam == c
             rej = v.bad & ma & ~self.dropped_rows
-            k, n, pc = peripheral_cluster_test(all_obs.uv[rej], all_obs.uv[ma],
+            k, n, pc = peripheral_cluster_test(all_obs.uv[rej], select_rows(all_obs.uv, ma),
                                                cb.params[2:4], cb.image_size)
             if n >= _MIN_CLUSTER and pc < _CLUSTER_P:
                 out.append(

@@ -126,7 +126,9 @@ def _check_stacked(obj: list, img: list, w: int, h: int) -> Views | None:
         X = np.concatenate([X, np.zeros(X.shape[:-1] + (1,))], axis=-1)
     if not (np.isfinite(X).all() and np.isfinite(U).all()):
         return None
-    lo, hi = U.min(axis=(0, 1)), U.max(axis=(0, 1))
+    # per coordinate (a reduction over the short last axis would go row by row)
+    u, v = U[..., 0], U[..., 1]
+    lo, hi = (u.min(), v.min()), (u.max(), v.max())
     if lo[0] < -1.0 or lo[1] < -1.0 or hi[0] > w or hi[1] > h:
         return None
     return Views(list(X), list(U), (w, h))

@@ -71,6 +71,19 @@ class Pose:
         return pose
 
     @classmethod
+    def _trusted_many(cls, R: np.ndarray, t: np.ndarray) -> list[Pose]:
+        """:meth:`_trusted` for a stack ``R (n, 3, 3)``, ``t (n, 3)``: one read-only copy of
+        each stack, and each pose holds views of it (read-only as well)."""
+        R_all, t_all = _frozen(R), _frozen(np.reshape(t, (-1, 3)))
+        out = []
+        for Rk, tk in zip(R_all, t_all, strict=True):
+            pose = object.__new__(cls)
+            object.__setattr__(pose, "R", Rk)
+            object.__setattr__(pose, "t", tk)
+            out.append(pose)
+        return out
+
+    @classmethod
     def identity(cls) -> Pose:
         """The identity transform."""
         return cls(np.eye(3), np.zeros(3))

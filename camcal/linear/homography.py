@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from camcal._checks import as_points
+from camcal._rows import norms
 from camcal.errors import DegenerateError, InputError
 
 __all__ = ["homography", "homographies", "normalizing_transform", "normalizing_transforms"]
@@ -23,15 +24,19 @@ def normalizing_transforms(points: np.ndarray):
     """
     P = np.asarray(points, dtype=np.float64)
     d = P.shape[-1]
-    c = P.mean(axis=-2, keepdims=True)
-    mean_dist = np.mean(np.linalg.norm(P - c, axis=-1), axis=-1)
+    n = P.shape[-2]
+    # the centroid as a product with ones: NumPy's mean over the middle axis of (V, n, 2)
+    # reduces 2-element rows one by one, many times slower
+    c = (np.ones((1, n)) @ P) / max(n, 1)
+    Pc = P - c
+    mean_dist = np.mean(norms(Pc), axis=-1)
     s = np.sqrt(d) / np.where(mean_dist > 0, mean_dist, np.sqrt(d))
     T = np.zeros(P.shape[:-2] + (d + 1, d + 1))
     idx = np.arange(d)
     T[..., idx, idx] = s[..., None]
     T[..., :d, d] = -s[..., None] * c[..., 0, :]
     T[..., d, d] = 1.0
-    return T, (P - c) * s[..., None, None]
+    return T, Pc * s[..., None, None]
 
 
 def normalizing_transform(points: np.ndarray) -> np.ndarray:

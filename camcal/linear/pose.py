@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from camcal._checks import as_matrix
+from camcal._rows import norms
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry.pose import Pose
 
@@ -86,8 +87,8 @@ def poses_from_homographies(K: np.ndarray, H: np.ndarray):
         False for a homography with a zero column or a board seen edge-on.
     """
     A = np.linalg.solve(K, H)
-    n1 = np.linalg.norm(A[:, :, 0], axis=1)
-    n2 = np.linalg.norm(A[:, :, 1], axis=1)
+    n1 = norms(A[:, :, 0])
+    n2 = norms(A[:, :, 1])
     ok = (n1 > 0) & (n2 > 0)
     lam = 1.0 / np.sqrt(np.where(ok, n1 * n2, 1.0))
     lam = np.where(A[:, 2, 2] < 0, -lam, lam)  # t_z = lam A[2, 2] > 0: the board in front
@@ -116,14 +117,20 @@ def plane_from_points(X: np.ndarray, rel_tol: float = 1e-6) -> Pose | None:
         All points on one line.
     """
     X = np.asarray(X, dtype=np.float64)
+    line = DegenerateError(
+        f"all {X.shape[0]} target points lie on one line; use a planar grid or a 3-D target")
+    if np.all(np.abs(X[:, 2]) <= 1e-12 * max(1.0, float(np.abs(X).max()))):
+        # at Z = 0 already (the usual case): only the line test, from the 2x2 scatter matrix
+        # (its eigenvalues are the squared singular values) instead of an SVD of every point
+        Q = X[:, :2] - X[:, :2].mean(axis=0)
+        ev = np.linalg.eigvalsh(Q.T @ Q)
+        if not ev[1] > 0 or ev[0] <= rel_tol**2 * ev[1]:
+            raise line
+        return Pose.identity()
     c = X.mean(axis=0)
     _, s, Vt = np.linalg.svd(X - c, full_matrices=False)
     if s.size < 2 or s[1] <= rel_tol * s[0]:
-        raise DegenerateError(
-            f"all {X.shape[0]} target points lie on one line; use a planar grid or a 3-D target"
-        )
-    if np.all(np.abs(X[:, 2]) <= 1e-12 * max(1.0, float(np.abs(X).max()))):
-        return Pose.identity()
+        raise line
     if s.size == 3 and s[2] > rel_tol * s[0]:
         return None
     n = Vt[2] if Vt.shape[0] == 3 else np.cross(Vt[0], Vt[1])

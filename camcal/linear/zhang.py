@@ -10,6 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from camcal._checks import as_matrix, as_vector, as_view
+from camcal._rows import sq_norms
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry.pose import Pose
 
@@ -265,7 +266,7 @@ def zhang_distortion(K, poses: Sequence[Pose], object_points, image_points) -> n
         i = int(view[behind[0]])
         raise InputError(f"view {i}: some points are behind the camera; check poses[{i}]")
     xy = Xc[:, :2] / Xc[:, 2:]
-    r2 = np.sum(xy**2, axis=1)
+    r2 = sq_norms(xy)
     d = xy @ K[:2, :2].T  # ideal pixel minus principal point
     A = np.empty((2 * xy.shape[0], 2))
     A[0::2, 0] = d[:, 0] * r2

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from camcal._rows import finite_rows, norms, sq_norms
 from camcal.camera import project_camera_frame
 from camcal.errors import InputError
 from camcal.geometry import so3
@@ -485,14 +486,14 @@ def _step_rel(problem, z, t, dz, dv) -> float:
     return max(
         np.max(np.abs(problem.basis @ dz) / (np.abs(p_full) + 1e-6), initial=0.0),
         np.max(np.abs(dv[:, :3]), initial=0.0),
-        np.max(np.linalg.norm(dv[:, 3:], axis=1) / (np.linalg.norm(t, axis=1) + 1e-12)),
+        np.max(norms(dv[:, 3:]) / (norms(t) + 1e-12)),
     )
 
 
 def _robust_cost(r, used, loss: Loss, all_used: bool = False) -> float:
     if type(loss) is Loss:
         return 0.5 * float(np.sum(r * r) if all_used else np.sum(r[used] ** 2))
-    s = np.sum(r * r, axis=1)
+    s = sq_norms(r)
     return 0.5 * float(np.sum(loss.rho(s if all_used else s[used])))
 
 
@@ -506,7 +507,7 @@ def _weighted_system(problem, r, J, used, all_used: bool, plain: bool, loss):
     if plain:
         # least squares: unit weights, no reweighting pass over the Jacobian
         return r, J, used.astype(np.float64), normal_equations_local(problem, r, J, None)
-    w = np.where(used, loss.weight(np.sum(r * r, axis=1)), 0.0)
+    w = np.where(used, loss.weight(sq_norms(r)), 0.0)
     return r, J, w, normal_equations_local(problem, r, J, w)
 
 def solve(
@@ -564,7 +565,7 @@ def solve(
     # Every trial point is evaluated with its Jacobian: an accepted step (the usual case with
     # Marquardt damping) then needs no second pass over the data at the next iteration.
     r, valid, J = problem.linearize_local(z, R, t, reuse=True)
-    used = valid & np.all(np.isfinite(r), axis=1)
+    used = valid & finite_rows(r)
     n_eval = 1
     if not np.any(used):
         return LMResult(z, R, t, np.inf, np.inf, 0, n_eval, "invalid_start",
