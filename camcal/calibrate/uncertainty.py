@@ -102,32 +102,28 @@ def _frame_scores(problem, result: LMResult, S_info: np.ndarray) -> np.ndarray:
         rw = sw[:, None] * np.where(used[:, None], np.nan_to_num(r), 0.0)
         Jw = sw[:, None, None] * np.nan_to_num(J)
     ne = result.normal_equations
-    F, K = problem.n_views, S + 6
-    # per-frame Gram matrices [[U_f, W_f], [W_f^T, V_f]] and gradients [J_z^T r, J_p^T r]
-    P = np.zeros((F, K, K))
-    g = np.zeros((F, K))
+    F = problem.n_views
+    # Per frame only U_f = J_z,f^T J_z,f and J_z,f^T r_f are new: W_f, V_f and J_p,f^T r_f are
+    # the solver's normal equations at this point (``ne``, built from the same weighted rows).
+    U = np.zeros((F, S, S))
+    gz = np.zeros((F, S))
     JT = Jw.transpose(2, 1, 0)  # (K, 2, M): the solver's component-major storage
     for c in range(2):
         if problem.uniform and JT[:, c, :].strides[-1] == JT.itemsize:
-            # each Jacobian row's pixels are contiguous: the frames' (K, n_max) blocks are views
-            A = JT[:, c, :].reshape(K, F, -1).transpose(1, 0, 2)  # (F, K, n_max)
+            # each Jacobian row's pixels are contiguous: the frames' (S, n_max) blocks are views
+            A = JT[:S, c, :].reshape(S, F, -1).transpose(1, 0, 2)  # (F, S, n_max)
         else:
-            A = problem.pad(np.ascontiguousarray(Jw[:, c, :])).transpose(0, 2, 1)
+            A = problem.pad(np.ascontiguousarray(Jw[:, c, :S])).transpose(0, 2, 1)
         rc = problem.pad(np.ascontiguousarray(rw[:, c]))  # (F, n_max)
-        P += np.matmul(A, A.transpose(0, 2, 1))
-        g += np.einsum("fkn,fn->fk", A, rc)
-    Vinv = np.linalg.inv(ne.V)
-    B = np.matmul(Vinv, ne.W.transpose(0, 2, 1))  # (F, 6, S): V_f^-1 W_f^T
-    # [Jt, J_p] = [J_z, J_p] T_f with T_f = [[I, 0], [-B_f, I]]
-    T = np.zeros((F, K, K))
-    T[:, :S, :S] = np.eye(S)
-    T[:, S:, S:] = np.eye(6)
-    T[:, S:, :S] = -B
-    G = np.matmul(T.transpose(0, 2, 1), np.matmul(P, T))  # U^T U
-    b = np.einsum("fkj,fk->fj", T, g)  # U^T r
+        U += np.matmul(A, A.transpose(0, 2, 1))
+        gz += np.matmul(A, rc[..., None])[..., 0]
+    # Eliminating the frame's pose, [Jt, J_p] = [J_z, J_p] [[I, 0], [-B_f, I]] with
+    # B_f = V_f^-1 W_f^T: Jt^T Jt = U_f - W_f B_f (as V_f B_f = W_f^T) and
+    # Jt^T r = J_z^T r - B_f^T J_p^T r, where J_p^T r = -g_pose.
+    B = np.linalg.solve(ne.V, ne.W.transpose(0, 2, 1))  # (F, 6, S)
+    Gt = U - np.matmul(ne.W, B)
+    bt = gz + np.einsum("fjs,fj->fs", B, ne.g_pose)
     Sfull = S_info
-    Gt = G[:, :S, :S]
-    bt = b[:, :S]
     try:
         y = np.linalg.solve(Sfull[None] - Gt, bt[..., None])[..., 0]
     except np.linalg.LinAlgError:
