@@ -314,3 +314,31 @@ def test_robust_covariance_against_a_monte_carlo():
         sigma.append(np.sqrt(np.diag(marginal_covariance(prob, res).covariance)))
     ratio = np.mean(sigma, axis=0) / np.std(est, axis=0)
     assert np.all(np.abs(ratio - 1.0) < 0.12), ratio
+
+
+def test_the_last_step_by_residuals_alone_ends_where_a_full_evaluation_ends(monkeypatch):
+    """The converged solve's last step is taken with its residuals only (no Jacobian): the
+    solution is bit for bit the one a full evaluation of that step gives, and the covariance
+    (from the normal equations one step before) agrees to far below its own precision."""
+    import camcal.optimize.lm as lm
+
+    _, prob, R, t = _scene(n_views=8, noise=0.3, seed=7)
+    z0 = np.array([30.0, -25.0, 12.0, -9.0])
+    calls = []
+    linearize = prob.linearize_local
+    monkeypatch.setattr(prob, "linearize_local", lambda *a, **k: calls.append(1) or
+                        linearize(*a, **k))
+    fast = solve(prob, z0, R, t)
+    n_fast = len(calls)
+    monkeypatch.setattr(lm, "_final_step", lambda *a, **k: False)
+    full = solve(prob, z0, R, t)
+    assert fast.status == full.status == "cost"
+    assert fast.n_evaluations == full.n_evaluations
+    assert n_fast == len(calls) - n_fast - 1  # the shortcut ran: one linearisation fewer
+    np.testing.assert_array_equal(fast.z, full.z)
+    np.testing.assert_array_equal(fast.R, full.R)
+    np.testing.assert_array_equal(fast.t, full.t)
+    np.testing.assert_allclose(fast.cost, full.cost, rtol=1e-14)
+    np.testing.assert_allclose(fast.residuals, full.residuals, atol=1e-11)
+    np.testing.assert_allclose(marginal_covariance(prob, fast).covariance,
+                               marginal_covariance(prob, full).covariance, rtol=1e-6)

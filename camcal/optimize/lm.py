@@ -441,12 +441,15 @@ class LMResult:
     weights : (M,) float
         The final IRLS weights.
     normal_equations : NormalEquations or None
-        Undamped, at the final point (for the covariance).
+        Undamped, at the final point (for the covariance); when the solve ends by the cost
+        rule on a last step evaluated by its residuals alone, at the point before that step
+        (it changes the cost by at most ``ftol`` relative, the covariance far less than its
+        own precision).
     residuals : (M, 2) array or None
         At the final point, in the problem's (view-sorted) order; zeros for unused rows.
     jacobian : (M, 2, S + 6) array or None
-        At the final point (zeros for unused rows); it may be the problem's reusable buffer,
-        valid until the problem is linearised again.
+        Where ``normal_equations`` are (zeros for unused rows); it may be the problem's
+        reusable buffer, valid until the problem is linearised again.
     """
 
     z: np.ndarray
@@ -488,6 +491,25 @@ def _step_rel(problem, z, t, dz, dv) -> float:
         np.max(np.abs(dv[:, :3]), initial=0.0),
         np.max(norms(dv[:, 3:]) / (norms(t) + 1e-12)),
     )
+
+
+# Relative cost reduction of an accepted step below which the solve counts as settled: the next
+# step may then be judged by its predicted reduction alone (see solve).
+_SETTLED = 1e-4
+
+
+def _final_step(problem, z, R, t, used, all_used, loss, cost, ftol, out: dict) -> bool:
+    """Whether the step to ``(z, R, t)`` ends the solve by the cost rule (a reduction of at
+    most ``ftol`` relative, and some): its residuals alone (no Jacobian) decide. On True,
+    ``out`` holds ``cost`` and the residuals ``r``."""
+    r, valid = problem.residuals(z, R, t)
+    if not (valid.all() if all_used else np.all(valid[used])):
+        return False
+    new_cost = _robust_cost(r, used, loss, all_used)
+    if not (np.isfinite(new_cost) and 0.0 < cost - new_cost <= ftol * new_cost):
+        return False
+    out["cost"], out["r"] = new_cost, r
+    return True
 
 
 def _robust_cost(r, used, loss: Loss, all_used: bool = False) -> float:
@@ -577,6 +599,8 @@ def solve(
     initial_cost = cost
     mu, nu = mu0, 2.0
     stale = False  # J's storage was overwritten by a rejected trial's Jacobian
+    settled = False  # the last accepted step changed the cost by little, as its model said
+    final: dict = {}
     status = "max_iterations"
     it = 0
     ne = None
@@ -598,12 +622,26 @@ def solve(
         d_shared = np.maximum(d_shared, floor)
         d_pose = np.maximum(d_pose, floor)
         accepted = False
+        first_trial = True
         while not accepted:
             Sred, rhs, Vinv = schur_reduce(ne, mu * d_shared, mu * d_pose)
             dz = _solve_spd(Sred, rhs)
             dv = np.einsum("vij,vj->vi", Vinv, ne.g_pose - np.einsum("vsj,s->vj", ne.W, dz))
+            pred = 0.5 * (dz @ (ne.g_shared + mu * d_shared * dz)
+                          + np.sum(dv * (ne.g_pose + mu * d_pose * dv)))
             z_new = z + dz
             R_new, t_new = retract_poses(R, t, dv)
+            if first_trial and settled and pred <= ftol * cost and _final_step(
+                    problem, z_new, R_new, t_new, used, all_used, loss, cost, ftol, final):
+                # The last step of a converged solve: the step taken as always, but only its
+                # residuals computed. The solve ends where it always did; the Jacobian and the
+                # normal equations (for the covariance) are those of the point one step
+                # before, which this step moves by a relative ftol in cost.
+                z, R, t, cost, r = z_new, R_new, t_new, final["cost"], final["r"]
+                n_eval += 1
+                status = "cost"
+                break
+            first_trial = False
             if not (np.all(np.isfinite(z_new)) and np.all(np.isfinite(dv))) or (
                     feasible is not None and not feasible(z_new)):
                 # a non-finite step, or outside a parameter's bounds: rejected like a step that
@@ -621,8 +659,6 @@ def solve(
             new_cost = _robust_cost(r_new, used, loss, all_used) if ok else np.inf
             if not np.isfinite(new_cost):
                 new_cost = np.inf
-            pred = 0.5 * (dz @ (ne.g_shared + mu * d_shared * dz)
-                          + np.sum(dv * (ne.g_pose + mu * d_pose * dv)))
             rho = (cost - new_cost) / pred if pred > 0 else -1.0
             if rho > 0:
                 accepted = True
@@ -634,6 +670,7 @@ def solve(
                 ne = None  # the next normal equations are at the new point
                 mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
                 nu = 2.0
+                settled = reduction <= _SETTLED * cost and rho > 0.5
                 if reduction <= ftol * cost and pred <= ftol * cost:
                     status = "cost"
                 elif small_step:
