@@ -24,9 +24,10 @@ from camcal.calibrate.views import Outlier, Views
 from camcal.camera import Camera
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry.pose import Pose
-from camcal.linear import decompose_projection, dlt, zhang_distortion, zhang_intrinsics
+from camcal.linear import decompose_projection, dlt, zhang_intrinsics
 from camcal.linear.homography import homographies, normalizing_transforms
 from camcal.linear.pose import nearest_rotation, plane_from_points, poses_from_homographies
+from camcal.linear.zhang import radial_from_views
 from camcal.models.base import Model
 
 __all__ = ["Initial", "initialise", "initialise_rays", "initialise_fisheye"]
@@ -35,11 +36,6 @@ __all__ = ["Initial", "initialise", "initialise_rays", "initialise_fisheye"]
 # (Zhang's intrinsics, and his linear k1, k2).
 _INIT_VIEWS = 30
 _DIST_VIEWS = 10
-
-
-def _pose(R: np.ndarray, t: np.ndarray) -> Pose:
-    """A Pose from rotations that are orthonormal by construction (skips re-validation)."""
-    return Pose._trusted(R, t)
 
 
 def _image_centre(size) -> np.ndarray:
@@ -135,9 +131,11 @@ def initialise(views: Views, lens: Model, fixed: Sequence[str], aspect: bool,
     elif lens.linear_radial and not set(lens.linear_radial) & set(fixed):
         keep = _subset(sorted(poses), _DIST_VIEWS)
         try:
-            k = zhang_distortion(K, [_pose(*poses[i]) for i in keep],
-                                 [views.object_points[i] for i in keep],
-                                 [views.image_points[i] for i in keep])
+            # the views are checked (check_views): the least squares itself, on stacked poses
+            k = radial_from_views(K, np.stack([poses[i][0] for i in keep]),
+                                  np.stack([poses[i][1] for i in keep]),
+                                  [views.object_points[i] for i in keep],
+                                  [views.image_points[i] for i in keep])
             if np.all(np.isfinite(k)) and np.all(np.abs(k) < 10):
                 for name, value in zip(lens.linear_radial, k, strict=True):
                     p[lens.param_names.index(name)] = value
@@ -165,7 +163,7 @@ def _init_planar(views, idx, plane_from_board: Pose, fixed, aspect, centre, K0, 
         K = K0.copy()
     else:
         sub = _subset(ids, _INIT_VIEWS)
-        K = _zhang_start([Hs[i] for i in sub], [planes[i] for i in sub],
+        K = _zhang_start(np.stack([Hs[i] for i in sub]), [planes[i] for i in sub],
                          [views.image_points[i] for i in sub], fixed, aspect, centre,
                          views.image_size, notes)
     R, t, ok = poses_from_homographies(K, np.stack([Hs[i] for i in ids]))

@@ -41,13 +41,20 @@ def _v(H: np.ndarray, i: int, j: int) -> np.ndarray:
 def _check_homographies(homographies) -> list[np.ndarray]:
     if isinstance(homographies, np.ndarray) and homographies.ndim == 2:
         homographies = [homographies]
-    try:
-        Hs = [as_matrix(H, (3, 3), f"homographies[{i}]") for i, H in enumerate(homographies)]
-    except TypeError:
-        raise InputError("homographies must be a list of 3x3 matrices") from None
-    if not Hs:
-        raise InputError("zhang_intrinsics needs at least one homography")
-    stack = np.stack(Hs)
+    if (isinstance(homographies, np.ndarray) and homographies.ndim == 3
+            and homographies.shape[1:] == (3, 3) and homographies.shape[0] > 0
+            and np.isfinite(homographies).all()):
+        # a stack (the calibration's own start): checked at once, not matrix by matrix
+        stack = np.asarray(homographies, dtype=np.float64)
+        Hs = list(stack)
+    else:
+        try:
+            Hs = [as_matrix(H, (3, 3), f"homographies[{i}]") for i, H in enumerate(homographies)]
+        except TypeError:
+            raise InputError("homographies must be a list of 3x3 matrices") from None
+        if not Hs:
+            raise InputError("zhang_intrinsics needs at least one homography")
+        stack = np.stack(Hs)
     # one batched SVD for every view's smallest singular value
     smallest = np.linalg.svd(stack, compute_uv=False)[:, 2]
     singular = np.flatnonzero(~(smallest > 1e-12 * np.linalg.norm(stack, axis=(1, 2))))
@@ -253,13 +260,28 @@ def zhang_distortion(K, poses: Sequence[Pose], object_points, image_points) -> n
     if not poses:
         raise InputError("zhang_distortion needs at least one view")
     checked = [as_view(X, uv, i) for i, (X, uv) in enumerate(zip(obj, img, strict=True))]
-    counts = [X.shape[0] for X, _ in checked]
-    X = np.concatenate([X for X, _ in checked])
-    uv = np.concatenate([u for _, u in checked])
+    return radial_from_views(K, np.stack([p.R for p in poses]), np.stack([p.t for p in poses]),
+                             [X for X, _ in checked], [u for _, u in checked])
+
+
+def radial_from_views(K: np.ndarray, R: np.ndarray, t: np.ndarray, object_points: list,
+                      image_points: list) -> np.ndarray:
+    """The least squares of :func:`zhang_distortion` on checked input: ``K (3, 3)``, poses
+    ``R (V, 3, 3)``, ``t (V, 3)``, board points ``(n_i, 3)`` and pixels ``(n_i, 2)`` per view
+    (what the calibration's own start has already validated).
+
+    Raises
+    ------
+    InputError
+        Points behind the camera.
+    DegenerateError
+        All points at one distance from the principal point.
+    """
+    counts = [X.shape[0] for X in object_points]
+    X = np.concatenate(object_points)
+    uv = np.concatenate(image_points)
     # every view at once: each point moved by its own view's pose
-    view = np.repeat(np.arange(len(checked)), counts)
-    R = np.stack([p.R for p in poses])
-    t = np.stack([p.t for p in poses])
+    view = np.repeat(np.arange(len(counts)), counts)
     Xc = np.einsum("nij,nj->ni", R[view], X) + t[view]
     behind = np.flatnonzero(Xc[:, 2] <= 0)
     if behind.size:
@@ -274,10 +296,11 @@ def zhang_distortion(K, poses: Sequence[Pose], object_points, image_points) -> n
     A[1::2, 0] = d[:, 1] * r2
     A[1::2, 1] = d[:, 1] * r2**2
     y = (uv - (d + K[:2, 2])).reshape(-1)
-    if np.linalg.matrix_rank(A) < 2:
+    # lstsq's rank is matrix_rank's (the same SVD and tolerance): one factorisation, not two
+    k, _, rank, _ = np.linalg.lstsq(A, y, rcond=None)
+    if rank < 2:
         raise DegenerateError(
             "the points do not spread radially (all at one distance from the principal point); "
             "k1 and k2 cannot be separated - use points over the whole image"
         )
-    k, *_ = np.linalg.lstsq(A, y, rcond=None)
     return k
