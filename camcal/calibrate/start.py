@@ -31,19 +31,22 @@ def observations(per_camera: list[Views | None], keep: list[dict[int, int] | lis
     per_camera : list of Views
     keep : list, per camera, of the input view numbers to use.
     """
-    Xs, us, cs, fs, ks = [], [], [], [], []
+    Xs, us, cam, frame, n = [], [], [], [], []
     for c, (views, ids) in enumerate(zip(per_camera, keep, strict=True)):
         for i in ids:
-            n = views.object_points[i].shape[0]
             Xs.append(views.object_points[i])
             us.append(views.image_points[i])
-            cs.append(np.full(n, c))
-            fs.append(np.full(n, i))
-            ks.append(np.arange(n))
-    frame_in = np.concatenate(fs)
+            cam.append(c)
+            frame.append(i)
+            n.append(views.object_points[i].shape[0])
+    # per-view labels, repeated over each view's points at once
+    n = np.asarray(n, dtype=np.intp)
+    frame_in = np.repeat(np.asarray(frame, dtype=np.intp), n)
+    start = np.repeat(np.cumsum(n) - n, n)
     frames = unique_indices(frame_in)
-    return Observations(np.concatenate(Xs), np.concatenate(us), np.concatenate(cs),
-                        np.searchsorted(frames, frame_in), np.concatenate(ks),
+    return Observations(np.concatenate(Xs), np.concatenate(us),
+                        np.repeat(np.asarray(cam, dtype=np.intp), n),
+                        np.searchsorted(frames, frame_in), np.arange(int(n.sum())) - start,
                         [int(f) for f in frames])
 
 

@@ -86,7 +86,7 @@ class Pose:
     @classmethod
     def identity(cls) -> Pose:
         """The identity transform."""
-        return cls(np.eye(3), np.zeros(3))
+        return cls._trusted(np.eye(3), np.zeros(3))
 
     @classmethod
     def from_rvec(cls, rvec, t) -> Pose:

@@ -122,7 +122,8 @@ def plane_from_points(X: np.ndarray, rel_tol: float = 1e-6) -> Pose | None:
     if np.all(np.abs(X[:, 2]) <= 1e-12 * max(1.0, float(np.abs(X).max()))):
         # at Z = 0 already (the usual case): only the line test, from the 2x2 scatter matrix
         # (its eigenvalues are the squared singular values) instead of an SVD of every point
-        Q = X[:, :2] - X[:, :2].mean(axis=0)
+        xy = X[:, :2]
+        Q = xy - (np.ones(len(xy)) @ xy) / len(xy)  # the mean by a product: see homography
         ev = np.linalg.eigvalsh(Q.T @ Q)
         if not ev[1] > 0 or ev[0] <= rel_tol**2 * ev[1]:
             raise line
