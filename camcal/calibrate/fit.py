@@ -43,6 +43,9 @@ class Fit:
     all_obs: object
     verdict: Classification | None
     loss: Loss
+    #: The verdict's robust noise per camera when it was judged on exactly the solution's
+    #: residuals of the corners used (every corner used, none rejected): the summary reuses it.
+    noise_at_solution: np.ndarray | None = None
 
 
 def _robust_loss(robust, sol: Solution) -> Loss | None:
@@ -104,7 +107,8 @@ def fit(sol: Solution, robust=None, reject: bool = True, threshold: float = 5.5,
     r = _residuals_all(all_obs, sol, None)
     verdict = classify(all_obs, r, C, threshold)
     if not np.any(verdict.bad):
-        return Fit(sol, all_obs, verdict, final_loss)
+        same = all_obs is sol.obs and bool(np.all(sol.result.used))
+        return Fit(sol, all_obs, verdict, final_loss, verdict.sigma if same else None)
     # Judge at a fit that the outliers cannot drag: Cauchy IRLS at a few robust sigmas.
     scale = _JUDGE_SCALE * float(np.nanmax(np.nan_to_num(verdict.sigma, nan=1.0)))
     judge = refine(sol, Cauchy(max(scale, 1e-6)), False, max_iterations, label="robust check")

@@ -126,16 +126,25 @@ class Summary:
         rows = [cb.lens.param_names.index(n) for n in names]
         return names, full[np.ix_(rows, rows)]
 
+    def undetermined(self, c: int) -> list:
+        """Camera ``c``'s parameter combinations the data do not determine
+        (:func:`camcal.optimize.undetermined_combinations`), computed once."""
+        cache = self.__dict__.setdefault("_undetermined", {})
+        if c not in cache:
+            prob = self.sol.problem
+            o0, o1 = prob.intr_offsets[c], prob.intr_offsets[c + 1]
+            cache[c] = undetermined_combinations(self.unc.information[o0:o1, o0:o1],
+                                                 prob.labels[c])
+        return cache[c]
+
     def messages(self, c: int, label: str = "") -> list[str]:
         """Warnings about camera ``c``: undetermined parameters, correlated residuals and model
         error."""
         prob = self.sol.problem
         cb = prob.cameras[c]
-        o0, o1 = prob.intr_offsets[c], prob.intr_offsets[c + 1]
-        info = self.unc.information[o0:o1, o0:o1]
         out = []
         who = f"camera {label}: " if label else ""
-        for combo, lam in undetermined_combinations(info, prob.labels[c]):
+        for combo, lam in self.undetermined(c):
             out.append(
                 f"{who}the data do not determine {combo} (relative information {lam:.1e}); its "
                 "uncertainty is not meaningful - add views with the board tilted (30-50 degrees) "
@@ -167,8 +176,9 @@ class Summary:
         obs = self.sol.obs
         m = obs.cam == c
         r_used = select_rows(self.r_used, m)
-        stat, dof, p = regional_test(select_rows(obs.uv, m), r_used, cb.image_size,
-                                     robust_sigma(r_used))
+        known = self.fit.noise_at_solution
+        noise = float(known[c]) if known is not None else robust_sigma(r_used)
+        stat, dof, p = regional_test(select_rows(obs.uv, m), r_used, cb.image_size, noise)
         if p < _REGIONAL_P:
             out.append(
                 f"{who}the mean residual over the image (20 x 14 cells) is structured beyond "
@@ -191,9 +201,7 @@ class Summary:
         _, vw = self.camera_block_cov(c, "views")
         core = [k for k, n in enumerate(names) if n in ("fx", "fy", "cx", "cy")]
         prob = self.sol.problem
-        o0, o1 = prob.intr_offsets[c], prob.intr_offsets[c + 1]
-        determined = not undetermined_combinations(self.unc.information[o0:o1, o0:o1],
-                                                   prob.labels[c])
+        determined = not self.undetermined(c)
         if core and determined and prob.n_views >= 6:
             ratio = np.sqrt(np.abs(np.diag(vw)[core]) / np.maximum(np.abs(np.diag(cl)[core]),
                                                                    1e-300))
