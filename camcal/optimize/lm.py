@@ -386,15 +386,18 @@ def schur_reduce(ne: NormalEquations, damp_shared=None, damp_pose=None):
     """
     U = ne.U.copy()
     Vb = ne.V.copy()
+    S = U.shape[0]
     if damp_shared is not None:
-        U[np.diag_indices_from(U)] += damp_shared
+        U.flat[::S + 1] += damp_shared  # the diagonal, in place
     if damp_pose is not None:
-        idx = np.arange(6)
-        Vb[:, idx, idx] += damp_pose
+        Vb.reshape(-1, 36)[:, ::7] += damp_pose  # each pose block's diagonal
     Vinv = np.linalg.inv(Vb)
     Y = np.matmul(ne.W, Vinv)  # (V, S, 6)
-    Sred = U - np.tensordot(Y, ne.W, axes=([0, 2], [0, 2]))
-    rhs = ne.g_shared - np.einsum("vij,vj->i", Y, ne.g_pose)
+    # sum_v Y_v W_v^T as one (S, 6V) x (6V, S) product
+    n = 6 * Vb.shape[0]  # explicit widths: S may be 0 (every intrinsic fixed)
+    Yf = Y.transpose(1, 0, 2).reshape(S, n)
+    Sred = U - Yf @ ne.W.transpose(1, 0, 2).reshape(S, n).T
+    rhs = ne.g_shared - Yf @ ne.g_pose.reshape(n)
     return 0.5 * (Sred + Sred.T), rhs, Vinv
 
 
