@@ -25,7 +25,6 @@ import functools
 from typing import ClassVar
 
 import numpy as np
-from numpy.polynomial import polynomial as P
 
 from camcal.models._solve import smallest_positive_root
 from camcal.models.base import PerspectiveModel, register
@@ -89,14 +88,27 @@ def tilt_matrix(tau_x: float, tau_y: float, derivatives: bool = False):
     return T, dT_dx, dT_dy
 
 
+# Polynomials as low-order-first coefficient arrays; products are np.convolve (numpy.polynomial
+# would cost a command-line run its import for three one-line operations).
+def _poly_der(c: np.ndarray) -> np.ndarray:
+    return c[1:] * np.arange(1, c.size)
+
+
+def _poly_add(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros(max(a.size, b.size))
+    out[:a.size] += a
+    out[:b.size] += b
+    return out
+
+
 @functools.lru_cache(maxsize=64)
 def _fold_radius(k1, k2, k3, k4, k5, k6) -> float:
     num = np.array([1.0, k1, k2, k3])
     den = np.array([1.0, k4, k5, k6])
     # d (r c(r^2)) / dr = Q(u) / den(u)^2 with u = r^2 and
     # Q = num den + 2 u (num' den - num den'); the radial map folds where Q first vanishes.
-    cross = P.polysub(P.polymul(P.polyder(num), den), P.polymul(num, P.polyder(den)))
-    Q = P.polyadd(P.polymul(num, den), P.polymul([0.0, 2.0], cross))
+    cross = _poly_add(np.convolve(_poly_der(num), den), -np.convolve(num, _poly_der(den)))
+    Q = _poly_add(np.convolve(num, den), np.convolve([0.0, 2.0], cross))
     u = min(smallest_positive_root(Q), smallest_positive_root(den))
     return float(np.sqrt(u))
 
