@@ -634,7 +634,9 @@ def solve(
                           + np.sum(dv * (ne.g_pose + mu * d_pose * dv)))
             z_new = z + dz
             R_new, t_new = retract_poses(R, t, dv)
-            if first_trial and settled and pred <= ftol * cost and _final_step(
+            admissible = bool(np.all(np.isfinite(z_new)) and np.all(np.isfinite(dv))) and (
+                feasible is None or feasible(z_new))
+            if admissible and first_trial and settled and pred <= ftol * cost and _final_step(
                     problem, z_new, R_new, t_new, used, all_used, loss, cost, ftol, final):
                 # The last step of a converged solve: the step taken as always, but only its
                 # residuals computed. The solve ends where it always did; the Jacobian and the
@@ -645,8 +647,7 @@ def solve(
                 status = "cost"
                 break
             first_trial = False
-            if not (np.all(np.isfinite(z_new)) and np.all(np.isfinite(dv))) or (
-                    feasible is not None and not feasible(z_new)):
+            if not admissible:
                 # a non-finite step, or outside a parameter's bounds: rejected like a step that
                 # raises the cost, so the damping grows and the step shrinks back inside
                 ok = False
