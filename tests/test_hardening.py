@@ -680,3 +680,39 @@ def test_json_written_files_are_strict(tmp_path):
     json.loads(text)  # NaN dropped, valid JSON
     with pytest.raises(FormatError, match="non-finite"):
         io.dumps_camera(io.CameraFile(CAM, rms=float("inf")), "json")
+
+
+@pytest.mark.parametrize("how", ["script", "module"])
+def test_the_command_ends_with_its_exit_code_and_all_of_its_output(tmp_path, how, capsys,
+                                                                    monkeypatch):
+    """The command leaves without the interpreter's teardown (camcal.cli.entry): what it
+    buffered must still arrive whole, its files be complete, its exit code be the one main()
+    returned."""
+    from camcal.cli import main
+
+    exe = Path(sys.executable).with_name("camcal")
+    cmd = [str(exe)] if how == "script" and exe.exists() else [sys.executable, "-m",
+                                                               "camcal.cli"]
+    # buffered output, as on a user's machine (a sandbox may set PYTHONUNBUFFERED)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    env["COLUMNS"] = "100"
+    monkeypatch.setenv("COLUMNS", "100")
+    cam = tmp_path / "cam.yaml"
+    camcal.save_camera(CAM, cam)
+    for args in (["show", str(cam)], ["show", str(cam), "--json"],
+                 ["convert", str(cam), "--to", "opencv", "-o", "-"]):
+        assert main(args) == 0
+        expected = capsys.readouterr().out
+        assert len(expected) > 200
+        full = subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=120,
+                              env=env)
+        assert full.returncode == 0
+        assert full.stdout == expected
+    bad = subprocess.run([*cmd, "calibrate", "--corners", str(tmp_path / "missing.json")],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "does not exist" in bad.stderr
+    out = tmp_path / "cam.json"
+    conv = subprocess.run([*cmd, "convert", str(cam), "--to", "native", "-o", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert conv.returncode == 0, conv.stderr
+    assert camcal.load_camera(out).params.tolist() == CAM.params.tolist()

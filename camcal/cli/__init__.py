@@ -130,6 +130,30 @@ def _silence_stdout() -> None:
         pass
 
 
+def entry() -> None:
+    """The ``camcal`` command: :func:`main`, then leave without the interpreter's teardown.
+
+    When a command has finished, its files are written and closed and nothing camcal starts
+    is still running (no threads, no exit handlers); what remains is the interpreter tearing
+    down NumPy, OpenCV, PyYAML and rich module by module, about 30 ms of a calibration from 13
+    images. So the buffered output is flushed and the process ends with the exit code at once.
+    (:func:`main` itself returns, for callers inside Python.)
+    """
+    code = main()
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader left after main's own flush: end as main does then
+        _silence_stdout()
+        code = code or EXIT_CLOSED_PIPE
+    except (OSError, ValueError):
+        pass
+    try:
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+    os._exit(code)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 ok, 2 bad input, 1 calibration failed)."""
     debug = bool(os.environ.get("CAMCAL_DEBUG"))

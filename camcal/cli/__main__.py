@@ -1,7 +1,5 @@
 """``python -m camcal.cli``: the same as the ``camcal`` command."""
 
-import sys
+from camcal.cli import entry
 
-from camcal.cli import main
-
-sys.exit(main())
+entry()
