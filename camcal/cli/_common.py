@@ -43,12 +43,20 @@ class _UsageError(Exception):
 
 
 def _console(stderr: bool = False):
-    from rich.console import Console
+    """rich's console on a terminal; plain text elsewhere (:mod:`camcal.cli._text`)."""
+    import sys
 
-    con = Console(stderr=stderr, highlight=False, soft_wrap=True)
-    # rich answers a closed pipe with SystemExit(1); camcal.cli.main ends quietly with 141
-    con.on_broken_pipe = _raise_broken_pipe
-    return con
+    from camcal.cli._text import console
+
+    def rich_console():
+        from rich.console import Console
+
+        con = Console(stderr=stderr, highlight=False, soft_wrap=True)
+        # rich answers a closed pipe with SystemExit(1); camcal.cli.main ends quietly with 141
+        con.on_broken_pipe = _raise_broken_pipe
+        return con
+
+    return console(sys.stderr if stderr else sys.stdout, rich_console)
 
 
 def _raise_broken_pipe() -> None:
@@ -136,7 +144,28 @@ def _parse_target(spec: str):
     return parse(spec)
 
 
+class _NoProgress:
+    """The progress bar where there is no terminal to draw it on: nothing."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def add_task(self, *args, **kwargs) -> int:
+        return 0
+
+    def update(self, *args, **kwargs) -> None:
+        return None
+
+    def advance(self, *args, **kwargs) -> None:
+        return None
+
+
 def _progress(console, label: str):
+    if not console.is_terminal:
+        return _NoProgress()
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     prog = Progress(
@@ -250,7 +279,7 @@ def _param_table(cam: Camera, std: dict | None, truth: Camera | None = None, tit
                  std_views: dict | None = None):
     """Parameters with their classical one sigma and, when given, the view-robust one (the
     honest figure on real images, where residuals are correlated within views)."""
-    from rich.table import Table
+    from camcal.cli._text import Table
 
     t = Table(title=title or None, show_edge=False, header_style="bold")
     t.add_column("parameter")

@@ -118,7 +118,7 @@ def _result_json(res, ok, notes, out, fmt, target) -> dict:
 
 
 def _print_result(con, res, ok, notes, fails) -> None:
-    from rich.table import Table
+    from camcal.cli._text import Table
 
     n_used = sum(p is not None for p in res.cam_from_board)
     con.print(

@@ -241,7 +241,7 @@ def run_rig(args) -> int:
 
 
 def _print_rig(con, res, numbers, notes) -> None:
-    from rich.table import Table
+    from camcal.cli._text import Table
 
     names = list(res.rig.names)
     con.print(f"[bold]rig of {len(names)} cameras[/], {len(numbers)} frames, rms {res.rms:.4f} px; "

@@ -56,8 +56,7 @@ def _size(cam) -> str:
 
 
 def _show_rig(args, rf) -> int:
-    from rich.table import Table
-
+    from camcal.cli._text import Table
     from camcal.geometry import so3
     from camcal.io import rig as rig_io
 
