@@ -8,7 +8,7 @@ from camcal.errors import DegenerateError, InputError
 from camcal.geometry.pose import Pose
 from camcal.linear.homography import homography
 from camcal.linear.pose import pose_from_homography
-from camcal.linear.zhang import zhang_distortion, zhang_intrinsics
+from camcal.linear.zhang import radial_from_views, zhang_distortion, zhang_intrinsics
 
 K_TRUE = np.array([[820.0, 3.5, 330.0], [0.0, 790.0, 245.0], [0.0, 0.0, 1.0]])
 K0_TRUE = np.array([[820.0, 0.0, 330.0], [0.0, 790.0, 245.0], [0.0, 0.0, 1.0]])
@@ -151,6 +151,23 @@ def test_zhang_distortion_matches_opencv_convention(scene):
         uv, _ = cv2.projectPoints(np.c_[g, np.zeros(len(g))], p.rvec, p.t, K0_TRUE, dist)
         img.append(uv.reshape(-1, 2))
     np.testing.assert_allclose(zhang_distortion(K0_TRUE, poses, [g] * 5, img), K1K2, rtol=1e-9)
+
+
+def test_the_stacked_radial_least_squares_is_zhang_distortion(scene):
+    """radial_from_views (the calibration's own start, on checked input) is the least squares
+    of zhang_distortion; both refuse points without radial spread."""
+    g, poses = scene
+    img = [project(K_TRUE, p, g, K1K2) for p in poses]
+    g3 = np.c_[g, np.zeros(len(g))]
+    R = np.stack([p.R for p in poses])
+    t = np.stack([p.t for p in poses])
+    np.testing.assert_array_equal(radial_from_views(K_TRUE, R, t, [g3] * 5, img),
+                                  zhang_distortion(K_TRUE, poses, [g] * 5, img))
+    centre = [np.tile(K_TRUE[:2, 2], (len(g), 1))] * 5
+    on_axis = [np.zeros_like(g3)] * 5  # every point on the optical axis: r = 0
+    with pytest.raises(DegenerateError, match="spread radially"):
+        radial_from_views(K_TRUE, np.tile(np.eye(3), (5, 1, 1)), np.tile([0.0, 0, 1], (5, 1)),
+                          on_axis, centre)
 
 
 def test_zhang_distortion_bad_input(scene):
