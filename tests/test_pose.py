@@ -89,3 +89,24 @@ def test_bad_input():
 
 def test_public_names():
     assert camcal.Pose is Pose
+
+
+@pytest.mark.parametrize("thin", [1e-3, 1e-5, 1e-7, 0.0])
+def test_plane_from_points_line_test_at_z0_matches_the_singular_values(thin):
+    """Points at Z = 0 are tested for a line from their 2x2 scatter matrix; the verdict is the
+    singular values' (s2 <= 1e-6 s1 is a line)."""
+    from camcal.errors import DegenerateError
+    from camcal.linear.pose import plane_from_points
+
+    rng = np.random.default_rng(3)
+    u = rng.uniform(-1, 1, 40)
+    xy = np.c_[u, 0.5 * u + thin * rng.uniform(-1, 1, 40)] @ [[0.8, 0.6], [-0.6, 0.8]] + 3.0
+    X = np.c_[xy, np.zeros(40)]
+    s = np.linalg.svd(xy - xy.mean(axis=0), compute_uv=False)
+    if s[1] <= 1e-6 * s[0]:
+        with pytest.raises(DegenerateError, match="one line"):
+            plane_from_points(X)
+    else:
+        pose = plane_from_points(X)
+        np.testing.assert_array_equal(pose.R, np.eye(3))
+        np.testing.assert_array_equal(pose.t, np.zeros(3))
