@@ -115,7 +115,13 @@ class Summary:
 
     def camera_block_cov(self, c: int, which: str = "classical"):
         """``(names, covariance)`` of camera ``c``'s free intrinsics (full-parameter
-        coordinates)."""
+        coordinates); computed once per camera and kind (the arrays are shared)."""
+        cache = self.__dict__.setdefault("_block_cov", {})
+        if (c, which) not in cache:
+            cache[(c, which)] = self._camera_block_cov(c, which)
+        return cache[(c, which)]
+
+    def _camera_block_cov(self, c: int, which: str):
         prob = self.sol.problem
         cov_z = self.unc.classical if which == "classical" else self.unc.views
         o0, o1 = prob.intr_offsets[c], prob.intr_offsets[c + 1]

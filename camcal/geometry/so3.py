@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from camcal._rows import norms
 from camcal.errors import InputError
 
 __all__ = [
@@ -56,26 +57,39 @@ def hat(v: np.ndarray) -> np.ndarray:
 
 def _coefficients(theta: np.ndarray, need: int = 4):
     """Return a = sin t / t, b = (1 - cos t) / t^2, c = a'/t, d = b'/t, stable at t -> 0;
-    only the first ``need`` of them (the rest None): the solver calls this for every step."""
+    only the first ``need`` of them (the rest None): the solver calls this for every step.
+
+    Below ``_SMALL`` the Taylor series, above it the closed forms; when every angle is on one
+    side (the usual case: a converging solver's steps are all small) only that side is
+    evaluated."""
     t2 = theta * theta
     small = theta < _SMALL
-    any_small = bool(np.any(small))
-    ts = np.where(small, 1.0, theta) if any_small else theta  # no 0/0 in a discarded branch
+    n_small = int(np.count_nonzero(small))
+    series = (
+        lambda: 1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42)),
+        lambda: 0.5 - t2 / 24 * (1 - t2 / 30 * (1 - t2 / 56)),
+        lambda: -1 / 3 + t2 / 30 - t2 * t2 / 840 + t2**3 / 45360,
+        lambda: -1 / 12 + t2 / 180 - t2 * t2 / 6720 + t2**3 / 453600,
+    )
+    if n_small == small.size:
+        return tuple(series[k]() if k < need else None for k in range(4))
+    ts = np.where(small, 1.0, theta) if n_small else theta  # no 0/0 in a discarded branch
     s, co = np.sin(ts), np.cos(ts)
-
-    def pick(series, closed):
-        return np.where(small, series(), closed) if any_small else closed
-
-    a = pick(lambda: 1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42)), s / ts)
-    b = c = d = None
-    if need >= 2:
-        b = pick(lambda: 0.5 - t2 / 24 * (1 - t2 / 30 * (1 - t2 / 56)), (1 - co) / ts**2)
-    if need >= 3:
-        c = pick(lambda: -1 / 3 + t2 / 30 - t2 * t2 / 840 + t2**3 / 45360, (ts * co - s) / ts**3)
-    if need >= 4:
-        d = pick(lambda: -1 / 12 + t2 / 180 - t2 * t2 / 6720 + t2**3 / 453600,
-                 (ts * s - 2 * (1 - co)) / ts**4)
-    return a, b, c, d
+    closed = (
+        lambda: s / ts,
+        lambda: (1 - co) / ts**2,
+        lambda: (ts * co - s) / ts**3,
+        lambda: (ts * s - 2 * (1 - co)) / ts**4,
+    )
+    out = []
+    for k in range(4):
+        if k >= need:
+            out.append(None)
+        elif n_small:
+            out.append(np.where(small, series[k](), closed[k]()))
+        else:
+            out.append(closed[k]())
+    return tuple(out)
 
 
 def rotvec_to_matrix(rvec: np.ndarray, jacobian: bool = False):
@@ -95,8 +109,24 @@ def rotvec_to_matrix(rvec: np.ndarray, jacobian: bool = False):
         ``dR[..., i, j, k] = d R[i, j] / d rvec[k]``.
     """
     r = np.asarray(rvec, dtype=np.float64)
-    theta = np.linalg.norm(r, axis=-1)
+    theta = norms(r)
     a, b, c, d = _coefficients(theta, 4 if jacobian else 2)
+    if not jacobian:
+        # K^2 = r r^T - theta^2 I, so R = (1 - b theta^2) I + a K + b r r^T: no matrix
+        # product (the solver calls this for every view at every step)
+        R = (b[..., None, None] * r[..., :, None]) * r[..., None, :]
+        diag = 1.0 - b * theta * theta
+        ar = a[..., None] * r
+        R[..., 0, 0] += diag
+        R[..., 1, 1] += diag
+        R[..., 2, 2] += diag
+        R[..., 0, 1] -= ar[..., 2]
+        R[..., 0, 2] += ar[..., 1]
+        R[..., 1, 0] += ar[..., 2]
+        R[..., 1, 2] -= ar[..., 0]
+        R[..., 2, 0] -= ar[..., 1]
+        R[..., 2, 1] += ar[..., 0]
+        return R
     K = hat(r)
     K2 = K @ K
     eye = np.eye(3)
