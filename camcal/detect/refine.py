@@ -152,29 +152,57 @@ def _neighbours(obj: np.ndarray, radius: float) -> np.ndarray:
 _RIDGE = np.eye(8) * 1e-12
 
 
-def _fit_homographies(src: np.ndarray, dst: np.ndarray, valid: np.ndarray,
-                      check: bool = True) -> np.ndarray:
-    """Batched normalised linear homography fit (Hartley & Zisserman, Alg. 4.2, with
-    ``h33 = 1`` in coordinates centred on the points): ``(m, k, 2)`` board offsets and pixels
-    with a ``(m, k)`` mask -> ``(m, 3, 3)``; with ``check``, NaN where the fit does not
-    reproduce its points (degenerate configurations)."""
+class HomographyDesign(NamedTuple):
+    """The source side of a batched homography fit (:func:`homography_design`): what depends
+    on the board offsets and the mask alone, so that fits to many point sets on the same
+    board layout share it."""
+
+    w: np.ndarray  # (m, k) 0/1 weights
+    cnt: np.ndarray  # (m,) points per fit (at least 1)
+    s: np.ndarray  # (m, k, 2) normalised board offsets
+    A: np.ndarray  # (m, 2, k, 8) the design's source columns (the last two are filled per fit)
+    Ts: np.ndarray  # (m, 3, 3) the sources' normalisation
+
+
+def homography_design(src: np.ndarray, valid: np.ndarray) -> HomographyDesign:
+    """The source side of :func:`_fit_homographies` for ``(m, k, 2)`` board offsets with a
+    ``(m, k)`` mask."""
     w = valid.astype(np.float64)
     cnt = np.maximum(w.sum(axis=1), 1.0)
-    mu = (dst * w[..., None]).sum(axis=1) / cnt[:, None]
-    sig = np.sqrt((((dst - mu[:, None]) ** 2).sum(-1) * w).sum(axis=1) / cnt) + 1e-12
     ms = (src * w[..., None]).sum(axis=1) / cnt[:, None]
     ss = np.sqrt((((src - ms[:, None]) ** 2).sum(-1) * w).sum(axis=1) / cnt) + 1e-12
     s = (src - ms[:, None]) / ss[:, None, None]
-    u = (dst - mu[:, None]) / sig[:, None, None]
     m, k = w.shape
     A = np.zeros((m, 2, k, 8))  # rows of the x and of the y equations, then stacked
     A[:, 0, :, 0:2] = s
     A[:, 0, :, 2] = 1.0
     A[:, 1, :, 3:5] = s
     A[:, 1, :, 5] = 1.0
-    A[:, 0, :, 6:8] = -u[..., 0:1] * s
-    A[:, 1, :, 6:8] = -u[..., 1:2] * s
     A *= w[:, None, :, None]
+    Ts = np.zeros((m, 3, 3))
+    Ts[:, 0, 0] = Ts[:, 1, 1] = 1.0 / ss
+    Ts[:, :2, 2] = -ms / ss[:, None]
+    Ts[:, 2, 2] = 1.0
+    return HomographyDesign(w, cnt, s, A, Ts)
+
+
+def _fit_homographies(src: np.ndarray, dst: np.ndarray, valid: np.ndarray,
+                      check: bool = True, design: HomographyDesign | None = None) -> np.ndarray:
+    """Batched normalised linear homography fit (Hartley & Zisserman, Alg. 4.2, with
+    ``h33 = 1`` in coordinates centred on the points): ``(m, k, 2)`` board offsets and pixels
+    with a ``(m, k)`` mask -> ``(m, 3, 3)``; with ``check``, NaN where the
+    fit does not reproduce its points (degenerate configurations). ``design``, when given, is
+    :func:`homography_design` of ``src`` and ``valid``."""
+    d = homography_design(src, valid) if design is None else design
+    w, cnt = d.w, d.cnt
+    mu = (dst * w[..., None]).sum(axis=1) / cnt[:, None]
+    sig = np.sqrt((((dst - mu[:, None]) ** 2).sum(-1) * w).sum(axis=1) / cnt) + 1e-12
+    u = (dst - mu[:, None]) / sig[:, None, None]
+    m, k = w.shape
+    A = d.A.copy()
+    A[:, 0, :, 6:8] = -u[..., 0:1] * d.s
+    A[:, 1, :, 6:8] = -u[..., 1:2] * d.s
+    A[..., 6:8] *= w[:, None, :, None]
     A = A.reshape(m, 2 * k, 8)
     b = (np.transpose(u, (0, 2, 1)) * w[:, None, :]).reshape(m, 2 * k, 1)
     At = np.transpose(A, (0, 2, 1))
@@ -183,15 +211,11 @@ def _fit_homographies(src: np.ndarray, dst: np.ndarray, valid: np.ndarray,
     ridge = np.trace(N, axis1=1, axis2=2)[:, None, None] * _RIDGE
     h = np.linalg.solve(N + ridge, rhs)[..., 0]
     Hn = np.concatenate([h, np.ones((m, 1))], axis=1).reshape(-1, 3, 3)
-    Ts = np.zeros((m, 3, 3))
-    Ts[:, 0, 0] = Ts[:, 1, 1] = 1.0 / ss
-    Ts[:, :2, 2] = -ms / ss[:, None]
-    Ts[:, 2, 2] = 1.0
-    Td = np.zeros_like(Ts)
+    Td = np.zeros((m, 3, 3))
     Td[:, 0, 0] = Td[:, 1, 1] = sig
     Td[:, :2, 2] = mu
     Td[:, 2, 2] = 1.0
-    H = Td @ Hn @ Ts
+    H = Td @ Hn @ d.Ts
     with np.errstate(divide="ignore", invalid="ignore"):
         H = H / H[:, 2:3, 2:3]
     bad = ~np.all(np.isfinite(H.reshape(m, -1)), axis=1)
@@ -341,21 +365,41 @@ def _window_mask(frames: LocalFrames, win: Window, R: int, margin_px: float, sel
     scale = frames.scale[sel]
     det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
     inv = (np.stack([J[:, 1, 1], -J[:, 0, 1], -J[:, 1, 0], J[:, 0, 0]], -1)
-           / det[:, None]).astype(np.float32)[:, :, None, None]
+           / det[:, None]).astype(np.float32)
+    marg = margin_px / np.maximum(scale, 1e-9)
+    half = win.half - marg
+    if win.charuco_gap is None:
+        # The window is convex, so it holds the whole grid exactly when it holds the grid's
+        # four corners, offsets (+-R, +-R), where |J^-1 d| peaks at R (|a| + |b|) for each row
+        # (a, b) of J^-1: those corners (all but steep views') skip the per-offset test. The
+        # margin, far above float32 rounding, keeps the mask the per-offset test's.
+        reach = R * (np.abs(inv[:, 0::2]) + np.abs(inv[:, 1::2])).astype(np.float64)
+        full = np.all(reach <= (half * (1.0 - 1e-5))[:, None], axis=1)
+        inside = np.ones((J.shape[0], 2 * R + 1, 2 * R + 1), bool)
+        part = np.flatnonzero(~full)
+        if part.size:
+            sx, sy = _board_offsets(inv[part], R)
+            h = half[part, None, None]
+            inside[part] = (np.abs(sx) <= h) & (np.abs(sy) <= h)
+        return inside
+    sx, sy = _board_offsets(inv, R)
+    h = half[:, None, None]
+    inside = (np.abs(sx) <= h) & (np.abs(sy) <= h)
+    tl = win.charuco_marker_tl[sel][:, None, None]
+    q_tl = (sx * sy) > 0  # top-left or bottom-right quadrant (the same colour)
+    white = np.where(tl, q_tl, ~q_tl)
+    near_edge = np.minimum(np.abs(sx), np.abs(sy)) < (win.charuco_gap - marg)[:, None, None]
+    inside &= ~white | near_edge
+    return inside
+
+
+def _board_offsets(inv: np.ndarray, R: int):
+    """Board offsets ``J^-1 d`` of the grid ``d`` in ``[-R, R]^2``: ``(sx, sy)``, each
+    ``(m, 2R+1, 2R+1)`` float32, from the rows of ``J^-1`` in ``inv`` (``(m, 4)`` float32)."""
     g = np.arange(-R, R + 1, dtype=np.float32)
     gx, gy = g[None, None, :], g[None, :, None]
-    sx = inv[:, 0] * gx + inv[:, 1] * gy  # board offsets J^-1 d of the grid, (m, 2R+1, 2R+1)
-    sy = inv[:, 2] * gx + inv[:, 3] * gy
-    marg = margin_px / np.maximum(scale, 1e-9)
-    half = (win.half - marg)[:, None, None]
-    inside = (np.abs(sx) <= half) & (np.abs(sy) <= half)
-    if win.charuco_gap is not None:
-        tl = win.charuco_marker_tl[sel][:, None, None]
-        q_tl = (sx * sy) > 0  # top-left or bottom-right quadrant (the same colour)
-        white = np.where(tl, q_tl, ~q_tl)
-        near_edge = np.minimum(np.abs(sx), np.abs(sy)) < (win.charuco_gap - marg)[:, None, None]
-        inside &= ~white | near_edge
-    return inside
+    inv = inv[:, :, None, None]
+    return inv[:, 0] * gx + inv[:, 1] * gy, inv[:, 2] * gx + inv[:, 3] * gy
 
 
 def _radius_px(frames: LocalFrames, win: Window, cap: int, sel) -> np.ndarray:
@@ -375,8 +419,14 @@ def _windows(img: np.ndarray, k: int) -> np.ndarray:
     index array per sample."""
     h, w = img.shape
     s0, s1 = img.strides
-    return np.lib.stride_tricks.as_strided(img, (h - k + 1, w - k + 1, k, k), (s0, s1, s0, s1),
-                                           writeable=False)
+    shape, strides = (h - k + 1, w - k + 1, k, k), (s0, s1, s0, s1)
+    if img.flags.c_contiguous:
+        # The array constructor on the image's buffer: a tenth of the cost of as_strided,
+        # which these small batches pay every iteration.
+        view = np.ndarray(shape, img.dtype, img, 0, strides)
+        view.flags.writeable = False
+        return view
+    return np.lib.stride_tricks.as_strided(img, shape, strides, writeable=False)
 
 
 def _samples(img: np.ndarray, c: np.ndarray, R: int):
@@ -384,28 +434,38 @@ def _samples(img: np.ndarray, c: np.ndarray, R: int):
     ``(m, 2R+1, 2R+1)``, and their validity (None when every sample is inside the image); all
     samples of a corner share its sub-pixel phase."""
     h, w = img.shape
+    m = c.shape[0]
+    n, S = 2 * R + 1, 2 * R + 2
     base = np.floor(c).astype(np.int64)
     f = (c - base).astype(np.float32)
-    lo, hi = base.min(axis=0), base.max(axis=0)
-    inside = lo[0] >= R and lo[1] >= R and hi[0] + R + 1 < w and hi[1] + R + 1 < h
+    bx, by = base[:, 0], base[:, 1]
+    inside = bx.min() >= R and by.min() >= R and bx.max() + R + 1 < w and by.max() + R + 1 < h
     if inside:
-        P = _windows(img, 2 * R + 2)[base[:, 1] - R, base[:, 0] - R].astype(np.float32)
+        P = _windows(img, S)[by - R, bx - R]
     else:
         off = np.arange(-R, R + 2)
-        ys = np.clip(base[:, 1, None] + off, 0, h - 1)
-        xs = np.clip(base[:, 0, None] + off, 0, w - 1)
-        P = img[ys[:, :, None], xs[:, None, :]].astype(np.float32)
-    # separable: along x on every row, then along y (in place: these are the hot arrays)
-    q = np.subtract(P[:, :, 1:], P[:, :, :-1])
-    q *= f[:, 0, None, None]
-    q += P[:, :, :-1]
-    value = np.subtract(q[:, 1:], q[:, :-1])
-    value *= f[:, 1, None, None]
-    value += q[:, :-1]
+        ys, xs = by[:, None] + off, bx[:, None] + off
+        P = img[np.clip(ys, 0, h - 1)[:, :, None], np.clip(xs, 0, w - 1)[:, None, :]]
+    P = P.astype(np.float32).reshape(-1)
+    # Separable: along x, then along y, each as whole-batch passes over the flat patches
+    # (element k + 1 is the right neighbour of k, k + S the one below; the values that mix
+    # the end of one row or patch with the next fall in the last row and column, which are
+    # not returned). Contiguous passes cost half of the same passes on (m, S, S - 1) slices.
+    q = np.empty(m * S * S, np.float32)
+    np.subtract(P[1:], P[:-1], out=q[:-1])
+    q[-1] = 0.0
+    qm = q.reshape(m, -1)
+    qm *= f[:, 0, None]
+    q += P
+    v = np.empty(m * S * S, np.float32)
+    np.subtract(q[S:], q[:-S], out=v[:-S])
+    v[-S:] = 0.0
+    vm = v.reshape(m, -1)
+    vm *= f[:, 1, None]
+    v += q
+    value = v.reshape(m, S, S)[:, :n, :n]
     if inside:
         return value, None
-    off = np.arange(-R, R + 2)
-    ys, xs = base[:, 1, None] + off, base[:, 0, None] + off
     iny = (ys >= 0) & (ys < h)
     inx = (xs >= 0) & (xs < w)
     vy = iny[:, :-1] & iny[:, 1:]
@@ -435,25 +495,34 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
     # r is odd and grad M even in d: the upper half of the grid (the middle row at half weight)
     # holds every mirrored pair once.
     n = 2 * R + 1
-    half_w = np.ones((R + 1, 1), np.float32)
-    half_w[R] = 0.5
-    base_w = (mask[:, : R + 1] * half_w).reshape(m, -1).astype(np.float32)
+    K = (R + 1) * n
+    base_w = mask[:, : R + 1].astype(np.float32)
+    base_w[:, R] *= 0.5
+    base_w = base_w.reshape(m, K)
     step = np.full(m, np.inf)
     for _ in range(max_iter):
         if not np.any(active):
             break
         ia = np.flatnonzero(active)
+        k = ia.size
         v, valid = _samples(img, c[ia], R)
         vf = v[:, ::-1, ::-1]
-        M = v + vf  # twice the symmetric part; its central differences are 2 grad M
-        J = np.zeros((ia.size, 2, R + 1, n), np.float32)
-        np.subtract(M[:, : R + 1, 2:], M[:, : R + 1, :-2], out=J[:, 0, :, 1:-1])
-        np.subtract(M[:, 2 : R + 2], M[:, 0:R], out=J[:, 1, 1:])
-        J = J.reshape(ia.size, 2, -1)
-        wgt = base_w[ia]
+        # Twice the symmetric part, on the rows the upper half's differences reach; its
+        # central differences are 2 grad M. The differences run along the flat rows of M
+        # (contiguous passes); those that straddle two rows land on the first and last
+        # columns, where the x-derivative is zero.
+        M = (v[:, : R + 2] + vf[:, : R + 2]).reshape(k, -1)
+        J = np.empty((k, 2, K), np.float32)
+        np.subtract(M[:, 2:K], M[:, : K - 2], out=J[:, 0, 1 : K - 1])
+        jx = J[:, 0].reshape(k, R + 1, n)
+        jx[:, :, 0] = 0.0
+        jx[:, :, -1] = 0.0
+        np.subtract(M[:, 2 * n :], M[:, : K - n], out=J[:, 1, n:])
+        J[:, 1, :n] = 0.0
+        wgt = base_w[ia] if k < m else base_w
         if valid is not None:
-            wgt = wgt * (valid & valid[:, ::-1, ::-1])[:, : R + 1].reshape(ia.size, -1)
-        r = (v[:, : R + 1] - vf[:, : R + 1]).reshape(ia.size, -1, 1)
+            wgt = wgt * (valid & valid[:, ::-1, ::-1])[:, : R + 1].reshape(k, -1)
+        r = (v[:, : R + 1] - vf[:, : R + 1]).reshape(k, -1, 1)
         Jw = J * wgt[:, None, :]
         A = np.matmul(Jw, np.transpose(J, (0, 2, 1))).astype(np.float64)
         b = np.matmul(Jw, r)[..., 0].astype(np.float64)
