@@ -61,10 +61,12 @@ from camcal.detect._serial import native
 from camcal.detect.images import Grey
 from camcal.detect.refine import (
     METHODS,
+    HomographyDesign,
     Window,
     _apply,
     _fit_homographies,
     _windows,
+    homography_design,
     refine,
 )
 from camcal.targets import AprilGrid, Charuco, Chessboard, CircleGrid, Target
@@ -207,49 +209,97 @@ def _to_full(pts: np.ndarray, sx: float, sy: float) -> np.ndarray:
 
 
 def sharpness(gray: np.ndarray, pixels: np.ndarray, r: int = 4) -> float:
-    """Median over points of max |grad I| / (max I - min I) in a ``(2r+1)^2`` patch, 1/px."""
+    """Median over points of max |grad I| / (max I - min I) in a ``(2r+1)^2`` patch, 1/px.
+
+    The gradient is ``np.gradient``'s: central differences inside the patch, one-sided on its
+    rim."""
     if pixels.shape[0] == 0:
         return float("nan")
     h, w = gray.shape
     c = np.rint(pixels).astype(np.int64)
     if c.min() >= r and c[:, 0].max() + r < w and c[:, 1].max() + r < h:
-        patch = _windows(gray, 2 * r + 1)[c[:, 1] - r, c[:, 0] - r].astype(np.float64)
+        patch = _windows(gray, 2 * r + 1)[c[:, 1] - r, c[:, 0] - r]
     else:
         off = np.arange(-r, r + 1)
         ys = np.clip(c[:, 1, None, None] + off[None, :, None], 0, h - 1)
         xs = np.clip(c[:, 0, None, None] + off[None, None, :], 0, w - 1)
-        patch = gray[ys, xs].astype(np.float64)
-    # np.gradient's differences (central inside, one-sided on the patch's rim), without its
-    # per-call overhead: the slope is the largest of |grad| over the patch.
-    gx = np.empty_like(patch)
-    gy = np.empty_like(patch)
-    gx[:, :, 1:-1] = patch[:, :, 2:] - patch[:, :, :-2]
-    gx[:, :, 1:-1] /= 2.0
-    gx[:, :, 0] = patch[:, :, 1] - patch[:, :, 0]
-    gx[:, :, -1] = patch[:, :, -1] - patch[:, :, -2]
-    gy[:, 1:-1] = patch[:, 2:] - patch[:, :-2]
-    gy[:, 1:-1] /= 2.0
-    gy[:, 0] = patch[:, 1] - patch[:, 0]
-    gy[:, -1] = patch[:, -1] - patch[:, -2]
-    slope = np.hypot(gx, gy).max(axis=(1, 2))
-    contrast = patch.max(axis=(1, 2)) - patch.min(axis=(1, 2))
+        patch = gray[ys, xs]
+    m = patch.shape[0]
+    flat = patch.reshape(m, -1)
+    contrast = flat.max(axis=1).astype(np.float64) - flat.min(axis=1)
+    if patch.dtype == np.uint8:
+        # In integers, as one difference of two gathers per sample and axis: exact, and the
+        # steepest slope is then the square root of one exact sum of squares per point
+        # (np.hypot on each sample is the costliest step of the float version, and rounds the
+        # same values).
+        plus, minus, scale = _gradient_taps(2 * r + 1)
+        p = flat.astype(np.int32)
+        d = np.take(p, plus, axis=1)
+        d -= np.take(p, minus, axis=1)
+        d *= scale
+        d *= d
+        k = flat.shape[1]
+        g2 = np.add(d[:, :k], d[:, k:]).max(axis=1)
+        slope = 0.5 * np.sqrt(g2.astype(np.float64))
+    else:
+        slope = np.hypot(*_gradient(patch.astype(np.float64))).max(axis=(1, 2))
     keep = contrast > 8
     return median(slope[keep] / contrast[keep]) if np.any(keep) else float("nan")
 
 
+@lru_cache(maxsize=4)
+def _gradient_taps(k: int):
+    """Twice np.gradient's differences on a flat ``k x k`` patch as ``scale (p[plus] -
+    p[minus])``, along x then along y: three ``(2 k^2,)`` arrays (central differences inside,
+    twice the one-sided difference on the rim)."""
+    flat = np.arange(k * k)
+    j, i = np.divmod(flat, k)  # row j, column i of each flat sample
+    plus, minus, scale = [], [], []
+    for pos, step in ((i, 1), (j, k)):
+        lo, hi = pos == 0, pos == k - 1
+        plus.append(np.where(hi, flat, flat + step))
+        minus.append(np.where(lo, flat, flat - step))
+        scale.append(np.where(lo | hi, 2, 1))
+    out = (np.concatenate(plus), np.concatenate(minus), np.concatenate(scale).astype(np.int32))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _gradient(p: np.ndarray):
+    """np.gradient of ``(m, k, k)`` float patches along x and y, without its per-call
+    overhead."""
+    gx = np.empty_like(p)
+    gy = np.empty_like(p)
+    gx[:, :, 1:-1] = p[:, :, 2:] - p[:, :, :-2]
+    gx[:, :, 1:-1] /= 2.0
+    gx[:, :, 0] = p[:, :, 1] - p[:, :, 0]
+    gx[:, :, -1] = p[:, :, -1] - p[:, :, -2]
+    gy[:, 1:-1] = p[:, 2:] - p[:, :-2]
+    gy[:, 1:-1] /= 2.0
+    gy[:, 0] = p[:, 1] - p[:, 0]
+    gy[:, -1] = p[:, -1] - p[:, -2]
+    return gx, gy
+
+
 def _bilinear(gray: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Bilinear grey levels (float64) at ``(n, 2)`` points, clamped into the image."""
     h, w = gray.shape
-    x = np.clip(p[:, 0], 0, w - 1.001)
-    y = np.clip(p[:, 1], 0, h - 1.001)
-    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    x = np.minimum(np.maximum(p[:, 0], 0), w - 1.001)
+    y = np.minimum(np.maximum(p[:, 1], 0), h - 1.001)
+    x0, y0 = np.floor(x).astype(np.intp), np.floor(y).astype(np.intp)
     fx, fy = x - x0, y - y0
-    g = gray  # index first, convert the few samples (never the whole image)
-    return (
-        g[y0, x0].astype(np.float64) * (1 - fx) * (1 - fy)
-        + g[y0, x0 + 1].astype(np.float64) * fx * (1 - fy)
-        + g[y0 + 1, x0].astype(np.float64) * (1 - fx) * fy
-        + g[y0 + 1, x0 + 1].astype(np.float64) * fx * fy
-    )
+    # index first, convert the few samples (never the whole image): the four neighbours in
+    # one gather where the image is one block of memory
+    if gray.flags.c_contiguous:
+        i = y0 * w + x0
+        g00, g01, g10, g11 = np.take(gray.reshape(-1), np.stack([i, i + 1, i + w, i + w + 1])
+                                     ).astype(np.float64)
+    else:
+        g00, g01 = gray[y0, x0].astype(np.float64), gray[y0, x0 + 1].astype(np.float64)
+        g10, g11 = gray[y0 + 1, x0].astype(np.float64), gray[y0 + 1, x0 + 1].astype(np.float64)
+    ax, ay = 1 - fx, 1 - fy
+    return g00 * ax * ay + g01 * fx * ay + g10 * ax * fy + g11 * fx * fy
 
 
 # --- chessboard: the coarse ladder ------------------------------------------------------------
@@ -527,17 +577,17 @@ def grid_continues(gray: np.ndarray, pixels: np.ndarray, t: Chessboard,
     if not contrast > 0:
         return ()
     sides = ("-x", "+x", "-y", "+y")
-    sel, src, valid, new, have = _beyond_geometry(t.cols, t.rows)
-    dst = np.where(valid[..., None], pixels[sel], 0.0)
-    H = _fit_homographies(src, dst, valid, check=False)  # board units: squares
-    diag = np.array([[0.3, 0.3], [-0.3, -0.3], [0.3, -0.3], [-0.3, 0.3]])
-    n_max = new.shape[1]
-    q = _apply(H, (new[:, :, None, :] + diag[None, None]).reshape(4, -1, 2))
-    q = q.reshape(4, n_max, 4, 2)
-    inside = have & np.all((q[..., 0] >= 1) & (q[..., 0] <= w - 2) & (q[..., 1] >= 1)
-                           & (q[..., 1] <= h - 2), axis=-1)
-    g = np.zeros((4, n_max, 4))
-    g[inside] = _bilinear(gray, q[inside].reshape(-1, 2)).reshape(-1, 4)
+    geo = _beyond_geometry(t.cols, t.rows)
+    dst = np.where(geo.valid[..., None], pixels[geo.sel], 0.0)
+    H = _fit_homographies(geo.src, dst, geo.valid, check=False, design=geo.design)  # squares
+    n_max = geo.new.shape[1]
+    q = _apply(H, geo.probes).reshape(4, n_max, 4, 2)
+    inside = geo.have & np.all((q[..., 0] >= 1) & (q[..., 0] <= w - 2) & (q[..., 1] >= 1)
+                               & (q[..., 1] <= h - 2), axis=-1)
+    # every probe sampled (those of points off the image at a pixel inside, then zeroed):
+    # cheaper than selecting the points inside first
+    q = np.where(inside[..., None, None], q, 1.0)
+    g = np.where(inside[..., None], _bilinear(gray, q.reshape(-1, 2)).reshape(4, n_max, 4), 0.0)
     x = np.abs(g[..., 0] + g[..., 1] - g[..., 2] - g[..., 3]) / 2.0
     asym = np.abs(g[..., 0] - g[..., 1]) + np.abs(g[..., 2] - g[..., 3])
     score = (x - asym) / contrast
@@ -553,8 +603,23 @@ def grid_continues(gray: np.ndarray, pixels: np.ndarray, t: Chessboard,
     return tuple(side for side, yes in zip(sides, ok, strict=True) if yes)
 
 
+class _Beyond(NamedTuple):
+    """Per side of a grid (``-x, +x, -y, +y``), what :func:`grid_continues` needs."""
+
+    sel: np.ndarray  # (4, 3 n) indices of the three outermost lines of corners
+    src: np.ndarray  # (4, 3 n, 2) their board positions (squares)
+    valid: np.ndarray  # (4, 3 n) which entries are used
+    new: np.ndarray  # (4, n, 2) board positions of the next line beyond
+    have: np.ndarray  # (4, n) which entries are used
+    design: HomographyDesign  # of src and valid
+    probes: np.ndarray  # (4, 4 n, 2) the four diagonal probes around each of ``new``
+
+
+_PROBES = np.array([[0.3, 0.3], [-0.3, -0.3], [0.3, -0.3], [-0.3, 0.3]])
+
+
 @lru_cache(maxsize=16)
-def _beyond_geometry(cols: int, rows: int):
+def _beyond_geometry(cols: int, rows: int) -> _Beyond:
     """Per side of a ``cols x rows`` grid: the indices and board positions (squares) of its
     three outermost lines of corners, and the board positions of the next line beyond."""
     j, i = np.mgrid[0:rows, 0:cols]
@@ -580,9 +645,11 @@ def _beyond_geometry(cols: int, rows: int):
         line = np.stack([np.full(other, nxt), np.arange(other)], -1)
         new[k, :other] = line if along_x else line[:, ::-1]
         have[k, :other] = True
-    for a in (sel, src, valid, new, have):
+    probes = (new[:, :, None, :] + _PROBES[None, None]).reshape(4, -1, 2)
+    out = _Beyond(sel, src, valid, new, have, homography_design(src, valid), probes)
+    for a in (*out[:5], *out.design, probes):
         a.setflags(write=False)
-    return sel, src, valid, new, have
+    return out
 
 
 # --- ChArUco ----------------------------------------------------------------------------
