@@ -41,6 +41,7 @@ dropped (NaN, with a reason) when that fails too.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import NamedTuple
 
 import cv2
@@ -407,7 +408,7 @@ def _radius_px(frames: LocalFrames, win: Window, cap: int, sel) -> np.ndarray:
     J = np.abs(frames.J[sel])
     r = win.half * np.maximum(J[:, 0, 0] + J[:, 0, 1], J[:, 1, 0] + J[:, 1, 1])
     r = np.where(np.isfinite(r), r, 2.0)
-    return np.clip(np.ceil(r), 2, cap).astype(int)
+    return np.minimum(np.maximum(np.ceil(r), 2), cap).astype(int)
 
 
 # --- bilinear patches --------------------------------------------------------------------------
@@ -620,8 +621,15 @@ def _subpix(img, c0, hw):
 def _classes(radius: np.ndarray, cap: int) -> np.ndarray:
     """Round each half-size up to one of three classes (the mask trims each corner's window
     to its own size), so an image costs at most three vectorised batches."""
-    edges = np.array(sorted({min(4, cap), min(8, cap), cap}))
+    edges = _class_edges(cap)
     return edges[np.searchsorted(edges, np.minimum(radius, cap))]
+
+
+@lru_cache(maxsize=8)
+def _class_edges(cap: int) -> np.ndarray:
+    edges = np.array(sorted({min(4, cap), min(8, cap), cap}))
+    edges.setflags(write=False)
+    return edges
 
 
 def _run(method, img, c0, frames, win, cap, margin_px, sel):
@@ -629,10 +637,17 @@ def _run(method, img, c0, frames, win, cap, margin_px, sel):
     if method == "subpix":
         hw = _subpix_half_windows(frames, win, cap, sel)
         return _subpix(img, c0, hw)
+    radius = _classes(_radius_px(frames, win, cap, sel), cap)
+    classes = sorted(set(radius.tolist()))
+    if len(classes) == 1:  # the usual case: one batch, no index copies
+        R = int(classes[0])
+        mask = _window_mask(frames, win, R, margin_px, sel)
+        if method == "symmetry":
+            return _symmetry(img, c0, mask, R)
+        return _saddle(img, c0, mask, R, frames.scale[sel])
     out = c0.astype(np.float64).copy()
     conv = np.zeros(len(sel), bool)
-    radius = _classes(_radius_px(frames, win, cap, sel), cap)
-    for R in sorted(set(radius.tolist())):  # a few size classes, each one vectorised batch
+    for R in classes:  # a few size classes, each one vectorised batch
         k = np.flatnonzero(radius == R)
         mask = _window_mask(frames, win, int(R), margin_px, sel[k])
         if method == "symmetry":
@@ -690,11 +705,11 @@ def refine(
     n = pixels.shape[0]
     out = np.full((n, 2), np.nan)
     notes: list[tuple[int, str]] = []
-    fin = np.all(np.isfinite(pixels), axis=1)
-    if not np.any(fin):
+    fin = np.isfinite(pixels).all(axis=1)
+    if not fin.any():
         return out, notes
     nb = neighbours(obj, win.radius)
-    whole = grid is not None and bool(np.all(fin)) and grid[0] >= 3 and grid[1] >= 3
+    whole = grid is not None and bool(fin.all()) and grid[0] >= 3 and grid[1] >= 3
     frames = _grid_frames(pixels, grid, win.pitch) if whole else local_frames(pixels, obj, nb)
     sel = np.flatnonzero(fin)
     ref, conv = _run(method, img, pixels[sel], frames, win, max_window, margin_px, sel)
@@ -742,15 +757,18 @@ def _grid_frames(pixels: np.ndarray, grid: tuple[int, int], pitch: float) -> Loc
     on the border): the affine fit of a corner's 3x3 neighbourhood, to first order."""
     rows, cols = grid
     P = pixels.reshape(rows, cols, 2)
-    gx = np.empty_like(P)
-    gy = np.empty_like(P)
-    gx[:, 1:-1] = 0.5 * (P[:, 2:] - P[:, :-2])
-    gx[:, 0] = P[:, 1] - P[:, 0]
-    gx[:, -1] = P[:, -1] - P[:, -2]
-    gy[1:-1] = 0.5 * (P[2:] - P[:-2])
-    gy[0] = P[1] - P[0]
-    gy[-1] = P[-1] - P[-2]
-    J = np.stack([gx, gy], axis=-1).reshape(-1, 2, 2) / pitch
+    J = np.empty((rows, cols, 2, 2))  # [..., :, 0]: along the rows (x), [..., :, 1]: along y
+    gx, gy = J[..., 0], J[..., 1]
+    np.subtract(P[:, 2:], P[:, :-2], out=gx[:, 1:-1])
+    gx[:, 1:-1] *= 0.5
+    np.subtract(P[:, 1], P[:, 0], out=gx[:, 0])
+    np.subtract(P[:, -1], P[:, -2], out=gx[:, -1])
+    np.subtract(P[2:], P[:-2], out=gy[1:-1])
+    gy[1:-1] *= 0.5
+    np.subtract(P[1], P[0], out=gy[0])
+    np.subtract(P[-1], P[-2], out=gy[-1])
+    J = J.reshape(-1, 2, 2)
+    J /= pitch
     det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
     ok = np.abs(det) > 0
     H = np.zeros((J.shape[0], 3, 3))
@@ -788,17 +806,21 @@ def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid
     can hide each other: so the check is repeated without the corners it rejected until it
     rejects no more.
     """
-    why = _verdicts(ref, start, conv, square_px[sel], np.full_like(ref, np.nan), max_move, shape)
+    why = _verdicts(ref, start, conv, square_px[sel], None, max_move, shape)
     bad = {int(sel[k]): w for k, w in enumerate(why) if w}
-    out[list(bad)] = np.nan
+    if bad:
+        out[list(bad)] = np.nan
     for _ in range(4):
-        keep = np.flatnonzero(np.all(np.isfinite(out[sel]), axis=1))
+        keep = np.flatnonzero(np.isfinite(out[sel]).all(axis=1))
         if grid is not None and keep.size == out.shape[0]:
-            pred = _grid_predict(out, grid)
+            # the whole grid (sel and keep are every corner)
+            d = out - _grid_predict(out, grid)
+            sq = square_px
         else:
             pred = predict_from_neighbours(out, obj, nb, affine=True)[sel[keep]]
-        off = np.linalg.norm(out[sel[keep]] - pred, axis=1)
-        sq = square_px[sel[keep]]
+            d = out[sel[keep]] - pred
+            sq = square_px[sel[keep]]
+        off = _norms(d)
         astray = np.flatnonzero(np.isfinite(off) & (off > _MAX_OFF * sq))
         if astray.size == 0:
             break
@@ -810,20 +832,32 @@ def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid
     return bad
 
 
+def _norms(d: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(d, axis=1)`` of ``(n, 2)`` vectors (the same sum of squares and root,
+    without its per-call overhead)."""
+    return np.sqrt((d * d).sum(axis=1))
+
+
 def _verdicts(ref, start, conv, square_px, pred, max_move, shape) -> list[str]:
-    """Per corner, why its refinement is not accepted (empty string: accepted)."""
+    """Per corner, why its refinement is not accepted (empty string: accepted); ``pred``:
+    where its neighbours put it, or None (no such check)."""
     h, w = shape
     sq = np.maximum(square_px, 1e-9)
-    moved = np.linalg.norm(ref - start, axis=1)
-    off = np.linalg.norm(ref - pred, axis=1)
+    moved = _norms(ref - start)
     with np.errstate(invalid="ignore"):
-        gone = ~np.all(np.isfinite(ref), axis=1) | ~(
-            (ref[:, 0] >= 0) & (ref[:, 0] <= w - 1) & (ref[:, 1] >= 0) & (ref[:, 1] <= h - 1))
+        # NaN fails every comparison: a corner lost to NaN has left the image too
+        x, y = ref[:, 0], ref[:, 1]
+        gone = ~((x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1))
         still = moved == 0.0
         far = moved > max_move * sq
-        astray = np.isfinite(off) & (off > _MAX_OFF * sq)
-    bad = gone | still | far | ~conv | astray
+        bad = gone | still | far | ~conv
+        if pred is not None:
+            off = _norms(ref - pred)
+            astray = np.isfinite(off) & (off > _MAX_OFF * sq)
+            bad |= astray
     out = [""] * ref.shape[0]
+    if not bad.any():
+        return out
     for k in np.flatnonzero(bad):  # strings for the failures only
         if gone[k]:
             out[k] = "left the image"
