@@ -328,3 +328,54 @@ def test_the_detection_lock_is_released_around_native_calls_only():
     ok, th = other_enters(5.0)
     th.join(5.0)
     assert ok
+
+
+def test_an_image_takes_the_detection_lock_when_its_numpy_part_begins():
+    """camcal.detect._serial: inside scope() the lock is free until hold(), then held (free
+    around native() calls) until the scope ends, also through an error; hold() outside a
+    scope does nothing; serial() inside a held scope keeps it held."""
+    import threading
+
+    from camcal.detect._serial import hold, native, scope, serial
+
+    def other_enters(timeout):
+        entered = threading.Event()
+
+        def run():
+            with serial():
+                entered.set()
+
+        th = threading.Thread(target=run)
+        th.start()
+        return entered.wait(timeout), th
+
+    hold()  # outside a scope: nothing
+    ok, th = other_enters(5.0)
+    th.join(5.0)
+    assert ok
+    with scope():
+        ok, th = other_enters(5.0)  # the image's detectors run without the lock
+        th.join(5.0)
+        assert ok
+        hold()
+        with serial():  # already held: the block neither takes nor gives it back
+            pass
+        ok, th = other_enters(0.2)
+        assert not ok
+        with native():
+            th.join(5.0)
+            assert not th.is_alive()
+        hold()  # idempotent
+        ok, th = other_enters(0.2)
+        assert not ok
+    th.join(5.0)  # the scope's end gave it back
+    assert not th.is_alive()
+    with pytest.raises(RuntimeError):
+        with scope():
+            with serial():
+                hold()  # asked inside a serial() block: kept until the scope ends
+            ok, th = other_enters(0.2)
+            assert not ok
+            raise RuntimeError("boom")
+    th.join(5.0)
+    assert not th.is_alive()

@@ -57,7 +57,7 @@ import cv2
 import numpy as np
 
 from camcal._stats import median
-from camcal.detect._serial import native
+from camcal.detect._serial import hold, native
 from camcal.detect.images import Grey
 from camcal.detect.refine import (
     METHODS,
@@ -478,6 +478,7 @@ def _chessboard_window(t: Chessboard) -> Window:
 def _find_chessboard(img: Grey, t: Chessboard, opt: FinderOptions) -> Found:
     win = _chessboard_window(t)
     for coarse, _ in _ladder(img.u8, t, opt):
+        hold()  # the numpy part of this image begins (camcal.detect._serial)
         P = coarse.reshape(t.rows, t.cols, 2)
         g = _cell_greys(img.u8, P)
         contrast = _is_chessboard(g)
@@ -685,6 +686,7 @@ def _find_charuco(img: Grey, t: Charuco, opt: FinderOptions) -> Found:
     detector = _charuco_detector(t.spec)
     with native():
         corners, ids, _, mids = detector.detectBoard(small)
+    hold()
     if ids is None or len(ids) == 0:
         nm = 0 if mids is None else len(mids)
         return _none(f"no ChArUco corners found ({nm} markers of {t.dictionary} seen)")
@@ -756,6 +758,7 @@ def _find_aprilgrid(img: Grey, t: AprilGrid, opt: FinderOptions) -> Found:
     detector = _april_detector()
     with native():
         corners, tag_ids, _ = detector.detectMarkers(small)
+    hold()
     if tag_ids is None or len(tag_ids) == 0:
         return _none("no tag36h11 tags found")
     tag_ids = np.asarray(tag_ids, dtype=np.int64).reshape(-1)
@@ -847,6 +850,7 @@ def _find_circles(img: Grey, t: CircleGrid, opt: FinderOptions) -> Found:
             break
     if not found:
         return _none(f"no {t.cols}x{t.rows} circle grid found")
+    hold()
     pts = _to_full(np.asarray(centres, dtype=np.float64).reshape(-1, 2), sx, sy)
     ex = pts[t.cols - 1] - pts[0]
     ey = pts[-t.cols] - pts[0]

@@ -14,7 +14,9 @@ hard crash inside OpenCV ends the whole process, as in any script calling OpenCV
 The numpy part of each detection runs under one lock, released around OpenCV's detectors and
 resizes (:mod:`camcal.detect._serial`): two threads interleaving many short numpy operations
 pass the GIL back and forth at each of them, which made each image of 1280x960 take about
-twice as long on two threads as on one.
+twice as long on two threads as on one. An image takes the lock only when its finder has
+found a board and its refinement begins, and keeps it to the end of the image, so that one
+image's detectors run while the other's numpy part does.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import cv2
 import numpy as np
 
 from camcal._stats import median
-from camcal.detect._serial import serial
+from camcal.detect._serial import hold, scope
 from camcal.detect.detection import Detection
 from camcal.detect.finders import FinderOptions, find, sharpness
 from camcal.detect.images import as_detection_image, read_detection_image
@@ -67,7 +69,7 @@ def detect_one(image, target, source=0, options: FinderOptions | None = None, *,
     if img is None:
         return Detection(source, None, ok=False, reason=reason, target=t.spec,
                          seconds=time.perf_counter() - t0)
-    with serial():  # see camcal.detect._serial: one image's numpy part at a time
+    with scope():  # see camcal.detect._serial: one image's numpy part at a time
         return _detect_grey(img, t, source, options, t0)
 
 
@@ -82,6 +84,7 @@ def _detect_grey(img, t, source, options, t0) -> Detection:
     if r.ids is None:
         return Detection(source, size, ok=False, reason=r.reason, target=t.spec,
                          seconds=time.perf_counter() - t0)
+    hold()  # held since the finder's numpy part began, in the usual case
     return Detection(
         source,
         size,
