@@ -462,8 +462,7 @@ def _canonical_order(P: np.ndarray, g: np.ndarray, t: Chessboard) -> np.ndarray:
     if ex[0] * ey[1] - ex[1] * ey[0] < 0:
         idx, g = idx[:, ::-1], g[:, ::-1]
     if (t.cols + t.rows) % 2 == 1:
-        j, i = np.mgrid[0 : t.rows - 1, 0 : t.cols - 1]
-        black = (i + j) % 2 == 0
+        black = _parity(g.shape)
         if g[black].mean() > g[~black].mean():
             idx = idx[::-1, ::-1]
     return idx.ravel()
@@ -507,12 +506,24 @@ def _is_chessboard(g: np.ndarray, min_contrast: float = 10.0) -> float:
     along the board's edge, whose cells are not alternately black and white. Returns the
     contrast between the classes, or 0 when it is not a chessboard."""
     even = _parity(g.shape)
-    a, b = median(g[even]), median(g[~even])
-    if abs(a - b) < min_contrast:
+    a, b = _sorted_median(g[even]), _sorted_median(g[~even])
+    if not abs(a - b) >= min_contrast:  # NaN (no cells of a class, or NaN greys): not one
         return 0.0
     mid = 0.5 * (a + b)
-    right = np.where(even, (g - mid) * (a - mid) > 0, (g - mid) * (b - mid) > 0)
-    return abs(a - b) if np.mean(right) >= 0.9 else 0.0
+    d = g - mid
+    right = np.where(even, d * (a - mid) > 0, d * (b - mid) > 0)
+    return abs(a - b) if right.sum() / right.size >= 0.9 else 0.0
+
+
+def _sorted_median(a: np.ndarray) -> float:
+    """The median of a few values, as camcal._stats.median (NaN if any is NaN or none)."""
+    if a.size == 0:
+        return float("nan")
+    s = np.sort(a.reshape(-1))  # NaN sort last
+    if np.isnan(s[-1]):
+        return float("nan")
+    k = s.size // 2
+    return float(s[k] if s.size % 2 else 0.5 * (s[k - 1] + s[k]))
 
 
 @lru_cache(maxsize=16)

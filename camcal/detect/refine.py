@@ -430,22 +430,24 @@ def _windows(img: np.ndarray, k: int) -> np.ndarray:
     return np.lib.stride_tricks.as_strided(img, shape, strides, writeable=False)
 
 
-def _samples(img: np.ndarray, c: np.ndarray, R: int):
+def _samples(img: np.ndarray, c: np.ndarray, R: int, windows: np.ndarray | None = None):
     """Bilinear values (float32) on the grid ``c + d``, ``d`` in ``[-R, R]^2`` whole pixels,
     ``(m, 2R+1, 2R+1)``, and their validity (None when every sample is inside the image); all
-    samples of a corner share its sub-pixel phase."""
+    samples of a corner share its sub-pixel phase. ``windows``: ``_windows(img, 2R + 2)``, when
+    the caller has it."""
     h, w = img.shape
     m = c.shape[0]
     n, S = 2 * R + 1, 2 * R + 2
     base = np.floor(c).astype(np.int64)
     f = (c - base).astype(np.float32)
-    bx, by = base[:, 0], base[:, 1]
-    inside = bx.min() >= R and by.min() >= R and bx.max() + R + 1 < w and by.max() + R + 1 < h
+    corner = base - R  # each patch's top-left pixel
+    hi = corner.max(axis=0)
+    inside = corner.min() >= 0 and hi[0] <= w - S and hi[1] <= h - S
     if inside:
-        P = _windows(img, S)[by - R, bx - R]
+        P = (_windows(img, S) if windows is None else windows)[corner[:, 1], corner[:, 0]]
     else:
-        off = np.arange(-R, R + 2)
-        ys, xs = by[:, None] + off, bx[:, None] + off
+        off = np.arange(S)
+        ys, xs = corner[:, 1, None] + off, corner[:, 0, None] + off
         P = img[np.clip(ys, 0, h - 1)[:, :, None], np.clip(xs, 0, w - 1)[:, None, :]]
     P = P.astype(np.float32).reshape(-1)
     # Separable: along x, then along y, each as whole-batch passes over the flat patches
@@ -489,9 +491,8 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
     three steps from a start within the window; ``tol`` (pixels) ends it once a step is that
     small, the next being smaller by orders of magnitude.
     """
-    c = c0.astype(np.float64).copy()
+    c = c0.astype(np.float64)  # a copy
     m = c.shape[0]
-    active = np.ones(m, bool)
     conv = np.zeros(m, bool)
     # r is odd and grad M even in d: the upper half of the grid (the middle row at half weight)
     # holds every mirrored pair once.
@@ -501,12 +502,14 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
     base_w[:, R] *= 0.5
     base_w = base_w.reshape(m, K)
     step = np.full(m, np.inf)
+    windows = _windows(img, n + 1)
+    ia = np.arange(m)  # the corners still iterating, in order
     for _ in range(max_iter):
-        if not np.any(active):
-            break
-        ia = np.flatnonzero(active)
         k = ia.size
-        v, valid = _samples(img, c[ia], R)
+        if k == 0:
+            break
+        every = k == m
+        v, valid = _samples(img, c if every else c[ia], R, windows)
         vf = v[:, ::-1, ::-1]
         # Twice the symmetric part, on the rows the upper half's differences reach; its
         # central differences are 2 grad M. The differences run along the flat rows of M
@@ -520,7 +523,7 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
         jx[:, :, -1] = 0.0
         np.subtract(M[:, 2 * n :], M[:, : K - n], out=J[:, 1, n:])
         J[:, 1, :n] = 0.0
-        wgt = base_w[ia] if k < m else base_w
+        wgt = base_w if every else base_w[ia]
         if valid is not None:
             wgt = wgt * (valid & valid[:, ::-1, ::-1])[:, : R + 1].reshape(k, -1)
         r = (v[:, : R + 1] - vf[:, : R + 1]).reshape(k, -1, 1)
@@ -528,23 +531,29 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
         A = np.matmul(Jw, np.transpose(J, (0, 2, 1))).astype(np.float64)
         b = np.matmul(Jw, r)[..., 0].astype(np.float64)
         axx, axy, ayy = A[:, 0, 0], A[:, 0, 1], A[:, 1, 1]
-        # dr/dc = 2 grad M = (central difference of 2M) / 2: the step is -2 A^-1 b.
+        # dr/dc = 2 grad M = (central difference of 2M) / 2: the step is -2 A^-1 b, by
+        # Cramer's rule on both axes at once: (ayy bx - axy by, axx by - axy bx) / det.
         det = axx * ayy - axy * axy
         good = det > 1e-9 * (axx + ayy) ** 2 + 1e-300
+        num = A[:, (1, 0), (1, 0)] * b - axy[:, None] * b[:, ::-1]
         with np.errstate(divide="ignore", invalid="ignore"):
-            sx = np.where(good, -2.0 * (ayy * b[:, 0] - axy * b[:, 1]) / det, 0.0)
-            sy = np.where(good, -2.0 * (axx * b[:, 1] - axy * b[:, 0]) / det, 0.0)
-        st = np.hypot(sx, sy)
-        lim = np.minimum(1.0, 1.0 / np.maximum(st, 1e-300))  # at most 1 px per step
-        c[ia, 0] += sx * lim
-        c[ia, 1] += sy * lim
-        step[ia] = st
-        done = (st < tol) | ~good
-        conv[ia] = good & (st < tol)
-        active[ia[done]] = False
+            d = np.where(good[:, None], -2.0 * num / det[:, None], 0.0)
+        st = np.hypot(d[:, 0], d[:, 1])
+        d *= np.minimum(1.0, 1.0 / np.maximum(st, 1e-300))[:, None]  # at most 1 px per step
+        small = st < tol
+        if every:
+            c += d
+            step = st
+            conv = good & small
+        else:
+            c[ia] += d
+            step[ia] = st
+            conv[ia] = good & small
+        ia = ia[good & ~small]
     # Bilinear interpolation makes the cost piecewise smooth: a corner still taking steps of
     # a hundredth of a pixel after max_iter has settled as well as the image allows.
-    conv |= active & (step < 0.01)
+    if ia.size:
+        conv[ia] |= step[ia] < 0.01
     return c, conv
 
 
