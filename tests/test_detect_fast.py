@@ -134,9 +134,11 @@ def test_integer_sharpness_equals_the_float_definition(r):
         px[:, 1] = np.clip(px[:, 1], -2, 52)
         ref = _sharpness_reference(g, px, r)
         got = sharpness(g, px, r)
-        assert got == ref or (np.isnan(got) and np.isnan(ref)), (trial, got, ref)
+        # the integer path takes one correctly rounded square root where np.hypot may be a
+        # unit in the last place off: equal to within that
+        np.testing.assert_allclose(got, ref, rtol=4e-16, err_msg=f"trial {trial}")
         as_float = sharpness(g.astype(np.float32), px, r)  # the float path
-        assert as_float == got or (np.isnan(as_float) and np.isnan(got))
+        np.testing.assert_allclose(as_float, got, rtol=4e-16)
 
 
 def test_homography_fit_with_a_cached_design_equals_the_plain_fit():

@@ -594,25 +594,27 @@ def grid_continues(gray: np.ndarray, pixels: np.ndarray, t: Chessboard,
     H = _fit_homographies(geo.src, dst, geo.valid, check=False, design=geo.design)  # squares
     n_max = geo.new.shape[1]
     q = _apply(H, geo.probes).reshape(4, n_max, 4, 2)
-    inside = geo.have & np.all((q[..., 0] >= 1) & (q[..., 0] <= w - 2) & (q[..., 1] >= 1)
-                               & (q[..., 1] <= h - 2), axis=-1)
+    inside = geo.have & ((q >= 1) & (q <= (w - 2, h - 2))).all(axis=(2, 3))
     # every probe sampled (those of points off the image at a pixel inside, then zeroed):
     # cheaper than selecting the points inside first
     q = np.where(inside[..., None, None], q, 1.0)
     g = np.where(inside[..., None], _bilinear(gray, q.reshape(-1, 2)).reshape(4, n_max, 4), 0.0)
     x = np.abs(g[..., 0] + g[..., 1] - g[..., 2] - g[..., 3]) / 2.0
-    asym = np.abs(g[..., 0] - g[..., 1]) + np.abs(g[..., 2] - g[..., 3])
+    asym = np.abs(g[..., 0::2] - g[..., 1::2]).sum(axis=-1)  # |g0 - g1| + |g2 - g3|
     score = (x - asym) / contrast
     # Per side, the median and the share of good points over the points inside the image
-    # (sorted with the outside ones last: the median is the middle one or two of the first n).
-    n = inside.sum(axis=1)
-    srt = np.sort(np.where(inside, score, np.inf), axis=1)
-    lo = srt[np.arange(4), np.maximum(n - 1, 0) // 2]
-    hi = srt[np.arange(4), n // 2]
-    med = np.where(n % 2 == 1, lo, (lo + hi) / 2.0)
-    share = ((score > 0.5 * min_score) & inside).sum(axis=1) / np.maximum(n, 1)
-    ok = (n >= 3) & (med > min_score) & (share >= 0.7)
-    return tuple(side for side, yes in zip(sides, ok, strict=True) if yes)
+    # (sorted with the outside ones last: the median is the middle one or two of the first n);
+    # four sides of a few points each: in Python.
+    counts = inside.sum(axis=1).tolist()
+    ranked = np.sort(np.where(inside, score, np.inf), axis=1).tolist()
+    goods = ((score > 0.5 * min_score) & inside).sum(axis=1).tolist()
+    out = []
+    for side, n, srt, good in zip(sides, counts, ranked, goods, strict=True):
+        lo, hi = srt[max(n - 1, 0) // 2], srt[n // 2]
+        med = lo if n % 2 == 1 else (lo + hi) / 2.0
+        if n >= 3 and med > min_score and good / max(n, 1) >= 0.7:
+            out.append(side)
+    return tuple(out)
 
 
 class _Beyond(NamedTuple):

@@ -160,7 +160,7 @@ class HomographyDesign(NamedTuple):
 
     w: np.ndarray  # (m, k) 0/1 weights
     cnt: np.ndarray  # (m,) points per fit (at least 1)
-    s: np.ndarray  # (m, k, 2) normalised board offsets
+    sw: np.ndarray  # (1, m, k, 2) normalised board offsets, zero where masked
     A: np.ndarray  # (m, 2, k, 8) the design's source columns (the last two are filled per fit)
     Ts: np.ndarray  # (m, 3, 3) the sources' normalisation
 
@@ -184,7 +184,7 @@ def homography_design(src: np.ndarray, valid: np.ndarray) -> HomographyDesign:
     Ts[:, 0, 0] = Ts[:, 1, 1] = 1.0 / ss
     Ts[:, :2, 2] = -ms / ss[:, None]
     Ts[:, 2, 2] = 1.0
-    return HomographyDesign(w, cnt, s, A, Ts)
+    return HomographyDesign(w, cnt, (s * w[..., None])[None], A, Ts)
 
 
 def _fit_homographies(src: np.ndarray, dst: np.ndarray, valid: np.ndarray,
@@ -197,29 +197,29 @@ def _fit_homographies(src: np.ndarray, dst: np.ndarray, valid: np.ndarray,
     d = homography_design(src, valid) if design is None else design
     w, cnt = d.w, d.cnt
     mu = (dst * w[..., None]).sum(axis=1) / cnt[:, None]
-    sig = np.sqrt((((dst - mu[:, None]) ** 2).sum(-1) * w).sum(axis=1) / cnt) + 1e-12
-    u = (dst - mu[:, None]) / sig[:, None, None]
+    e = dst - mu[:, None]
+    sig = np.sqrt(((e * e).sum(-1) * w).sum(axis=1) / cnt) + 1e-12
+    ut = np.transpose(e, (2, 0, 1)) / sig[:, None]  # (2, m, k): normalised pixels, x, y
     m, k = w.shape
     A = d.A.copy()
-    A[:, 0, :, 6:8] = -u[..., 0:1] * d.s
-    A[:, 1, :, 6:8] = -u[..., 1:2] * d.s
-    A[..., 6:8] *= w[:, None, :, None]
+    # the x and the y equations' last two columns, -u s (zero where masked)
+    A[..., 6:8] = np.transpose(-ut[..., None] * d.sw, (1, 0, 2, 3))
     A = A.reshape(m, 2 * k, 8)
-    b = (np.transpose(u, (0, 2, 1)) * w[:, None, :]).reshape(m, 2 * k, 1)
+    b = (np.transpose(ut, (1, 0, 2)) * w[:, None, :]).reshape(m, 2 * k, 1)
     At = np.transpose(A, (0, 2, 1))
     N = At @ A
     rhs = At @ b
     ridge = np.trace(N, axis1=1, axis2=2)[:, None, None] * _RIDGE
-    h = np.linalg.solve(N + ridge, rhs)[..., 0]
-    Hn = np.concatenate([h, np.ones((m, 1))], axis=1).reshape(-1, 3, 3)
+    Hn = np.ones((m, 9))
+    Hn[:, :8] = np.linalg.solve(N + ridge, rhs)[..., 0]
     Td = np.zeros((m, 3, 3))
     Td[:, 0, 0] = Td[:, 1, 1] = sig
     Td[:, :2, 2] = mu
     Td[:, 2, 2] = 1.0
-    H = Td @ Hn @ d.Ts
+    H = Td @ Hn.reshape(m, 3, 3) @ d.Ts
     with np.errstate(divide="ignore", invalid="ignore"):
         H = H / H[:, 2:3, 2:3]
-    bad = ~np.all(np.isfinite(H.reshape(m, -1)), axis=1)
+    bad = ~np.isfinite(H).all(axis=(1, 2))
     if check:
         # A fit that does not reproduce its own points (collinear or repeated points) is
         # unusable.
@@ -260,11 +260,10 @@ def _fit_affine(src: np.ndarray, dst: np.ndarray, valid: np.ndarray) -> np.ndarr
 def _apply(H: np.ndarray, s: np.ndarray) -> np.ndarray:
     """``(n, 3, 3)`` homographies on ``(n, ..., 2)`` points."""
     shp = s.shape
-    q = s.reshape(shp[0], -1, 2)
-    den = H[:, None, 2, 0] * q[..., 0] + H[:, None, 2, 1] * q[..., 1] + H[:, None, 2, 2]
-    x = (H[:, None, 0, 0] * q[..., 0] + H[:, None, 0, 1] * q[..., 1] + H[:, None, 0, 2]) / den
-    y = (H[:, None, 1, 0] * q[..., 0] + H[:, None, 1, 1] * q[..., 1] + H[:, None, 1, 2]) / den
-    return np.stack([x, y], axis=-1).reshape(shp)
+    q = s.reshape(shp[0], 1, -1, 2)
+    # the three rows at once, each as h0 x + h1 y + h2 in that order
+    t = H[:, :, 0, None] * q[..., 0] + H[:, :, 1, None] * q[..., 1] + H[:, :, 2, None]
+    return np.moveaxis(t[:, :2] / t[:, 2:], 1, -1).reshape(shp)
 
 
 def _jacobian(H: np.ndarray) -> np.ndarray:
