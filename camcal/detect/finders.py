@@ -244,7 +244,7 @@ def sharpness(gray: np.ndarray, pixels: np.ndarray, r: int = 4) -> float:
     else:
         slope = np.hypot(*_gradient(patch.astype(np.float64))).max(axis=(1, 2))
     keep = contrast > 8
-    return median(slope[keep] / contrast[keep]) if np.any(keep) else float("nan")
+    return _sorted_median(slope[keep] / contrast[keep]) if keep.any() else float("nan")
 
 
 @lru_cache(maxsize=4)

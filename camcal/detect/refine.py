@@ -374,13 +374,14 @@ def _window_mask(frames: LocalFrames, win: Window, R: int, margin_px: float, sel
         # (a, b) of J^-1: those corners (all but steep views') skip the per-offset test. The
         # margin, far above float32 rounding, keeps the mask the per-offset test's.
         reach = R * (np.abs(inv[:, 0::2]) + np.abs(inv[:, 1::2])).astype(np.float64)
-        full = np.all(reach <= (half * (1.0 - 1e-5))[:, None], axis=1)
+        full = (reach <= (half * (1.0 - 1e-5))[:, None]).all(axis=1)
+        if full.all():
+            return _full_mask(J.shape[0], R)
         inside = np.ones((J.shape[0], 2 * R + 1, 2 * R + 1), bool)
         part = np.flatnonzero(~full)
-        if part.size:
-            sx, sy = _board_offsets(inv[part], R)
-            h = half[part, None, None]
-            inside[part] = (np.abs(sx) <= h) & (np.abs(sy) <= h)
+        sx, sy = _board_offsets(inv[part], R)
+        h = half[part, None, None]
+        inside[part] = (np.abs(sx) <= h) & (np.abs(sy) <= h)
         return inside
     sx, sy = _board_offsets(inv, R)
     h = half[:, None, None]
@@ -391,6 +392,30 @@ def _window_mask(frames: LocalFrames, win: Window, R: int, margin_px: float, sel
     near_edge = np.minimum(np.abs(sx), np.abs(sy)) < (win.charuco_gap - marg)[:, None, None]
     inside &= ~white | near_edge
     return inside
+
+
+@lru_cache(maxsize=8)
+def _full_mask(m: int, R: int) -> np.ndarray:
+    """The window mask of ``m`` corners whose windows hold their whole grid (read-only)."""
+    out = np.ones((m, 2 * R + 1, 2 * R + 1), bool)
+    out.setflags(write=False)
+    return out
+
+
+@lru_cache(maxsize=8)
+def _full_weights(m: int, R: int) -> np.ndarray:
+    """:func:`_symmetry`'s weights of the upper half of the grid for :func:`_full_mask`."""
+    return _half_weights(_full_mask(m, R), R)
+
+
+def _half_weights(mask: np.ndarray, R: int) -> np.ndarray:
+    """``(m, (R + 1)(2R + 1))`` float32: the mask's upper half of the grid, its middle row at
+    half weight (read-only)."""
+    w = mask[:, : R + 1].astype(np.float32)
+    w[:, R] *= 0.5
+    w = w.reshape(mask.shape[0], -1)
+    w.setflags(write=False)
+    return w
 
 
 def _board_offsets(inv: np.ndarray, R: int):
@@ -497,9 +522,7 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
     # holds every mirrored pair once.
     n = 2 * R + 1
     K = (R + 1) * n
-    base_w = mask[:, : R + 1].astype(np.float32)
-    base_w[:, R] *= 0.5
-    base_w = base_w.reshape(m, K)
+    base_w = _full_weights(m, R) if mask is _full_mask(m, R) else _half_weights(mask, R)
     step = np.full(m, np.inf)
     windows = _windows(img, n + 1)
     ia = np.arange(m)  # the corners still iterating, in order
@@ -535,8 +558,8 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
         det = axx * ayy - axy * axy
         good = det > 1e-9 * (axx + ayy) ** 2 + 1e-300
         num = A[:, (1, 0), (1, 0)] * b - axy[:, None] * b[:, ::-1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            d = np.where(good[:, None], -2.0 * num / det[:, None], 0.0)
+        # (dividing by 1 where the system is singular, whose step is zero)
+        d = np.where(good[:, None], -2.0 * num / np.where(good, det, 1.0)[:, None], 0.0)
         st = np.hypot(d[:, 0], d[:, 1])
         d *= np.minimum(1.0, 1.0 / np.maximum(st, 1e-300))[:, None]  # at most 1 px per step
         small = st < tol
@@ -815,7 +838,7 @@ def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid
     rejects no more.
     """
     why = _verdicts(ref, start, conv, square_px[sel], None, max_move, shape)
-    bad = {int(sel[k]): w for k, w in enumerate(why) if w}
+    bad = {int(sel[k]): w for k, w in enumerate(why) if w} if any(why) else {}
     if bad:
         out[list(bad)] = np.nan
     for _ in range(4):
