@@ -50,6 +50,7 @@ convention: ``u_full = k (u_small + 0.5) - 0.5``.
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -157,7 +158,7 @@ def _none(reason: str) -> Found:
 
 
 def _factor(shape, max_side: int) -> int:
-    return max(1, int(np.ceil(max(shape) / max_side)))
+    return max(1, math.ceil(max(shape) / max_side))
 
 
 def reduce(gray: np.ndarray, max_side: int, factor: int | None = None):
@@ -488,7 +489,7 @@ def _find_chessboard(img: Grey, t: Chessboard, opt: FinderOptions) -> Found:
                             opt.max_window, grid=(t.rows, t.cols))
         if len(notes) > _MAX_DROPPED * t.n_points:
             continue  # not the board: most of its "corners" are no X-junctions
-        filled = np.where(np.isfinite(pts), pts, coarse)
+        filled = np.where(np.isfinite(pts), pts, coarse) if notes else pts  # NaN: dropped
         continues = grid_continues(img.fine, filled, t, contrast=contrast)
         warnings = [why for _, why in notes]
         if continues:
@@ -935,8 +936,8 @@ def find(img, target: Target, opt: FinderOptions | None = None) -> Found:
     r = _FINDERS[type(target)](img, target, opt)
     if r.ids is None:
         return r
-    good = np.all(np.isfinite(r.pixels), axis=1)
-    ids, pts = r.ids[good], r.pixels[good]
+    good = np.isfinite(r.pixels).all(axis=1)
+    ids, pts = (r.ids, r.pixels) if good.all() else (r.ids[good], r.pixels[good])
     need = opt.min_points if target.partial_ok else max(opt.min_points, target.n_points // 2)
     if ids.size < need:
         why = f"only {ids.size} points of {target.spec} found (need {need})"

@@ -90,7 +90,7 @@ def _detect_grey(img, t, source, options, t0) -> Detection:
         size,
         ids=r.ids,
         pixels=r.pixels,
-        object_points=t.object_points[r.ids].copy(),
+        object_points=t.object_points[r.ids],  # a new array (fancy indexing)
         ok=True,
         target=t.spec,
         sharpness=_sharpness(img.u8, r.pixels, t),

@@ -361,22 +361,25 @@ def _window_mask(frames: LocalFrames, win: Window, R: int, margin_px: float, sel
     than a square the perspective differs from this first order by a fraction of the
     margin, and a linear map keeps the mask point-symmetric (``d`` and ``-d`` are both in or
     both out), as the cost needs."""
-    J = frames.J[sel]
-    scale = frames.scale[sel]
+    every = len(sel) == frames.J.shape[0]  # sel: sorted distinct indices, so all of them
+    J = frames.J if every else frames.J[sel]
+    scale = frames.scale if every else frames.scale[sel]
     det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
-    inv = (np.stack([J[:, 1, 1], -J[:, 0, 1], -J[:, 1, 0], J[:, 0, 0]], -1)
-           / det[:, None]).astype(np.float32)
     marg = margin_px / np.maximum(scale, 1e-9)
     half = win.half - marg
     if win.charuco_gap is None:
         # The window is convex, so it holds the whole grid exactly when it holds the grid's
         # four corners, offsets (+-R, +-R), where |J^-1 d| peaks at R (|a| + |b|) for each row
-        # (a, b) of J^-1: those corners (all but steep views') skip the per-offset test. The
-        # margin, far above float32 rounding, keeps the mask the per-offset test's.
-        reach = R * (np.abs(inv[:, 0::2]) + np.abs(inv[:, 1::2])).astype(np.float64)
+        # (a, b) of J^-1 = adj(J) / det: those corners (all but steep views') skip the
+        # per-offset test. The margin, far above float32 rounding, keeps the mask the
+        # per-offset test's.
+        reach = R * np.abs(J).sum(axis=1)[:, ::-1] / np.abs(det)[:, None]
         full = (reach <= (half * (1.0 - 1e-5))[:, None]).all(axis=1)
         if full.all():
             return _full_mask(J.shape[0], R)
+    inv = (np.stack([J[:, 1, 1], -J[:, 0, 1], -J[:, 1, 0], J[:, 0, 0]], -1)
+           / det[:, None]).astype(np.float32)
+    if win.charuco_gap is None:
         inside = np.ones((J.shape[0], 2 * R + 1, 2 * R + 1), bool)
         part = np.flatnonzero(~full)
         sx, sy = _board_offsets(inv[part], R)
@@ -841,8 +844,9 @@ def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid
     bad = {int(sel[k]): w for k, w in enumerate(why) if w} if any(why) else {}
     if bad:
         out[list(bad)] = np.nan
-    for _ in range(4):
-        keep = np.flatnonzero(np.isfinite(out[sel]).all(axis=1))
+    for rnd in range(4):
+        keep = (np.arange(len(sel)) if rnd == 0 and not bad
+                else np.flatnonzero(np.isfinite(out[sel]).all(axis=1)))
         if grid is not None and keep.size == out.shape[0]:
             # the whole grid (sel and keep are every corner)
             d = out - _grid_predict(out, grid)
