@@ -178,3 +178,52 @@ def test_patch_windows_view_is_the_same_for_contiguous_and_strided_images():
         assert v.shape == (src.shape[0] - 4, src.shape[1] - 4, 5, 5)
         assert not v.flags.writeable
         np.testing.assert_array_equal(v[7, 9], src[7:12, 9:14])
+
+
+def _probe_errors(cam, big, pose, i0, j0):
+    """Errors (squares) of grid_continues' probes around the 9x6 sub-grid at (i0, j0) of a
+    10x7 board against their true projections: the biquadratic map and the homography."""
+    small = parse("chessboard:9x6:0.025")
+    geo = fd._beyond_geometry(small.cols, small.rows)
+    sq = big.square
+    j, i = np.mgrid[0:6, 0:9]
+    board = np.stack([(i + i0) * sq, (j + j0) * sq, np.zeros(i.shape)], -1).reshape(-1, 3)
+    px = cam.project(board, pose)
+    lin = (geo.weights @ px).reshape(4, 9, 4, 2)
+    dst = np.where(geo.valid[..., None], px[geo.sel], 0.0)
+    H = rf._fit_homographies(geo.src, dst, geo.valid, check=False, design=geo.design)
+    hom = rf._apply(H, geo.probes).reshape(4, 9, 4, 2)
+    pb = geo.probes.reshape(4, 9, 4, 2)  # board positions of the probes, squares
+    truth = cam.project(np.concatenate([(pb + (i0, j0)) * sq, np.zeros(pb.shape[:-1] + (1,))],
+                                       -1), pose)
+    step = np.median(np.linalg.norm(np.diff(px.reshape(6, 9, 2), axis=1), axis=-1))
+    have = geo.have[..., None]
+    err = lambda q: np.linalg.norm(q - truth, axis=-1)[np.broadcast_to(have, q.shape[:-1])]  # noqa: E731
+    return err(lin) / step, err(hom) / step
+
+
+@pytest.mark.parametrize("model, dist", [("opencv5", [-0.35, 0.12, 0.0, 0.0, -0.02]),
+                                         ("fisheye", [0.05, -0.01, 0.002, 0.0])])
+def test_wrong_size_probes_follow_perspective_and_distortion(model, dist):
+    """The probes of the wrong-size check, extrapolated by the biquadratic of the nearest 3 x 3
+    corners, land where the board's next line really is (nine in ten within a tenth of a
+    square) on steep views through strongly distorting lenses, and closer, typically and at
+    worst, than one homography of the three outer lines puts them (measured: median 0.01-0.02
+    against 0.05-0.07 squares, worst 0.3-0.7 against 0.7-1.7)."""
+    import camcal
+    from camcal.synth import random_poses
+
+    f = 330.0 if model == "fisheye" else 560.0
+    K = np.array([[f, 0, 399.5], [0, f, 299.5], [0, 0, 1]])
+    cam = camcal.Camera(model, K=K, dist=dist, image_size=(800, 600))
+    big = parse("chessboard:10x7:0.025")
+    lin, hom = [], []
+    for pose in random_poses(cam, big, 6, seed=3, tilt_deg=(45.0, 65.0), fill=(0.5, 0.8)):
+        for i0, j0 in ((0, 0), (1, 1)):
+            a, b = _probe_errors(cam, big, pose, i0, j0)
+            lin.append(a)
+            hom.append(b)
+    lin, hom = np.concatenate(lin), np.concatenate(hom)
+    assert np.percentile(lin, 90) < 0.1, np.percentile(lin, 90)
+    assert np.median(lin) < 0.5 * np.median(hom), (np.median(lin), np.median(hom))
+    assert lin.max() < 0.6 * hom.max(), (lin.max(), hom.max())

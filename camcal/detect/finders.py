@@ -490,7 +490,7 @@ def _find_chessboard(img: Grey, t: Chessboard, opt: FinderOptions) -> Found:
         if len(notes) > _MAX_DROPPED * t.n_points:
             continue  # not the board: most of its "corners" are no X-junctions
         filled = np.where(np.isfinite(pts), pts, coarse) if notes else pts  # NaN: dropped
-        continues = grid_continues(img.fine, filled, t, contrast=contrast)
+        continues = grid_continues(img.fine, filled, t, contrast=contrast, rough=bool(notes))
         warnings = [why for _, why in notes]
         if continues:
             warnings.append(_larger_warning(t, continues))
@@ -555,16 +555,30 @@ def _larger_warning(t: Chessboard, sides) -> str:
 
 
 def grid_continues(gray: np.ndarray, pixels: np.ndarray, t: Chessboard,
-                   min_score: float = 0.5, contrast: float | None = None) -> tuple:
+                   min_score: float = 0.5, contrast: float | None = None,
+                   rough: bool = False) -> tuple:
     """Sides of the found corner grid beyond which the chessboard pattern goes on.
 
     On each side, the next line of corners (one square beyond the outermost detected one) is
-    predicted by a homography of the nearest three lines, and each predicted point is tested
+    predicted from the nearest three lines, and each predicted point is tested
     for an X-junction: grey levels ``q`` sampled 0.3 squares diagonally into its four
     quadrants must be equal across the point (``q(+,+) = q(-,-)``, ``q(+,-) = q(-,+)``) and differ
     by the board's contrast between neighbouring quadrants. A board of the spec's size has its
     outer edge there instead: a T-junction (two quadrants on the white margin or the
     background), which the test rejects whatever lies beyond the margin.
+
+    The probes are extrapolated from the 3 x 3 corners nearest each predicted point (the
+    three outermost lines; the point's own line across them and its two neighbours) by the
+    biquadratic through them (tensor-product Lagrange interpolation in board coordinates: a
+    fixed linear map of the corners per board size, :func:`_beyond_geometry`), which follows
+    perspective and lens distortion locally. Predicting the outermost detected line of the
+    rendered and real test images (``python bench/detect.py``'s sets, OpenCV's samples) from
+    the three lines inside it, it missed by at most 0.065 squares (steep views 0.05, a
+    180-degree fisheye 0.065) where one least-squares homography of the three lines missed by
+    up to 0.52 (steep) and 0.79 (fisheye). Interpolation passes the corners' errors on
+    amplified (about five times), so with ``rough`` (some corners only roughly placed, e.g.
+    detector positions filling dropped ones) the homography, which averages 27 of them, is
+    used instead.
 
     Parameters
     ----------
@@ -577,6 +591,8 @@ def grid_continues(gray: np.ndarray, pixels: np.ndarray, t: Chessboard,
         area) the predicted points must reach.
     contrast : float, optional
         The board's black-white contrast in grey levels (measured when not given).
+    rough : bool
+        Some corners are placed to a few tenths of a pixel only (see above).
 
     Returns
     -------
@@ -591,10 +607,13 @@ def grid_continues(gray: np.ndarray, pixels: np.ndarray, t: Chessboard,
         return ()
     sides = ("-x", "+x", "-y", "+y")
     geo = _beyond_geometry(t.cols, t.rows)
-    dst = np.where(geo.valid[..., None], pixels[geo.sel], 0.0)
-    H = _fit_homographies(geo.src, dst, geo.valid, check=False, design=geo.design)  # squares
     n_max = geo.new.shape[1]
-    q = _apply(H, geo.probes).reshape(4, n_max, 4, 2)
+    if rough:
+        dst = np.where(geo.valid[..., None], pixels[geo.sel], 0.0)
+        H = _fit_homographies(geo.src, dst, geo.valid, check=False, design=geo.design)
+        q = _apply(H, geo.probes).reshape(4, n_max, 4, 2)
+    else:
+        q = (geo.weights @ pixels).reshape(4, n_max, 4, 2)
     inside = geo.have & ((q >= 1) & (q <= (w - 2, h - 2))).all(axis=(2, 3))
     # every probe sampled (those of points off the image at a pixel inside, then zeroed):
     # cheaper than selecting the points inside first
@@ -628,9 +647,49 @@ class _Beyond(NamedTuple):
     have: np.ndarray  # (4, n) which entries are used
     design: HomographyDesign  # of src and valid
     probes: np.ndarray  # (4, 4 n, 2) the four diagonal probes around each of ``new``
+    weights: np.ndarray  # (4 n 4, cols rows) the probes' biquadratic map from the corners
 
 
 _PROBES = np.array([[0.3, 0.3], [-0.3, -0.3], [0.3, -0.3], [-0.3, 0.3]])
+
+
+def _lagrange(nodes: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``(len(t), len(nodes))``: the Lagrange basis of ``nodes`` evaluated at ``t``."""
+    out = np.ones((t.size, nodes.size))
+    for a in range(nodes.size):
+        for b in range(nodes.size):
+            if a != b:
+                out[:, a] *= (t - nodes[b]) / (nodes[a] - nodes[b])
+    return out
+
+
+def _probe_weights(cols: int, rows: int) -> np.ndarray:
+    """``(4 n 4, cols rows)``: for each side, each point of the next line beyond it and each
+    of its four probes, the weights of the 3 x 3 nearest corners (the three outermost lines;
+    the point's own line across them and its neighbours, clamped at the ends) in the
+    biquadratic through them (fewer where the grid has fewer lines)."""
+    n_max = max(rows, cols)
+    weights = np.zeros((4, n_max, 4, rows * cols))
+    index = np.arange(rows * cols).reshape(rows, cols)
+    for k, side in enumerate(("-x", "+x", "-y", "+y")):
+        along_x = side[1] == "x"  # the new line is a column (x = -1 or cols)
+        n_lines, other = (cols, rows) if along_x else (rows, cols)
+        lines = np.arange(min(3, n_lines))
+        if side[0] == "+":
+            lines = n_lines - 1 - lines
+        nxt = -1 if side[0] == "-" else n_lines
+        grid = index if along_x else index.T  # grid[position along the side, line]
+        across, along = (_PROBES[:, 0], _PROBES[:, 1]) if along_x else (_PROBES[:, 1],
+                                                                       _PROBES[:, 0])
+        for c in range(other):
+            lo = min(max(c - 1, 0), max(other - 3, 0))
+            near = np.arange(lo, min(lo + 3, other))
+            wl = _lagrange(lines.astype(float), nxt + across)  # (4 probes, lines)
+            wc = _lagrange(near.astype(float), c + along)  # (4 probes, near)
+            for p in range(4):
+                weights[k, c, p, grid[np.ix_(near, lines)].ravel()] = np.outer(wc[p],
+                                                                               wl[p]).ravel()
+    return weights.reshape(-1, rows * cols)
 
 
 @lru_cache(maxsize=16)
@@ -661,8 +720,9 @@ def _beyond_geometry(cols: int, rows: int) -> _Beyond:
         new[k, :other] = line if along_x else line[:, ::-1]
         have[k, :other] = True
     probes = (new[:, :, None, :] + _PROBES[None, None]).reshape(4, -1, 2)
-    out = _Beyond(sel, src, valid, new, have, homography_design(src, valid), probes)
-    for a in (*out[:5], *out.design, probes):
+    out = _Beyond(sel, src, valid, new, have, homography_design(src, valid), probes,
+                  _probe_weights(cols, rows))
+    for a in (*out[:5], *out.design, probes, out.weights):
         a.setflags(write=False)
     return out
 
