@@ -737,22 +737,30 @@ def refine(
         raise ValueError(f"unknown refinement {method!r}; choose one of {METHODS}")
     pixels = np.asarray(pixels, dtype=np.float64)
     n = pixels.shape[0]
-    out = np.full((n, 2), np.nan)
     notes: list[tuple[int, str]] = []
     fin = np.isfinite(pixels).all(axis=1)
     if not fin.any():
-        return out, notes
-    nb = neighbours(obj, win.radius)
-    whole = grid is not None and bool(fin.all()) and grid[0] >= 3 and grid[1] >= 3
+        return np.full((n, 2), np.nan), notes
+    every = bool(fin.all())
+    whole = grid is not None and every and grid[0] >= 3 and grid[1] >= 3
+    # a whole grid needs the neighbourhoods only to restart corners its checks reject
+    nb = None if whole else neighbours(obj, win.radius)
     frames = _grid_frames(pixels, grid, win.pitch) if whole else local_frames(pixels, obj, nb)
     sel = np.flatnonzero(fin)
-    ref, conv = _run(method, img, pixels[sel], frames, win, max_window, margin_px, sel)
-    out[sel] = ref
+    start = pixels if every else pixels[sel]
+    ref, conv = _run(method, img, start, frames, win, max_window, margin_px, sel)
+    if every:
+        out = ref.copy()
+    else:
+        out = np.full((n, 2), np.nan)
+        out[sel] = ref
     square_px = frames.scale * win.pitch
-    first = _check(out, ref, pixels[sel], conv, square_px, sel, obj, nb, max_move, img.shape,
-                   grid if whole else None)
+    first = _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, img.shape,
+                   grid if whole else None, win.radius)
     if not first:
         return out, notes
+    if nb is None:
+        nb = neighbours(obj, win.radius)
     # Retry from where the accepted neighbours say the corner is, with a fresh frame there;
     # a corner whose neighbours were rejected too waits for them (a few rounds).
     todo = np.array(sorted(first), dtype=np.int64)
@@ -830,9 +838,10 @@ def _grid_predict(pixels: np.ndarray, grid: tuple[int, int]) -> np.ndarray:
     return (0.5 * (px + py)).reshape(-1, 2)
 
 
-def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid=None) -> dict:
+def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid=None,
+           radius=None) -> dict:
     """``{index: reason}`` of the refined corners ``sel`` not to accept; those are set to NaN
-    in ``out``.
+    in ``out``. ``nb`` may be None (then ``neighbours(obj, radius)`` when needed).
 
     A corner that settled on the wrong feature (or stayed on a blank start) disagrees with
     where its neighbours put it; one wrong neighbour among several moves a prediction by a
@@ -852,6 +861,8 @@ def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid
             d = out - _grid_predict(out, grid)
             sq = square_px
         else:
+            if nb is None:
+                nb = neighbours(obj, radius)
             pred = predict_from_neighbours(out, obj, nb, affine=True)[sel[keep]]
             d = out[sel[keep]] - pred
             sq = square_px[sel[keep]]
