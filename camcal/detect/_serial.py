@@ -18,6 +18,10 @@ the sharpness of one image run in one stretch. An image without a board never ta
 20 renders of 1280x960 with two threads (a shared two-core machine, the same code otherwise,
 runs interleaved) this cut the time an image waits for the lock from 0.8-1.1 ms to 0.3-0.5
 ms, and raised the throughput from the median time per image from 430 to 560 images/s.
+With the numpy part later cut to about 1 ms per 1280x960 image, no lock at all was measured
+again (interleaved runs, fastest of 3 per image as bench/detect.py takes them): the lock
+still won, 685 against 603 images/s on 5 renders of 1280x960, 750 against 722 on 20 (wall
+clock 500 against 439), 328 against 322 on 5 of 4000x3000.
 
 The result of a detection does not depend on this (only on its image); a thread outside any
 :func:`scope` and :func:`serial` (a direct call of a finder) is not affected.
