@@ -291,30 +291,34 @@ def test_a_first_detection_does_not_import_numpy_ma():
     assert res.returncode == 0, res.stderr[-2000:]
 
 
+def _other_thread_enters(timeout: float = 0.2):
+    """Start a thread that enters camcal.detect._serial.serial(); ``(whether it got in within
+    timeout seconds, the thread)``."""
+    import threading
+
+    from camcal.detect._serial import serial
+
+    entered = threading.Event()
+
+    def run():
+        with serial():
+            entered.set()
+
+    th = threading.Thread(target=run)
+    th.start()
+    return entered.wait(timeout), th
+
+
 def test_the_detection_lock_is_released_around_native_calls_only():
     """camcal.detect._serial: inside serial() another thread cannot enter serial() except
     while this one is in native(); native() outside serial() does nothing; an error inside
     either leaves the lock free."""
-    import threading
-
     from camcal.detect._serial import native, serial
-
-    def other_enters(timeout=0.2):
-        entered = threading.Event()
-
-        def run():
-            with serial():
-                entered.set()
-
-        th = threading.Thread(target=run)
-        th.start()
-        ok = entered.wait(timeout)
-        return ok, th
 
     with native():  # not holding the lock: a no-op
         pass
     with serial():
-        ok, th = other_enters()
+        ok, th = _other_thread_enters()
         assert not ok  # blocked while this thread holds the lock
         with native():
             th.join(5.0)  # ... and free to run while this thread is in a native call
@@ -325,7 +329,7 @@ def test_the_detection_lock_is_released_around_native_calls_only():
         with serial():
             with native():
                 raise RuntimeError("boom")
-    ok, th = other_enters(5.0)
+    ok, th = _other_thread_enters(5.0)
     th.join(5.0)
     assert ok
 
@@ -334,39 +338,26 @@ def test_an_image_takes_the_detection_lock_when_its_numpy_part_begins():
     """camcal.detect._serial: inside scope() the lock is free until hold(), then held (free
     around native() calls) until the scope ends, also through an error; hold() outside a
     scope does nothing; serial() inside a held scope keeps it held."""
-    import threading
-
     from camcal.detect._serial import hold, native, scope, serial
 
-    def other_enters(timeout):
-        entered = threading.Event()
-
-        def run():
-            with serial():
-                entered.set()
-
-        th = threading.Thread(target=run)
-        th.start()
-        return entered.wait(timeout), th
-
     hold()  # outside a scope: nothing
-    ok, th = other_enters(5.0)
+    ok, th = _other_thread_enters(5.0)
     th.join(5.0)
     assert ok
     with scope():
-        ok, th = other_enters(5.0)  # the image's detectors run without the lock
+        ok, th = _other_thread_enters(5.0)  # the image's detectors run without the lock
         th.join(5.0)
         assert ok
         hold()
         with serial():  # already held: the block neither takes nor gives it back
             pass
-        ok, th = other_enters(0.2)
+        ok, th = _other_thread_enters(0.2)
         assert not ok
         with native():
             th.join(5.0)
             assert not th.is_alive()
         hold()  # idempotent
-        ok, th = other_enters(0.2)
+        ok, th = _other_thread_enters(0.2)
         assert not ok
     th.join(5.0)  # the scope's end gave it back
     assert not th.is_alive()
@@ -374,7 +365,7 @@ def test_an_image_takes_the_detection_lock_when_its_numpy_part_begins():
         with scope():
             with serial():
                 hold()  # asked inside a serial() block: kept until the scope ends
-            ok, th = other_enters(0.2)
+            ok, th = _other_thread_enters(0.2)
             assert not ok
             raise RuntimeError("boom")
     th.join(5.0)
