@@ -501,18 +501,22 @@ def _step_rel(problem, z, t, dz, dv) -> float:
 _SETTLED = 1e-4
 
 
-def _final_step(problem, z, R, t, used, all_used, loss, cost, ftol, out: dict) -> bool:
-    """Whether the step to ``(z, R, t)`` ends the solve by the cost rule (a reduction of at
-    most ``ftol`` relative, and some): its residuals alone (no Jacobian) decide. On True,
-    ``out`` holds ``cost`` and the residuals ``r``."""
-    r, valid = problem.residuals(z, R, t)
+def _trial_cost(r, valid, used, all_used: bool, loss: Loss) -> float:
+    """Cost of a trial point's residuals; inf when a used observation became invalid or the
+    cost is not finite (the step is then rejected)."""
     if not (valid.all() if all_used else np.all(valid[used])):
-        return False
-    new_cost = _robust_cost(r, used, loss, all_used)
-    if not (np.isfinite(new_cost) and 0.0 < cost - new_cost <= ftol * new_cost):
-        return False
-    out["cost"], out["r"] = new_cost, r
-    return True
+        return np.inf
+    cost = _robust_cost(r, used, loss, all_used)
+    return cost if np.isfinite(cost) else np.inf
+
+
+def _final_step(problem, z, R, t, used, all_used, loss, cost, ftol):
+    """``(cost, residuals)`` at ``(z, R, t)`` when the step there ends the solve by the cost
+    rule (it reduces the cost, by at most ``ftol`` relative), decided from its residuals alone
+    (no Jacobian); else None."""
+    r, valid = problem.residuals(z, R, t)
+    new_cost = _trial_cost(r, valid, used, all_used, loss)
+    return (new_cost, r) if 0.0 < cost - new_cost <= ftol * new_cost else None
 
 
 def _robust_cost(r, used, loss: Loss, all_used: bool = False) -> float:
@@ -603,7 +607,6 @@ def solve(
     mu, nu = mu0, 2.0
     stale = False  # J's storage was overwritten by a rejected trial's Jacobian
     settled = False  # the last accepted step changed the cost by little, as its model said
-    final: dict = {}
     status = "max_iterations"
     it = 0
     ne = None
@@ -636,13 +639,16 @@ def solve(
             R_new, t_new = retract_poses(R, t, dv)
             admissible = bool(np.all(np.isfinite(z_new)) and np.all(np.isfinite(dv))) and (
                 feasible is None or feasible(z_new))
-            if admissible and first_trial and settled and pred <= ftol * cost and _final_step(
-                    problem, z_new, R_new, t_new, used, all_used, loss, cost, ftol, final):
+            last = (admissible and first_trial and settled and 0.0 < pred <= ftol * cost
+                    and _final_step(problem, z_new, R_new, t_new, used, all_used, loss, cost,
+                                    ftol))
+            if last:
                 # The last step of a converged solve: the step taken as always, but only its
                 # residuals computed. The solve ends where it always did; the Jacobian and the
                 # normal equations (for the covariance) are those of the point one step
                 # before, which this step moves by a relative ftol in cost.
-                z, R, t, cost, r = z_new, R_new, t_new, final["cost"], final["r"]
+                z, R, t = z_new, R_new, t_new
+                cost, r = last
                 n_eval += 1
                 status = "cost"
                 break
@@ -650,7 +656,7 @@ def solve(
             if not admissible:
                 # a non-finite step, or outside a parameter's bounds: rejected like a step that
                 # raises the cost, so the damping grows and the step shrinks back inside
-                ok = False
+                new_cost = np.inf
                 r_new = J_new = None
             else:
                 # (the previous Jacobian buffer is free: everything needed is in ne)
@@ -658,11 +664,8 @@ def solve(
                                                                   reuse=True)
                 stale = stale or np.may_share_memory(J_new, J)
                 n_eval += 1
-                ok = valid_new.all() if all_used else np.all(valid_new[used])
-            # NaN anywhere in the used residuals makes the cost NaN: rejected below
-            new_cost = _robust_cost(r_new, used, loss, all_used) if ok else np.inf
-            if not np.isfinite(new_cost):
-                new_cost = np.inf
+                # NaN anywhere in the used residuals makes the cost NaN: rejected below
+                new_cost = _trial_cost(r_new, valid_new, used, all_used, loss)
             rho = (cost - new_cost) / pred if pred > 0 else -1.0
             if rho > 0:
                 accepted = True
