@@ -69,8 +69,20 @@ def test_console_is_plain_off_a_terminal_and_rich_when_forced(monkeypatch):
     monkeypatch.delenv("FORCE_COLOR", raising=False)
     monkeypatch.delenv("TTY_COMPATIBLE", raising=False)
     made = []
-    assert isinstance(console(io.StringIO(), lambda: made.append(1) or "rich"), PlainConsole)
-    assert not made
+    buf = io.StringIO()
+
+    def factory():
+        made.append(1)
+        return rich_console.Console(file=buf, highlight=False, soft_wrap=True)
+
+    con = console(buf, factory)
+    assert isinstance(con, PlainConsole)
+    con.print("[bold]text[/]")
+    assert not made  # text and tables need no rich
+    con.print(rich_markup.render("[bold]a[/]"))
+    con.print(rich_markup.render("[bold]b[/]"))
+    assert made == [1]  # anything else: the command's own rich console, made once
+    assert buf.getvalue() == "text\na\nb\n"
     monkeypatch.setenv("FORCE_COLOR", "1")
     assert console(io.StringIO(), lambda: "rich") == "rich"
 

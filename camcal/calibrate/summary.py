@@ -47,6 +47,8 @@ class Summary:
         sol: Solution = fitted.sol
         self.sol = sol
         self.fit = fitted
+        self._block_cov: dict = {}  # (camera, kind) -> camera_block_cov
+        self._undetermined: dict = {}  # camera -> undetermined
         prob: RigProblem = sol.problem
         res = sol.result
         C = sol.n_cameras
@@ -116,10 +118,9 @@ class Summary:
     def camera_block_cov(self, c: int, which: str = "classical"):
         """``(names, covariance)`` of camera ``c``'s free intrinsics (full-parameter
         coordinates); computed once per camera and kind (the arrays are shared)."""
-        cache = self.__dict__.setdefault("_block_cov", {})
-        if (c, which) not in cache:
-            cache[(c, which)] = self._camera_block_cov(c, which)
-        return cache[(c, which)]
+        if (c, which) not in self._block_cov:
+            self._block_cov[(c, which)] = self._camera_block_cov(c, which)
+        return self._block_cov[(c, which)]
 
     def _camera_block_cov(self, c: int, which: str):
         prob = self.sol.problem
@@ -135,13 +136,12 @@ class Summary:
     def undetermined(self, c: int) -> list:
         """Camera ``c``'s parameter combinations the data do not determine
         (:func:`camcal.optimize.undetermined_combinations`), computed once."""
-        cache = self.__dict__.setdefault("_undetermined", {})
-        if c not in cache:
+        if c not in self._undetermined:
             prob = self.sol.problem
             o0, o1 = prob.intr_offsets[c], prob.intr_offsets[c + 1]
-            cache[c] = undetermined_combinations(self.unc.information[o0:o1, o0:o1],
-                                                 prob.labels[c])
-        return cache[c]
+            self._undetermined[c] = undetermined_combinations(
+                self.unc.information[o0:o1, o0:o1], prob.labels[c])
+        return self._undetermined[c]
 
     def messages(self, c: int, label: str = "") -> list[str]:
         """Warnings about camera ``c``: undetermined parameters, correlated residuals and model

@@ -109,8 +109,9 @@ class PlainConsole:
 
     is_terminal = False
 
-    def __init__(self, file: IO[str]):
+    def __init__(self, file: IO[str], rich_console=None):
         self.file = file
+        self._rich_console = rich_console  # made on first need, for other objects
 
     def print(self, *objects, sep: str = " ", end: str = "\n", **_rich_options) -> None:
         if any(not isinstance(o, str | Table) for o in objects):
@@ -122,9 +123,13 @@ class PlainConsole:
         self.file.flush()
 
     def _rich(self):
-        from rich.console import Console
+        if callable(self._rich_console):
+            self._rich_console = self._rich_console()
+        if self._rich_console is None:
+            from rich.console import Console
 
-        return Console(file=self.file, highlight=False, soft_wrap=True)
+            self._rich_console = Console(file=self.file, highlight=False, soft_wrap=True)
+        return self._rich_console
 
 
 def _wants_rich(stream) -> bool:
@@ -137,5 +142,6 @@ def _wants_rich(stream) -> bool:
 
 
 def console(stream, rich_console):
-    """A :class:`PlainConsole` on ``stream`` when it is no terminal, else ``rich_console()``."""
-    return rich_console() if _wants_rich(stream) else PlainConsole(stream)
+    """A :class:`PlainConsole` on ``stream`` when it is no terminal, else ``rich_console()``
+    (which the plain console also calls, once, for anything that is no text or table)."""
+    return rich_console() if _wants_rich(stream) else PlainConsole(stream, rich_console)
