@@ -57,6 +57,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from camcal._rows import finite_rows
 from camcal._stats import median
 from camcal.detect._serial import hold, native
 from camcal.detect.images import Grey
@@ -996,7 +997,7 @@ def find(img, target: Target, opt: FinderOptions | None = None) -> Found:
     r = _FINDERS[type(target)](img, target, opt)
     if r.ids is None:
         return r
-    good = np.isfinite(r.pixels).all(axis=1)
+    good = finite_rows(r.pixels)
     ids, pts = (r.ids, r.pixels) if good.all() else (r.ids[good], r.pixels[good])
     need = opt.min_points if target.partial_ok else max(opt.min_points, target.n_points // 2)
     if ids.size < need:

@@ -47,6 +47,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from camcal._rows import finite_rows, norms
 from camcal._stats import median
 from camcal.detect._serial import native
 
@@ -277,7 +278,7 @@ def _frames(pixels, obj, nb) -> LocalFrames:
     """Affine frames fitted to each corner and its neighbours (the window needs only the
     first order at the corner)."""
     n = pixels.shape[0]
-    fin = np.all(np.isfinite(pixels), axis=1)
+    fin = finite_rows(pixels)
     idx = np.concatenate([np.arange(n)[:, None], nb], axis=1)
     safe = np.maximum(idx, 0)
     valid = (idx >= 0) & fin[safe]
@@ -314,7 +315,7 @@ def local_frames(pixels: np.ndarray, obj: np.ndarray, nb: np.ndarray) -> LocalFr
         few neighbours get an isotropic frame of the median scale and ``ok`` False.
     """
     H, J, scale, ok = _frames(pixels, obj, nb)
-    fin = np.all(np.isfinite(pixels), axis=1)
+    fin = finite_rows(pixels)
     bad = ~ok & fin
     if np.any(bad):
         s = median(scale[ok]) if np.any(ok) else 10.0
@@ -336,7 +337,7 @@ def predict_from_neighbours(pixels: np.ndarray, obj: np.ndarray, nb: np.ndarray,
     homography undetermined), or always affine when ``affine``; NaN where fewer than three.
     """
     n = pixels.shape[0]
-    fin = np.all(np.isfinite(pixels), axis=1)
+    fin = finite_rows(pixels)
     safe = np.maximum(nb, 0)
     valid = (nb >= 0) & fin[safe]
     src = obj[safe, :2] - obj[:, None, :2]
@@ -738,7 +739,7 @@ def refine(
     pixels = np.asarray(pixels, dtype=np.float64)
     n = pixels.shape[0]
     notes: list[tuple[int, str]] = []
-    fin = np.isfinite(pixels).all(axis=1)
+    fin = finite_rows(pixels)
     if not fin.any():
         return np.full((n, 2), np.nan), notes
     every = bool(fin.all())
@@ -855,7 +856,7 @@ def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid
         out[list(bad)] = np.nan
     for rnd in range(4):
         keep = (np.arange(len(sel)) if rnd == 0 and not bad
-                else np.flatnonzero(np.isfinite(out[sel]).all(axis=1)))
+                else np.flatnonzero(finite_rows(out[sel])))
         if grid is not None and keep.size == out.shape[0]:
             # the whole grid (sel and keep are every corner)
             d = out - _grid_predict(out, grid)
@@ -866,7 +867,7 @@ def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid
             pred = predict_from_neighbours(out, obj, nb, affine=True)[sel[keep]]
             d = out[sel[keep]] - pred
             sq = square_px[sel[keep]]
-        off = _norms(d)
+        off = norms(d)
         astray = np.flatnonzero(np.isfinite(off) & (off > _MAX_OFF * sq))
         if astray.size == 0:
             break
@@ -878,18 +879,12 @@ def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid
     return bad
 
 
-def _norms(d: np.ndarray) -> np.ndarray:
-    """``np.linalg.norm(d, axis=1)`` of ``(n, 2)`` vectors (the same sum of squares and root,
-    without its per-call overhead)."""
-    return np.sqrt((d * d).sum(axis=1))
-
-
 def _verdicts(ref, start, conv, square_px, pred, max_move, shape) -> list[str]:
     """Per corner, why its refinement is not accepted (empty string: accepted); ``pred``:
     where its neighbours put it, or None (no such check)."""
     h, w = shape
     sq = np.maximum(square_px, 1e-9)
-    moved = _norms(ref - start)
+    moved = norms(ref - start)
     with np.errstate(invalid="ignore"):
         # NaN fails every comparison: a corner lost to NaN has left the image too
         x, y = ref[:, 0], ref[:, 1]
@@ -898,7 +893,7 @@ def _verdicts(ref, start, conv, square_px, pred, max_move, shape) -> list[str]:
         far = moved > max_move * sq
         bad = gone | still | far | ~conv
         if pred is not None:
-            off = _norms(ref - pred)
+            off = norms(ref - pred)
             astray = np.isfinite(off) & (off > _MAX_OFF * sq)
             bad |= astray
     out = [""] * ref.shape[0]
