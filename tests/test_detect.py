@@ -370,3 +370,38 @@ def test_an_image_takes_the_detection_lock_when_its_numpy_part_begins():
             raise RuntimeError("boom")
     th.join(5.0)
     assert not th.is_alive()
+
+
+def test_detect_on_threads_stops_taking_images_when_the_caller_stops():
+    """An exception in the calling thread (here from the progress callback; Ctrl-C alike) ends
+    detect at once: no thread takes another image, and none is left running."""
+    import importlib
+    import threading
+
+    pipeline = importlib.import_module("camcal.detect.pipeline")
+    started = []
+    real = pipeline.detect_one
+    go = threading.Event()
+
+    def counting(*args, **kwargs):
+        started.append(1)
+        if len(started) > 1:  # later images wait until the caller has stopped
+            go.wait(10.0)
+        return real(*args, **kwargs)
+
+    def stop(done, n, d):
+        threading.Timer(0.2, go.set).start()
+        raise KeyboardInterrupt
+
+    images = [np.full((60, 80), 128, np.uint8)] * 40  # no board: quick failures
+    pipeline.detect_one = counting
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            detect(images, "chessboard:9x6:0.03", workers=2, progress=stop)
+    finally:
+        pipeline.detect_one = real
+    assert 1 <= len(started) <= 3  # the one reported, and at most one more per thread
+    assert not [th for th in threading.enumerate() if th.name.startswith("camcal-detect")]
+    # and a full run on threads reports every image once, in input order
+    dets = detect(images[:7], "chessboard:9x6:0.03", workers=2)
+    assert len(dets) == 7 and [d.source for d in dets] == list(range(7))

@@ -22,9 +22,10 @@ image's detectors run while the other's numpy part does.
 from __future__ import annotations
 
 import os
+import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterable
-from concurrent.futures import ThreadPoolExecutor, as_completed
 
 import cv2
 import numpy as np
@@ -197,17 +198,51 @@ def detect(
             if progress is not None:
                 progress(done, n, out[k])
         return out
-    ex = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="camcal-detect")
-    try:
-        futures = [ex.submit(_job, k, im, t, options, bit_depth)
-                   for k, im in enumerate(items)]
-        for done, fut in enumerate(as_completed(futures), start=1):
-            k, d = fut.result()
+    results = _threaded(items, workers, lambda k, im: _job(k, im, t, options, bit_depth))
+    try:  # closed at once on an exception, which stops the threads (see _threaded)
+        for done, (k, d) in enumerate(results, start=1):
             out[k] = d
             if progress is not None:
                 progress(done, n, d)
-    except BaseException:
-        ex.shutdown(wait=True, cancel_futures=True)  # Ctrl-C: finish the running images only
-        raise
-    ex.shutdown(wait=True)
+    finally:
+        results.close()
     return out
+
+
+def _threaded(items: list, workers: int, job: Callable):
+    """Yield ``job(k, items[k])`` (a ``(k, result)`` pair) for every item, in completion order,
+    from ``workers`` threads that take the items in order.
+
+    Plain threads rather than ``concurrent.futures``: a pool is not needed for one batch, and
+    that package (with the ``logging`` it imports) cost a command line about 3 ms to import.
+    When the consumer stops early (an exception, Ctrl-C in the calling thread), no thread
+    starts another item; the running ones finish before the exception goes on.
+    """
+    done: deque = deque()  # appends and pops are atomic: no lock needed around them
+    ready = threading.Semaphore(0)
+    take = threading.Lock()
+    state = {"next": 0, "stop": False}
+
+    def work() -> None:
+        while True:
+            with take:
+                k = state["next"]
+                if state["stop"] or k >= len(items):
+                    return
+                state["next"] = k + 1
+            done.append(job(k, items[k]))  # job never raises (see _job)
+            ready.release()
+
+    threads = [threading.Thread(target=work, name=f"camcal-detect-{i}", daemon=True)
+               for i in range(workers)]
+    for th in threads:
+        th.start()
+    try:
+        for _ in range(len(items)):
+            ready.acquire()
+            yield done.popleft()
+    finally:
+        with take:
+            state["stop"] = True
+        for th in threads:
+            th.join()
