@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -345,3 +346,58 @@ def test_undamaged_files_read_back(files, fmt):
     cam = io.load_camera(files[fmt])
     assert np.all(np.isfinite(cam.params)) and cam.image_size == (640, 480)
     assert all(math.isfinite(v) for v in cam.project(np.array([[0.1, 0.05, 1.0]])).ravel())
+
+
+_TEXT = st.text(st.characters(blacklist_categories=("Cs",)), max_size=30)
+_LEAF = st.one_of(_TEXT, st.integers(-10**12, 10**12), st.booleans(), st.none(),
+                  st.floats(allow_nan=False, allow_infinity=False))
+_DOC = st.recursive(
+    _LEAF,
+    lambda inner: st.one_of(st.lists(inner, max_size=4),
+                            st.dictionaries(_TEXT, inner, max_size=4)),
+    max_leaves=20,
+)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.dictionaries(_TEXT, _DOC, min_size=1, max_size=5))
+def test_the_yaml_writer_reads_back_any_mapping(doc):
+    """camcal's YAML writer (LibYAML's emitter where PyYAML has one): any mapping (keys and
+    strings with ':', '#', quotes, unicode, empty; nesting) reads back unchanged."""
+    import importlib
+
+    common = importlib.import_module("camcal.io._common")
+    assert yaml.safe_load(common.dump_yaml(doc)) == doc
+
+
+def test_the_yaml_writer_writes_camera_files_as_pure_python_pyyaml_does():
+    """With LibYAML's emitter the YAML camera files are the text PyYAML's own emitter writes
+    with the same representers (files written before the switch are written alike)."""
+    import importlib
+
+    common = importlib.import_module("camcal.io._common")
+    if yaml.__with_libyaml__:
+        assert issubclass(common._dumper(), yaml.CSafeDumper)
+
+    class PurePython(yaml.SafeDumper):
+        pass
+
+    for kind, rep in common._dumper().yaml_representers.items():
+        PurePython.add_representer(kind, rep)
+    cf = io.CameraFile(CAM5, std={"fx": 0.4, "k1": 0.002}, rms=0.21, n_views=13,
+                       target="chessboard:9x6:0.03")
+    for cam in (cf, FISHEYE):
+        for fmt in ("native", "opencv", "ros", "kalibr"):
+            if fmt in ("ros", "kalibr") and cam is FISHEYE:
+                continue
+            fast = io.dumps_camera(cam, fmt)
+            saved = common._dumper
+            common._dumper = lambda: PurePython
+            try:
+                pure = io.dumps_camera(cam, fmt)
+            finally:
+                common._dumper = saved
+            def undated(text):  # the native file's date may fall in the next second
+                return re.sub(r"(?m)^date: .*$", "", text)
+
+            assert undated(fast) == undated(pure), fmt

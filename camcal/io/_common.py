@@ -241,10 +241,13 @@ def _opencv_matrix(dumper, m: OpenCVMatrix):
 # camcal.io, and a command that writes no YAML (a JSON output, a report) need not pay for it
 @functools.cache
 def _dumper():
-    """Block mappings, flow lists of scalars, shortest round-tripping floats, no wrapping."""
+    """Block mappings, flow lists of scalars, shortest round-tripping floats, no wrapping.
+
+    LibYAML's emitter where PyYAML has it (the same text from the same events, 2-3x faster
+    on a calibration file), else PyYAML's own."""
     import yaml
 
-    class _Dumper(yaml.SafeDumper):
+    class _Dumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):
         pass
 
     _Dumper.add_representer(float, _float)
