@@ -227,3 +227,27 @@ def test_wrong_size_probes_follow_perspective_and_distortion(model, dist):
     assert np.percentile(lin, 90) < 0.1, np.percentile(lin, 90)
     assert np.median(lin) < 0.5 * np.median(hom), (np.median(lin), np.median(hom))
     assert lin.max() < 0.6 * hom.max(), (lin.max(), hom.max())
+
+
+@pytest.mark.parametrize("cols, rows", [(9, 6), (3, 3), (10, 7), (17, 3), (4, 2)])
+def test_probe_weights_reproduce_every_biquadratic(cols, rows):
+    """The wrong-size check's probe weights are a biquadratic extrapolation: applied to the
+    values of any polynomial of degree <= 2 in each board coordinate at the corners they give
+    its value at each probe (degree <= 1 across a side with only two lines)."""
+    geo = fd._beyond_geometry(cols, rows)
+    j, i = np.mgrid[0:rows, 0:cols]
+    corners = np.stack([i.ravel(), j.ravel()], -1).astype(float)
+    probes = geo.probes.reshape(-1, 2)
+    used = np.repeat(geo.have.reshape(-1), 4)  # (4 n 4,)
+    rng = np.random.default_rng(3)
+    dx, dy = min(2, cols - 1), min(2, rows - 1)
+    for _ in range(3):
+        a = rng.normal(size=(dx + 1, dy + 1))
+
+        def g(p, a=a):
+            return sum(a[m, n] * p[:, 0] ** m * p[:, 1] ** n
+                       for m in range(dx + 1) for n in range(dy + 1))
+
+        got = geo.weights @ g(corners)
+        np.testing.assert_allclose(got[used], g(probes)[used], atol=1e-9 * np.abs(a).sum())
+    assert not geo.weights[~used].any()

@@ -655,12 +655,13 @@ _PROBES = np.array([[0.3, 0.3], [-0.3, -0.3], [0.3, -0.3], [-0.3, 0.3]])
 
 
 def _lagrange(nodes: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """``(len(t), len(nodes))``: the Lagrange basis of ``nodes`` evaluated at ``t``."""
-    out = np.ones((t.size, nodes.size))
+    """``t.shape + (len(nodes),)``: the Lagrange basis of ``nodes`` evaluated at ``t``."""
+    t = np.asarray(t, float)
+    out = np.ones(t.shape + (nodes.size,))
     for a in range(nodes.size):
         for b in range(nodes.size):
             if a != b:
-                out[:, a] *= (t - nodes[b]) / (nodes[a] - nodes[b])
+                out[..., a] *= (t - nodes[b]) / (nodes[a] - nodes[b])
     return out
 
 
@@ -682,14 +683,17 @@ def _probe_weights(cols: int, rows: int) -> np.ndarray:
         grid = index if along_x else index.T  # grid[position along the side, line]
         across, along = (_PROBES[:, 0], _PROBES[:, 1]) if along_x else (_PROBES[:, 1],
                                                                        _PROBES[:, 0])
-        for c in range(other):
-            lo = min(max(c - 1, 0), max(other - 3, 0))
-            near = np.arange(lo, min(lo + 3, other))
-            wl = _lagrange(lines.astype(float), nxt + across)  # (4 probes, lines)
-            wc = _lagrange(near.astype(float), c + along)  # (4 probes, near)
-            for p in range(4):
-                weights[k, c, p, grid[np.ix_(near, lines)].ravel()] = np.outer(wc[p],
-                                                                               wl[p]).ravel()
+        # each position c along the side uses the three positions from lo (clamped at the
+        # ends): Lagrange on lo + 0..2 at c + along is Lagrange on 0..2 at c - lo + along
+        c = np.arange(other)
+        lo = np.minimum(np.maximum(c - 1, 0), max(other - 3, 0))
+        m = min(3, other)
+        near = lo[:, None] + np.arange(m)  # (other, m)
+        wl = _lagrange(lines.astype(float), nxt + across)  # (4 probes, lines)
+        wc = _lagrange(np.arange(m, dtype=float), (c - lo)[:, None] + along)  # (other, 4, m)
+        cols_of = grid[near[:, :, None], lines[None, None, :]]  # (other, m, lines)
+        weights[k, c[:, None, None, None], np.arange(4)[None, :, None, None],
+                cols_of[:, None]] = wc[:, :, :, None] * wl[None, :, None, :]
     return weights.reshape(-1, rows * cols)
 
 
