@@ -16,17 +16,15 @@ Both are short drivers over one pipeline of named stages, each a module:
 
 from __future__ import annotations
 
+import importlib
 import warnings
 
 import numpy as np
 
 from camcal.calibrate.initialise import Initial, initialise, initialise_fisheye, initialise_rays
-from camcal.calibrate.jackknife import jackknife_std
 from camcal.calibrate.outliers import robust_sigma
 from camcal.calibrate.projection import projection_model
 from camcal.calibrate.result import CalibrationResult, RigResult, Stage
-from camcal.calibrate.rig import calibrate_rig
-from camcal.calibrate.selection import CROSS_RATIO, cross_validate, rank_models
 from camcal.calibrate.start import fit_camera, observations, start_solution
 from camcal.calibrate.summary import Summary, issue, next_richer_model, validity_check
 from camcal.calibrate.views import Outlier, Views, check_views, resolve_fix
@@ -53,6 +51,15 @@ __all__ = [
     "resolve_fix",
     "robust_sigma",
 ]
+
+
+def __getattr__(name: str):
+    # The rig driver is imported on first use: a single-camera calibration (the command
+    # line's usual job) does not pay for it. Model ranking, cross-validation and the
+    # jackknife are imported where they are asked for, in calibrate.
+    if name == "calibrate_rig":
+        return importlib.import_module("camcal.calibrate.rig").calibrate_rig
+    raise AttributeError(f"module 'camcal.calibrate' has no attribute {name!r}")
 
 
 def calibrate(
@@ -152,6 +159,8 @@ def calibrate(
             return fit_camera(v, m, f, robust, reject, outlier_threshold, None, stages,
                               max_iterations)[3]
 
+        from camcal.calibrate.selection import rank_models
+
         model, ranking = rank_models(views, _as_fix(fix), judge)
     result = _calibrate_views(views, model, fix, robust, reject, outlier_threshold,
                               initial_camera, stages, max_iterations, stacklevel=4,
@@ -163,6 +172,8 @@ def calibrate(
         result.warnings.append(note)
     cv = result.cross_validation
     if cv is not None:
+        from camcal.calibrate.selection import CROSS_RATIO
+
         if cv["ratio"] > CROSS_RATIO:
             richer = next_richer_model(result.camera.model)
             msg = (f"two halves of the views calibrated apart differ by {cv['ratio']:.1f} x "
@@ -192,9 +203,13 @@ def _calibrate_views(views, model, fix, robust, reject, outlier_threshold, initi
     result = single_result(summ, views, init, fixed)
     result.views = views
     if jackknife:
+        from camcal.calibrate.jackknife import jackknife_std
+
         result.std_jackknife = jackknife_std(fitted.sol, fitted.loss)
     if halves:
         # the halves are warm-started from this fit (selection.cross_validate)
+        from camcal.calibrate.selection import cross_validate
+
         result.cross_validation = cross_validate(fitted, views).to_dict()
     return result
 
