@@ -330,3 +330,30 @@ def test_fisheye_calibrate_and_undistort_to_a_pinhole_view(tmp_path):
 
     for a, b in both:
         assert bow(a) > 1.0 and bow(b) < 0.1, (a.source, bow(a), bow(b))
+
+
+@pytest.mark.parametrize("columns", [60, 100, 200])
+def test_help_is_wrapped_to_the_terminal_without_shutil(columns, monkeypatch):
+    """The parsers are told the terminal's width as argparse's own default takes it
+    (``COLUMNS``): help wraps the same as with argparse's formatter, and building the
+    parsers does not import shutil."""
+    import argparse
+    import os
+
+    code = (
+        "import sys\n"
+        "from camcal.cli import build_parser\n"
+        "p = build_parser('calibrate')\n"
+        "assert 'shutil' not in sys.modules, 'shutil imported'\n"
+        "sub = next(a for a in p._actions if a.choices)\n"
+        "print(sub.choices['calibrate'].format_help(), end='')\n"
+    )
+    env = {**os.environ, "COLUMNS": str(columns)}
+    got = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True).stdout
+    monkeypatch.setenv("COLUMNS", str(columns))  # what argparse's own formatter reads
+    parser = next(a for a in cli.build_parser("calibrate")._actions if a.choices)
+    own = parser.choices["calibrate"]
+    own.formatter_class = argparse.RawDescriptionHelpFormatter
+    assert got == own.format_help()
+    assert max(len(line) for line in got.splitlines()[:3]) <= max(columns, 80)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import glob
 import os
 import re
@@ -34,12 +35,49 @@ RAW = argparse.RawDescriptionHelpFormatter
 class _Parser(argparse.ArgumentParser):
     """argparse, with usage errors as one line and exit code 2."""
 
+    def __init__(self, *args, formatter_class=argparse.HelpFormatter, **kwargs):
+        super().__init__(*args, formatter_class=_sized(formatter_class), **kwargs)
+
     def error(self, message: str):
         raise _UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 
 class _UsageError(Exception):
     pass
+
+
+@functools.cache
+def _sized(formatter: type) -> type:
+    """``formatter`` told the terminal's width: argparse asks :mod:`shutil` for it otherwise,
+    whose import (with bz2 and lzma) cost every command about 2.5 ms, as each parser and each
+    argument makes a formatter."""
+
+    class Sized(formatter):
+        def __init__(self, prog, indent_increment=2, max_help_position=24, width=None,
+                     **kwargs):
+            if width is None:  # as argparse: the terminal's columns less a margin of 2
+                width = _terminal_columns() - 2
+            super().__init__(prog, indent_increment, max_help_position, width, **kwargs)
+
+    Sized.__name__ = Sized.__qualname__ = formatter.__name__
+    return Sized
+
+
+def _terminal_columns() -> int:
+    """The terminal's width as :func:`shutil.get_terminal_size` gives it: ``COLUMNS``, else
+    the width of the terminal behind standard output, else 80."""
+    import sys
+
+    try:
+        columns = int(os.environ["COLUMNS"])
+    except (KeyError, ValueError):
+        columns = 0
+    if columns <= 0:
+        try:
+            columns = os.get_terminal_size(sys.__stdout__.fileno()).columns
+        except (AttributeError, ValueError, OSError):
+            columns = 0
+    return columns if columns > 0 else 80
 
 
 def _console(stderr: bool = False):
