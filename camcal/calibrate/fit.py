@@ -30,7 +30,7 @@ _CLUSTER_P = 1e-3
 _MIN_CLUSTER = 5
 
 
-@dataclass
+@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
 class Fit:
     """What :func:`fit` ends with.
 

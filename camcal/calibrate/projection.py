@@ -47,7 +47,7 @@ __all__ = ["ProjectionModel", "projection_model"]
 _CHUNK = 512
 
 
-@dataclass
+@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
 class ProjectionModel:
     """What the projection uncertainty of one camera needs (see the module docstring)."""
 

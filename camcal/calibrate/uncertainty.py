@@ -35,7 +35,7 @@ from camcal.optimize import LMResult, marginal_covariance
 __all__ = ["Uncertainty", "covariances"]
 
 
-@dataclass
+@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
 class Uncertainty:
     """Covariances of the shared parameters ``z`` of a :class:`~camcal.calibrate.problem.
     RigProblem`.

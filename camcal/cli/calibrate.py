@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import warnings
 
 import numpy as np
@@ -229,6 +228,8 @@ def run(args) -> int:
         d["command"] = _command_line()
         d["output_notes"] = notes_out
         d["detection_warnings"] = _detection_warnings(dets)
+        import json
+
         print(json.dumps(d, indent=2))
     else:
         con = _info_console(out)

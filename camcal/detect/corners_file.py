@@ -33,7 +33,6 @@ the same folder and moved into place, so a crash never leaves half a file.
 from __future__ import annotations
 
 import io
-import json
 import math
 import os
 
@@ -99,6 +98,8 @@ def save_corners(detections, path) -> None:
     }
     # camcal's one atomic writer: InputError naming the path, umask-honouring modes, symlinks
     # followed, devices written in place, "-" is standard output
+    import json  # on first use: detection alone writes no corners file
+
     buf = io.StringIO()
     json.dump(doc, buf, indent=1, allow_nan=False)
     buf.write("\n")
@@ -119,6 +120,8 @@ def load_corners(path) -> list[Detection]:
         Not a corners file, unknown ``format_version``, or inconsistent content (the message
         names the detection and the field).
     """
+    import json
+
     path = os.fspath(path)
     try:
         with open(path, encoding="utf-8") as f:

@@ -9,7 +9,7 @@ import numpy as np
 __all__ = ["Detection"]
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False)  # its own __repr__
 class Detection:
     """A target found (or not) in one image.
 

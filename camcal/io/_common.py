@@ -7,7 +7,6 @@ naming the file and the field.
 from __future__ import annotations
 
 import functools
-import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -159,6 +158,8 @@ def load_json(text: str, source: str) -> dict:
     FormatError
         Not JSON, nested too deeply, or not an object at the top level.
     """
+    import json  # on first use: most commands read and write no JSON
+
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -50,7 +50,6 @@ residuals without solving anything again.
 from __future__ import annotations
 
 import datetime as _dt
-import json
 
 import numpy as np
 
@@ -281,6 +280,8 @@ def dumps_mapping(d: dict, as_json: bool, header: str) -> str:
     """YAML (with ``header``) or JSON text of a native mapping; FormatError on NaN or inf."""
     if as_json:
         try:
+            import json  # on first use, as in camcal.io._common
+
             return json.dumps(d, indent=2, allow_nan=False) + "\n"
         except ValueError:
             raise FormatError("cannot write a non-finite value (NaN or inf) to a camera file") \

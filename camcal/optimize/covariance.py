@@ -29,7 +29,7 @@ from camcal.optimize.lm import (
 __all__ = ["MarginalCovariance", "marginal_covariance", "undetermined_combinations"]
 
 
-@dataclass
+@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
 class MarginalCovariance:
     """Covariance of the shared parameters.
 

@@ -289,7 +289,7 @@ class ReprojectionProblem:
         return a[self.view, self.slot]
 
 
-@dataclass
+@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
 class NormalEquations:
     """The block normal equations ``J^T W J`` and gradient ``-J^T W r`` at one point.
 
@@ -418,7 +418,7 @@ def retract_poses(R: np.ndarray, t: np.ndarray, d: np.ndarray):
     return so3.exp(d[:, :3]) @ R, t + d[:, 3:]
 
 
-@dataclass
+@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
 class LMResult:
     """Outcome of :func:`solve`.
 
