@@ -401,3 +401,58 @@ def test_the_yaml_writer_writes_camera_files_as_pure_python_pyyaml_does():
                 return re.sub(r"(?m)^date: .*$", "", text)
 
             assert undated(fast) == undated(pure), fmt
+
+
+_WORDY = st.one_of(
+    st.sampled_from(["yes", "No", "TRUE", "off", "null", "Null", "y", "n", "opencv5", "0.1.0",
+                     "1.0", "1e5", "1.0e+5", ".inf", "0x1F", "1:20", "2026-12-15", "a:b", "a:",
+                     "a: b", "#x", "a #b", "- a", "-a", "a,b", "[a]", "it's", " a", "a ", "",
+                     "~", "=", "<<", "a\tb", "a\nb", "é", "\u2028", "\x85", "chessboard:9x6:0.03",
+                     "k1", "left01.jpg", "/tmp/x.yaml", "C:\\x", "'q'", '"q"', "%", "@", "`"]),
+    st.text(st.sampled_from("ab019:._-/+# ,'\"[]{}é\t\n?!&*|>%@`~="), max_size=8),
+    _TEXT,
+)
+_YDOC = st.recursive(
+    st.one_of(_WORDY, st.integers(-10**20, 10**20), st.booleans(), st.none(),
+              st.floats(allow_nan=False, allow_infinity=False)),
+    lambda inner: st.one_of(st.lists(inner, max_size=4),
+                            st.dictionaries(_WORDY, inner, max_size=4)),
+    max_leaves=16,
+)
+
+
+@settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.dictionaries(_WORDY, _YDOC, max_size=5))
+def test_the_yaml_text_without_pyyaml_is_pyyamls_text(doc):
+    """camcal.io._yaml_text writes the mappings it accepts exactly as PyYAML does with
+    camcal's representers (and declines the rest, which PyYAML then writes)."""
+    import importlib
+
+    common = importlib.import_module("camcal.io._common")
+    text = importlib.import_module("camcal.io._yaml_text").dump(
+        doc, common.yaml_float, (float, np.float64), (list, common.FlowList))
+    if text is None:
+        return
+    pure = yaml.dump(doc, Dumper=common._dumper(), sort_keys=False, width=1 << 30,
+                     allow_unicode=True, default_flow_style=False)
+    assert text == pure
+    assert yaml.safe_load(text) == doc
+
+
+def test_camera_files_are_written_without_pyyaml(files, tmp_path):
+    """The usual camera and rig files take the path without PyYAML: a command writing one
+    does not import it."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, camcal\n"
+        "from camcal import io\n"
+        f"cam = io.load_camera({str(files['json'])!r})\n"
+        f"io.save_camera(cam, {str(tmp_path / 'a.yaml')!r})\n"
+        f"io.save_camera(cam, {str(tmp_path / 'camera_info.yaml')!r})\n"
+        "print('yaml' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "False"

@@ -267,6 +267,11 @@ def dump_yaml(mapping: dict) -> str:
     FormatError
         A non-finite number.
     """
+    from camcal.io._yaml_text import dump
+
+    text = dump(mapping, yaml_float, (float, np.float64), (list, FlowList))
+    if text is not None:  # the usual case: PyYAML not even imported (camcal.io._yaml_text)
+        return text
     import yaml
 
     return yaml.dump(
