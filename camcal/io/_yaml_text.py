@@ -22,6 +22,7 @@ lists.
 
 from __future__ import annotations
 
+import functools
 import re
 
 # YAML 1.1 words that a plain scalar would read as a boolean or null (PyYAML's resolver)
@@ -31,10 +32,22 @@ _WORDS = frozenset(
 )
 # Single-line text that PyYAML writes plain or in single quotes: printable ASCII, or the
 # printable Unicode of the BMP it writes as is (allow_unicode; LibYAML escapes the rest); no
-# line breaks (NEL, LS, PS), tabs or BOM.
-_PRINTABLE = re.compile(
-    "[\x20-\x7e\xa0-\u2027\u202a-\ud7ff\ue000-\ufefe\uff00-\ufffd]+"
-)
+# line breaks (NEL, LS, PS), tabs or BOM. Compiled on first non-ASCII text: a class this wide
+# takes 2 ms to compile, as long as the rest of this module's import.
+_BMP_PRINTABLE = "[\x20-\x7e\xa0-\u2027\u202a-\ud7ff\ue000-\ufefe\uff00-\ufffd]+"
+
+
+@functools.cache
+def _bmp_printable() -> re.Pattern:
+    return re.compile(_BMP_PRINTABLE)
+
+
+def _printable(v: str) -> bool:
+    if v.isascii():
+        return v.isprintable()  # for ASCII exactly 0x20-0x7e
+    return _bmp_printable().fullmatch(v) is not None
+
+
 # Where a plain scalar may not be written (so PyYAML quotes it): a leading indicator, ": " or
 # " #", a trailing ":", leading or trailing space; in a flow list also any of ",?[]{}:".
 _NOT_PLAIN_BLOCK = re.compile(r"""[#,\[\]{}&*!|>'"%@` ]|[?:-](?: |$)|.*(?:: | #|:$| $)""")
@@ -89,7 +102,7 @@ def _string(v: str, flow: bool) -> str:
     certain without its resolver, or needs double quotes."""
     if not v:
         return "''"
-    if not _PRINTABLE.fullmatch(v):
+    if not _printable(v):
         raise _Unsupported
     quoted = "'" + v.replace("'", "''") + "'"
     if v in _WORDS or _NOT_PLAIN_BLOCK.match(v) or (flow and _NOT_PLAIN_FLOW.match(v)):
