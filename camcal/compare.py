@@ -33,11 +33,12 @@ fits a smaller disc by default (radius ``min(w, h) / 6``) and rejects outliers; 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
 import numpy as np
 
 from camcal._checks import as_points
+from camcal._dataclass import dataclass
 from camcal.camera import Camera
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry import so3

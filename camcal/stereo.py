@@ -40,11 +40,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from camcal._checks import as_points
+from camcal._dataclass import dataclass
 from camcal.camera import Camera
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry import so3

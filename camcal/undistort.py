@@ -15,11 +15,10 @@ beyond 90 degrees, which no pinhole view can hold, so its extent is clipped at
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from camcal._checks import as_points
+from camcal._dataclass import dataclass
 from camcal.camera import Camera
 from camcal.errors import InputError
 from camcal.grid import check_image_size

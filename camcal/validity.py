@@ -36,11 +36,10 @@ the covered fraction is its area over the image's.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from camcal._checks import as_points
+from camcal._dataclass import dataclass
 from camcal.camera import Camera
 from camcal.errors import InputError
 from camcal.grid import DEFAULT_GRID, check_image_size, image_grid

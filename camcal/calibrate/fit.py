@@ -3,10 +3,11 @@ stage, the optional robust loss, and the outlier stage (:mod:`camcal.calibrate.o
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal.calibrate.outliers import (
     Classification,
     classify,

@@ -15,10 +15,10 @@ Views that cannot be initialised are dropped with a reason. For a rig,
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal._stats import median, unique_indices
 from camcal.calibrate.views import Outlier, Views
 from camcal.camera import Camera

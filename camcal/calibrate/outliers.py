@@ -21,10 +21,10 @@ corner exceeds ``threshold = 5.5`` sigma with probability ``exp(-5.5^2 / 2) = 2.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal._rows import finite_rows, norms, select_rows
 from camcal._stats import median, nanmedian
 from camcal.calibrate.problem import Observations

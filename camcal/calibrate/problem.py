@@ -28,10 +28,10 @@ Jacobian ``J_l(w_c)`` so that they stay exact away from the base.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal._rows import norms
 from camcal._stats import median, unique_indices
 from camcal.geometry import so3

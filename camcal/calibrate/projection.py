@@ -32,11 +32,10 @@ stays classical in both.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from camcal._checks import as_points
+from camcal._dataclass import dataclass
 from camcal.camera import Camera
 from camcal.errors import InputError
 from camcal.geometry import so3

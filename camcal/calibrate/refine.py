@@ -8,10 +8,11 @@ many terms, the equidistant core before a fisheye's coefficients), then in full.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import field, replace
 
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal.calibrate.problem import CameraBlock, Observations, RigProblem
 from camcal.calibrate.result import Stage
 from camcal.camera import project_camera_frame

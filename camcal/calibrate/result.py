@@ -3,10 +3,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal.camera import Camera
 from camcal.geometry.pose import Pose
 from camcal.rig import Rig

@@ -24,11 +24,12 @@ models not significantly worse than the best is chosen.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from camcal import models
+from camcal._dataclass import dataclass
 from camcal._stats import isin_indices
 from camcal.calibrate.problem import CameraBlock
 from camcal.calibrate.refine import Solution, final_residuals, refine

@@ -25,10 +25,9 @@ not.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal.errors import DegenerateError
 from camcal.optimize import LMResult, marginal_covariance
 

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from camcal._checks import as_view
+from camcal._dataclass import dataclass
 from camcal.errors import InputError
 from camcal.models.base import Model
 

@@ -40,13 +40,13 @@ dropped (NaN, with a reason) when that fails too.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
 from typing import NamedTuple
 
 import cv2
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal._rows import finite_rows, norms
 from camcal._stats import median
 from camcal.detect._serial import native

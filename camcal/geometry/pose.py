@@ -7,11 +7,10 @@ A :class:`Pose` ``b_from_a`` maps points expressed in frame ``a`` into frame ``b
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from camcal._checks import as_matrix, as_points, as_vector
+from camcal._dataclass import dataclass
 from camcal.errors import InputError
 from camcal.geometry import so3
 

@@ -9,11 +9,12 @@ from __future__ import annotations
 import functools
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal.camera import Camera
 from camcal.errors import FormatError, InputError
 

@@ -4,11 +4,12 @@ cannot hold, the pose a stereo rectification implies, checked matrices and poses
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal.errors import FormatError, InputError
 from camcal.geometry.pose import Pose
 from camcal.io._common import as_float

@@ -14,11 +14,10 @@ when the dropped coefficients are zero (e.g. ``opencv5`` calibrated with ``fix=(
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from camcal import models
+from camcal._dataclass import dataclass
 from camcal.camera import Camera
 from camcal.errors import FormatError
 

@@ -14,10 +14,9 @@ scaled to unit diagonal (a correlation-type matrix, invariant to the parameters'
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal.errors import DegenerateError
 from camcal.optimize.lm import (
     LMResult,

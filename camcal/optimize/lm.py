@@ -35,10 +35,11 @@ transform, per view = the rig pose) can reuse the solver unchanged:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal._rows import finite_rows, norms, sq_norms
 from camcal.camera import project_camera_frame
 from camcal.errors import InputError

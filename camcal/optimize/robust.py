@@ -11,10 +11,9 @@ The scale ``k`` (pixels) is where the loss departs from the quadratic: residual 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal.errors import InputError
 
 __all__ = ["Loss", "Huber", "Cauchy", "get_loss"]

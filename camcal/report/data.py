@@ -18,11 +18,12 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal.camera import Camera
 from camcal.errors import FormatError, InputError
 from camcal.geometry.pose import Pose

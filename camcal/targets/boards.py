@@ -30,10 +30,11 @@ the printed face has ``cam_from_board.R = diag(1, -1, -1)``: see :attr:`Target.f
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import field
 
 import numpy as np
 
+from camcal._dataclass import dataclass
 from camcal.errors import InputError
 
 __all__ = [
