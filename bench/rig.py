@@ -225,22 +225,27 @@ def monte_carlo(seeds: int) -> None:
           "std_views; +-2 sigma: share of seeds whose error from the truth is inside their own "
           "+-2 sigma, 0.95 when honest)")
     print(f"{'camera.param':>14} {'spread':>10} {'mean sigma':>11} {'ratio':>6} "
-          f"{'view-robust':>12} {'+-2 sigma':>10}")
-    ratios = []
+          f"{'rms ratio':>10} {'view-robust':>12} {'+-2 sigma':>10}")
+    ratios, rms_ratios = [], []
     for key in est:
         spread = float(np.std(est[key], ddof=1))
         m = float(np.nanmean(rep[key]))
+        rms = float(np.sqrt(np.nanmean(np.square(rep[key]))))
         mv = float(np.nanmean(rep_v[key]))
         zz = np.asarray(z[key])
         cover = float(np.mean(np.abs(zz[np.isfinite(zz)]) <= 2.0))
         ratios.append(m / spread)
+        rms_ratios.append(rms / spread)
         print(f"{key[0] + '.' + key[1]:>14} {spread:10.4g} {m:11.4g} {m / spread:6.2f} "
-              f"{mv / spread:12.2f} {cover:10.2f}")
-    r = np.array(ratios)
+              f"{rms / spread:10.2f} {mv / spread:12.2f} {cover:10.2f}")
     se = 1.0 / np.sqrt(2 * (seeds - fails - 1))
-    print(f"ratio sigma/spread: median {np.median(r):.3f}, min {r.min():.3f}, max {r.max():.3f}; "
-          f"share within 10 %: {np.mean(np.abs(r - 1) <= 0.10):.2f} (the spread itself has a "
-          f"relative standard error of {se:.3f} at this many seeds)")
+    for label, r in (("mean sigma / spread", np.array(ratios)),
+                     ("rms sigma / spread", np.array(rms_ratios))):
+        print(f"ratio {label}: median {np.median(r):.3f}, min {r.min():.3f}, max {r.max():.3f}; "
+              f"share within 10 %: {np.mean(np.abs(r - 1) <= 0.10):.2f}")
+    print(f"(the spread itself has a relative standard error of {se:.3f} at this many seeds; "
+          "the rms of the reported sigma is what the spread estimates when each seed's error is "
+          "normal with its own sigma, the mean is smaller wherever the sigma varies by seed)")
 
 
 def main(argv=None) -> int:
