@@ -13,18 +13,24 @@
    Median wall time of ``--repeat`` runs (alternating, one warm-up), the ratio OpenCV / camcal,
    and both RMS values. Single-threaded numpy and OpenCV.
 
-2. Monte Carlo (``--seeds``, default 100). A rig of 4 cameras with mixed models (two ``opencv5``,
-   one ``fisheye`` seeing about 180 degrees, one ``opencv8``) where camera 3 never sees the board
-   in a frame camera 0 sees; fixed poses, a new noise draw per seed. For every estimated
-   intrinsic and extrinsic the table gives the mean reported sigma over the empirical spread of
-   the estimates (1.0 = honest), and the share of seeds whose error from the truth lies inside
-   their own +-2 sigma (0.95 = honest). Camera d's rational coefficients are not determined by
-   its 20 views (camcal warns so in every seed): their estimates, and fx and fy with them, are
-   heavy-tailed across seeds, with a large reported sigma in exactly the seeds that wander, so
-   the mean sigma cannot match the spread there; the per-seed coverage is the check that
-   holds for them.
+2. Monte Carlo (``--seeds``, default 400). A rig of 4 cameras with mixed models (two ``opencv5``,
+   one ``fisheye`` seeing about 180 degrees, one ``opencv8``: a wide-angle lens, fx 600, with
+   strong barrel distortion) where camera d never sees the board in a frame camera a sees: the
+   even frames are placed to cover camera a's image and the odd ones camera d's, a sees only
+   the even ones and d only the odd ones (20 each). Fixed poses, a new noise draw per seed. For
+   every estimated intrinsic and extrinsic the table gives the mean reported sigma over the
+   empirical spread of the estimates (1.0 = honest), the same with the rms of the reported
+   sigma, and the share of seeds whose error from the truth lies inside their own +-2 sigma
+   (0.95 = honest). At 400 seeds the spread itself has a relative standard error of 3.5 %, so
+   an honest sigma is within 10 % of it for every parameter; at 100 seeds (7.1 %) about one
+   parameter in six misses 10 % by chance alone.
 
-Usage: ``python bench/rig.py [--repeat 5] [--seeds 100] [--skip-speed] [--skip-mc]``
+   An earlier camera d (fx 900, mild distortion k1 0.3, k4 0.6) left its rational coefficients
+   undetermined by its 20 views (reported sigma of k1 about 150; camcal warned so in every
+   seed): estimates that wander along a flat valley from seed to seed have no spread a
+   linearised sigma could match, so that lens could not test the sigma.
+
+Usage: ``python bench/rig.py [--repeat 5] [--seeds 400] [--skip-speed] [--skip-mc]``
 """
 
 from __future__ import annotations
@@ -168,8 +174,10 @@ def speed(repeat: int) -> None:
 def mixed_rig():
     fish = camcal.Camera("fisheye", K=[[330, 0, 640], [0, 330, 480], [0, 0, 1]],
                          dist=[0.02, -0.005, 0.001, -0.0002], image_size=SIZE)
-    c8 = camcal.Camera("opencv8", K=[[900, 0, 640], [0, 900, 480], [0, 0, 1]],
-                       dist=[0.3, -0.05, 0.0005, 0.0003, 0.0, 0.6, -0.02, 0.01], image_size=SIZE)
+    # a wide-angle lens with strong barrel distortion, the kind the rational model is for: its
+    # coefficients are determined by 20 views (a milder lens leaves them undetermined)
+    c8 = camcal.Camera("opencv8", K=[[600, 0, 640], [0, 600, 480], [0, 0, 1]],
+                       dist=[-0.4, 0.15, 0.0005, 0.0003, 0.0, -0.1, 0.2, 0.0], image_size=SIZE)
     cams = {"a": opencv5(1000, 640, 480, -0.2, 0.08), "b": opencv5(1010, 632, 470, -0.18, 0.06),
             "c": fish, "d": c8}
     cfr = {"a": camcal.Pose.identity(),
@@ -179,13 +187,25 @@ def mixed_rig():
     return cams, cfr
 
 
+def mc_poses(cams, cfr, n: int, seed: int) -> list:
+    """``rig_from_board`` of the Monte Carlo's frames: the even ones placed to cover camera a's
+    image (a, b and c see them), the odd ones to cover camera d's (b and c may see them too)."""
+    obj = board_points()
+    for_a = random_poses(cams["a"], obj, n // 2, seed=seed, fill=(0.3, 0.5))
+    for_d = random_poses(cams["d"], obj, n // 2, seed=seed + 1, fill=(0.3, 0.5))
+    poses = []
+    for pa, pd in zip(for_a, for_d, strict=True):
+        poses += [cfr["a"].inverse() @ pa, cfr["d"].inverse() @ pd]
+    return poses
+
+
 def monte_carlo(seeds: int) -> None:
     cams, cfr = mixed_rig()
     n = 40
     drop = {("d", f) for f in range(0, n, 2)} | {("a", f) for f in range(1, n, 2)}
     models = {"a": "opencv5", "b": "opencv5", "c": "fisheye", "d": "opencv8"}
     fix = {"a": ("skew", "k3"), "b": ("skew", "k3"), "c": ("skew",), "d": ("skew", "k3")}
-    _, poses = scene(cams, cfr, n, seed=7, drop=drop)
+    poses = mc_poses(cams, cfr, n, seed=7)
     est, rep, rep_v, z = {}, {}, {}, {}
     truth = {}
     for cam, c in cams.items():
@@ -251,7 +271,7 @@ def monte_carlo(seeds: int) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--seeds", type=int, default=400)
     ap.add_argument("--skip-speed", action="store_true")
     ap.add_argument("--skip-mc", action="store_true")
     args = ap.parse_args(argv)
