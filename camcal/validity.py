@@ -36,6 +36,8 @@ the covered fraction is its area over the image's.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from camcal._checks import as_points
@@ -72,13 +74,14 @@ def _criteria(cam: Camera, uv: np.ndarray, tol: float) -> tuple[np.ndarray, np.n
     rays, ok = cam.unproject(uv, return_ok=True)
     reason[~ok] = 0
     v = np.where(ok[:, None], rays, np.array([0.0, 0.0, 1.0]))
-    pj = cam.project_jacobians(v)
+    fw = _forward(cam, v)
+    fx, fy, cx, cy, skew = cam.params[:5]
     with np.errstate(invalid="ignore"):
-        err = np.hypot(*(pj.uv - uv).T)
+        err = np.hypot(fx * fw.mx + skew * fw.my + cx - uv[:, 0], fy * fw.my + cy - uv[:, 1])
     bad = ok & ~(err <= tol)
     reason[bad] = 1
     ok &= ~bad
-    det, radial = _local_tests(cam, v, pj)
+    det, radial = _local_tests(v, fw)
     bad = ok & ~(det > 0)
     reason[bad] = 2
     ok &= ~bad
@@ -88,37 +91,53 @@ def _criteria(cam: Camera, uv: np.ndarray, tol: float) -> tuple[np.ndarray, np.n
     return ok, reason
 
 
-def _local_tests(cam: Camera, v: np.ndarray, pj) -> tuple[np.ndarray, np.ndarray]:
-    """Tests 3 and 4 at unit rays ``v (n, 3)`` from their projection Jacobians ``pj``:
-    ``det`` of ``d m / d (theta, phi)`` and the radial derivative ``d |m| / d theta``."""
-    n = v.shape[0]
+class _Forward(NamedTuple):
+    """The lens model's projection of unit rays: normalised ``mx, my (n,)``, ``valid (n,)``
+    and ``a``, the six rows of ``d m / d p`` (``a00 a01 a02 a10 a11 a12``)."""
+
+    mx: np.ndarray
+    my: np.ndarray
+    valid: np.ndarray
+    a: tuple
+
+
+def _forward(cam: Camera, v: np.ndarray) -> _Forward:
+    # The tests need m and d m / d p only: the lens model's kernel gives both, without the
+    # pixel and parameter Jacobians of Camera.project_jacobians (a third of this module's
+    # time on a 12 x 9 grid) that would be scaled by K only to be scaled back.
+    out = cam.lens._project_xyz(v[:, 0], v[:, 1], v[:, 2], cam.dist, True)
+    return _Forward(out[0], out[1], out[2], out[4])
+
+
+def _local_tests(v: np.ndarray, fw: _Forward) -> tuple[np.ndarray, np.ndarray]:
+    """Tests 3 and 4 at unit rays ``v (n, 3)`` from their projection ``fw``: ``det`` of
+    ``d m / d (theta, phi)`` and the radial derivative ``d |m| / d theta``."""
     # Oriented tangent basis of the sphere at v: e_theta (away from the optical axis) and
-    # e_phi, with e_theta x e_phi = v. At the axis phi = 0 still gives an orthonormal basis.
-    rho = np.hypot(v[:, 0], v[:, 1])
-    theta = np.arctan2(rho, v[:, 2])
-    phi = np.arctan2(v[:, 1], v[:, 0])
-    ct, st, cp, sp = np.cos(theta), np.sin(theta), np.cos(phi), np.sin(phi)
-    e_theta = np.stack([ct * cp, ct * sp, -st], axis=1)
-    e_phi = np.stack([-sp, cp, np.zeros(n)], axis=1)
-    Dp = np.ascontiguousarray(pj.d_points)  # (n, 2, 3): d uv / d p_cam
-    du_t = np.einsum("nij,nj->ni", Dp, e_theta)
-    du_p = np.einsum("nij,nj->ni", Dp, e_phi)
-    # Pixels to normalised coordinates: m = K2^-1 (uv - c), K2 = [[fx, skew], [0, fy]].
-    fx, fy, cx, cy, skew = cam.params[:5]
-
-    def to_m(d):
-        my = d[:, 1] / fy
-        return np.stack([(d[:, 0] - skew * my) / fx, my], axis=1)
-
-    dm_t, dm_p = to_m(du_t), to_m(du_p)
-    det = dm_t[:, 0] * dm_p[:, 1] - dm_t[:, 1] * dm_p[:, 0]
-    m = to_m(pj.uv - np.array([cx, cy]))
-    r = np.hypot(m[:, 0], m[:, 1])
-    # d|m|/dtheta = m_hat . dm/dtheta; on the axis (m = 0) the direction of the meridian.
+    # e_phi, with e_theta x e_phi = v. For a unit ray cos theta = z and sin theta = rho; at
+    # the axis (rho = 0) phi = 0 still gives an orthonormal basis.
+    vx, vy, ct = v[:, 0], v[:, 1], v[:, 2]
+    st = np.hypot(vx, vy)
+    axis = st == 0
     with np.errstate(invalid="ignore", divide="ignore"):
-        mhat = np.where((r > 0)[:, None], m / r[:, None], np.stack([cp, sp], axis=1))
-    radial = np.sum(mhat * dm_t, axis=1)
-    bad = ~pj.valid
+        cp = np.where(axis, 1.0, vx / st)
+        sp = np.where(axis, 0.0, vy / st)
+    a00, a01, a02, a10, a11, a12 = fw.a
+    # d m / d theta = (d m / d p) e_theta, e_theta = (ct cp, ct sp, -st); d m / d phi with
+    # e_phi = (-sp, cp, 0)
+    dt0 = ct * (a00 * cp + a01 * sp) - a02 * st
+    dt1 = ct * (a10 * cp + a11 * sp) - a12 * st
+    dp0 = a01 * cp - a00 * sp
+    dp1 = a11 * cp - a10 * sp
+    det = dt0 * dp1 - dt1 * dp0
+    mx, my = fw.mx, fw.my
+    r = np.hypot(mx, my)
+    # d|m|/dtheta = m_hat . dm/dtheta; on the axis the direction of the meridian (|m| has no
+    # derivative at m = 0, and a few ulps of m there, as a tilted sensor leaves at its
+    # principal point, point nowhere in particular)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        on_axis = r < 1e-12
+        radial = np.where(on_axis, cp * dt0 + sp * dt1, (mx * dt0 + my * dt1) / r)
+    bad = ~fw.valid
     det[bad] = np.nan
     radial[bad] = np.nan
     return det, radial
@@ -126,9 +145,9 @@ def _local_tests(cam: Camera, v: np.ndarray, pj) -> tuple[np.ndarray, np.ndarray
 
 def _forward_ok(cam: Camera, v: np.ndarray) -> np.ndarray:
     """Tests 3 and 4 (and a projection in the model's domain) at unit rays ``v (n, 3)``."""
-    pj = cam.project_jacobians(v)
-    det, radial = _local_tests(cam, v, pj)
-    return pj.valid & (det > 0) & (radial > 0)
+    fw = _forward(cam, v)
+    det, radial = _local_tests(v, fw)
+    return fw.valid & (det > 0) & (radial > 0)
 
 
 def valid_pixels(camera: Camera, pixels, tol: float = 1e-6) -> np.ndarray:

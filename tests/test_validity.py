@@ -16,6 +16,7 @@ from camcal.errors import InputError
 from camcal.grid import image_grid
 from camcal.validity import (
     ValidRegion,
+    _forward,
     _local_tests,
     valid_pixels,
     valid_region,
@@ -162,7 +163,7 @@ def test_local_tests_match_the_analytic_derivative():
     phi = np.linspace(0, 2 * np.pi, 200)
     rays = np.stack([r * np.cos(phi), r * np.sin(phi), np.ones_like(r)], axis=1)
     rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-    det, radial = _local_tests(cam, rays, cam.project_jacobians(rays))
+    det, radial = _local_tests(rays, _forward(cam, rays))
     deriv = 1 + 3 * k1 * r**2 + 5 * k2 * r**4
     clear = np.abs(deriv) > 1e-6
     np.testing.assert_array_equal((radial > 0)[clear], (deriv > 0)[clear])
@@ -278,3 +279,29 @@ def test_coarse_precision_outline_matches_the_precise_one():
     assert np.all(coarse.boundary[ok] >= fine_at[ok] - 0.5)
     with pytest.raises(InputError, match="precision"):
         valid_region(cam, precision=0.0)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_local_tests_from_the_kernel_match_the_pixel_jacobians(name):
+    """Tests 3 and 4 from the lens kernel's d m / d p equal the same derivatives taken from
+    Camera.project_jacobians (d uv / d p, brought back to normalised coordinates by K^-1)."""
+    cam = camcal.Camera(name, params=camcal.models.get(name).example, image_size=SIZE)
+    rays = cam.unproject(image_grid(SIZE, (9, 7)).reshape(-1, 2))
+    rays = rays[np.isfinite(rays).all(axis=1)]
+    det, radial = _local_tests(rays, _forward(cam, rays))
+    pj = cam.project_jacobians(rays)
+    fx, fy, cx, cy, skew = cam.params[:5]
+    K2inv = np.linalg.inv(np.array([[fx, skew], [0.0, fy]]))
+    rho = np.hypot(rays[:, 0], rays[:, 1])
+    theta, phi = np.arctan2(rho, rays[:, 2]), np.arctan2(rays[:, 1], rays[:, 0])
+    e_t = np.stack([np.cos(theta) * np.cos(phi), np.cos(theta) * np.sin(phi), -np.sin(theta)], 1)
+    e_p = np.stack([-np.sin(phi), np.cos(phi), np.zeros_like(phi)], 1)
+    dm_t = np.einsum("ij,njk,nk->ni", K2inv, pj.d_points, e_t)
+    dm_p = np.einsum("ij,njk,nk->ni", K2inv, pj.d_points, e_p)
+    m = (pj.uv - [cx, cy]) @ K2inv.T
+    r = np.linalg.norm(m, axis=1)
+    far = r > 1e-9
+    want_det = dm_t[:, 0] * dm_p[:, 1] - dm_t[:, 1] * dm_p[:, 0]
+    want_radial = np.sum(m[far] / r[far, None] * dm_t[far], axis=1)
+    np.testing.assert_allclose(det, want_det, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(radial[far], want_radial, rtol=1e-9, atol=1e-12)
