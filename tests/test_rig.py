@@ -117,20 +117,36 @@ def test_known_intrinsics_are_held_and_extrinsics_estimated(stereo):
 
 
 def test_mixed_models_partial_visibility_through_a_chain():
+    """Two opencv5 cameras, a fisheye of about 180 degrees and a wide-angle opencv8 camera that
+    never sees the board in a frame camera a sees (joined through b and c): every estimated
+    intrinsic (distortion included) and every extrinsic within 3 sigma of the truth."""
     fish = camcal.Camera("fisheye", K=[[330, 0, 640], [0, 330, 480], [0, 0, 1]],
                          dist=[0.02, -0.005, 0.001, -0.0002], image_size=SIZE)
-    c8 = camcal.Camera("opencv8", K=[[900, 0, 640], [0, 900, 480], [0, 0, 1]],
-                       dist=[0.3, -0.05, 0.0005, 0.0003, 0.0, 0.6, -0.02, 0.01], image_size=SIZE)
+    # strong barrel distortion, as the rational model is for: 20 views determine it
+    c8 = camcal.Camera("opencv8", K=[[600, 0, 640], [0, 600, 480], [0, 0, 1]],
+                       dist=[-0.4, 0.15, 0.0005, 0.0003, 0.0, -0.1, 0.2, 0.0], image_size=SIZE)
     cams = {"a": LEFT, "b": RIGHT, "c": fish, "d": c8}
     cfr = {"a": camcal.Pose.identity(), "b": RIGHT_FROM_LEFT,
            "c": camcal.Pose.from_rvec([0.0, 0.02, 0.0], [-0.08, 0.0, 0.0]),
            "d": camcal.Pose.from_rvec([0.0, -0.01, 0.01], [-0.05, 0.01, 0.0])}
-    n_frames = 40
-    # camera d never sees a frame that camera a sees: it is joined through b and c
+    n_frames, seed = 40, 7
+    # even frames placed for camera a, odd ones for camera d; d never sees a frame a sees
+    obj = board_points()
+    for_a = random_poses(cams["a"], obj, n_frames // 2, seed=seed)
+    for_d = random_poses(cams["d"], obj, n_frames // 2, seed=seed + 1)
+    poses = [p for pa, pd in zip(for_a, for_d, strict=True)
+             for p in (pa, cfr["d"].inverse() @ pd)]
     drop = {("d", f) for f in range(0, n_frames, 2)} | {("a", f) for f in range(1, n_frames, 2)}
-    views, _ = rig_scene(cams, cfr, n_frames=n_frames, seed=7, drop=drop)
+    rng = np.random.default_rng(seed + 1)
+    views = {n: [] for n in cams}
+    for f, rig_from_board in enumerate(poses):
+        for n in cams:
+            uv = cams[n].project(obj, cfr[n] @ rig_from_board)
+            ok = np.all(in_image(uv, SIZE)) and (n, f) not in drop
+            views[n].append((obj, uv + rng.normal(0, 0.3, uv.shape)) if ok else None)
     assert not any(views["a"][f] is not None and views["d"][f] is not None
                    for f in range(n_frames))
+    assert sum(v is not None for v in views["d"]) == n_frames // 2
     models = {"a": "opencv5", "b": "opencv5", "c": "fisheye", "d": "opencv8"}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -138,15 +154,21 @@ def test_mixed_models_partial_visibility_through_a_chain():
                                    fix={"a": ("skew", "k3"), "b": ("skew", "k3"),
                                         "c": ("skew",), "d": ("skew", "k3")})
     assert res.success
+    checked = 0
     for n in cams:
         s = res.std[n]
-        for p in ("fx", "fy", "cx", "cy"):
-            assert abs(res.cameras[n][p] - cams[n][p]) < 4 * s[p], (n, p)
+        for p, v in zip(res.cameras[n].param_names, res.cameras[n].params, strict=True):
+            if p in s:
+                assert abs(v - cams[n][p]) < 3 * s[p], (n, p, (v - cams[n][p]) / s[p])
+                checked += 1
         if n != "a":
             pose = res.rig.pose("a", n)
-            truth = cfr[n]
-            dt = pose.t - truth.t
-            assert np.all(np.abs(dt) < 4 * np.array([s["tx"], s["ty"], s["tz"]])), (n, dt)
+            err = np.concatenate([np.degrees((pose @ cfr[n].inverse()).rvec),
+                                  pose.t - cfr[n].t])
+            for p, e in zip(("rx", "ry", "rz", "tx", "ty", "tz"), err, strict=True):
+                assert abs(e) < 3 * s[p], (n, p, e / s[p])
+                checked += 1
+    assert checked == 8 + 8 + 8 + 11 + 18  # free intrinsics of a, b, c, d; extrinsics of b, c, d
 
 
 def test_disconnected_camera_is_named():
