@@ -12,7 +12,16 @@ opencv5, skew fixed; closed-form start, refinement, outlier check, covariance) a
 float64 data, already in each library's input layout. Single-threaded numpy (BLAS) and OpenCV
 (``cv2.setNumThreads(1)``) unless ``--threads`` says otherwise.
 
-Usage: ``python bench/calibrate.py [--repeat 5] [--views 10 25 50 100 200 400]``
+With ``--baseline DIR`` (a checkout of another camcal version, e.g. 0.1.0 made by
+``git worktree add DIR v0.1.0-commit``) it instead times that version's ``camcal.calibrate``
+against this one on the same observations (pickled once, so both see identical arrays), each
+in a fresh process per round, the two alternating round by round (``--rounds``), and prints
+per N the fastest and the median round of each and the ratio baseline / current (> 1: this
+version faster). That is the check of "at the same speed or better" that does not depend on
+OpenCV's own time, which moves between runs and days on a shared machine.
+
+Usage: ``python bench/calibrate.py [--repeat 5] [--views 10 25 50 100 200 400]
+[--baseline DIR --rounds 6]``
 """
 
 from __future__ import annotations
@@ -79,12 +88,73 @@ def run(n_views: int, repeat: int):
             res.iterations)
 
 
+_TIMER = """
+import pickle, sys, time, warnings
+import numpy as np
+import camcal
+warnings.simplefilter("ignore")
+scenes, size, repeat = pickle.load(open(sys.argv[1], "rb"))
+out = []
+for n, (objs, uvs) in scenes.items():
+    camcal.calibrate(objs, uvs, size)
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        camcal.calibrate(objs, uvs, size)
+        ts.append(time.perf_counter() - t0)
+    out.append(f"{n} {float(np.median(ts))!r}")
+print(" ".join(out))
+"""
+
+
+def against_baseline(baseline: str, views, repeat: int, rounds: int) -> None:
+    """This checkout's ``camcal.calibrate`` against the one in ``baseline`` (see the module
+    docstring), on identical observations."""
+    import pickle
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    here = str(Path(__file__).resolve().parents[1])
+    roots = {"baseline": str(Path(baseline).resolve()), "current": here}
+    for root in roots.values():
+        if not (Path(root) / "camcal" / "__init__.py").is_file():
+            raise SystemExit(f"--baseline: no camcal package in {root}")
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "scenes.pkl"
+        data.write_bytes(pickle.dumps(({n: scene(n) for n in views}, SIZE, repeat)))
+        times = {name: {n: [] for n in views} for name in roots}
+        for _ in range(rounds):
+            for name, root in roots.items():
+                env = {**os.environ, "PYTHONPATH": root}
+                out = subprocess.run([sys.executable, "-c", _TIMER, str(data)], env=env,
+                                     capture_output=True, text=True, check=True).stdout.split()
+                for n, t in zip(out[::2], out[1::2], strict=True):
+                    times[name][int(n)].append(float(t))
+    print(f"camcal.calibrate, baseline {roots['baseline']} against this checkout: the same "
+          f"observations, median of {repeat} runs per round, {rounds} rounds alternating")
+    head = (f"{'N':>5} {'baseline min':>13} {'current min':>12} {'ratio':>6} "
+            f"{'baseline med':>13} {'current med':>12} {'ratio':>6}")
+    print(head)
+    print("-" * len(head))
+    for n in views:
+        b, c = np.array(times["baseline"][n]), np.array(times["current"][n])
+        print(f"{n:>5} {1e3 * b.min():>11.2f}ms {1e3 * c.min():>10.2f}ms "
+              f"{b.min() / c.min():>6.2f} {1e3 * np.median(b):>11.2f}ms "
+              f"{1e3 * np.median(c):>10.2f}ms {np.median(b) / np.median(c):>6.2f}")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--views", type=int, nargs="+", default=[10, 25, 50, 100, 200, 400])
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--baseline", help="a checkout of another camcal version to time against")
+    ap.add_argument("--rounds", type=int, default=6, help="rounds of the --baseline comparison")
     args = ap.parse_args(argv)
+    if args.baseline:
+        against_baseline(args.baseline, args.views, args.repeat, args.rounds)
+        return
     cv2.setNumThreads(args.threads)
     print(f"camcal.calibrate vs cv2.calibrateCamera {cv2.__version__}: 10x7 board, {SIZE[0]}x"
           f"{SIZE[1]}, opencv5, 0.3 px noise; median of {args.repeat} runs, {args.threads} "
