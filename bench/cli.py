@@ -171,7 +171,9 @@ def render_large(cache: Path, n: int) -> list[Path]:
     for i, p in enumerate(paths):
         k = i % n_poses
         if k not in clean:
-            clean[k] = render(cam, target, poses[k], blur_px=1.2, supersample=2).image
+            # 4 x 4 samples per pixel: with 2 x 2 the renders' own corners were up to 0.23 px off
+            # the exact projection on some poses, which camcal rightly rejected as whole views
+            clean[k] = render(cam, target, poses[k], blur_px=1.2, supersample=4).image
         if p.exists():
             continue
         rng = np.random.default_rng(i)
@@ -191,7 +193,7 @@ def main(argv=None) -> None:
     ap.add_argument("--n-large", type=int, default=100, help="number of 12 MP images")
     ap.add_argument("--large-repeats", type=int, default=2, help="runs of the 12 MP case")
     ap.add_argument("--cache", type=Path,
-                    default=Path(tempfile.gettempdir()) / "camcal_bench_12mp",
+                    default=Path(tempfile.gettempdir()) / "camcal_bench_12mp_ss4",
                     help="where the rendered 12 MP images are kept between runs")
     args = ap.parse_args(argv)
     import platform

@@ -189,7 +189,8 @@ class Summary:
             out.append(
                 f"{who}the mean residual over the image (20 x 14 cells) is structured beyond "
                 f"what noise explains (chi-square {stat:.0f} on {dof} degrees of freedom, p = "
-                f"{p:.1e}): the lens model is too lean (or the board not flat); {advice}")
+                f"{p:.1e}): the lens model is too lean (or the board not flat, or the corners "
+                f"biased by the detector); {advice}")
         v = self.fit.verdict
         if v is not None:
             all_obs = self.fit.all_obs
