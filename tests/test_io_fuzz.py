@@ -370,12 +370,14 @@ def test_the_yaml_writer_reads_back_any_mapping(doc):
     assert yaml.safe_load(common.dump_yaml(doc)) == doc
 
 
-def test_the_yaml_writer_writes_camera_files_as_pure_python_pyyaml_does():
-    """With LibYAML's emitter the YAML camera files are the text PyYAML's own emitter writes
-    with the same representers (files written before the switch are written alike)."""
+def test_the_yaml_writer_writes_camera_files_as_pure_python_pyyaml_does(monkeypatch):
+    """The YAML camera files camcal writes (through camcal.io._yaml_text, else LibYAML's
+    emitter) are the text PyYAML's own pure-Python emitter writes with the same
+    representers: files written before either was used are written alike."""
     import importlib
 
     common = importlib.import_module("camcal.io._common")
+    yaml_text = importlib.import_module("camcal.io._yaml_text")
     if yaml.__with_libyaml__:
         assert issubclass(common._dumper(), yaml.CSafeDumper)
 
@@ -384,23 +386,20 @@ def test_the_yaml_writer_writes_camera_files_as_pure_python_pyyaml_does():
 
     for kind, rep in common._dumper().yaml_representers.items():
         PurePython.add_representer(kind, rep)
+
+    def undated(text):  # the native file's date may fall in the next second
+        return re.sub(r"(?m)^date: .*$", "", text)
+
     cf = io.CameraFile(CAM5, std={"fx": 0.4, "k1": 0.002}, rms=0.21, n_views=13,
                        target="chessboard:9x6:0.03")
-    for cam in (cf, FISHEYE):
-        for fmt in ("native", "opencv", "ros", "kalibr"):
-            if fmt in ("ros", "kalibr") and cam is FISHEYE:
-                continue
-            fast = io.dumps_camera(cam, fmt)
-            saved = common._dumper
-            common._dumper = lambda: PurePython
-            try:
-                pure = io.dumps_camera(cam, fmt)
-            finally:
-                common._dumper = saved
-            def undated(text):  # the native file's date may fall in the next second
-                return re.sub(r"(?m)^date: .*$", "", text)
-
-            assert undated(fast) == undated(pure), fmt
+    cases = [(cf, fmt) for fmt in ("native", "opencv", "ros", "kalibr")]
+    cases += [(FISHEYE, fmt) for fmt in ("native", "opencv")]
+    fast = [io.dumps_camera(*case) for case in cases]
+    with monkeypatch.context() as m:
+        m.setattr(yaml_text, "dump", lambda *args: None)  # every file through PyYAML ...
+        m.setattr(common, "_dumper", lambda: PurePython)  # ... and its Python emitter
+        for case, text in zip(cases, fast, strict=True):
+            assert undated(text) == undated(io.dumps_camera(*case)), case[1]
 
 
 _WORDY = st.one_of(
