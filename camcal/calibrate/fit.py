@@ -31,7 +31,7 @@ _CLUSTER_P = 1e-3
 _MIN_CLUSTER = 5
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class Fit:
     """What :func:`fit` ends with.
 

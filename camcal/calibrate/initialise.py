@@ -55,7 +55,7 @@ def _in_plane(views: Views, idx, plane_from_board: Pose) -> dict:
     return {i: plane_from_board.apply(views.object_points[i])[:, :2] for i in idx}
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class Initial:
     """Output of :func:`initialise`: a parameter vector, poses of the kept views and why the
     others were dropped."""

@@ -49,7 +49,7 @@ def robust_sigma(r: np.ndarray) -> float:
     return float(MAD_TO_SIGMA * median(np.abs(r)))
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class Classification:
     """The verdict on every observation of one :class:`Observations`.
 

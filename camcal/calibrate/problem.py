@@ -73,7 +73,7 @@ def parameter_basis(lens: Model, free: Sequence[str], aspect: bool, p: np.ndarra
     return B, labels
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class CameraBlock:
     """One camera of the problem: its model, parameters and which of them are free."""
 
@@ -85,7 +85,7 @@ class CameraBlock:
     image_size: tuple[int, int]
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class Observations:
     """Every used corner as flat arrays ``(M, ...)``.
 

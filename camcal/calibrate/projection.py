@@ -46,7 +46,7 @@ __all__ = ["ProjectionModel", "projection_model"]
 _CHUNK = 512
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class ProjectionModel:
     """What the projection uncertainty of one camera needs (see the module docstring)."""
 

@@ -23,7 +23,7 @@ from camcal.optimize.robust import Loss
 __all__ = ["Solution", "stage_plan", "refine", "residuals_at", "final_residuals"]
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class Solution:
     """The state the stages pass on: cameras, extrinsics, frame poses and the observations
     they were fitted to, with the last solver run."""

@@ -34,7 +34,7 @@ from camcal.optimize import LMResult, marginal_covariance
 __all__ = ["Uncertainty", "covariances"]
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class Uncertainty:
     """Covariances of the shared parameters ``z`` of a :class:`~camcal.calibrate.problem.
     RigProblem`.

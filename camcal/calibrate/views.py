@@ -27,7 +27,7 @@ class Outlier:
     reason: str
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class Views:
     """Validated observations: per-view ``(n_i, 3)`` target points and ``(n_i, 2)`` pixels."""
 

@@ -11,7 +11,7 @@ from camcal._dataclass import dataclass
 __all__ = ["Detection"]
 
 
-@dataclass(eq=False, repr=False)  # its own __repr__
+@dataclass(eq=False)
 class Detection:
     """A target found (or not) in one image.
 

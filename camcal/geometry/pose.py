@@ -23,7 +23,7 @@ def _frozen(a) -> np.ndarray:
     return out
 
 
-@dataclass(frozen=True, eq=False, repr=False)  # its own __repr__
+@dataclass(frozen=True, eq=False)
 class Pose:
     """A rigid transform ``X_dst = R X_src + t``.
 

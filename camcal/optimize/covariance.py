@@ -28,7 +28,7 @@ from camcal.optimize.lm import (
 __all__ = ["MarginalCovariance", "marginal_covariance", "undetermined_combinations"]
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class MarginalCovariance:
     """Covariance of the shared parameters.
 

@@ -290,7 +290,7 @@ class ReprojectionProblem:
         return a[self.view, self.slot]
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class NormalEquations:
     """The block normal equations ``J^T W J`` and gradient ``-J^T W r`` at one point.
 
@@ -419,7 +419,7 @@ def retract_poses(R: np.ndarray, t: np.ndarray, d: np.ndarray):
     return so3.exp(d[:, :3]) @ R, t + d[:, 3:]
 
 
-@dataclass(eq=False)  # arrays: no field-wise == (and less to build at import)
+@dataclass(eq=False)  # arrays: no field-wise ==
 class LMResult:
     """Outcome of :func:`solve`.
 
