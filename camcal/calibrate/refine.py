@@ -73,11 +73,13 @@ def rebase(sol: Solution, prob: RigProblem, res: LMResult) -> Solution:
 
 
 def refine(sol: Solution, loss: Loss, staged: bool = True, max_iterations: int = 100,
-           label: str | None = None, tol: float | None = None) -> Solution:
+           label: str | None = None, tol: float | None = None,
+           mu0: float | None = None) -> Solution:
     """Refine every camera (and the extrinsics and frame poses) stage by stage; the last stage
     frees every free parameter and is solved to convergence.
 
-    A stage whose solve cannot start (non-finite cost) is skipped, except the last.
+    A stage whose solve cannot start (non-finite cost) is skipped, except the last. ``tol``
+    and ``mu0`` (the initial damping) go to the last stage's solve.
 
     Returns
     -------
@@ -99,6 +101,8 @@ def refine(sol: Solution, loss: Loss, staged: bool = True, max_iterations: int =
         name = next((p[k][0] for p in plans if k < len(p)), "full")
         if last:
             kw = {} if tol is None else {"ftol": tol, "xtol": tol, "gtol": tol}
+            if mu0 is not None:
+                kw["mu0"] = mu0
         else:
             kw = {"ftol": 1e-6, "xtol": 1e-6, "gtol": 1e-6}
         prob, res = _solve_stage(sol, frees, loss, max_iterations=max_iterations if last else 30,
