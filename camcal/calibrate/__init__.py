@@ -77,6 +77,7 @@ def calibrate(
     max_iterations: int = 100,
     cross_validate: bool = False,
     jackknife: bool = False,
+    profile: bool = False,
 ) -> CalibrationResult:
     """Calibrate one camera from views of a target (the input of ``cv2.calibrateCamera``).
 
@@ -125,6 +126,13 @@ def calibrate(
     jackknife : bool
         Also estimate the intrinsics' sigma by the leave-one-view-out jackknife, warm-started
         from the solution (``std_jackknife``; :mod:`camcal.calibrate.jackknife`).
+    profile : bool
+        Also compute the profile-likelihood +-2 sigma interval of every free intrinsic
+        (``profile_interval``, and the view-robust ``profile_interval_views``;
+        :mod:`camcal.calibrate.profile`): each parameter held at trial values with everything
+        else refined, warm-started. Honest where the linearised sigma is not (a curved cost
+        valley, as the rational model's); a warning names the parameters whose interval is not
+        ``theta +- 2 sigma``. Least squares only (``robust=None``).
 
     Returns
     -------
@@ -148,6 +156,10 @@ def calibrate(
         The residuals say the lens model is too lean (see :class:`camcal.errors.
         ModelErrorWarning`).
     """
+    if profile and robust is not None:
+        raise InputError("profile=True needs the least-squares fit (robust=None): the profile "
+                         "of a Huber or Cauchy cost is not a likelihood; quote std_views for a "
+                         "robust fit")
     views = check_views(object_points, image_points, image_size)
     ranking = None
     if isinstance(model, str) and model.lower() == "auto":
@@ -164,7 +176,7 @@ def calibrate(
         model, ranking = rank_models(views, _as_fix(fix), judge)
     result = _calibrate_views(views, model, fix, robust, reject, outlier_threshold,
                               initial_camera, stages, max_iterations, stacklevel=4,
-                              jackknife=jackknife, halves=cross_validate)
+                              jackknife=jackknife, halves=cross_validate, profile=profile)
     if ranking is not None:
         result.model_ranking = [s.to_dict() for s in ranking]
         note = (f"model 'auto' chose {model!r} by held-out reprojection error: "
@@ -194,7 +206,9 @@ def _as_fix(fix) -> tuple[str, ...]:
 
 def _calibrate_views(views, model, fix, robust, reject, outlier_threshold, initial_camera,
                      stages, max_iterations, stacklevel: int = 3,
-                     jackknife: bool = False, halves: bool = False) -> CalibrationResult:
+                     jackknife: bool = False, halves: bool = False,
+                     profile: bool = False) -> CalibrationResult:
+
     lens, fixed, init, fitted = fit_camera(views, model, fix, robust, reject, outlier_threshold,
                                            initial_camera, stages, max_iterations,
                                            stacklevel=stacklevel + 1)
@@ -206,6 +220,16 @@ def _calibrate_views(views, model, fix, robust, reject, outlier_threshold, initi
         from camcal.calibrate.jackknife import jackknife_std
 
         result.std_jackknife = jackknife_std(fitted.sol, fitted.loss)
+    if profile:
+        from camcal.calibrate.profile import profile_intervals, profile_notes
+
+        result.profile_interval, result.profile_interval_views = profile_intervals(
+            fitted.sol, fitted.loss, result.std, result.std_views, result.sigma,
+            result.covariance, result.covariance_names)
+        notes = profile_notes(result.std, {n: result.camera[n] for n in result.std},
+                              result.profile_interval)
+        issue(notes, stacklevel=stacklevel)
+        result.warnings += notes
     if halves:
         # the halves are warm-started from this fit (selection.cross_validate)
         from camcal.calibrate.selection import cross_validate

@@ -92,6 +92,11 @@ class CalibrationResult:
         image (None: it does; :meth:`valid_region` computes it in any case).
     std_jackknife : dict
         With ``jackknife=True``: one sigma by the leave-one-view-out jackknife.
+    profile_interval, profile_interval_views : dict
+        With ``profile=True``: parameter name -> ``(low, high)``, the profile-likelihood
+        +-2 sigma interval (classical, and scaled to the view-robust sigma); asymmetric where
+        the cost is not quadratic; a bound is NaN where the data do not bound the parameter
+        (:mod:`camcal.calibrate.profile`).
     views : Views
         The validated input (for the report's residual sections).
     """
@@ -125,6 +130,8 @@ class CalibrationResult:
     model_ranking: list | None = None
     validity: dict | None = None
     std_jackknife: dict = field(default_factory=dict)
+    profile_interval: dict = field(default_factory=dict)
+    profile_interval_views: dict = field(default_factory=dict)
     views: object = field(default=None, repr=False)
 
     @property

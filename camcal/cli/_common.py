@@ -313,10 +313,18 @@ def _views(dets):
     return ok, next(iter(by_size))
 
 
+def _interval_text(lh) -> str:
+    import math
+
+    lo, hi = (f"{x:.4g}" if x is not None and math.isfinite(x) else "unbounded" for x in lh)
+    return f"[{lo}, {hi}]"
+
+
 def _param_table(cam: Camera, std: dict | None, truth: Camera | None = None, title: str = "",
-                 std_views: dict | None = None):
+                 std_views: dict | None = None, intervals: dict | None = None):
     """Parameters with their classical one sigma and, when given, the view-robust one (the
-    honest figure on real images, where residuals are correlated within views)."""
+    honest figure on real images, where residuals are correlated within views) and the
+    profile-likelihood +-2 sigma interval (``name -> (low, high)``)."""
     from camcal.cli._text import Table
 
     t = Table(title=title or None, show_edge=False, header_style="bold")
@@ -327,6 +335,8 @@ def _param_table(cam: Camera, std: dict | None, truth: Camera | None = None, tit
     t.add_column("+- 1 sigma" if not std_views else "+- sigma classical", justify="right")
     if std_views:
         t.add_column("+- sigma view-robust", justify="right")
+    if intervals:
+        t.add_column("profile +-2 sigma", justify="right")
     if truth is not None:
         t.add_column("error / sigma", justify="right")
     fixed = "fixed" if std is not None else ""
@@ -340,6 +350,9 @@ def _param_table(cam: Camera, std: dict | None, truth: Camera | None = None, tit
         if std_views:
             sv = std_views.get(name)
             row.append(f"{sv:.3g}" if sv is not None else fixed)
+        if intervals:
+            lh = intervals.get(name)
+            row.append(_interval_text(lh) if lh is not None else fixed)
         if truth is not None:
             row.append(f"{(v - truth[name]) / s:+.2f}" if s else "")
         t.add_row(*row)

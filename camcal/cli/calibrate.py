@@ -97,6 +97,8 @@ def _result_json(res, ok, notes, out, fmt, target) -> dict:
         "rejected_regions": res.rejected_regions,
         "validity": res.validity,
         "cross_validation": res.cross_validation,
+        "profile_interval": _intervals(res.profile_interval),
+        "profile_interval_views": _intervals(res.profile_interval_views),
         "model_ranking": res.model_ranking,
         "views": [
             {
@@ -116,6 +118,13 @@ def _result_json(res, ok, notes, out, fmt, target) -> dict:
     return d
 
 
+def _intervals(d: dict) -> dict | None:
+    """``name -> [low, high]`` with None for an unbounded side; None when not computed."""
+    if not d:
+        return None
+    return {n: [float(x) if np.isfinite(x) else None for x in lh] for n, lh in d.items()}
+
+
 def _print_result(con, res, ok, notes, fails) -> None:
     from camcal.cli._text import Table
 
@@ -125,7 +134,8 @@ def _print_result(con, res, ok, notes, fails) -> None:
         f"rms {res.rms:.4f} px over the corners used ({_rms_all(res):.4f} px over all), "
         f"noise sigma {res.sigma:.4f} px; {res.message}"
     )
-    con.print(_param_table(res.camera, res.std, std_views=res.std_views or None))
+    con.print(_param_table(res.camera, res.std, std_views=res.std_views or None,
+                           intervals=res.profile_interval or None))
     if res.model_ranking:
         con.print("model chosen by held-out reprojection error: " + ", ".join(
             f"{m['model']} {m['held_out_rms']:.4f} px" for m in res.model_ranking
@@ -199,7 +209,8 @@ def run(args) -> int:
     fails = _failures(dets)
     res, notes = _run_calibration(ok, size, "auto" if auto else lens.name, fix, robust,
                                   reject=not args.no_reject,
-                                  cross_validate=args.cross_validate)
+                                  cross_validate=args.cross_validate,
+                                  **({"profile": True} if args.profile else {}))
     if not res.success:
         raise CalibrationError(f"the solver did not converge ({res.status}: {res.message})")
     from camcal.calibrate.summary import implausible
@@ -319,6 +330,13 @@ def add_parser(sub) -> None:
         action="store_true",
         help="also calibrate two halves of the views and compare them against their predicted "
         "uncertainty (a warning when the model is too lean)",
+    )
+    d.add_argument(
+        "--profile",
+        action="store_true",
+        help="also compute the profile-likelihood +-2 sigma interval of every intrinsic (honest "
+        "where the linearised sigma is not, as for the rational model's coefficients; "
+        "about 3-20x the time of the calibration)",
     )
     d.add_argument(
         "--no-reject",

@@ -43,7 +43,8 @@ def run(args) -> int:
     if extra:
         con.print(", ".join(extra))
     extra = cf.calibration or {}
-    con.print(_param_table(cam, cf.std, std_views=extra.get("sigma_view_robust")))
+    con.print(_param_table(cam, cf.std, std_views=extra.get("sigma_view_robust"),
+                           intervals=extra.get("profile_interval")))
     for w in extra.get("warnings", []):
         con.print(f"[yellow]warning (at calibration):[/] {w}")
     for note in io.format_notes(cf, "native") if cf.format == "colmap" else ():

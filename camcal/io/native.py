@@ -15,6 +15,8 @@ Layout (``format_version: 1``)::
     calibration:                  # (optional) what the calibration found
       fixed: [skew, k3]
       sigma_view_robust: {fx: 0.7, ...}
+      profile_interval: {fx: [999.1, 1001.2], k4: [-0.34, null], ...}  # with profile=True;
+      profile_interval_views: {...}  # +-2 sigma, null: the data do not bound that side
       covariance: {names: [fx, ...], matrix: [[...], ...]}
       noise_sigma: 0.14
       rms_all: 0.22
@@ -140,6 +142,10 @@ def calibration_from_result(res) -> dict | None:
     sv = getattr(res, "std_views", None)
     if sv:
         out["sigma_view_robust"] = {n: finite(v) for n, v in sv.items()}
+    for key in ("profile_interval", "profile_interval_views"):
+        pi = getattr(res, key, None)
+        if pi:
+            out[key] = {n: FlowList(finite(x) for x in lh) for n, lh in pi.items()}
     cov = np.asarray(res.covariance, dtype=np.float64)
     names = [str(n) for n in getattr(res, "covariance_names", ())]
     if cov.size and len(names) == cov.shape[0] and np.all(np.isfinite(cov)):
