@@ -211,3 +211,13 @@ def test_other_models_and_a_fixed_aspect_ratio_give_the_linearised_interval(mode
     assert set(res.profile_interval) == set(res.std)
     for n, (lo, hi) in res.profile_interval.items():
         assert abs((hi - lo) / (4 * res.std[n]) - 1) < 0.05, (n, lo, hi, res.std[n])
+
+
+def test_report_shows_the_profile_intervals(curved, tmp_path):
+    _, _, (res, _) = curved
+    path = tmp_path / "report.html"
+    res.report(path)
+    html = path.read_text()
+    assert "profile +-2 sigma" in html and "unbounded" in html
+    lo, hi = res.profile_interval["k2"]
+    assert f"[{lo:.5g}, {hi:.5g}]" in html

@@ -52,6 +52,9 @@ class CameraData:
         Camera name in a rig; None for a single camera.
     camera : Camera
     std, std_views : dict name -> one sigma (``std_views`` None until the result has it)
+    profile_interval : dict name -> (low, high) or None
+        The profile-likelihood +-2 sigma intervals (``calibrate(..., profile=True)``); NaN: a
+        side the data do not bound; None when not computed.
     covariance, covariance_views : (F, F) arrays or None, over ``covariance_names``
     fixed : tuple of str
     sigma : float or None
@@ -86,6 +89,7 @@ class CameraData:
     camera: Camera
     std: dict = field(default_factory=dict)
     std_views: dict | None = None
+    profile_interval: dict | None = None
     covariance: np.ndarray | None = None
     covariance_views: np.ndarray | None = None
     covariance_names: tuple = ()
@@ -344,6 +348,10 @@ def _fill_uncertainty(cd: CameraData, src, names) -> None:
     cd.std = _std_dict(getattr(src, "std", None), names)
     sv = getattr(src, "std_views", None)
     cd.std_views = _std_dict(sv, names) if sv else None  # {}: not computed
+    pi = getattr(src, "profile_interval", None)
+    if isinstance(pi, Mapping) and pi:
+        cd.profile_interval = {str(n): tuple(np.nan if x is None else float(x) for x in lh)
+                               for n, lh in pi.items()}
     cd.covariance = _as_matrix(getattr(src, "covariance", None))
     cd.covariance_views = _as_matrix(getattr(src, "covariance_views", None))
     cn = getattr(src, "covariance_names", None)
@@ -693,6 +701,9 @@ def _camera_details(cd: CameraData) -> dict:
     }
     if cd.std_views is not None:
         out["std_views"] = dict(cd.std_views)
+    if cd.profile_interval:
+        out["profile_interval"] = {n: [float(x) if np.isfinite(x) else None for x in lh]
+                                   for n, lh in cd.profile_interval.items()}
     if cd.covariance_views is not None:
         out["covariance_views"] = {"names": list(cd.covariance_names),
                                    "matrix": cd.covariance_views.tolist()}

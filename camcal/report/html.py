@@ -298,12 +298,21 @@ def _parameters(page: _Page, data: ReportData) -> None:
               "classical one where they differ." if robust else
               "View-robust sigma: not in this result (this camcal's calibration does not "
               "compute it yet), so only the classical sigma is shown."))
+    profiled = any(cd.profile_interval for cd in data.cameras)
+    if profiled:
+        page.p("Profile +-2 sigma: the profile-likelihood interval (every other parameter "
+               "refined at each trial value). It is value +- 2 sigma where the linearisation "
+               "holds; where it is lopsided or unbounded, the classical sigma of that "
+               "parameter is not to be trusted (the data leave it free along a curved "
+               "valley): quote the interval.")
     for cd in data.cameras:
         if data.is_rig:
             page.add(f"<h3>{_e(cd.name)} ({_e(cd.camera.model)})</h3>")
         head = ["parameter", "value", "+- sigma (classical)"]
         if robust:
             head.append("+- sigma (view-robust)")
+        if profiled:
+            head.append("profile +-2 sigma")
         head.append("sigma / |value|")
         rows, cls = [], []
         for n, v in zip(cd.camera.param_names, cd.camera.params, strict=True):
@@ -315,6 +324,9 @@ def _parameters(page: _Page, data: ReportData) -> None:
             if robust:
                 sv = (cd.std_views or {}).get(n)
                 row.append("fixed" if fixed else (_fmt(sv, 3) if sv is not None else "-"))
+            if profiled:
+                lh = (cd.profile_interval or {}).get(n)
+                row.append("fixed" if fixed else (_interval(lh) if lh is not None else "-"))
             row.append(f"{s / abs(v):.2%}" if s is not None and v != 0 else "-")
             rows.append(row)
             cls.append("fixed" if fixed else "")
@@ -327,6 +339,11 @@ def _parameters(page: _Page, data: ReportData) -> None:
                      + _correlation_table(cd) + "<figcaption>Correlation of the free parameters "
                      "(from the classical covariance). Values near +-1 (dark) mean the data "
                      "barely separate the two parameters.</figcaption></figure>")
+
+
+def _interval(lh) -> str:
+    lo, hi = (_fmt(x, 5) if np.isfinite(x) else "unbounded" for x in lh)
+    return f"[{lo}, {hi}]"
 
 
 def _correlation_table(cd: CameraData) -> str:
