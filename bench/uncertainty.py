@@ -19,7 +19,9 @@ Gaussian noise. Two lenses:
 4. ``model="auto"`` (new poses every seed, rejection on): the share of lean seeds choosing
    ``opencv8`` or richer and of clean seeds choosing ``opencv5``; after the choice, the
    coverage of +-2 sigma (classical and view-robust) of every intrinsic the chosen model shares
-   with the truth; seconds per calibration. Progress every 10 seeds.
+   with the truth, and of the profile-likelihood +-2 sigma intervals (``profile=True``,
+   :mod:`camcal.calibrate.profile`; ``--no-profile`` leaves them out); seconds per
+   calibration. Progress every 10 seeds.
 5. Cost: the view-robust covariance against the whole calibration at 100 views; a 60 x 40
    projection-uncertainty map; ``cross_validate=True`` against the plain calibration (clean and
    lean lens, interleaved runs).
@@ -145,9 +147,15 @@ def detection(seeds: int) -> None:
           f" (goal <= 0.05)")
 
 
-def auto(seeds: int) -> None:
+def _inside(truth: float, interval) -> bool:
+    lo, hi = interval
+    return bool(np.nan_to_num(lo, nan=-np.inf) <= truth <= np.nan_to_num(hi, nan=np.inf))
+
+
+def auto(seeds: int, profile: bool = True) -> None:
     """``model="auto"`` on the issue's scene; coverage of +-2 sigma (classical and view-robust)
-    of every intrinsic the chosen model shares with the truth."""
+    of every intrinsic the chosen model shares with the truth, and (``profile``) of the
+    profile-likelihood +-2 sigma intervals (classical and view-robust)."""
     picks = {"lean": [], "clean": []}
     cover = {"lean": {}, "clean": {}}
     times = {"lean": [], "clean": []}
@@ -155,16 +163,19 @@ def auto(seeds: int) -> None:
     for s in range(seeds):
         for name, cam in (("lean", LEAN), ("clean", CLEAN)):
             t1 = time.perf_counter()
-            res, _ = run(cam, poses_for(cam, 20 + s), 7000 + s, model="auto")
+            res, _ = run(cam, poses_for(cam, 20 + s), 7000 + s, model="auto", profile=profile)
             times[name].append(time.perf_counter() - t1)
             picks[name].append(res.camera.model)
             for n in res.std:
                 if n not in cam.param_names:
                     continue
                 err = abs(res.camera[n] - cam[n])
-                c = cover[name].setdefault(n, [[], []])
+                c = cover[name].setdefault(n, [[], [], [], []])
                 c[0].append(err <= 2 * res.std[n])
                 c[1].append(err <= 2 * res.std_views[n])
+                if profile:
+                    c[2].append(_inside(cam[n], res.profile_interval[n]))
+                    c[3].append(_inside(cam[n], res.profile_interval_views[n]))
         if (s + 1) % 10 == 0 or s + 1 == seeds:
             rich = np.mean([camcal.models.get(m).n_params >= camcal.models.get("opencv8").n_params
                             for m in picks["lean"]])
@@ -181,11 +192,16 @@ def auto(seeds: int) -> None:
         counts = {m: picks[name].count(m) for m in sorted(set(picks[name]))}
         t = np.array(times[name])
         print(f"   {name}: choices {counts}; {np.median(t):.2f} s per calibration "
-              f"(range {t.min():.2f}-{t.max():.2f})")
+              f"(range {t.min():.2f}-{t.max():.2f}{'; profile=True included' if profile else ''})")
         print(f"   {name}: +-2 sigma coverage after the choice, classical / view-robust "
               "(goal >= 0.9):")
         print("     " + ", ".join(f"{n} {np.mean(c[0]):.2f}/{np.mean(c[1]):.2f} (n={len(c[0])})"
                                   for n, c in cover[name].items()))
+        if profile:
+            print(f"   {name}: coverage of the profile-likelihood +-2 sigma intervals "
+                  "(profile=True), classical / view-robust (goal >= 0.9):")
+            print("     " + ", ".join(f"{n} {np.mean(c[2]):.2f}/{np.mean(c[3]):.2f}"
+                                      for n, c in cover[name].items()))
 
 
 def cost() -> None:
@@ -264,6 +280,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=200)
     ap.add_argument("--auto-seeds", type=int, default=200)
+    ap.add_argument("--no-profile", action="store_true",
+                    help="section 4 without profile=True (faster; no profile coverage)")
     ap.add_argument("--skip", nargs="*", default=(),
                     choices=["sigma", "detection", "auto", "cost", "cv-cost"])
     args = ap.parse_args(argv)
@@ -272,7 +290,7 @@ def main(argv=None) -> int:
     if "detection" not in args.skip:
         detection(args.seeds)
     if "auto" not in args.skip:
-        auto(args.auto_seeds)
+        auto(args.auto_seeds, profile=not args.no_profile)
     if "cost" not in args.skip:
         cost()
     elif "cv-cost" not in args.skip:
