@@ -24,7 +24,7 @@ Gaussian noise. Two lenses:
    calibration. Progress every 10 seeds.
 5. Cost: the view-robust covariance against the whole calibration at 100 views; a 60 x 40
    projection-uncertainty map; ``cross_validate=True`` against the plain calibration (clean and
-   lean lens, interleaved runs).
+   lean lens, interleaved runs); ``profile=True`` against the plain calibration.
 
 Usage: ``python bench/uncertainty.py [--seeds 200] [--auto-seeds 200] [--skip ...]``
 (``--skip sigma detection auto cost`` runs only the cross-validation cost).
@@ -251,6 +251,30 @@ def cost() -> None:
         tm.append(time.perf_counter() - t0)
     print(f"   60 x 40 projection-uncertainty map: {np.median(tm) * 1e3:.1f} ms (goal <= 100 ms)")
     cross_validation_cost()
+    profile_cost()
+
+
+def profile_cost(seeds: int = 10) -> None:
+    """``profile=True`` against the plain calibration on section 4's scene (the model the auto
+    choice makes: opencv5 for the clean lens, opencv8 for the lean one), one capture per seed."""
+    for name, cam, model in (("clean", CLEAN, "opencv5"), ("lean", LEAN, "opencv8")):
+        ratios, plain, prof = [], [], []
+        for s in range(seeds):
+            uvs = observe(cam, OBJ, poses_for(cam, 20 + s), 0.3, seed=7000 + s)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                t0 = time.perf_counter()
+                camcal.calibrate([OBJ] * 25, uvs, SIZE, model=model)
+                t1 = time.perf_counter()
+                camcal.calibrate([OBJ] * 25, uvs, SIZE, model=model, profile=True)
+                t2 = time.perf_counter()
+            plain.append(t1 - t0)
+            prof.append(t2 - t1)
+            ratios.append((t2 - t1) / (t1 - t0))
+        r = np.array(ratios)
+        print(f"   profile=True at 25 views, {name} ({model}), {seeds} captures: "
+              f"{np.median(prof):.2f} s against {np.median(plain) * 1e3:.0f} ms plain, "
+              f"{np.median(r):.1f} x (range {r.min():.1f}-{r.max():.1f} x)")
 
 
 def cross_validation_cost(repeat: int = 7) -> None:

@@ -43,9 +43,13 @@ _MAX_STEPS = 12  # refinements per side and level; a linear problem needs 1-2
 _REL_TOL = 0.01  # a bound is accepted when |z| is within 1 % of its level
 # z within 1 % at z = 2 needs the cost to about 0.04 sigma^2, about 1e-5 of a typical cost
 _SOLVE_TOL = 1e-9
-# initial damping of the refits: a start off the valley's floor with the undamped step can jump
-# to another local minimum of the flat valley (seen on the rational model)
+# initial damping of the refits from the other starts: a start off the valley's floor with the
+# solver's near-undamped first step can jump to another local minimum of a flat valley (seen on
+# the rational model)
 _MU0 = 1e-3
+# within this share of the level, the bound is interpolated (secant through the point and the
+# bracket's other end) instead of refined again: the error is second order, ~0.1 % of d
+_SECANT_TOL = 0.05
 # a side not bounded within this many linearised sigmas is reported unbounded (nan)
 _MAX_SIGMAS = 1e4
 
@@ -71,9 +75,9 @@ class _Walk:
     """The profile of one parameter on one side: the points refined so far, in order of
     distance from the solution, each ``(d, |z|, solution)``."""
 
-    def __init__(self, sol: Solution, loss: Loss, name: str, sign: float, trace: np.ndarray,
-                 c_min: float, sigma2: float, max_iterations: int):
-        self.sol, self.loss, self.name, self.sign = sol, loss, name, sign
+    def __init__(self, sol: Solution, loss: Loss, name: str, sign: float, std: float,
+                 trace: np.ndarray, c_min: float, sigma2: float, max_iterations: int):
+        self.sol, self.loss, self.name, self.sign, self.std = sol, loss, name, sign, std
         self.j = sol.cameras[0].lens.param_names.index(name)
         self.theta = float(sol.cameras[0].params[self.j])
         self.trace = trace
@@ -104,15 +108,19 @@ class _Walk:
 
     def point(self, lo, prev, d: float, check_above: float):
         """The profile at distance ``d``: refined from the predicted start and, when that
-        lands at or above ``check_above``, also from the last point itself and from the
-        solution shifted along the Wald trace, keeping the lowest cost. The profile is a
-        minimum over everything else, and in a flat, multi-modal valley (the rational model's)
-        one start alone can stop in a higher local minimum, which would put the bound too
-        close. None when no start gives a finite cost."""
+        lands at or above ``check_above`` where the profile is not the quadratic one (``|z|``
+        more than 5 % from ``d / std``), also from the last point itself and from the solution
+        shifted along the Wald trace, keeping the lowest cost. The profile is a minimum over
+        everything else, and in a flat, multi-modal valley (the rational model's) one start
+        alone can stop in a higher local minimum, which would put the bound too close; where
+        the profile is quadratic the valley is a single smooth one and the other starts end
+        at the same point. None when no start gives a finite cost."""
         value = self.theta + self.sign * d
         origin = self.pts[0]
-        best = self._refit(self._predicted(lo, prev, value), value, d, _MU0)
-        if best is None or best[1] >= check_above:
+        # the predicted start lies near the valley's floor: the solver's own (light) damping
+        best = self._refit(self._predicted(lo, prev, value), value, d, None)
+        quadratic = best is not None and abs(best[1] - d / self.std) <= 0.05 * d / self.std
+        if best is None or (best[1] >= check_above and not quadratic):
             others = [lo[2]] + ([self._predicted(origin, None, value)] if prev is not None
                                 else [])
             for start in others:
@@ -162,6 +170,11 @@ def _side(walk: _Walk, std: float, levels):
             z = q[1]
             if abs(z - level) <= _REL_TOL * level:
                 found = d
+                break
+            other = lo if z > level else hi
+            if (abs(z - level) <= _SECANT_TOL * level and other is not None
+                    and np.isfinite(other[1]) and other[1] != z):
+                found = d + (level - z) * (other[0] - d) / (other[1] - z)
                 break
             if z < level:
                 slope = (z - lo[1]) / (d - lo[0]) if d > lo[0] else slope
@@ -228,7 +241,7 @@ def profile_intervals(sol: Solution, loss: Loss, std: dict, std_views: dict, sig
             trace[i] = cov[k, jc] / cov[jc, jc]
         bounds = {}
         for sign in (-1.0, 1.0):
-            walk = _Walk(sol, loss, n, sign, trace, c_min, sigma2, max_iterations)
+            walk = _Walk(sol, loss, n, sign, s, trace, c_min, sigma2, max_iterations)
             got = _side(walk, s, want)
             bounds[sign] = dict(zip(want, got, strict=True))
         classical[n] = (bounds[-1.0][level], bounds[1.0][level])
