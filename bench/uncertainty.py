@@ -8,6 +8,9 @@ Gaussian noise. Two lenses:
 - *lean*: an ``opencv8`` truth (the same plus k4, k5, k6 = 0.5, -0.2, 0.1), fitted with
   ``opencv5``, which is too lean for it at the image periphery.
 
+0. Real images (the OpenCV samples in ``../shared``; skipped when absent): the classical,
+   view-robust and jackknife sigma of fx, fy, cx, cy, k1, k2 (left and right, ``opencv5``,
+   skew and k3 fixed), and the profile interval's width against the classical one.
 1. Sigma against the spread: fixed poses, a new noise draw per seed; the empirical standard
    deviation of every estimated intrinsic against the mean reported classical and view-robust
    sigma (1.0 = honest).
@@ -27,7 +30,7 @@ Gaussian noise. Two lenses:
    lean lens, interleaved runs); ``profile=True`` against the plain calibration.
 
 Usage: ``python bench/uncertainty.py [--seeds 200] [--auto-seeds 200] [--skip ...]``
-(``--skip sigma detection auto cost`` runs only the cross-validation cost).
+(``--skip real sigma detection auto cost`` runs only the cross-validation cost).
 """
 
 from __future__ import annotations
@@ -300,6 +303,37 @@ def cross_validation_cost(repeat: int = 7) -> None:
               f"per-pair ratios {r.min():.2f}-{r.max():.2f}; goal <= 3)")
 
 
+def real() -> None:
+    """The real check: the OpenCV sample images (left and right, ``opencv5``, skew and k3
+    fixed), classical, view-robust and leave-one-view-out jackknife sigma, and the
+    profile-likelihood +-2 sigma interval; skipped when ``../shared`` is absent."""
+    from pathlib import Path
+
+    root = (Path(__file__).resolve().parents[2] / "shared" / "datasets"
+            / "opencv_stereo_left_right" / "images")
+    if not root.is_dir():
+        print(f"\n0. real images: {root} not found, skipped")
+        return
+    print("\n0. OpenCV sample images, opencv5 with skew and k3 fixed: one sigma classical, "
+          "view-robust, jackknife; view-robust / jackknife (goal within 1.3); profile "
+          "+-2 sigma / (4 classical sigma) as the interval's width")
+    print(f"   {'camera':6s} {'param':5s} {'classical':>10s} {'view-rob.':>10s} {'jackknife':>10s}"
+          f" {'vr / jk':>8s} {'jk / cl':>8s} {'profile width':>14s}")
+    for cam in ("left", "right"):
+        dets = camcal.detect(sorted(str(p) for p in root.glob(f"{cam}*.jpg")),
+                             "chessboard:9x6:30", workers=1)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = camcal.calibrate([d.object_points for d in dets], [d.pixels for d in dets],
+                                   dets[0].image_size, fix=("skew", "k3"), jackknife=True,
+                                   profile=True)
+        for p in ("fx", "fy", "cx", "cy", "k1", "k2"):
+            cl, vr, jk = res.std[p], res.std_views[p], res.std_jackknife[p]
+            lo, hi = res.profile_interval[p]
+            print(f"   {cam:6s} {p:5s} {cl:10.4g} {vr:10.4g} {jk:10.4g} {vr / jk:8.2f} "
+                  f"{jk / cl:8.2f} {(hi - lo) / (4 * cl):14.3f}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=200)
@@ -307,8 +341,10 @@ def main(argv=None) -> int:
     ap.add_argument("--no-profile", action="store_true",
                     help="section 4 without profile=True (faster; no profile coverage)")
     ap.add_argument("--skip", nargs="*", default=(),
-                    choices=["sigma", "detection", "auto", "cost", "cv-cost"])
+                    choices=["real", "sigma", "detection", "auto", "cost", "cv-cost"])
     args = ap.parse_args(argv)
+    if "real" not in args.skip:
+        real()
     if "sigma" not in args.skip:
         sigma_vs_spread(args.seeds)
     if "detection" not in args.skip:
