@@ -221,3 +221,12 @@ def test_report_shows_the_profile_intervals(curved, tmp_path):
     assert "profile +-2 sigma" in html and "unbounded" in html
     lo, hi = res.profile_interval["k2"]
     assert f"[{lo:.5g}, {hi:.5g}]" in html
+
+
+def test_an_unbounded_side_shows_in_the_cli_table():
+    # "[unbounded, ...]" would be a rich markup tag (and vanish) unless escaped
+    from camcal.cli._common import _interval_text
+    from camcal.cli._text import strip_markup
+
+    assert strip_markup(_interval_text((float("nan"), 0.2953))) == "[unbounded, 0.2953]"
+    assert strip_markup(_interval_text((-1.653, None))) == "[-1.653, unbounded]"

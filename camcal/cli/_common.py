@@ -317,7 +317,10 @@ def _interval_text(lh) -> str:
     import math
 
     lo, hi = (f"{x:.4g}" if x is not None and math.isfinite(x) else "unbounded" for x in lh)
-    return f"[{lo}, {hi}]"
+    # "[unbounded, ...]" is a tag to rich's markup (a bracket then a lowercase letter) and
+    # would vanish: escaped, as rich.markup.escape does (a bracket before a digit or a minus
+    # sign is no tag, and an escape there would show)
+    return ("\\" if lo[0].islower() else "") + f"[{lo}, {hi}]"
 
 
 def _param_table(cam: Camera, std: dict | None, truth: Camera | None = None, title: str = "",
