@@ -23,9 +23,17 @@ The view-robust version scales the likelihood-ratio statistic by ``(std_j / std_
 ``{v : |z_j(v)| <= 2 std_views_j / std_j}``, which reduces to +-2 ``std_views_j`` when the
 problem is linear.
 
-Each side of each parameter is found by a secant search on ``z_j``, every refinement
-warm-started from the previous point of the same side, so the search walks along the valley
-(a cold start from the solution at a far ``v`` can fall off it).
+Each side of each parameter is found by a secant search on ``z_j`` that walks out along the
+valley: every refinement starts from the other parameters extrapolated through the last two
+points of the same side (from the Wald trace at the first step), so it starts near the valley's
+floor, where a start from the solution at a far ``v`` can fall off it. Where the profile is not
+quadratic, each point is also refined from the last point and from the solution along the
+Wald trace, and the lowest cost is kept: the rational model's valley is multi-modal, and the
+profile is the minimum over everything else.
+
+Measured on ``bench/uncertainty.py``'s lean scene (200 captures, ``model="auto"``): the
+intervals cover the truth of every coefficient in 0.92-0.97 of captures (0.94-0.99 with the
+view-robust scaling), where the Wald +-2 sigma covers k1, k3 .. k6 in 0.86-0.88.
 """
 
 from __future__ import annotations
@@ -77,7 +85,7 @@ class _Walk:
 
     def __init__(self, sol: Solution, loss: Loss, name: str, sign: float, std: float,
                  trace: np.ndarray, c_min: float, sigma2: float, max_iterations: int):
-        self.sol, self.loss, self.name, self.sign, self.std = sol, loss, name, sign, std
+        self.loss, self.name, self.sign, self.std = loss, name, sign, std
         self.j = sol.cameras[0].lens.param_names.index(name)
         self.theta = float(sol.cameras[0].params[self.j])
         self.trace = trace
