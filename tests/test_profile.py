@@ -150,6 +150,9 @@ def test_profile_with_a_robust_loss_is_refused_before_any_work():
     objs, uvs = views(CLEAN, 21, 7001)
     with pytest.raises(InputError, match="robust=None"):
         camcal.calibrate(objs, uvs, SIZE, robust="huber", profile=True)
+    # before the input is even read: a malformed input gets the same answer, not its own error
+    with pytest.raises(InputError, match="robust=None"):
+        camcal.calibrate([OBJ], [np.zeros((3, 2))], SIZE, robust="huber", profile=True)
 
 
 def test_without_profile_the_result_has_no_intervals(clean):

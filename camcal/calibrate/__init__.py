@@ -208,7 +208,6 @@ def _calibrate_views(views, model, fix, robust, reject, outlier_threshold, initi
                      stages, max_iterations, stacklevel: int = 3,
                      jackknife: bool = False, halves: bool = False,
                      profile: bool = False) -> CalibrationResult:
-
     lens, fixed, init, fitted = fit_camera(views, model, fix, robust, reject, outlier_threshold,
                                            initial_camera, stages, max_iterations,
                                            stacklevel=stacklevel + 1)

@@ -6,9 +6,9 @@ parameters trade along a curved valley. The rational model (``opencv8``) is the 
 multiplying its numerator and denominator by the same ``1 + a r^2`` leaves the projection almost
 unchanged over the radii a board covers, so ``k1 .. k6`` move together along a valley whose
 width changes along it. Seeds whose estimate has moved along the valley to where it is narrow
-report a small sigma far from the truth (measured on ``bench/uncertainty.py``'s lean scene: the
-``|z|`` of ``k1`` has its 95th percentile at 6; the Wald +-2 sigma covers the truth in 0.86-0.88
-of seeds).
+report a small sigma far from the truth (measured on 200 captures of ``bench/uncertainty.py``'s
+lean scene fitted with ``opencv8``: the ``|z|`` of ``k1`` has its 90th percentile at 3.1, and
+the Wald +-2 sigma covers the truth of k1, k3 .. k6 in 0.86-0.88 of captures).
 
 The profile likelihood follows the valley instead of its tangent. For a parameter ``j``, the
 profile cost ``c_j(v)`` is the minimum of the cost with ``theta_j = v`` held fixed and every
@@ -141,10 +141,11 @@ class _Walk:
         return best
 
 
-def _side(walk: _Walk, std: float, levels):
+def _side(walk: _Walk, levels):
     """The values ``v`` on the walk's side where ``|z(v)|`` reaches each of ``levels``
     (ascending); ``nan`` where the search fails (the cost cannot be evaluated, or the profile
     flattens out: the parameter is not bounded on that side at that level)."""
+    std = walk.std
     out = []
     for level in levels:
         # the interval is the connected piece around theta: walk out from it to the first
@@ -250,7 +251,7 @@ def profile_intervals(sol: Solution, loss: Loss, std: dict, std_views: dict, sig
         bounds = {}
         for sign in (-1.0, 1.0):
             walk = _Walk(sol, loss, n, sign, s, trace, c_min, sigma2, max_iterations)
-            got = _side(walk, s, want)
+            got = _side(walk, want)
             bounds[sign] = dict(zip(want, got, strict=True))
         classical[n] = (bounds[-1.0][level], bounds[1.0][level])
         views[n] = ((bounds[-1.0][lv], bounds[1.0][lv]) if np.isfinite(lv)

@@ -209,8 +209,7 @@ def run(args) -> int:
     fails = _failures(dets)
     res, notes = _run_calibration(ok, size, "auto" if auto else lens.name, fix, robust,
                                   reject=not args.no_reject,
-                                  cross_validate=args.cross_validate,
-                                  **({"profile": True} if args.profile else {}))
+                                  cross_validate=args.cross_validate, profile=args.profile)
     if not res.success:
         raise CalibrationError(f"the solver did not converge ({res.status}: {res.message})")
     from camcal.calibrate.summary import implausible
@@ -336,7 +335,7 @@ def add_parser(sub) -> None:
         action="store_true",
         help="also compute the profile-likelihood +-2 sigma interval of every intrinsic (honest "
         "where the linearised sigma is not, as for the rational model's coefficients; "
-        "about 3-20x the time of the calibration)",
+        "about 6-12x the time of the calibration: 0.1-1.2 s at 25 views)",
     )
     d.add_argument(
         "--no-reject",
