@@ -335,7 +335,7 @@ def add_parser(sub) -> None:
         action="store_true",
         help="also compute the profile-likelihood +-2 sigma interval of every intrinsic (honest "
         "where the linearised sigma is not, as for the rational model's coefficients; "
-        "about 6-12x the time of the calibration: 0.1-1.2 s at 25 views)",
+        "about 5-12x the time of the calibration: 0.1-1.3 s at 25 views)",
     )
     d.add_argument(
         "--no-reject",
