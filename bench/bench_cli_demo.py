@@ -20,7 +20,7 @@ from camcal import cli, undistort
 
 def demo_stages() -> dict[str, float]:
     """Time each stage of the demo the way ``camcal.cli.demo.run`` runs it, then the command."""
-    from camcal.detect import detect
+    from camcal.detection import detect
     from camcal.synth import random_poses, render
     from camcal.targets import parse
 

@@ -18,7 +18,7 @@ Rows:
   ``cross_validate=True`` does), by capture order (first 13 / last 12) and at random; and two
   ways to calibrate them: warm-started from the full calibration (``cross_validate=True``) and
   from scratch with ``camcal.calibrate`` on each half (what a user does by hand). The figure
-  is :func:`camcal.calibrate.selection.compare_halves`' ``ratio``, the normalised difference
+  is :func:`camcal.calibration.selection.compare_halves`' ``ratio``, the normalised difference
   ``sqrt(d^T D'^+ d / k)`` (1 when the predicted uncertainty is honest, chi-square based);
   the per-pixel form ``ratio_pixel`` and the ratio of RMS magnitudes ``ratio_rms`` are shown
   for comparison. Each row: median, range, and the share of seeds in the goal (clean: 0.5-2,
@@ -43,10 +43,11 @@ import numpy as np  # noqa: E402
 from _timing import median_time  # noqa: E402
 
 import camcal  # noqa: E402
-from camcal.calibrate import selection  # noqa: E402
-from camcal.calibrate.start import fit_camera  # noqa: E402
-from camcal.calibrate.views import check_views  # noqa: E402
-from camcal.compare import compare  # noqa: E402
+from camcal.calibration import selection  # noqa: E402
+from camcal.calibration.options import CalibrationOptions, CameraSpec  # noqa: E402
+from camcal.calibration.start import fit_camera  # noqa: E402
+from camcal.calibration.views import check_views  # noqa: E402
+from camcal.comparison import compare  # noqa: E402
 from camcal.synth import board_points, observe, random_poses  # noqa: E402
 from camcal.validity import valid_region  # noqa: E402
 
@@ -89,8 +90,7 @@ def halves(seeds: int) -> None:
                       "random": (sorted(perm[:13]), sorted(perm[13:]))}
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                _, _, _, fitted = fit_camera(views, "opencv5", ("skew",), None, True, 5.5, None,
-                                             True, 100)
+                fitted = fit_camera(views, CameraSpec("camera"), CalibrationOptions()).fitted
                 for split, h in splits.items():
                     cv = selection.cross_validate(fitted, views, h)
                     rows.setdefault((case, split, "warm"), []).append(cv)

@@ -18,7 +18,7 @@ Sections (all by default; ``--quick`` runs fewer views and skips 4000x3000 no-bo
   rejection) from OpenCV's corners refined by ``cornerSubPix`` with a 5x5 half-window; every
   detector's corners are compared with its projection of each board point (RMS, max, corners
   more than 1 px off, over the 702 corners per camera);
-* ``--refine``: the three sub-pixel refinements of ``camcal.detect.refine`` through the whole
+* ``--refine``: the three sub-pixel refinements of ``camcal.detection.refine`` through the whole
   pipeline, per board type (chessboard, ChArUco, AprilGrid) and hard set;
 * ``--pools``: the parallel executors considered for ``camcal.detect`` (threads, and process
   pools started by fork, forkserver and spawn) on the same images.
@@ -54,7 +54,7 @@ import cv2
 import numpy as np
 
 import camcal
-from camcal.detect import FinderOptions, detect_one
+from camcal.detection import FinderOptions, detect_one
 from camcal.synth import hard_set, random_poses, render
 from camcal.synth.hard import KINDS
 from camcal.targets import parse
@@ -302,7 +302,7 @@ def _same_order(c, ref):
 
 
 def bench_refine(n_views: int = 6):
-    """The refinements of camcal.detect.refine through the whole pipeline, by rendered truth."""
+    """The refinements of camcal.detection.refine through the whole pipeline, by rendered truth."""
     cam = make_camera(1280, 960)
     sets = []
     for spec in ("chessboard:9x6:0.025", "charuco:11x8:0.015:0.011:DICT_5X5_100",

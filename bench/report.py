@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 import camcal
-from camcal.detect import Detection
+from camcal.detection import Detection
 from camcal.report import write_report
 
 SPEC = "chessboard:9x6:0.025"
@@ -79,7 +79,7 @@ def rig_scene(n_frames: int, folder: Path):
     file)``; the rig file and one corners file per camera are written to ``folder``."""
     import cv2
 
-    from camcal.detect import save_corners
+    from camcal.detection import save_corners
     from camcal.synth import random_poses, render
     from camcal.targets import parse
 
@@ -134,7 +134,7 @@ def timed_file(rig_file: Path, out: Path, repeat: int):
 
 
 def real(pattern: str, spec: str):
-    from camcal.detect import detect
+    from camcal.detection import detect
 
     paths = sorted(glob.glob(pattern))
     if not paths:

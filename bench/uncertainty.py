@@ -23,7 +23,7 @@ Gaussian noise. Two lenses:
    ``opencv8`` or richer and of clean seeds choosing ``opencv5``; after the choice, the
    coverage of +-2 sigma (classical and view-robust) of every intrinsic the chosen model shares
    with the truth, and of the profile-likelihood +-2 sigma intervals (``profile=True``,
-   :mod:`camcal.calibrate.profile`; ``--no-profile`` leaves them out); seconds per
+   :mod:`camcal.calibration.profile`; ``--no-profile`` leaves them out); seconds per
    calibration. Progress every 10 seeds.
 5. Cost: the view-robust covariance against the whole calibration at 100 views; a 60 x 40
    projection-uncertainty map; ``cross_validate=True`` against the plain calibration (clean and
@@ -208,7 +208,7 @@ def auto(seeds: int, profile: bool = True) -> None:
 
 
 def cost() -> None:
-    from camcal.calibrate.uncertainty import covariances
+    from camcal.calibration.uncertainty import covariances
 
     poses = random_poses(CLEAN, OBJ, 100, seed=3)
     uvs = observe(CLEAN, OBJ, poses, 0.3, seed=4)
@@ -221,14 +221,14 @@ def cost() -> None:
             res = camcal.calibrate([OBJ] * 100, uvs, SIZE)
             t.append(time.perf_counter() - t0)
     # the view-robust part alone: the classical covariance is needed anyway
-    from camcal.calibrate import fit_camera
-    from camcal.calibrate.views import check_views
+    from camcal.calibration.options import CalibrationOptions, CameraSpec
+    from camcal.calibration.start import fit_camera
+    from camcal.calibration.views import check_views
 
     views = check_views([OBJ] * 100, uvs, SIZE)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        _, _, _, fitted = fit_camera(views, "opencv5", ("skew",), None, True, 5.5, None, True,
-                                     100)
+        fitted = fit_camera(views, CameraSpec("camera"), CalibrationOptions()).fitted
     sol = fitted.sol
     tv = []
     for _ in range(5):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import camcal
-from camcal.calibrate import check_views, resolve_fix
+from camcal.calibration.views import check_views, resolve_fix
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry import so3
 from camcal.synth import board_points, observe, random_poses

@@ -69,7 +69,7 @@ def test_demo_estimates_within_three_sigma_of_the_truth(demo):
 
 
 def test_demo_files_load(demo):
-    from camcal.detect import load_corners
+    from camcal.detection import load_corners
 
     res, out = demo
     cf = camcal.io.load_camera_file(out / "camera.yaml")
@@ -245,8 +245,8 @@ def test_bad_input_exits_2_with_one_line_and_no_output(demo, images, tmp_path):
 
 
 def test_calibration_failure_exits_1(demo, monkeypatch, tmp_path):
-    # camcal.calibrate is the function; the module is in sys.modules
-    calmod = sys.modules["camcal.calibrate"]
+    # camcal.calibrate is the function; the command line calls camcal.calibration's
+    import camcal.calibration as calmod
 
     def fail(*a, **k):
         raise DegenerateError("all views show the board from the same direction; tilt it")
@@ -279,7 +279,7 @@ def test_help_has_examples(cmd, capsys):
 
 
 def test_fisheye_calibrate_and_undistort_to_a_pinhole_view(tmp_path):
-    from camcal.detect import detect
+    from camcal.detection import detect
     from camcal.synth import random_poses, render
     from camcal.targets import parse
 

@@ -11,7 +11,7 @@ import pytest
 
 import camcal
 from camcal import cli
-from camcal.compare import compare
+from camcal.comparison import compare
 
 SIZE = (640, 480)
 

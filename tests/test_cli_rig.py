@@ -11,7 +11,7 @@ from test_rig import LEFT, RIGHT, RIGHT_FROM_LEFT, SIZE, rig_scene
 import camcal
 from camcal import cli
 from camcal.cli.rig import frame_number, match_frames
-from camcal.detect import Detection, save_corners
+from camcal.detection import Detection, save_corners
 from camcal.errors import InputError
 
 TARGET = "chessboard:10x7:0.03"

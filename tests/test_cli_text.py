@@ -94,7 +94,7 @@ def test_a_calibration_into_a_pipe_never_imports_rich(tmp_path):
         "import camcal\n"
         "from camcal.cli import main\n"
         "from camcal.synth import board_points, observe, random_poses\n"
-        "from camcal.detect import Detection, save_corners\n"
+        "from camcal.detection import Detection, save_corners\n"
         "cam = camcal.Camera('opencv5', K=[[800, 0, 320], [0, 800, 240], [0, 0, 1]],\n"
         "                    dist=[-0.1, 0.01, 0, 0, 0], image_size=(640, 480))\n"
         "obj = board_points(9, 6, 0.03)\n"

@@ -14,7 +14,7 @@ import pytest
 from scipy.optimize import least_squares
 
 import camcal
-from camcal.compare import Comparison, compare, implied_transform
+from camcal.comparison import Comparison, compare, implied_transform
 from camcal.errors import DegenerateError, InputError
 from camcal.grid import central_mask, image_grid
 from camcal.models.opencv import tilt_matrix

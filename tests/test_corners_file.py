@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import camcal
-from camcal.detect import FORMAT_VERSION, Detection, load_corners, save_corners
+from camcal.detection import FORMAT_VERSION, Detection, load_corners, save_corners
 from camcal.errors import FormatError, InputError
 from camcal.targets import parse
 

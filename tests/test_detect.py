@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import camcal
-from camcal.detect import detect, detect_one
+from camcal.detection import detect, detect_one
 from camcal.errors import InputError
 from camcal.synth import random_poses, render
 from camcal.targets import parse
@@ -205,7 +205,7 @@ def test_an_error_on_one_image_costs_only_that_image(monkeypatch):
     """An exception while detecting one image fails that image only, in any worker count."""
     import sys
 
-    pipeline = sys.modules["camcal.detect.pipeline"]
+    pipeline = sys.modules["camcal.detection.pipeline"]
     real = pipeline.detect_one
 
     def flaky(image, spec, source=0, options=None, *, bit_depth=None):
@@ -225,7 +225,7 @@ def test_an_error_on_one_image_costs_only_that_image(monkeypatch):
 def test_images_of_any_bit_depth_are_scaled_by_their_range():
     """A 12-bit image in uint16 keeps its 12-bit levels (not shifted right by 8 bits to 1-14
     grey levels); a float image above 1 is scaled by its range (not clipped to white)."""
-    from camcal.detect.images import as_detection_image as to_gray
+    from camcal.detection.images import as_detection_image as to_gray
 
     rng = np.random.default_rng(0)
     base = rng.integers(20, 236, (30, 40)).astype(np.uint8)
@@ -292,11 +292,11 @@ def test_a_first_detection_does_not_import_numpy_ma():
 
 
 def _other_thread_enters(timeout: float = 0.2):
-    """Start a thread that enters camcal.detect._serial.serial(); ``(whether it got in within
+    """Start a thread that enters camcal.detection._serial.serial(); ``(whether it got in within
     timeout seconds, the thread)``."""
     import threading
 
-    from camcal.detect._serial import serial
+    from camcal.detection._serial import serial
 
     entered = threading.Event()
 
@@ -310,10 +310,10 @@ def _other_thread_enters(timeout: float = 0.2):
 
 
 def test_the_detection_lock_is_released_around_native_calls_only():
-    """camcal.detect._serial: inside serial() another thread cannot enter serial() except
+    """camcal.detection._serial: inside serial() another thread cannot enter serial() except
     while this one is in native(); native() outside serial() does nothing; an error inside
     either leaves the lock free."""
-    from camcal.detect._serial import native, serial
+    from camcal.detection._serial import native, serial
 
     with native():  # not holding the lock: a no-op
         pass
@@ -335,10 +335,10 @@ def test_the_detection_lock_is_released_around_native_calls_only():
 
 
 def test_an_image_takes_the_detection_lock_when_its_numpy_part_begins():
-    """camcal.detect._serial: inside scope() the lock is free until hold(), then held (free
+    """camcal.detection._serial: inside scope() the lock is free until hold(), then held (free
     around native() calls) until the scope ends, also through an error; hold() outside a
     scope does nothing; serial() inside a held scope keeps it held."""
-    from camcal.detect._serial import hold, native, scope, serial
+    from camcal.detection._serial import hold, native, scope, serial
 
     hold()  # outside a scope: nothing
     ok, th = _other_thread_enters(5.0)
@@ -378,7 +378,7 @@ def test_detect_on_threads_stops_taking_images_when_the_caller_stops():
     import importlib
     import threading
 
-    pipeline = importlib.import_module("camcal.detect.pipeline")
+    pipeline = importlib.import_module("camcal.detection.pipeline")
     started = []
     real = pipeline.detect_one
     go = threading.Event()

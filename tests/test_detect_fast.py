@@ -9,9 +9,9 @@ cases (image borders, masks cut by a steep view, non-contiguous images).
 import numpy as np
 import pytest
 
-from camcal.detect import finders as fd
-from camcal.detect import refine as rf
-from camcal.detect.finders import _chessboard_window, sharpness
+from camcal.detection import finders as fd
+from camcal.detection import refine as rf
+from camcal.detection.finders import _chessboard_window, sharpness
 from camcal.targets import parse
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import camcal
-from camcal.detect import FinderOptions, check_board_size, detect, detect_one
-from camcal.detect.finders import coarse_chessboard, grid_continues
+from camcal.detection import FinderOptions, check_board_size, detect, detect_one
+from camcal.detection.finders import coarse_chessboard, grid_continues
 from camcal.synth import random_poses, render
 from camcal.synth.hard import hard_set
 from camcal.targets import parse
@@ -138,7 +138,7 @@ def test_the_sb_detector_is_reseeded_before_every_call(wide):
     detector draws its randomised k-d tree from the calling thread's generator, whose state
     earlier calls advance. On this view a raw call returns different sub-grids for different
     generator states; camcal's call returns the same whatever the state."""
-    from camcal.detect.finders import _sb, reduce
+    from camcal.detection.finders import _sb, reduce
 
     small, _, _ = reduce(wide, 640)
     flags = cv2.CALIB_CB_NORMALIZE_IMAGE

@@ -6,7 +6,7 @@ import pytest
 from _shared_data import DATASETS
 
 import camcal
-from camcal.detect import check_board_size
+from camcal.detection import check_board_size
 from camcal.targets import parse
 
 DATA = DATASETS / "opencv_stereo_left_right"

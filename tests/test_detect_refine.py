@@ -1,11 +1,11 @@
-"""Sub-pixel refinement (camcal.detect.refine) against rendered truth, and its checks."""
+"""Sub-pixel refinement (camcal.detection.refine) against rendered truth, and its checks."""
 
 import numpy as np
 import pytest
 
 import camcal
-from camcal.detect import refine as rf
-from camcal.detect.finders import _april_window, _charuco_window, _chessboard_window
+from camcal.detection import refine as rf
+from camcal.detection.finders import _april_window, _charuco_window, _chessboard_window
 from camcal.synth import random_poses, render
 from camcal.targets import parse
 

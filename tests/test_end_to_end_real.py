@@ -77,7 +77,7 @@ def test_cli_calibrate_matches_bouguet_and_beats_opencv_rms(tmp_path, capsys, si
     assert res["rms"] <= ref_rms and res["rms_all_corners"] <= ref_rms
 
     # undistorted with that camera, the board's rows and columns are straight
-    from camcal.detect import detect
+    from camcal.detection import detect
 
     und = tmp_path / "undistorted"
     assert cli.main(["undistort", str(out), *map(str, images), "-o", str(und)]) == 0

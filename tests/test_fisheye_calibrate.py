@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import camcal
-from camcal.calibrate import check_views, initialise_fisheye
+from camcal.calibration.initialise import initialise_fisheye
+from camcal.calibration.views import check_views
 from camcal.synth import wide_angle_views
 
 SIZE = (1280, 960)
@@ -59,12 +60,12 @@ def test_start_does_not_assume_a_pinhole(calibrated):
 
 
 def test_batched_focal_search_matches_the_per_view_construction():
-    from camcal.calibrate.initialise import (
+    from camcal.calibration.initialise import (
         _equidistant_rays,
         _fisheye_scores,
         _orthonormality_error,
-        _ray_homography,
     )
+    from camcal.linear.homography import ray_homography as _ray_homography
 
     cam, objs, uvs = fisheye_scene(150.0, n_views=4, seed=3)
     planes = [o[:, :2] for o in objs]

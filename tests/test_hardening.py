@@ -196,7 +196,7 @@ def test_corners_file_uses_the_one_writer(tmp_path):
 def test_atomic_writer_is_the_one_writer():
     import importlib
 
-    src = Path(importlib.import_module("camcal.detect.corners_file").__file__).read_text()
+    src = Path(importlib.import_module("camcal.detection.corners_file").__file__).read_text()
     assert "mkstemp" not in src and "os.replace" not in src and "atomic_write_text" in src
 
 
@@ -545,11 +545,16 @@ def test_lazy_command_list_matches_the_commands_own_help():
 
 
 def test_lazy_package_keeps_the_public_names():
-    import camcal.calibrate  # noqa: F401  (binds the subpackage on camcal)
-    import camcal.detect.pipeline  # noqa: F401
+    import camcal.calibration.driver  # noqa: F401  (binds the subpackage on camcal)
+    import camcal.comparison  # noqa: F401
+    import camcal.detection.pipeline  # noqa: F401
 
+    # no public function shares its name with a subpackage, so importing one binds nothing
+    # over the function
     assert callable(camcal.calibrate) and camcal.calibrate.__name__ == "calibrate"
     assert callable(camcal.detect) and camcal.detect.__name__ == "detect"
+    assert callable(camcal.compare) and camcal.compare.__name__ == "compare"
+    assert type(camcal) is type(np)  # a plain module: no class swapped in
     assert set(camcal.__all__) <= set(dir(camcal))
     for name in camcal.__all__:
         assert getattr(camcal, name) is not None

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import camcal
-from camcal.calibrate.summary import implausible
+from camcal.calibration.summary import implausible
 from camcal.errors import InputError
 from camcal.synth import board_points, observe, random_poses
 
@@ -42,15 +42,13 @@ def test_a_result_with_the_principal_point_outside_the_image_is_implausible():
         res = camcal.calibrate(objs, uvs, SIZE)
     assert implausible(res) == []
     bad = res.camera.with_params(np.r_[res.camera.params[:2], -40.0, res.camera.params[3:]])
-    import dataclasses
-
-    msgs = implausible(dataclasses.replace(res, camera=bad, rms=27.0))
+    msgs = implausible(res.replace(camera=bad, rms=27.0))
     assert any("principal point" in m for m in msgs) and any("RMS" in m for m in msgs)
 
 
 def test_cli_exits_1_on_an_implausible_result(tmp_path, monkeypatch):
     from camcal import cli
-    from camcal.detect import Detection, save_corners
+    from camcal.detection import Detection, save_corners
 
     objs, uvs = scene(8)
     # every view's corners in a scrambled order: converges to nonsense

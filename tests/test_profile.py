@@ -162,7 +162,7 @@ def test_without_profile_the_result_has_no_intervals(clean):
 
 
 def test_cli_profile_writes_the_intervals_to_json_and_the_camera_file(tmp_path):
-    from camcal.detect import Detection, save_corners
+    from camcal.detection import Detection, save_corners
 
     cam = cli.demo.demo_camera()
     obj = board_points(9, 6, 0.025)

@@ -14,7 +14,7 @@ import pytest
 
 import camcal
 from camcal.cli import main
-from camcal.detect import Detection, save_corners
+from camcal.detection import Detection, save_corners
 from camcal.geometry import Pose
 from camcal.report import json_details, load_result, metrics, write_report
 from camcal.report.data import from_result
@@ -308,9 +308,7 @@ def test_thumbnails_from_images_draw_corners_and_worst_residuals(tmp_path):
 
 def test_no_pixels_means_no_residual_sections_and_says_why(scene, tmp_path):
     res, _, _ = scene
-    import dataclasses
-
-    res = dataclasses.replace(res, views=None)
+    res = res.replace(views=None)
     text = _page(tmp_path, res)  # no corners, and this result keeps no pixels
     assert 'id="residuals"' not in text and 'id="coverage"' not in text
     assert "No residual" in text and "corners" in text

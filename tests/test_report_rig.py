@@ -17,7 +17,7 @@ from test_report import SPEC, make_rig
 import camcal
 from camcal.cli import main
 from camcal.cli.rig import match_frames
-from camcal.detect import Detection, load_corners, save_corners
+from camcal.detection import Detection, load_corners, save_corners
 from camcal.geometry import Pose
 from camcal.report import load_result
 from camcal.report.data import from_result

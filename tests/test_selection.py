@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 import camcal
-from camcal.calibrate import selection
-from camcal.calibrate.start import fit_camera
-from camcal.calibrate.views import check_views
+from camcal.calibration import selection
+from camcal.calibration.options import CalibrationOptions, CameraSpec
+from camcal.calibration.start import fit_camera
+from camcal.calibration.views import check_views
 from camcal.synth import board_points, observe, random_poses
 
 SIZE = (1280, 960)
@@ -31,7 +32,7 @@ def full_fit(cam, seed, model="opencv5"):
     views = check_views([OBJ] * 25, uvs, SIZE)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        fitted = fit_camera(views, model, ("skew",), None, True, 5.5, None, True, 100)[3]
+        fitted = fit_camera(views, CameraSpec("camera", model), CalibrationOptions()).fitted
     return views, uvs, fitted
 
 

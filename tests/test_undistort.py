@@ -162,7 +162,7 @@ def _line_deviation(px: np.ndarray, cols: int, rows: int) -> np.ndarray:
 
 
 def test_rendered_board_undistorted_has_straight_lines():
-    from camcal.detect import detect
+    from camcal.detection import detect
     from camcal.synth import render
     from camcal.targets import parse
 

@@ -221,7 +221,7 @@ def _detect(images, spec: str, console, quiet: bool = False, workers: int | None
     """Run camcal.detect with a progress bar (on stderr when ``console`` is None)."""
     import sys
 
-    from camcal.detect import detect
+    from camcal.detection import detect
 
     total = len(images)
     # no bar when stderr is no terminal: decided before rich is imported, which a script or a
@@ -363,7 +363,7 @@ def _param_table(cam: Camera, std: dict | None, truth: Camera | None = None, tit
 
 
 def _save_corners(dets, path: Path) -> None:
-    from camcal.detect import save_corners
+    from camcal.detection import save_corners
 
     try:
         save_corners(dets, path)
@@ -376,7 +376,7 @@ def _save_corners(dets, path: Path) -> None:
 def _load_corners(path: str, target: str | None = None):
     """The detections of a corners file; with ``target`` (``--target``), an error when it is
     not the file's target (the file's object points follow from its own target)."""
-    from camcal.detect import load_corners
+    from camcal.detection import load_corners
 
     p = Path(path)
     if not p.exists():

@@ -31,7 +31,7 @@ from camcal.errors import CalibrationError, InputError
 
 
 def _run_calibration(ok, image_size, model, fix, robust, **options):
-    from camcal.calibrate import calibrate
+    from camcal.calibration import calibrate
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -212,7 +212,7 @@ def run(args) -> int:
                                   cross_validate=args.cross_validate, profile=args.profile)
     if not res.success:
         raise CalibrationError(f"the solver did not converge ({res.status}: {res.message})")
-    from camcal.calibrate.summary import implausible
+    from camcal.calibration.summary import implausible
 
     problems = implausible(res)
     if problems:
@@ -260,7 +260,7 @@ def run(args) -> int:
 
 def _stop_if_board_larger(dets, workers) -> None:
     """Exit 2 (bad input) when most images show a chessboard larger than --target."""
-    from camcal.detect import check_board_size
+    from camcal.detection import check_board_size
 
     check = check_board_size(dets, workers=workers)
     if check.larger:

@@ -40,7 +40,7 @@ def _print_warnings(con, dets, workers) -> None:
     """The detector's warnings per image (first ten), and whether the board is larger than
     the spec (the corners file keeps both; ``camcal calibrate`` stops on the latter)."""
     from camcal.cli._common import _source_name
-    from camcal.detect import check_board_size
+    from camcal.detection import check_board_size
 
     shown = [(d.source, w) for d in dets for w in d.warnings]
     for src, w in shown[:10]:

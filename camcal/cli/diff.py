@@ -8,7 +8,7 @@ import numpy as np
 
 from camcal import io
 from camcal.cli._common import EXIT_OK, RAW, _console
-from camcal.compare import compare
+from camcal.comparison import compare
 
 
 def _distance(text: str) -> float | None:

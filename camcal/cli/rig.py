@@ -120,7 +120,7 @@ def _corners_files(out: Path, fmt, per: dict, files: dict) -> tuple[dict, list[P
         return {}, []
     if f not in ("native", "json") or str(out) == "-":
         return {}, []
-    from camcal.detect import save_corners
+    from camcal.detection import save_corners
 
     written = []
     out_files = dict(files)
@@ -179,7 +179,7 @@ def _rig_json(res, numbers, out, fmt) -> dict:
 
 
 def run_rig(args) -> int:
-    from camcal.calibrate import calibrate_rig
+    from camcal.calibration import calibrate_rig
 
     if args.images or args.corners:
         raise InputError("with --camera give each camera's images (or corners file) as "

@@ -8,7 +8,8 @@ from camcal._checks import as_points
 from camcal._rows import norms
 from camcal.errors import DegenerateError, InputError
 
-__all__ = ["homography", "homographies", "normalizing_transform", "normalizing_transforms"]
+__all__ = ["homography", "homographies", "normalizing_transform", "normalizing_transforms",
+           "ray_homography", "ray_homographies"]
 
 
 def normalizing_transforms(points: np.ndarray):
@@ -260,3 +261,80 @@ def _second_moment_det(P: np.ndarray) -> np.ndarray:
     b = np.sum(P[..., 0] * P[..., 1], axis=1) / n
     c = np.sum(P[..., 1] ** 2, axis=1) / n
     return a * c - b * b
+
+
+def ray_homography(points_on_plane: np.ndarray, rays: np.ndarray) -> np.ndarray:
+    """``H`` with ``rays ~ H [X, Y, 1]`` (positive scale) by the DLT on ``ray x H p = 0``.
+
+    The cross-product form (Hartley & Zisserman, 2nd ed., section 4.1, equation 4.1 with all
+    three rows) holds for rays in any direction, including beyond 90 degrees off the axis,
+    where a pixel homography has no meaning. The plane's points are normalised (section
+    4.4.4); the null vector is the last right singular vector of the ``3n x 9`` system.
+
+    Parameters
+    ----------
+    points_on_plane : (n, 2) array
+    rays : (n, 3) array
+        Directions (any length), one per point.
+
+    Returns
+    -------
+    H : (3, 3) array, with ``sum_i rays_i . H p_i > 0``
+    """
+    P = points_on_plane
+    T, Pn = normalizing_transforms(P[None])
+    T, Pn = T[0], Pn[0]
+    p = np.column_stack([Pn, np.ones(len(P))])
+    a = rays
+    z = np.zeros_like(p)
+    A = np.vstack([
+        np.hstack([z, -a[:, 2:3] * p, a[:, 1:2] * p]),
+        np.hstack([a[:, 2:3] * p, z, -a[:, 0:1] * p]),
+        np.hstack([-a[:, 1:2] * p, a[:, 0:1] * p, z]),
+    ])
+    _, _, Vt = np.linalg.svd(A, full_matrices=False)
+    H = Vt[-1].reshape(3, 3) @ T
+    if np.sum(np.einsum("ij,nj,ni->n", H, np.column_stack([P, np.ones(len(P))]), a)) < 0:
+        H = -H
+    return H
+
+
+def ray_homographies(points_on_plane, rays: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """:func:`ray_homography`'s system for many ray sets over the same views at once: each by
+    the eigenvector of the smallest eigenvalue of its ``9 x 9`` Gram matrix (batched; the
+    sign is left free).
+
+    Parameters
+    ----------
+    points_on_plane : list of V (n_v, 2) arrays
+    rays : (..., V, n, 3) array
+        Ray sets over the views, each zero-padded to ``n`` points (zero rows leave a Gram
+        matrix unchanged).
+    mask : (V, n) array
+        1 where a view has a point, 0 in the padding.
+
+    Returns
+    -------
+    H : (..., V, 3, 3) array
+    """
+    V, n = mask.shape
+    T = np.zeros((V, 3, 3))
+    Pn = np.zeros((V, n, 3))
+    for v, P in enumerate(points_on_plane):
+        Tv, Pv = normalizing_transforms(P[None])
+        T[v] = Tv[0]
+        Pn[v, : len(P), :2] = Pv[0]
+        Pn[v, : len(P), 2] = 1.0
+    a = rays * mask[..., None]
+    p = np.broadcast_to(Pn, a.shape)
+    lead = a.shape[:-2]
+    A = np.zeros(lead + (n, 3, 9))
+    A[..., 0, 3:6] = -a[..., 2:3] * p
+    A[..., 0, 6:9] = a[..., 1:2] * p
+    A[..., 1, 0:3] = a[..., 2:3] * p
+    A[..., 1, 6:9] = -a[..., 0:1] * p
+    A[..., 2, 0:3] = -a[..., 1:2] * p
+    A[..., 2, 3:6] = a[..., 0:1] * p
+    A = A.reshape((-1, 3 * n, 9))
+    _, vec = np.linalg.eigh(np.matmul(A.transpose(0, 2, 1), A))
+    return vec[:, :, 0].reshape(lead + (3, 3)) @ T

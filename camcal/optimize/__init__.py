@@ -6,20 +6,17 @@ from camcal.optimize.covariance import (
     marginal_covariance,
     undetermined_combinations,
 )
-from camcal.optimize.lm import (
-    LMResult,
-    NormalEquations,
-    ReprojectionProblem,
-    normal_equations,
-    schur_reduce,
-    solve,
-)
+from camcal.optimize.lm import LMResult, retract_poses, solve
+from camcal.optimize.normal import NormalEquations, normal_equations, schur_reduce
+from camcal.optimize.problem import LeastSquaresProblem
+from camcal.optimize.reprojection import ReprojectionProblem
 from camcal.optimize.robust import Cauchy, Huber, Loss, get_loss
 
 __all__ = [
     "Cauchy",
     "Huber",
     "LMResult",
+    "LeastSquaresProblem",
     "Loss",
     "MarginalCovariance",
     "NormalEquations",
@@ -27,6 +24,7 @@ __all__ = [
     "get_loss",
     "marginal_covariance",
     "normal_equations",
+    "retract_poses",
     "schur_reduce",
     "solve",
     "undetermined_combinations",

@@ -18,12 +18,10 @@ import numpy as np
 
 from camcal._dataclass import dataclass
 from camcal.errors import DegenerateError
-from camcal.optimize.lm import (
-    LMResult,
-    ReprojectionProblem,
-    normal_equations_local,
-    schur_reduce,
-)
+from camcal.optimize.linalg import scaled_inverse
+from camcal.optimize.lm import LMResult
+from camcal.optimize.normal import normal_equations_local, schur_reduce
+from camcal.optimize.problem import LeastSquaresProblem
 
 __all__ = ["MarginalCovariance", "marginal_covariance", "undetermined_combinations"]
 
@@ -42,15 +40,19 @@ class MarginalCovariance:
         Estimated residual standard deviation per coordinate, pixels.
     dof : int
         Degrees of freedom ``2 M - S - 6 V``.
+    inverse : str
+        How ``S`` was inverted (:mod:`camcal.optimize.linalg`: ``"exact"``, or ``"nan"`` where
+        it is singular).
     """
 
     covariance: np.ndarray
     information: np.ndarray
     sigma: float
     dof: int
+    inverse: str = "exact"
 
 
-def marginal_covariance(problem: ReprojectionProblem, result: LMResult) -> MarginalCovariance:
+def marginal_covariance(problem: LeastSquaresProblem, result: LMResult) -> MarginalCovariance:
     """Covariance of the free shared parameters at a solution of :func:`camcal.optimize.solve`.
 
     The final IRLS weights are used (all ones for least squares), so for a robust loss this is
@@ -58,7 +60,7 @@ def marginal_covariance(problem: ReprojectionProblem, result: LMResult) -> Margi
 
     Parameters
     ----------
-    problem : ReprojectionProblem
+    problem : LeastSquaresProblem
     result : LMResult
 
     Returns
@@ -95,16 +97,9 @@ def marginal_covariance(problem: ReprojectionProblem, result: LMResult) -> Margi
             r, _ = problem.residuals(result.z, result.R, result.t)
         rss = float(np.sum(w[:, None] * np.where(used[:, None], r, 0.0) ** 2))
     sigma = float(np.sqrt(rss / dof)) if dof > 0 else float("nan")
-    cov = np.full_like(S, np.nan)
-    if S.shape[0]:
-        try:
-            # Invert in unit-diagonal scaling: the raw matrix mixes 1/px^2 and 1/coefficient^2.
-            d = np.sqrt(np.maximum(np.diag(S), 1e-300))
-            C = S / np.outer(d, d)
-            cov = sigma**2 * np.linalg.inv(C) / np.outer(d, d)
-        except np.linalg.LinAlgError:
-            pass
-    return MarginalCovariance(cov, S, sigma, dof)
+    # NaN where S is singular: the caller decides what an undetermined direction gets
+    cov, how = scaled_inverse(S, singular="nan", check_condition=False, factor=sigma**2)
+    return MarginalCovariance(cov, S, sigma, dof, how)
 
 
 def _singular_pose(problem, ne, used, w) -> DegenerateError:

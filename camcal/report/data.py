@@ -496,7 +496,7 @@ def _load_dets(corners):
     if corners is None:
         return None
     if isinstance(corners, str | os.PathLike):
-        from camcal.detect import load_corners
+        from camcal.detection import load_corners
 
         return load_corners(corners)
     return list(corners)
@@ -644,7 +644,7 @@ class _Sub:
 
 def _rig_projection(result, name: str):
     """Camera ``name``'s ``projection_uncertainty(pixels, distance=None)`` of a rig result that
-    has the frame covariances (a :class:`~camcal.calibrate.result.RigResult`), else None (a rig
+    has the frame covariances (a :class:`~camcal.calibration.result.RigResult`), else None (a rig
     file holds no frame covariances)."""
     pu = getattr(result, "projection_uncertainty", None)
     proj = getattr(result, "projection", None)
@@ -854,7 +854,7 @@ def load_result(path, corners=None, images=None, command: str | None = None) -> 
         A missing or unreadable file, corners that do not match.
     """
     from camcal import io
-    from camcal.detect import load_corners
+    from camcal.detection import load_corners
 
     path = Path(path)
     d = _read_json_or_yaml(path)
@@ -1136,7 +1136,7 @@ def _load_rig_file(path: Path, d: dict, command, corners=None, images=None,
     calibration's own residuals, with nothing solved again. A camera whose corners file is
     missing keeps its parameter and rig sections; the notes at the top say what is left out.
     """
-    from camcal.detect import load_corners
+    from camcal.detection import load_corners
     from camcal.io.native import rig_frames
     from camcal.io.rig import load_rig_file
 

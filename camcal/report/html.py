@@ -422,7 +422,7 @@ def _thumbnail_views(cd: CameraData, max_thumbs: int) -> list[int]:
 def _read_image(src):
     if isinstance(src, np.ndarray):
         return src, ""
-    from camcal.detect.images import read_gray
+    from camcal.detection.images import read_gray
 
     return read_gray(src)
 

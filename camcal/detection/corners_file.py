@@ -38,7 +38,7 @@ import os
 
 import numpy as np
 
-from camcal.detect.detection import Detection
+from camcal.detection.detection import Detection
 from camcal.errors import FormatError, InputError
 from camcal.io._atomic import atomic_write_text
 from camcal.targets import parse

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 from typing import NamedTuple
 
-from camcal.detect.detection import Detection
+from camcal.detection.detection import Detection
 from camcal.errors import InputError
 from camcal.targets import Chessboard, parse
 
@@ -84,7 +84,7 @@ def check_board_size(detections, images=None, workers: int | None = None,
     InputError
         Not a list of Detections of one target, or ``images`` of another length.
     """
-    from camcal.detect.pipeline import detect
+    from camcal.detection.pipeline import detect
 
     dets = list(detections)
     if not all(isinstance(d, Detection) for d in dets):

@@ -42,7 +42,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from camcal.calibrate.refine import Solution, refine
+from camcal.calibration.refine import Solution, refine
 from camcal.optimize.robust import Loss
 
 __all__ = ["profile_intervals"]
@@ -62,10 +62,10 @@ _SECANT_TOL = 0.05
 _MAX_SIGMAS = 1e4
 
 
-def _fixed_at(sol: Solution, name: str, value: float) -> Solution:
-    """``sol`` with camera 0's ``name`` held at ``value`` (with the aspect ratio fixed, ``fx``
-    and ``fy`` are held together at their ratio)."""
-    cb = sol.cameras[0]
+def _fixed_at(sol: Solution, name: str, value: float, c: int = 0) -> Solution:
+    """``sol`` with camera ``c``'s ``name`` held at ``value`` (with the aspect ratio fixed,
+    ``fx`` and ``fy`` are held together at their ratio)."""
+    cb = sol.cameras[c]
     names = cb.lens.param_names
     p = np.array(cb.params, dtype=float)
     held = {name}
@@ -75,7 +75,8 @@ def _fixed_at(sol: Solution, name: str, value: float) -> Solution:
         held.add(other)
     free = tuple(n for n in cb.free if n not in held)
     p[names.index(name)] = value
-    cams = [replace(cb, params=p, free=free)] + list(sol.cameras[1:])
+    cams = list(sol.cameras)
+    cams[c] = replace(cb, params=p, free=free)
     return replace(sol, cameras=cams, problem=None, result=None, stages=[])
 
 
@@ -83,31 +84,36 @@ class _Walk:
     """The profile of one parameter on one side: the points refined so far, in order of
     distance from the solution, each ``(d, |z|, solution)``."""
 
-    def __init__(self, sol: Solution, loss: Loss, name: str, sign: float, std: float,
-                 trace: np.ndarray, c_min: float, sigma2: float, max_iterations: int):
-        self.loss, self.name, self.sign, self.std = loss, name, sign, std
-        self.j = sol.cameras[0].lens.param_names.index(name)
-        self.theta = float(sol.cameras[0].params[self.j])
+    def __init__(self, sol: Solution, target: tuple[int, str], sign: float, std: float,
+                 trace: np.ndarray, levels: tuple[float, float, Loss], max_iterations: int):
+        # target: (camera, parameter); levels: (minimum cost, sigma^2, loss)
+        (self.c, self.name), self.sign, self.std = target, sign, std
+        self.c_min, self.sigma2, self.loss = levels
+        self.j = sol.cameras[self.c].lens.param_names.index(self.name)
+        self.theta = float(sol.cameras[self.c].params[self.j])
         self.trace = trace
-        self.c_min, self.sigma2, self.max_iterations = c_min, sigma2, max_iterations
+        self.max_iterations = max_iterations
         self.pts = [(0.0, 0.0, sol)]
 
     def _predicted(self, lo, prev, value: float) -> Solution:
         """The start at ``value``: the other intrinsics extrapolated along the valley (the
         secant through the last two points, or at the solution the Wald trace, the linear
         prediction ``Sigma[:, j] / Sigma[j, j] dv``), the poses of the last point."""
-        p_lo = np.asarray(lo[2].cameras[0].params, dtype=float)
+        c = self.c
+        p_lo = np.asarray(lo[2].cameras[c].params, dtype=float)
         if prev is None:
             p = p_lo + self.trace * (value - p_lo[self.j])
         else:
-            p_prev = np.asarray(prev[2].cameras[0].params, dtype=float)
+            p_prev = np.asarray(prev[2].cameras[c].params, dtype=float)
             dv = p_lo[self.j] - p_prev[self.j]
             p = p_lo + (p_lo - p_prev) * ((value - p_lo[self.j]) / dv) if dv else p_lo
-        cams = [replace(lo[2].cameras[0], params=p)] + list(lo[2].cameras[1:])
+        cams = list(lo[2].cameras)
+        cams[c] = replace(cams[c], params=p)
         return replace(lo[2], cameras=cams)
 
     def _refit(self, start: Solution, value: float, d: float, mu0: float):
-        res = refine(_fixed_at(start, self.name, value), self.loss, False, self.max_iterations,
+        res = refine(_fixed_at(start, self.name, value, self.c), self.loss, False,
+                     self.max_iterations,
                      tol=_SOLVE_TOL, mu0=mu0)
         cost = float(res.result.cost) if res.result is not None else np.nan
         if not np.isfinite(cost):
@@ -198,24 +204,25 @@ def _side(walk: _Walk, levels):
     return out
 
 
-def profile_intervals(sol: Solution, loss: Loss, std: dict, std_views: dict, sigma: float,
-                      covariance: np.ndarray, covariance_names, names=None, level: float = 2.0,
-                      max_iterations: int = 50):
-    """Profile-likelihood intervals of camera 0's free intrinsics at ``+-level`` sigma.
+def profile_intervals(sol: Solution, loss: Loss, fitted_camera, sigma: float, camera: int = 0,
+                      names=None, level: float = 2.0, max_iterations: int = 50):
+    """Profile-likelihood intervals of camera ``camera``'s free intrinsics at ``+-level`` sigma.
 
     Parameters
     ----------
     sol : Solution
         The converged calibration (its ``result.cost`` is the minimum).
     loss : Loss
-        The fit's loss; least squares only (see :func:`camcal.calibrate.calibrate`).
-    std, std_views : dict
-        The classical and view-robust one-sigma of the free intrinsics.
+        The fit's loss; least squares only (see :func:`camcal.calibrate`).
+    fitted_camera : CameraResult
+        The camera's figures at the solution: ``std`` and ``std_views`` (the classical and
+        view-robust one-sigma of the free intrinsics), and ``covariance`` over
+        ``covariance_names`` (classical: its columns give the first step of each walk, the
+        Wald trace).
     sigma : float
         The classical noise estimate per pixel coordinate.
-    covariance : (F, F) array, covariance_names : sequence of F str
-        The classical covariance of the free intrinsics: its columns give the first step of
-        each walk (the Wald trace).
+    camera : int
+        The camera's index in ``sol``.
     names : sequence of str, optional
         The parameters to profile (default: every free intrinsic).
     level : float
@@ -227,32 +234,32 @@ def profile_intervals(sol: Solution, loss: Loss, std: dict, std_views: dict, sig
         Parameter name -> ``(low, high)``; a bound is ``nan`` where the profile does not reach
         the level on that side (the data do not bound the parameter there).
     """
-    cb = sol.cameras[0]
+    std, std_views = fitted_camera.std, fitted_camera.std_views
+    covariance_names = list(fitted_camera.covariance_names)
+    cb = sol.cameras[camera]
     if names is None:
         names = [n for n in cb.lens.param_names if n in cb.free and n in std]
-    c_min = float(sol.result.cost)
-    sigma2 = float(sigma) ** 2
+    levels = (float(sol.result.cost), float(sigma) ** 2, loss)
     pnames = cb.lens.param_names
-    cov = np.asarray(covariance, dtype=float)
+    cov = np.asarray(fitted_camera.covariance, dtype=float)
     rows = [(k, pnames.index(m)) for k, m in enumerate(covariance_names) if m in pnames]
     classical, views = {}, {}
     for n in names:
         s = float(std[n])
         sv = float(std_views.get(n, np.nan))
-        if not (np.isfinite(s) and s > 0 and sigma2 > 0):
+        if not (np.isfinite(s) and s > 0 and levels[1] > 0):
             classical[n] = views[n] = (np.nan, np.nan)
             continue
         lv = level * sv / s if np.isfinite(sv) and sv > 0 else np.nan
         want = sorted({level} | ({lv} if np.isfinite(lv) else set()))
         trace = np.zeros(len(pnames))
-        jc = list(covariance_names).index(n)
+        jc = covariance_names.index(n)
         for k, i in rows:
             trace[i] = cov[k, jc] / cov[jc, jc]
         bounds = {}
         for sign in (-1.0, 1.0):
-            walk = _Walk(sol, loss, n, sign, s, trace, c_min, sigma2, max_iterations)
-            got = _side(walk, want)
-            bounds[sign] = dict(zip(want, got, strict=True))
+            walk = _Walk(sol, (camera, n), sign, s, trace, levels, max_iterations)
+            bounds[sign] = dict(zip(want, _side(walk, want), strict=True))
         classical[n] = (bounds[-1.0][level], bounds[1.0][level])
         views[n] = ((bounds[-1.0][lv], bounds[1.0][lv]) if np.isfinite(lv)
                     else (np.nan, np.nan))

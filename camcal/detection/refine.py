@@ -49,7 +49,7 @@ import numpy as np
 from camcal._dataclass import dataclass
 from camcal._rows import finite_rows, norms
 from camcal._stats import median
-from camcal.detect._serial import native
+from camcal.detection._serial import native
 
 __all__ = [
     "METHODS",

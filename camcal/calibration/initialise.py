@@ -20,12 +20,16 @@ import numpy as np
 
 from camcal._dataclass import dataclass
 from camcal._stats import median, unique_indices
-from camcal.calibrate.views import Outlier, Views
+from camcal.calibration.views import Outlier, Views
 from camcal.camera import Camera
 from camcal.errors import DegenerateError, InputError
 from camcal.geometry.pose import Pose
 from camcal.linear import decompose_projection, dlt, zhang_intrinsics
-from camcal.linear.homography import homographies, normalizing_transforms
+from camcal.linear.homography import (
+    homographies,
+    ray_homographies,
+    ray_homography,
+)
 from camcal.linear.pose import nearest_rotation, plane_from_points, poses_from_homographies
 from camcal.linear.zhang import radial_from_views
 from camcal.models.base import Model
@@ -271,65 +275,24 @@ def _equidistant_rays(uv: np.ndarray, f: float, centre: np.ndarray) -> np.ndarra
     return np.column_stack([m * s[:, None], np.cos(theta)])
 
 
-def _ray_homography(P: np.ndarray, rays: np.ndarray) -> np.ndarray:
-    """``H`` with ``rays ~ H [X, Y, 1]`` (positive scale) by the DLT on ``ray x H p = 0``.
-
-    The cross-product form holds for rays in any direction, including beyond 90 degrees off
-    the axis, where a pixel homography has no meaning."""
-    T, Pn = normalizing_transforms(P[None])
-    T, Pn = T[0], Pn[0]
-    p = np.column_stack([Pn, np.ones(len(P))])
-    a = rays
-    z = np.zeros_like(p)
-    A = np.vstack([
-        np.hstack([z, -a[:, 2:3] * p, a[:, 1:2] * p]),
-        np.hstack([a[:, 2:3] * p, z, -a[:, 0:1] * p]),
-        np.hstack([-a[:, 1:2] * p, a[:, 0:1] * p, z]),
-    ])
-    _, _, Vt = np.linalg.svd(A, full_matrices=False)
-    H = Vt[-1].reshape(3, 3) @ T
-    if np.sum(np.einsum("ij,nj,ni->n", H, np.column_stack([P, np.ones(len(P))]), a)) < 0:
-        H = -H
-    return H
-
-
 def _fisheye_scores(fs: np.ndarray, planes: list, pixels: list, centre: np.ndarray):
     """Sum over views of the ray homographies' departure from orthonormal first columns, for
-    each equidistant focal length in ``fs`` (F,): batched :func:`_ray_homography` over F x V.
-
-    Views are zero-padded to a common point count: zero rows leave each 9x9 Gram matrix of the
-    cross-product system unchanged.
-    """
+    each equidistant focal length in ``fs`` (F,): :func:`camcal.linear.homography.
+    ray_homographies` batched over F x V (views zero-padded to a common point count)."""
     V, n = len(planes), max(p.shape[0] for p in planes)
-    T = np.zeros((V, 3, 3))
-    Pn = np.zeros((V, n, 3))
+    P = np.zeros((V, n, 2))
     U = np.zeros((V, n, 2))
     mask = np.zeros((V, n))
-    for v, (P, uv) in enumerate(zip(planes, pixels, strict=True)):
-        Tv, Pv = normalizing_transforms(P[None])
-        T[v] = Tv[0]
-        Pn[v, : len(P), :2] = Pv[0]
-        Pn[v, : len(P), 2] = 1.0
-        U[v, : len(P)] = uv
-        mask[v, : len(P)] = 1.0
+    for v, (Pv, uv) in enumerate(zip(planes, pixels, strict=True)):
+        P[v, : len(Pv)] = Pv
+        U[v, : len(Pv)] = uv
+        mask[v, : len(Pv)] = 1.0
     m = (U - centre)[None] / fs[:, None, None, None]  # (F, V, n, 2)
     theta = np.linalg.norm(m, axis=-1)
     sinc = np.sin(theta) / np.where(theta > 0, theta, 1.0)
     sinc = np.where(theta > 0, sinc, 1.0)
     a = np.concatenate([m * sinc[..., None], np.cos(theta)[..., None]], axis=-1)
-    a = a * mask[None, :, :, None]
-    p = np.broadcast_to(Pn[None], a.shape)
-    F = fs.size
-    A = np.zeros((F, V, n, 3, 9))
-    A[..., 0, 3:6] = -a[..., 2:3] * p
-    A[..., 0, 6:9] = a[..., 1:2] * p
-    A[..., 1, 0:3] = a[..., 2:3] * p
-    A[..., 1, 6:9] = -a[..., 0:1] * p
-    A[..., 2, 0:3] = -a[..., 1:2] * p
-    A[..., 2, 3:6] = a[..., 0:1] * p
-    A = A.reshape(F * V, 3 * n, 9)
-    _, vec = np.linalg.eigh(np.matmul(A.transpose(0, 2, 1), A))
-    H = vec[:, :, 0].reshape(F, V, 3, 3) @ T[None]
+    H = ray_homographies([p[: int(w.sum())] for p, w in zip(P, mask, strict=True)], a, mask)
     h1, h2 = H[..., 0], H[..., 1]
     n1, n2 = np.sum(h1 * h1, -1), np.sum(h2 * h2, -1)
     err = ((n1 - n2) / (n1 + n2)) ** 2 + np.sum(h1 * h2, -1) ** 2 / (n1 * n2)
@@ -397,7 +360,7 @@ def initialise_rays(views: Views, lens: Model, fixed: Sequence[str], aspect: boo
         f0 = float(fine[np.argmin(_fisheye_scores(fine, P, U, centre))])
     poses = {}
     for i in idx:
-        H = _ray_homography(planes[i], _equidistant_rays(views.image_points[i], f0, centre))
+        H = ray_homography(planes[i], _equidistant_rays(views.image_points[i], f0, centre))
         n1, n2 = np.linalg.norm(H[:, 0]), np.linalg.norm(H[:, 1])
         lam = 1.0 / np.sqrt(n1 * n2)
         r1, r2 = lam * H[:, 0], lam * H[:, 1]

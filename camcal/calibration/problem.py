@@ -10,7 +10,7 @@ in frames ``f``. Each frame has one pose ``rig_from_board[f]``; each camera one 
 The unknowns split as :mod:`camcal.optimize.lm` expects: the *shared* block ``z`` holds every
 camera's free intrinsics, then 6 extrinsic coordinates per camera ``c > 0``; the frame poses are
 the per-view blocks eliminated by the Schur complement. :class:`RigProblem` implements the
-solver's problem protocol (``linearize_local`` and the observation layout), so
+solver's problem protocol (:class:`camcal.optimize.problem.LeastSquaresProblem`), so
 :func:`camcal.optimize.solve` runs on it unchanged.
 
 Each camera's rows come from that camera's own :class:`~camcal.optimize.ReprojectionProblem`
@@ -37,7 +37,7 @@ from camcal._stats import median, unique_indices
 from camcal.geometry import so3
 from camcal.models.base import Model
 from camcal.optimize import ReprojectionProblem
-from camcal.optimize.lm import NormalEquations, normal_equations_local
+from camcal.optimize.normal import NormalEquations, normal_equations_local
 
 __all__ = ["CameraBlock", "Observations", "RigProblem", "parameter_basis"]
 
@@ -118,7 +118,7 @@ class Observations:
 
 
 class RigProblem:
-    """The reprojection problem of :mod:`camcal.calibrate.problem` for the LM solver.
+    """The reprojection problem of :mod:`camcal.calibration.problem` for the LM solver.
 
     Parameters
     ----------
@@ -250,6 +250,17 @@ class RigProblem:
         parts = [self.camera_params(z, c) for c in range(self.n_cameras)]
         parts.append(z[self.intr_offsets[-1]:])
         return np.concatenate(parts)
+
+    def release(self, J: np.ndarray) -> np.ndarray:
+        """``J``, with the problem's reusable storage given up if ``J`` lives in it (the
+        solver keeps it in its result: see :mod:`camcal.optimize.problem`)."""
+        if self.n_cameras == 1:
+            return self.subs[0].release(J)
+        if self._JT is not None and np.may_share_memory(J, self._JT):
+            self._JT = None
+            self._JT_nan = False
+        self._blocks = None
+        return J
 
     def feasible(self, z: np.ndarray) -> bool:
         """Whether every camera's parameters lie inside its model's ``bounds``."""

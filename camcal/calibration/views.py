@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -11,7 +11,8 @@ from camcal._dataclass import dataclass
 from camcal.errors import InputError
 from camcal.models.base import Model
 
-__all__ = ["ASPECT", "Outlier", "Views", "check_views", "resolve_fix"]
+__all__ = ["ASPECT", "CameraViews", "Outlier", "Views", "check_rig_views", "check_views",
+           "per_camera", "resolve_fix", "single_camera"]
 
 #: The pseudo-group of ``fix=`` that holds ``fx / fy`` at its initial ratio.
 ASPECT = "aspect"
@@ -181,3 +182,122 @@ def resolve_fix(lens: Model, fix) -> tuple[tuple[str, ...], bool]:
         aspect = False  # a fixed focal length already holds the ratio
     return tuple(n for n in names if n in fixed), aspect
 
+
+
+@dataclass(eq=False)  # arrays: no field-wise ==
+class CameraViews:
+    """One camera's validated observations, by frame.
+
+    Attributes
+    ----------
+    name : str
+    by_frame : Views
+        One entry per input frame (``None`` where the camera did not see the board).
+    seen : list of int
+        The frames the camera saw, ascending.
+    compact : Views
+        The views of ``seen`` only (what the camera is initialised and fitted from on its own);
+        view ``k`` of it is frame ``seen[k]``.
+    """
+
+    name: str
+    by_frame: Views
+    seen: list[int]
+    compact: Views
+
+    @property
+    def n_frames(self) -> int:
+        return self.by_frame.n_views
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return self.compact.image_size
+
+    def counts(self) -> list[int | None]:
+        """Corners per input frame (None where not seen)."""
+        return [None if X is None else X.shape[0] for X in self.by_frame.object_points]
+
+
+def single_camera(views: Views, name: str = "camera") -> CameraViews:
+    """A single camera's checked views as the one camera of a rig: every view is a frame."""
+    return CameraViews(name, views, list(range(views.n_views)), views)
+
+
+def per_camera(value, names, what: str) -> dict:
+    """``value`` for each camera: a mapping that names every camera, or one value for all.
+
+    Raises
+    ------
+    InputError
+        A mapping that misses a camera or names an unknown one.
+    """
+    if isinstance(value, Mapping):
+        missing = [n for n in names if n not in value]
+        extra = [n for n in value if n not in names]
+        if missing or extra:
+            raise InputError(f"{what} must name every camera {list(names)} (missing {missing}, "
+                             f"unknown {extra}) or be one value for all")
+        return {n: value[n] for n in names}
+    return {n: value for n in names}
+
+
+def _entry(e, name: str, f: int):
+    """``(object_points, pixels)`` of one camera's view of one frame, or None."""
+    if e is None:
+        return None
+    if hasattr(e, "ok") and hasattr(e, "pixels"):
+        if not e.ok:
+            return None
+        return e.object_points, e.pixels
+    if isinstance(e, tuple | list) and len(e) == 2:
+        return e
+    raise InputError(f"views[{name!r}][{f}] must be a Detection, an (object_points, pixels) "
+                     f"pair or None, got {type(e).__name__}")
+
+
+def _frame_count(views, names) -> int:
+    lengths = {n: len(views[n]) for n in names}
+    if len(set(lengths.values())) != 1:
+        raise InputError(f"every camera needs one entry per frame (None where it did not see the "
+                         f"board); got frame counts {lengths}")
+    return next(iter(lengths.values()))
+
+
+def check_rig_views(views, image_sizes: dict) -> list[CameraViews]:
+    """Validate a rig's per-camera, per-frame views (``calibrate_rig``'s input).
+
+    Parameters
+    ----------
+    views : mapping name -> list
+        One entry per frame: a Detection, an ``(object_points, pixels)`` pair, or None.
+    image_sizes : dict name -> (width, height) or None
+        None: taken from the camera's Detections.
+
+    Raises
+    ------
+    InputError
+        Frame counts that differ, a camera without any view, a missing image size, bad entries.
+    """
+    names = list(views)
+    F = _frame_count(views, names)
+    out = []
+    for n in names:
+        entries = [_entry(e, n, f) for f, e in enumerate(views[n])]
+        seen = [f for f, e in enumerate(entries) if e is not None]
+        if not seen:
+            raise InputError(f"camera {n!r} sees the board in none of the {F} frames; give its "
+                             "views or leave the camera out")
+        size = image_sizes[n]
+        if size is None:
+            dets = [views[n][f] for f in seen if hasattr(views[n][f], "image_size")]
+            if not dets:
+                raise InputError(f"image_sizes[{n!r}] is needed (the views are not Detections)")
+            size = tuple(dets[0].image_size)
+        compact = check_views([entries[f][0] for f in seen], [entries[f][1] for f in seen], size)
+        obj: list = [None] * F
+        img: list = [None] * F
+        for k, f in enumerate(seen):
+            obj[f] = compact.object_points[k]
+            img[f] = compact.image_points[k]
+        out.append(CameraViews(n, Views(obj, img, compact.image_size), seen, compact))
+    return out

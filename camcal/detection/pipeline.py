@@ -8,11 +8,11 @@ re-importing camcal and cv2 and pickling every image array into it. Measured on 
 1280x960 with two workers (``python bench/detect.py --pools``, a shared two-core machine):
 threads 0.08-0.09 s per call, fork 0.11-0.13 s, forkserver 1.1-1.2 s and spawn 1.4 s (a fresh
 pool per call, as ``detect`` would need). A detection depends on its image only (see the
-seeding in :mod:`camcal.detect.finders`), so the result is the same for any worker count; a
+seeding in :mod:`camcal.detection.finders`), so the result is the same for any worker count; a
 hard crash inside OpenCV ends the whole process, as in any script calling OpenCV.
 
 The numpy part of each detection runs under one lock, released around OpenCV's detectors and
-resizes (:mod:`camcal.detect._serial`): two threads interleaving many short numpy operations
+resizes (:mod:`camcal.detection._serial`): two threads interleaving many short numpy operations
 pass the GIL back and forth at each of them, which made each image of 1280x960 take about
 twice as long on two threads as on one. An image takes the lock only when its finder has
 found a board and its refinement begins, and keeps it to the end of the image, so that one
@@ -31,10 +31,10 @@ import cv2
 import numpy as np
 
 from camcal._stats import median
-from camcal.detect._serial import hold, scope
-from camcal.detect.detection import Detection
-from camcal.detect.finders import FinderOptions, find, sharpness
-from camcal.detect.images import as_detection_image, read_detection_image
+from camcal.detection._serial import hold, scope
+from camcal.detection.detection import Detection
+from camcal.detection.finders import FinderOptions, find, sharpness
+from camcal.detection.images import as_detection_image, read_detection_image
 from camcal.errors import InputError
 from camcal.targets import CircleGrid, parse
 
@@ -54,7 +54,7 @@ def detect_one(image, target, source=0, options: FinderOptions | None = None, *,
     options : FinderOptions, optional
     bit_depth : int, optional
         Bits per sample of the image (e.g. 12); by default read from the values (see
-        :mod:`camcal.detect.images`).
+        :mod:`camcal.detection.images`).
 
     Returns
     -------
@@ -70,7 +70,7 @@ def detect_one(image, target, source=0, options: FinderOptions | None = None, *,
     if img is None:
         return Detection(source, None, ok=False, reason=reason, target=t.spec,
                          seconds=time.perf_counter() - t0)
-    with scope():  # see camcal.detect._serial: one image's numpy part at a time
+    with scope():  # see camcal.detection._serial: one image's numpy part at a time
         return _detect_grey(img, t, source, options, t0)
 
 
@@ -136,8 +136,8 @@ def detect(
 
     Each image is first searched on a copy reduced to about 640 pixels (bounded time on
     empty, dark or huge images), with slower searches only where that fails, then its points
-    are refined at full resolution (see :mod:`camcal.detect.finders` and
-    :mod:`camcal.detect.refine`). A failure on one image (missing file, not an image, no
+    are refined at full resolution (see :mod:`camcal.detection.finders` and
+    :mod:`camcal.detection.refine`). A failure on one image (missing file, not an image, no
     board) becomes ``ok=False`` with a ``reason``; the other images still finish. The result
     depends on the images only: the same for any ``workers`` and any run.
 

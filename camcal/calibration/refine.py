@@ -13,8 +13,8 @@ from dataclasses import field, replace
 import numpy as np
 
 from camcal._dataclass import dataclass
-from camcal.calibrate.problem import CameraBlock, Observations, RigProblem
-from camcal.calibrate.result import Stage
+from camcal.calibration.problem import CameraBlock, Observations, RigProblem
+from camcal.calibration.result import Stage
 from camcal.camera import project_camera_frame
 from camcal.models.base import CORE_NAMES, Model
 from camcal.optimize import LMResult, solve

@@ -25,18 +25,21 @@ not.
 
 from __future__ import annotations
 
+from dataclasses import field
+
 import numpy as np
 
 from camcal._dataclass import dataclass
 from camcal.errors import DegenerateError
 from camcal.optimize import LMResult, marginal_covariance
+from camcal.optimize.linalg import EXACT, scaled_inverse
 
 __all__ = ["Uncertainty", "covariances"]
 
 
 @dataclass(eq=False)  # arrays: no field-wise ==
 class Uncertainty:
-    """Covariances of the shared parameters ``z`` of a :class:`~camcal.calibrate.problem.
+    """Covariances of the shared parameters ``z`` of a :class:`~camcal.calibration.problem.
     RigProblem`.
 
     Attributes
@@ -49,6 +52,8 @@ class Uncertainty:
     sigma : float
         Noise per pixel coordinate (residual sum of squares over the degrees of freedom).
     dof : int
+    fallbacks : list of str
+        Where a computation fell back to a weaker one (recorded in the result and warned).
     """
 
     classical: np.ndarray
@@ -56,25 +61,7 @@ class Uncertainty:
     information: np.ndarray
     sigma: float
     dof: int
-
-
-def _inverse(S: np.ndarray) -> np.ndarray:
-    """``S^-1`` in unit-diagonal scaling (S mixes 1/px^2 and 1/coefficient^2).
-
-    A singular ``S`` (a combination the data do not determine, which the warnings name) gets
-    the pseudo-inverse: the undetermined directions drop out instead of turning every other
-    parameter's sigma - every other camera's, in a rig - into NaN."""
-    if S.shape[0] == 0:
-        return S.copy()
-    d = np.sqrt(np.maximum(np.diag(S), 1e-300))
-    C = S / np.outer(d, d)
-    try:
-        inv = np.linalg.inv(C)
-        if np.all(np.isfinite(inv)) and np.linalg.cond(C) < 1e14:
-            return inv / np.outer(d, d)
-    except np.linalg.LinAlgError:
-        pass
-    return np.linalg.pinv(C, rcond=1e-12, hermitian=True) / np.outer(d, d)
+    fallbacks: list = field(default_factory=list)
 
 
 def _frame_scores(problem, result: LMResult, S_info: np.ndarray) -> np.ndarray:
@@ -126,8 +113,10 @@ def _frame_scores(problem, result: LMResult, S_info: np.ndarray) -> np.ndarray:
     try:
         y = np.linalg.solve(Sfull[None] - Gt, bt[..., None])[..., 0]
     except np.linalg.LinAlgError:
-        return bt
-    return y @ Sfull.T
+        # a frame whose leverage is total (its data alone fix a direction): no small-sample
+        # correction is possible; the plain scores, and the caller says so
+        return bt, False
+    return y @ Sfull.T, True
 
 
 
@@ -145,17 +134,29 @@ def covariances(problem, result: LMResult) -> Uncertainty:
         raise DegenerateError(_singular_frame_message(problem, result)) from None
     S = mc.information
     G = problem.n_views
-    Sinv = _inverse(S) if S.shape[0] else S
+    fallbacks = []
+    Sinv, how = scaled_inverse(S, singular="pinv") if S.shape[0] else (S, EXACT)
+    if how != EXACT:
+        fallbacks.append("the reduced normal matrix is singular or nearly so (a combination "
+                         "the data do not determine): the covariances use its pseudo-inverse, "
+                         "in which that combination has no uncertainty at all")
     classical = mc.covariance
     if S.shape[0] and not np.all(np.isfinite(classical)):
         classical = mc.sigma**2 * Sinv
     if S.shape[0] and G > 1:
-        s = _frame_scores(problem, result, S)
+        s, corrected = _frame_scores(problem, result, S)
+        if not corrected:
+            fallbacks.append("the view-robust covariance has no small-sample (leverage) "
+                             "correction: a view alone determines part of the intrinsics; "
+                             "std_views then understates the uncertainty - add views")
         meat = s.T @ s
         views = Sinv @ meat @ Sinv
     else:
         views = np.full_like(S, np.nan)
-    return Uncertainty(classical, 0.5 * (views + views.T), S, mc.sigma, mc.dof)
+    if result.lstsq_steps:
+        fallbacks.append(f"{result.lstsq_steps} solver iteration(s) met a singular damped "
+                         "system and took its least-squares step")
+    return Uncertainty(classical, 0.5 * (views + views.T), S, mc.sigma, mc.dof, fallbacks)
 
 
 def _singular_frame_message(problem, result) -> str:

@@ -25,41 +25,50 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 
 from camcal import models
 from camcal._dataclass import dataclass
 from camcal._stats import isin_indices
-from camcal.calibrate.problem import CameraBlock
-from camcal.calibrate.refine import Solution, final_residuals, refine
-from camcal.calibrate.views import Views, resolve_fix
+from camcal.calibration.problem import CameraBlock
+from camcal.calibration.refine import Solution, final_residuals, refine
+from camcal.calibration.views import Views, resolve_fix
 from camcal.camera import Camera
 from camcal.errors import CalibrationError, InputError
 from camcal.models.base import Model
 from camcal.optimize.robust import Loss
 
-__all__ = ["CrossValidation", "ModelScore", "split_views", "cross_validate", "rank_models"]
+__all__ = ["CrossValidation", "ModelScore", "split_views", "split_frames", "cross_validate",
+           "rank_models"]
 
 # Halves that differ by more than this many predicted sigmas show model error.
 CROSS_RATIO = 2.0
 
 
-def split_views(views: Views) -> tuple[list[int], list[int]]:
-    """Two halves of the view indices, balanced for where in the image the views are."""
-    w, h = views.image_size
-    cells = []
-    for i, uv in enumerate(views.image_points):
-        c = uv.mean(axis=0)
-        cx = min(int(3 * c[0] / w), 2)
-        cy = min(int(3 * c[1] / h), 2)
-        spread = float(np.linalg.norm(uv.std(axis=0)))
-        cells.append((cy * 3 + cx, spread, i))
+def _cell(uv: np.ndarray, image_size, i: int) -> tuple:
+    w, h = image_size
+    c = uv.mean(axis=0)
+    cx = min(int(3 * c[0] / w), 2)
+    cy = min(int(3 * c[1] / h), 2)
+    spread = float(np.linalg.norm(uv.std(axis=0)))
+    return (cy * 3 + cx, spread, i)
+
+
+def _deal(cells: list) -> tuple[list[int], list[int]]:
     cells.sort()
     a, b = [], []
     for k, (_, _, i) in enumerate(cells):
         (a if k % 2 == 0 else b).append(i)
     return sorted(a), sorted(b)
+
+
+def split_views(views: Views) -> tuple[list[int], list[int]]:
+    """Two halves of the view indices, balanced for where in the image the views are: each
+    view's corners' centroid is put in a 3 x 3 cell of the image, and the views of each cell
+    (ordered by their spread) are dealt out in turn."""
+    return _deal([_cell(uv, views.image_size, i) for i, uv in enumerate(views.image_points)])
 
 
 def _subset(views: Views, ids) -> Views:
@@ -107,43 +116,67 @@ def hold_intrinsics(sol: Solution, params) -> Solution:
 @dataclass
 class HalfFit:
     """A warm-started fit of a subset of the views: what comparing it needs and no more
-    (the classical covariance only; no rejection, jackknife, summary or maps)."""
+    (the classical covariance only; no rejection, jackknife, summary or maps). ``camera``,
+    ``projection`` and ``undetermined`` are camera 0's; ``cameras``, ``projections`` and
+    ``undetermined_all`` every camera's."""
 
-    camera: Camera
-    projection: object  # ProjectionModel
+    cameras: list  # Camera per camera
+    projections: list  # ProjectionModel per camera
     sol: Solution
-    undetermined: str  # the first combination the data do not determine, or ""
+    undetermined_all: list  # per camera: the first combination not determined, or ""
+
+    @property
+    def camera(self) -> Camera:
+        return self.cameras[0]
+
+    @property
+    def projection(self):
+        return self.projections[0]
+
+    @property
+    def undetermined(self) -> str:
+        return self.undetermined_all[0]
+
+    def of(self, c: int) -> SimpleNamespace:
+        """Camera ``c``'s ``camera`` and ``projection`` (what :func:`compare_halves` reads)."""
+        return SimpleNamespace(camera=self.cameras[c], projection=self.projections[c])
 
 
 def fit_subset(sol: Solution, loss: Loss, max_iterations: int = 50) -> HalfFit:
-    """Refine a warm start (:func:`restrict`, :func:`with_model`) in one stage and give its
-    classical projection uncertainty.
+    """Refine a warm start (:func:`restrict`, :func:`with_model`) in one stage and give every
+    camera's classical projection uncertainty.
 
     Raises
     ------
     CalibrationError
         The refinement cannot start or ends at a non-finite cost.
     """
-    from types import SimpleNamespace
-
-    from camcal.calibrate.projection import projection_model
-    from camcal.calibrate.uncertainty import Uncertainty
+    from camcal.calibration.projection import projection_model
+    from camcal.calibration.uncertainty import Uncertainty
     from camcal.optimize import marginal_covariance, undetermined_combinations
+    from camcal.optimize.linalg import scaled_inverse
 
     out = refine(sol, loss, False, max_iterations)
     if not np.isfinite(out.result.cost):
         raise CalibrationError(f"the refinement could not start: {out.result.message}")
-    cb = out.cameras[0]
-    camera = Camera(cb.lens, params=cb.params, image_size=cb.image_size)
     mc = marginal_covariance(out.problem, out.result)
     cov = mc.covariance
     if cov.shape[0] and not np.all(np.isfinite(cov)):
-        cov = mc.sigma**2 * np.linalg.pinv(mc.information, rcond=1e-12, hermitian=True)
+        # a direction the half does not determine: it drops out of the comparison
+        cov = mc.sigma**2 * scaled_inverse(mc.information, singular="pinv")[0]
     # the view-robust covariance is not used by the comparison: NaN, not computed
     unc = Uncertainty(cov, np.full_like(cov, np.nan), mc.information, mc.sigma, mc.dof)
-    proj = projection_model(SimpleNamespace(sol=out, unc=unc), 0)
-    und = undetermined_combinations(mc.information, out.problem.labels[0]) if cov.shape[0] else []
-    return HalfFit(camera, proj, out, und[0][0] if und else "")
+    holder = SimpleNamespace(sol=out, unc=unc)
+    prob = out.problem
+    cams, projs, und = [], [], []
+    for c, cb in enumerate(out.cameras):
+        cams.append(Camera(cb.lens, params=cb.params, image_size=cb.image_size))
+        projs.append(projection_model(holder, c))
+        o0, o1 = prob.intr_offsets[c], prob.intr_offsets[c + 1]
+        u = (undetermined_combinations(mc.information[o0:o1, o0:o1], prob.labels[c])
+             if o1 > o0 else [])
+        und.append(u[0][0] if u else "")
+    return HalfFit(cams, projs, out, und)
 
 
 @dataclass
@@ -172,6 +205,8 @@ class CrossValidation:
         ``D`` at pixel ``i``.
     dof : int
         ``k``, the number of independent directions of the predicted difference.
+    n_pixels, n_excluded : int
+        Pixels compared, and those left out because one half's lens cannot unproject them.
     """
 
     ratio: float
@@ -181,19 +216,22 @@ class CrossValidation:
     ratio_rms: float = float("nan")
     ratio_pixel: float = float("nan")
     dof: int = 0
+    n_pixels: int = 0
+    n_excluded: int = 0
 
     def to_dict(self) -> dict:
         return {"ratio": self.ratio, "difference_rms_px": self.difference_rms,
                 "predicted_rms_px": self.predicted_rms, "ratio_rms": self.ratio_rms,
                 "ratio_pixel": self.ratio_pixel, "dof": int(self.dof),
-                "halves": [list(map(int, h)) for h in self.halves]}
+                "halves": [list(map(int, h)) for h in self.halves],
+                "pixels": int(self.n_pixels), "pixels_excluded": int(self.n_excluded)}
 
 
 def compare_halves(ra, rb, image_size, halves=((), ())) -> CrossValidation:
     """Compare two calibrations of disjoint views against their predicted uncertainty.
 
     ``ra``, ``rb``: anything with ``.camera`` and ``.projection`` (a
-    :class:`~camcal.calibrate.result.CalibrationResult` or a :class:`HalfFit`).
+    :class:`~camcal.calibration.result.CalibrationResult` or a :class:`HalfFit`).
 
     The difference ``d`` is :func:`camcal.compare` at infinity over a 20 x 14 grid of the
     central 80 % of the image, after the rotation it fits there. The two calibrations are
@@ -213,7 +251,7 @@ def compare_halves(ra, rb, image_size, halves=((), ())) -> CrossValidation:
     directions that move the projection most: nearly chi-square with one or two degrees of
     freedom.)
     """
-    from camcal.compare import compare
+    from camcal.comparison import compare
     from camcal.geometry import so3
     from camcal.grid import central_mask, image_grid
 
@@ -222,12 +260,23 @@ def compare_halves(ra, rb, image_size, halves=((), ())) -> CrossValidation:
     cmp = compare(ra.camera, rb.camera, pixels=px, fit_region="all")
     ok = cmp.valid
     px = px[ok]
-    d = cmp.diff[ok].reshape(-1)
-    n = px.shape[0]
+    dd = cmp.diff[ok]
     # D = A A^T with A = [A_a, A_b] (the halves are independent): everything below stays
     # low-rank, 2 n x K with K ~ 2 (intrinsics + 9), instead of dense 2 n x 2 n algebra
-    A = np.concatenate([ra.projection.joint_factor(px), rb.projection.joint_factor(px)],
-                       axis=2).reshape(2 * n, -1)
+    Aa, Ab = ra.projection.joint_factor(px), rb.projection.joint_factor(px)
+    # a pixel that one half's lens cannot unproject (its fit folds there) has no predicted
+    # spread: it is left out, and counted
+    fin = (np.all(np.isfinite(Aa), axis=(1, 2)) & np.all(np.isfinite(Ab), axis=(1, 2))
+           & np.all(np.isfinite(dd), axis=1))
+    excluded = int(np.count_nonzero(~fin))
+    px, dd, Aa, Ab = px[fin], dd[fin], Aa[fin], Ab[fin]
+    n = px.shape[0]
+    if n == 0:
+        raise CalibrationError("the two halves' lens models cannot both unproject any pixel of "
+                               "the central 80 % of the image: they are too different to compare "
+                               "(a fit that folds inside the image; try a leaner model)")
+    d = dd.reshape(-1)
+    A = np.concatenate([Aa, Ab], axis=2).reshape(2 * n, -1)
     # directions of a small rotation of camera a's rays, in pixels
     cam = ra.camera
     rays = cam.unproject(px)
@@ -255,32 +304,79 @@ def compare_halves(ra, rb, image_size, halves=((), ())) -> CrossValidation:
     ratio_pixel = float(np.sqrt(np.mean(q) / 2.0))
     ratio_rms = float(np.sqrt(measured / expected)) if expected > 0 else float("inf")
     return CrossValidation(ratio, float(np.sqrt(measured / 2.0)), float(np.sqrt(expected / 2.0)),
-                           tuple(list(h) for h in halves), ratio_rms, ratio_pixel, k)
+                           tuple(list(h) for h in halves), ratio_rms, ratio_pixel, k, n, excluded)
 
 
-def cross_validate(fitted, views: Views, halves=None, max_iterations: int = 50
-                   ) -> CrossValidation:
-    """Calibrate each half of the views and compare them against their predicted uncertainty.
+def split_frames(cams) -> tuple[list[int], list[int]]:
+    """Two halves of the frames of cameras ``cams`` (:class:`~camcal.calibration.views.
+    CameraViews`), balanced for where in the image the boards are: each frame is placed by the
+    camera that saw most of its corners (a single camera: :func:`split_views`)."""
+    if len(cams) == 1:
+        return split_views(cams[0].compact)
+    cells = []
+    for f in range(cams[0].n_frames):
+        seen = [cv for cv in cams if cv.by_frame.image_points[f] is not None]
+        if not seen:
+            continue
+        cv = max(seen, key=lambda cv: cv.by_frame.image_points[f].shape[0])
+        cells.append(_cell(cv.by_frame.image_points[f], cv.image_size, f))
+    return _deal(cells)
+
+
+def cross_validate(fitted, views, halves=None, max_iterations: int = 50):
+    """Calibrate each half of the frames and compare them against their predicted uncertainty.
 
     Each half is refined from the full calibration ``fitted`` (a
-    :class:`~camcal.calibrate.fit.Fit`): its intrinsics and its views' poses, on the corners the
-    full calibration kept (its outlier verdict stands), in one Levenberg-Marquardt stage with
-    the full fit's loss. The minimum it converges to is the half's own; the warm start only
-    saves the closed form, the stages, the restarts and the outlier rounds, and keeps the
-    half in the basin of the full solution. See :func:`compare_halves` for the statistic.
+    :class:`~camcal.calibration.fit.Fit`): its intrinsics, extrinsics and its frames' poses, on
+    the corners the full calibration kept (its outlier verdict stands), in one
+    Levenberg-Marquardt stage with the full fit's loss. The minimum it converges to is the
+    half's own; the warm start only saves the closed form, the stages, the restarts and the
+    outlier rounds, and keeps the half in the basin of the full solution. See
+    :func:`compare_halves` for the statistic.
 
     Parameters
     ----------
     fitted : Fit
-    views : Views
-        The input views (for the default split).
+    views : Views or list of CameraViews
+        The input views of the one camera, or of every camera of a rig (for the default split).
     halves : pair of sequences of int, optional
-        Input view numbers of each half; default :func:`split_views` (balanced for coverage).
+        Input frame (view) numbers of each half; default: balanced for coverage
+        (:func:`split_views`, :func:`split_frames`).
+
+    Returns
+    -------
+    CrossValidation, or for a list of cameras a list of one per camera
+
+    Raises
+    ------
+    CalibrationError
+        A half cannot be fitted (a camera that no frame of it shows, a non-finite cost).
     """
-    ia, ib = halves if halves is not None else split_views(views)
+    rig = isinstance(views, list)
+    if halves is None:
+        halves = split_frames(views) if rig else split_views(views)
+    ia, ib = halves
+    if rig:
+        _check_halves_see(fitted.sol.obs, views, (ia, ib))
     ra = fit_subset(restrict(fitted.sol, ia), fitted.loss, max_iterations)
     rb = fit_subset(restrict(fitted.sol, ib), fitted.loss, max_iterations)
-    return compare_halves(ra, rb, views.image_size, (list(ia), list(ib)))
+    h = (list(ia), list(ib))
+    if not rig:
+        return compare_halves(ra, rb, views.image_size, h)
+    return [compare_halves(ra.of(c), rb.of(c), cv.image_size, h) for c, cv in enumerate(views)]
+
+
+def _check_halves_see(obs, cams, halves) -> None:
+    """Raise unless every camera has used corners in both halves of the frames."""
+    frames = np.asarray(obs.frames)[obs.frame]
+    for half in halves:
+        here = isin_indices(frames, list(half))
+        for c, cv in enumerate(cams):
+            if not np.any(here & (obs.cam == c)):
+                raise CalibrationError(
+                    f"camera {cv.name!r} has no used view in one half of the frames, so the "
+                    "halves cannot both calibrate it; cross-validation needs every camera in "
+                    "at least two frames, spread over the capture")
 
 
 @dataclass

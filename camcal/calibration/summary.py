@@ -6,24 +6,22 @@ corner of the kept views, rejected ones included, so that rejection cannot hide 
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
 from camcal import models
 from camcal._rows import finite_rows, select_rows, sq_norms
 from camcal._stats import isin_indices, median, unique_indices
-from camcal.calibrate.fit import Fit, _residuals_all
-from camcal.calibrate.outliers import (
+from camcal.calibration.fit import Fit, _residuals_all
+from camcal.calibration.outliers import (
     peripheral_cluster_test,
     region_summary,
     regional_test,
     robust_sigma,
 )
-from camcal.calibrate.problem import RigProblem
-from camcal.calibrate.refine import Solution, final_residuals
-from camcal.calibrate.uncertainty import Uncertainty, covariances
-from camcal.calibrate.views import Outlier
+from camcal.calibration.problem import RigProblem
+from camcal.calibration.refine import Solution, final_residuals
+from camcal.calibration.uncertainty import Uncertainty, covariances
+from camcal.calibration.views import Outlier
 from camcal.camera import Camera
 from camcal.geometry.pose import Pose
 from camcal.optimize import undetermined_combinations
@@ -87,8 +85,12 @@ class Summary:
         self.residuals = [[None if counts[c][f] is None else views[c * n_frames_in + f]
                            for f in range(n_frames_in)] for c in range(C)]
         ra = select_rows(r_all, kept_all)
-        ra = select_rows(ra, finite_rows(ra))
+        fin = finite_rows(ra)
+        ca = select_rows(all_obs.cam, kept_all)[fin]
+        ra = select_rows(ra, fin)
         self.rms_all = float(np.sqrt(np.mean(sq_norms(ra)))) if ra.size else np.nan
+        self.camera_rms_all = [self.rms_all if C == 1 else _rms(select_rows(ra, ca == c))
+                               for c in range(C)]
         self.poses = [None] * n_frames_in
         for f, pose in zip(obs.frames, Pose._trusted_many(sol.R, sol.t), strict=True):
             self.poses[f] = pose
@@ -221,6 +223,18 @@ class Summary:
         return out
 
 
+def _rms(r: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(sq_norms(r)))) if r.size else float("nan")
+
+
+def std_of(names, cov: np.ndarray, degrees=()) -> dict:
+    """One sigma per name from a covariance ``(K, K)`` over ``names`` (the names in
+    ``degrees`` are angles in radians, given in degrees)."""
+    sd = np.sqrt(np.abs(np.diag(cov)))
+    return {n: float(np.degrees(s)) if n in degrees else float(s)
+            for n, s in zip(names, sd, strict=True)}
+
+
 def next_richer_model(name: str) -> str | None:
     """The family member with the next larger number of coefficients (None: none)."""
     lens = models.get(name)
@@ -230,10 +244,6 @@ def next_richer_model(name: str) -> str | None:
                     key=lambda m: m.n_dist)
     return richer[0].name if richer else None
 
-
-def issue(msgs: list[str], category=UserWarning, stacklevel: int = 3) -> None:
-    for m in msgs:
-        warnings.warn(m, category, stacklevel=stacklevel)
 
 
 def validity_check(camera: Camera, grid=(12, 9)):
@@ -286,3 +296,16 @@ def implausible(result) -> list[str]:
                    "the image: the fit extrapolates wildly; add views near the image corners "
                    "or fix the highest-order coefficients")
     return out
+
+
+_EXTRINSIC_NAMES = ("rx", "ry", "rz", "tx", "ty", "tz")
+
+
+def extrinsics_cov(summ: Summary, c: int, which: str = "classical"):
+    """``(names, covariance (6, 6))`` of camera ``c``'s extrinsic coordinates (``rx, ry, rz``
+    radians, ``tx, ty, tz`` target units); None for the camera that defines the rig frame."""
+    e = summ.sol.problem.ext_offsets[c]
+    if e is None:
+        return None
+    cov_z = summ.unc.classical if which == "classical" else summ.unc.views
+    return _EXTRINSIC_NAMES, cov_z[e:e + 6, e:e + 6]

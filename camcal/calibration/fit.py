@@ -1,5 +1,5 @@
 """The stage sequence both drivers run once the cameras are initialised: least squares stage by
-stage, the optional robust loss, and the outlier stage (:mod:`camcal.calibrate.outliers`)."""
+stage, the optional robust loss, and the outlier stage (:mod:`camcal.calibration.outliers`)."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ from dataclasses import replace
 import numpy as np
 
 from camcal._dataclass import dataclass
-from camcal.calibrate.outliers import (
+from camcal.calibration.outliers import (
     Classification,
     classify,
     peripheral_cluster_test,
     robust_sigma,
 )
-from camcal.calibrate.refine import Solution, final_residuals, refine, residuals_at
+from camcal.calibration.refine import Solution, final_residuals, refine, residuals_at
 from camcal.errors import CalibrationError, DegenerateError
 from camcal.optimize import get_loss
 from camcal.optimize.robust import Cauchy, Loss
@@ -158,7 +158,7 @@ def fit(sol: Solution, robust=None, reject: bool = True, threshold: float = 5.5,
 
 def _restore_peripheral(all_obs, verdict: Classification, sol: Solution) -> bool:
     """Give back rejected corners that crowd the image periphery: there a lean lens model, not
-    the detector, fails (:func:`camcal.calibrate.outliers.peripheral_cluster_test`). They are
+    the detector, fails (:func:`camcal.calibration.outliers.peripheral_cluster_test`). They are
     kept as model-error evidence (``verdict.consistent``), with every view they belong to;
     gross outliers elsewhere stay rejected. Returns whether anything was given back."""
     changed = False

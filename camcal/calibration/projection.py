@@ -25,7 +25,7 @@ which the Schur structure gives without forming it: with ``S^-1`` the reduced in
     cov(u') = (J_z - Q) C (J_z - Q)^T + sigma^2 sum_f A_f V_f^-1 A_f^T,
 
 where ``C = sigma^2 S^-1`` (classical) or the view-robust ``S^-1 (sum_f s_f s_f^T) S^-1 G/(G-1)``
-(:mod:`camcal.calibrate.uncertainty`). The last term is the frames' own pose noise given the
+(:mod:`camcal.calibration.uncertainty`). The last term is the frames' own pose noise given the
 intrinsics; the view-robust sandwich has no pose scores (they vanish at the optimum), so that term
 stays classical in both.
 """
@@ -53,7 +53,7 @@ class ProjectionModel:
     camera: Camera
     cam_R: np.ndarray  # (3, 3) cam_from_rig
     cam_t: np.ndarray  # (3,)
-    frame_t: np.ndarray  # (F, 3) translations of rig_from_board
+    n_frames: int  # F
     intr_cols: np.ndarray  # columns of z holding this camera's intrinsics
     basis: np.ndarray  # (P, S_c) intrinsics basis
     ext_cols: np.ndarray | None  # columns of z of this camera's extrinsics (None: camera 0)
@@ -61,9 +61,10 @@ class ProjectionModel:
     n_shared: int
     C_classical: np.ndarray  # (S, S) sigma^2 S^-1
     C_views: np.ndarray  # (S, S)
-    Vinv: np.ndarray  # (F, 6, 6)
-    W: np.ndarray  # (F, S, 6)
     sigma: float
+    #: "inf" and "finite" -> (B (9, S), Z (9, 9)): the sums over the frames (frame_sums); all
+    #: the frames' poses contribute, so nothing per frame is kept
+    sums: dict
 
     def covariance(self, pixels, distance=None, which: str = "classical") -> np.ndarray:
         """``(..., 2, 2)`` covariance of the recalibrated projection of the point seen at each
@@ -146,7 +147,7 @@ class ProjectionModel:
         # A_f = (du/dy) (E0 + D_f) = L [E0; I] - stacked - and every sum over the frames
         # collapses into the per-calibration matrices of _frame_sums: no work per frame and pixel
         JpR = Jp @ Rc  # d u / d y
-        F = self.frame_t.shape[0]
+        F = self.n_frames
         y = rays @ Rc if at_inf else (p - tc) @ Rc
         E = np.zeros((N, 3, 9))
         E[:, :, :3] = -so3.hat(y) / F
@@ -154,34 +155,8 @@ class ProjectionModel:
             E[:, :, 3:6] = np.eye(3) / F
         E[:, :, 6:] = np.eye(3)
         L = np.matmul(JpR, E)  # (N, 2, 9)
-        Bfull, Z = self._frame_sums(at_inf)
+        Bfull, Z = self.sums["inf" if at_inf else "finite"]
         return Jz - L @ Bfull, L, Z, ok
-
-    def _frame_sums(self, at_inf: bool):
-        """``(B (9, S), Z (9, 9))``: ``B = [sum_f V_f^-1 W_f^T; sum_f D'_f V_f^-1 W_f^T]`` and
-        ``Z = [[sum V_f^-1, (sum D'_f V_f^-1)^T], [sum D'_f V_f^-1, sum D'_f V_f^-1 D'_f^T]]``
-        with ``D'_f = [[t_f]_x, 0] / F`` the frame-dependent part (zero at infinity)."""
-        key = "inf" if at_inf else "finite"
-        cache = self.__dict__.setdefault("_sums", {})
-        if key not in cache:
-            F = self.frame_t.shape[0]
-            VW = np.matmul(self.Vinv, self.W.transpose(0, 2, 1))  # (F, 6, S)
-            S = VW.shape[2]
-            B = np.zeros((9, S))
-            Z = np.zeros((9, 9))
-            B[:6] = VW.sum(axis=0)
-            Z[:6, :6] = self.Vinv.sum(axis=0)
-            if not at_inf:
-                D = np.zeros((F, 3, 6))
-                D[:, :, :3] = so3.hat(self.frame_t) / F
-                DV = np.matmul(D, self.Vinv)  # (F, 3, 6)
-                B[6:] = np.einsum("fij,fjs->is", D, VW)
-                Z[6:, :6] = DV.sum(axis=0)
-                Z[:6, 6:] = Z[6:, :6].T
-                Z[6:, 6:] = np.einsum("fij,fkj->ik", DV, D)
-            # rows 0-5 of [E0; I] carry 1/F already; B and Z are in those units
-            cache[key] = (B, Z)
-        return cache[key]
 
     def sigma_of(self, pixels, distance=None, which: str = "classical") -> np.ndarray:
         """``(..., 2)``: the 1-sigma in the worst direction and the RMS over both axes, px."""
@@ -194,6 +169,35 @@ class ProjectionModel:
         return out
 
 
+def frame_sums(Vinv: np.ndarray, W: np.ndarray, frame_t: np.ndarray, at_inf: bool):
+    """``(B (9, S), Z (9, 9))``: ``B = [sum_f V_f^-1 W_f^T; sum_f D'_f V_f^-1 W_f^T]`` and
+    ``Z = [[sum V_f^-1, (sum D'_f V_f^-1)^T], [sum D'_f V_f^-1, sum D'_f V_f^-1 D'_f^T]]``
+    with ``D'_f = [[t_f]_x, 0] / F`` the frame-dependent part (zero at infinity).
+
+    Parameters
+    ----------
+    Vinv : (F, 6, 6) inverse pose blocks, W : (F, S, 6) shared-pose blocks
+    frame_t : (F, 3) translations of rig_from_board
+    """
+    F = frame_t.shape[0]
+    VW = np.matmul(Vinv, W.transpose(0, 2, 1))  # (F, 6, S)
+    S = VW.shape[2]
+    B = np.zeros((9, S))
+    Z = np.zeros((9, 9))
+    B[:6] = VW.sum(axis=0)
+    Z[:6, :6] = Vinv.sum(axis=0)
+    if not at_inf:
+        D = np.zeros((F, 3, 6))
+        D[:, :, :3] = so3.hat(frame_t) / F
+        DV = np.matmul(D, Vinv)  # (F, 3, 6)
+        B[6:] = np.einsum("fij,fjs->is", D, VW)
+        Z[6:, :6] = DV.sum(axis=0)
+        Z[:6, 6:] = Z[6:, :6].T
+        Z[6:, 6:] = np.einsum("fij,fkj->ik", DV, D)
+    # rows 0-5 of [E0; I] carry 1/F already; B and Z are in those units
+    return B, Z
+
+
 def _psd_root(M: np.ndarray) -> np.ndarray:
     """``R`` with ``R R^T = M`` for a symmetric positive semi-definite ``M`` (negative rounding
     in its eigenvalues clipped to zero)."""
@@ -203,24 +207,28 @@ def _psd_root(M: np.ndarray) -> np.ndarray:
     return V * np.sqrt(np.maximum(lam, 0.0))
 
 
-def projection_model(summ, c: int) -> ProjectionModel:
-    """The :class:`ProjectionModel` of camera ``c`` of a fitted :class:`~camcal.calibrate.
-    summary.Summary`."""
+def projection_model(summ, c: int, vinv: np.ndarray | None = None) -> ProjectionModel:
+    """The :class:`ProjectionModel` of camera ``c`` of a fitted :class:`~camcal.calibration.
+    summary.Summary` (``vinv``: the inverse pose blocks, when the caller has them: they are the
+    same for every camera of a rig)."""
     sol = summ.sol
     prob = sol.problem
     res = sol.result
     ne = res.normal_equations
     cb = sol.cameras[c]
     unc = summ.unc
-    Vinv = np.linalg.inv(ne.V)
+    if vinv is None:
+        vinv = np.linalg.inv(ne.V)
+    sums = {"inf": frame_sums(vinv, ne.W, sol.t, True),
+            "finite": frame_sums(vinv, ne.W, sol.t, False)}
     intr = np.arange(prob.intr_offsets[c], prob.intr_offsets[c + 1])
     e = prob.ext_offsets[c]
     ext = None if e is None else np.arange(e, e + 6)
     return ProjectionModel(
         camera=Camera(cb.lens, params=cb.params, image_size=cb.image_size),
-        cam_R=sol.cam_R[c], cam_t=sol.cam_t[c], frame_t=sol.t, intr_cols=intr,
+        cam_R=sol.cam_R[c], cam_t=sol.cam_t[c], n_frames=int(sol.t.shape[0]), intr_cols=intr,
         basis=prob.subs[c].basis, ext_cols=ext,
         ext_w=None if e is None else np.zeros(3),  # coordinates re-based at the solution
-        n_shared=prob.n_shared, C_classical=unc.classical, C_views=unc.views, Vinv=Vinv,
-        W=ne.W, sigma=unc.sigma,
+        n_shared=prob.n_shared, C_classical=unc.classical, C_views=unc.views, sigma=unc.sigma,
+        sums=sums,
     )

@@ -27,7 +27,7 @@ import numpy as np
 from camcal._dataclass import dataclass
 from camcal._rows import finite_rows, norms, select_rows
 from camcal._stats import median, nanmedian
-from camcal.calibrate.problem import Observations
+from camcal.calibration.problem import Observations
 
 __all__ = [
     "robust_sigma", "Classification", "classify", "region_summary", "regional_test",

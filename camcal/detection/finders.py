@@ -1,9 +1,9 @@
 """Per-target finders: OpenCV's detectors on reduced copies, refinement at full resolution.
 
-Every finder takes a :class:`~camcal.detect.images.Grey` image and a
+Every finder takes a :class:`~camcal.detection.images.Grey` image and a
 :class:`~camcal.targets.Target` and returns a :class:`Found`. The coarse search runs on copies
 reduced by an integer factor (bounded time on empty, dark or huge images); the sub-pixel
-refinement (:mod:`camcal.detect.refine`) on the full-resolution, full-bit-depth image.
+refinement (:mod:`camcal.detection.refine`) on the full-resolution, full-bit-depth image.
 
 Chessboards: a ladder of searches, each tried only when the ones before failed, every one
 bounded by the size of the copy it runs on (no wall-clock limits: a result must not depend on
@@ -59,9 +59,9 @@ import numpy as np
 
 from camcal._rows import finite_rows
 from camcal._stats import median
-from camcal.detect._serial import hold, native
-from camcal.detect.images import Grey
-from camcal.detect.refine import (
+from camcal.detection._serial import hold, native
+from camcal.detection.images import Grey
+from camcal.detection.refine import (
     METHODS,
     HomographyDesign,
     Window,
@@ -108,7 +108,7 @@ class FinderOptions:
         Fewest points a partial (coded) target must show to count as found.
     refine : str
         ``"auto"`` (the better method per board type, :data:`REFINEMENT`), or one of
-        ``"symmetry"``, ``"saddle"``, ``"subpix"`` (see :mod:`camcal.detect.refine`).
+        ``"symmetry"``, ``"saddle"``, ``"subpix"`` (see :mod:`camcal.detection.refine`).
     retries : bool
         Run the slower rungs of the chessboard ladder (4. in the module docstring) when the
         fast searches fail.
@@ -479,7 +479,7 @@ def _chessboard_window(t: Chessboard) -> Window:
 def _find_chessboard(img: Grey, t: Chessboard, opt: FinderOptions) -> Found:
     win = _chessboard_window(t)
     for coarse, _ in _ladder(img.u8, t, opt):
-        hold()  # the numpy part of this image begins (camcal.detect._serial)
+        hold()  # the numpy part of this image begins (camcal.detection._serial)
         P = coarse.reshape(t.rows, t.cols, 2)
         g = _cell_greys(img.u8, P)
         contrast = _is_chessboard(g)

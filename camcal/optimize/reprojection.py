@@ -1,0 +1,272 @@
+"""The reprojection error of one camera observing a target in several views: the problem
+:func:`camcal.optimize.solve` was first written for, and each camera's block of a rig's problem
+(:mod:`camcal.calibration.problem`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from camcal._rows import norms
+from camcal.camera import project_camera_frame
+from camcal.errors import InputError
+from camcal.models.base import Model
+
+__all__ = ["ReprojectionProblem"]
+
+
+class ReprojectionProblem:
+    """Reprojection error of 3D target points observed by one camera in several views.
+
+    The residual of observation ``i`` is ``pi(params, R_v X_i + t_v) - uv_i`` (pixels), with
+    ``v = view[i]``. The shared parameters are the free intrinsics ``z``, mapped to the model's
+    full parameter vector by ``params = p0 + basis @ z``: a fixed parameter has no column in
+    ``basis`` (it is removed from the tangent space), a parameter tied to another shares one
+    (``fx/fy`` held at its initial ratio).
+
+    Parameters
+    ----------
+    lens : Model
+    p0 : (P,) array
+        Parameter vector at ``z = 0`` (the fixed parameters keep these values).
+    basis : (P, S) array
+        Columns of the free directions.
+    object_points : (M, 3) array
+        Target points, one row per observation.
+    pixels : (M, 2) array
+        Observed pixels.
+    view : (M,) int array
+        View index of each observation, in ``[0, n_views)``; every view needs observations.
+    n_views : int
+
+    Raises
+    ------
+    InputError
+        Inconsistent shapes or a view without observations.
+    """
+
+    def __init__(self, lens: Model, p0, basis, object_points, pixels, view, n_views: int):
+        self.lens = lens
+        self.p0 = np.asarray(p0, dtype=np.float64).copy()
+        self.basis = np.asarray(basis, dtype=np.float64)
+        X = np.asarray(object_points, dtype=np.float64).reshape(-1, 3)
+        uv = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+        view = np.asarray(view, dtype=np.intp).reshape(-1)
+        if not (X.shape[0] == uv.shape[0] == view.shape[0]):
+            raise InputError(
+                f"object_points ({X.shape[0]}), pixels ({uv.shape[0]}) and view ({view.shape[0]}) "
+                "must have one row per observation"
+            )
+        if self.basis.shape[0] != self.p0.size:
+            raise InputError(f"basis must have {self.p0.size} rows, got {self.basis.shape}")
+        counts = np.bincount(view, minlength=n_views)
+        if counts.size != n_views or np.any(counts == 0):
+            raise InputError(
+                f"every view in [0, {n_views}) needs observations; counts per view: {counts}"
+            )
+        # Observations sorted by view so that per-view blocks are contiguous; the padded layout
+        # (V, n_max) lets every per-view reduction be one batched matrix product.
+        order = np.argsort(view, kind="stable")
+        self.order = order
+        self.X = X[order]
+        self.uv = uv[order]
+        self.view = view[order]
+        self.n_views = int(n_views)
+        self.counts = counts
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self.slot = np.arange(self.view.size) - starts[self.view]
+        self.n_max = int(counts.max())
+        self.uniform = bool(np.all(counts == self.n_max))
+        self.X_pad = self.pad(self.X)
+        self._buffers = None
+        # When every basis column picks one parameter (the usual case: fixed parameters simply
+        # removed), the shared Jacobian columns are written directly, without the basis product.
+        B = self.basis
+        unit = (np.count_nonzero(B, axis=0) == 1) & np.all((B == 0) | (B == 1), axis=0)
+        self._select = [int(np.argmax(B[:, c])) for c in range(B.shape[1])] if unit.all() else None
+
+    #: The generic per-view assembly of the normal equations is the whole sparsity here.
+    block_normal_equations = None
+
+    def feasible(self, z: np.ndarray) -> bool:
+        """Whether the parameters lie inside the model's ``bounds``."""
+        return self.lens.in_bounds(self.params(z)) if self.lens.bounds else True
+
+    def relative_step(self, z, t, dz, dv) -> float:
+        """Largest relative step: intrinsics and translations relative to their size,
+        rotations in radians."""
+        p_full = self.params(z)
+        return max(
+            np.max(np.abs(self.basis @ dz) / (np.abs(p_full) + 1e-6), initial=0.0),
+            np.max(np.abs(dv[:, :3]), initial=0.0),
+            np.max(norms(dv[:, 3:]) / (norms(t) + 1e-12)),
+        )
+
+    def release(self, J: np.ndarray) -> np.ndarray:
+        """``J``, with the problem's reusable storage given up if ``J`` lives in it."""
+        if self._buffers is not None and np.may_share_memory(J, self._buffers[1]):
+            self._buffers = None
+        return J
+
+    @property
+    def n_obs(self) -> int:
+        return int(self.view.size)
+
+    @property
+    def n_shared(self) -> int:
+        return int(self.basis.shape[1])
+
+    def params(self, z: np.ndarray) -> np.ndarray:
+        """Full parameter vector ``(P,)`` of the free-parameter vector ``z`` ``(S,)``."""
+        return self.p0 + self.basis @ z
+
+    def _camera_points(self, R, t):
+        # One batched (n_max, 3) @ (3, 3) product per view instead of a gather of M rotations.
+        RX = np.matmul(self.X_pad, R.transpose(0, 2, 1))
+        return self.unpad(RX), self.unpad(RX + t[:, None, :])
+
+    def residuals(self, z, R, t):
+        """Residuals ``(M, 2)`` (pixels, NaN where invalid) and the valid flags ``(M,)``."""
+        _, Xc = self._camera_points(R, t)
+        uv, valid = project_camera_frame(self.lens, self.params(z), Xc)
+        return uv - self.uv, valid
+
+    def linearize(self, z, R, t):
+        """Residuals and Jacobians at ``(z, R, t)``.
+
+        Returns
+        -------
+        r : (M, 2) array
+        valid : (M,) bool array
+        J_shared : (M, 2, S) array
+            Derivative with respect to ``z``.
+        J_pose : (M, 2, 6) array
+            Derivative with respect to the left perturbation ``(dw, dt)`` of the view's pose:
+            ``d Xc / d dw = -[R X]_x``, ``d Xc / d dt = I``.
+        """
+        r, valid, J = self.linearize_local(z, R, t)
+        S = self.n_shared
+        return r, valid, J[..., :S], J[..., S:]
+
+    def _camera_points_t(self, R, t):
+        """``R X`` and ``R X + t`` as component rows ``(3, M)`` (each row contiguous)."""
+        RX = np.matmul(R, self.X_pad.transpose(0, 2, 1))  # (V, 3, n_max)
+        if self.uniform:
+            RXt = RX.transpose(1, 0, 2).reshape(3, -1)
+            return RXt, RXt + np.repeat(t.T, self.n_max, axis=1)
+        RXt = RX.transpose(1, 0, 2)[:, self.view, self.slot]
+        return RXt, RXt + t.T[:, self.view]
+
+    def linearize_local(self, z, R, t, reuse: bool = False):
+        """As :meth:`linearize`, with both Jacobians in one ``(M, 2, S + 6)`` array (shared
+        columns first), the layout the normal equations are built from.
+
+        The array is a transposed view of component-major ``(S + 6, 2, M)`` storage: each
+        Jacobian column of each pixel coordinate is one contiguous row, written without
+        strides by the lens model's component kernel, and each view's rows form BLAS-ready
+        blocks for its Gram matrix. With ``reuse`` the storage belongs to the problem (valid
+        until the next call with ``reuse``) and nothing large is allocated.
+        """
+        RXt, Xct = self._camera_points_t(R, t)
+        params = self.params(z)
+        lens = self.lens
+        dist = lens.check_dist(params[5:])
+        # The lens model's component kernel (flat (M,) arrays in, component rows out), as in
+        # camcal.camera: no (M, 2, k) stacking on the hot path.
+        mx, my, valid, _, a, Jd = lens._project_xyz(Xct[0], Xct[1], Xct[2], dist, True)
+        fx, fy, cx, cy, skew = (float(v) for v in params[:5])
+        M, P, S = mx.shape[0], params.size, self.n_shared
+        r = np.empty((M, 2))
+        u = fx * mx
+        if skew != 0.0:
+            u += skew * my
+        r[:, 0] = u + cx - self.uv[:, 0]
+        r[:, 1] = fy * my + cy - self.uv[:, 1]
+        if not np.all(valid):
+            r[~valid] = np.nan
+        if reuse:
+            if self._buffers is None:
+                self._buffers = self._new_buffers(M, P, S)
+            Jpar, JT = self._buffers
+        else:
+            Jpar, JT = self._new_buffers(M, P, S)
+        # d uv / d params: u row (mx, 0, 1, 0, my, fx Jd_x + skew Jd_y), v row
+        # (0, my, 0, 1, 0, fy Jd_y); constant entries were written with the buffers.
+        if self._select is not None:
+            for c, k in enumerate(self._select):
+                if k == 0:
+                    JT[c, 0] = mx
+                elif k == 1:
+                    JT[c, 1] = my
+                elif k == 4:
+                    JT[c, 0] = my
+                elif k >= 5:
+                    np.multiply(Jd[0, k - 5], fx, out=JT[c, 0])
+                    if skew != 0.0:
+                        JT[c, 0] += skew * Jd[1, k - 5]
+                    np.multiply(Jd[1, k - 5], fy, out=JT[c, 1])
+        else:
+            Jpar[0, 0] = mx
+            Jpar[0, 4] = my
+            Jpar[1, 1] = my
+            if P > 5:
+                np.multiply(Jd[0], fx, out=Jpar[0, 5:])
+                if skew != 0.0:
+                    Jpar[0, 5:] += skew * Jd[1]
+                np.multiply(Jd[1], fy, out=Jpar[1, 5:])
+            for c in range(2):
+                np.matmul(self.basis.T, Jpar[c], out=JT[:S, c])
+        # d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc, one contiguous row per entry
+        a00, a01, a02, a10, a11, a12 = a
+        bu = JT[S + 3:, 0]
+        bv = JT[S + 3:, 1]
+        for j, (au, av) in enumerate(((a00, a10), (a01, a11), (a02, a12))):
+            np.multiply(au, fx, out=bu[j])
+            if skew != 0.0:
+                bu[j] += skew * av
+            np.multiply(av, fy, out=bv[j])
+        # j^T (-[w]_x) = (w x j)^T for each pixel row j of d uv / d Xc, w = R X
+        w0, w1, w2 = RXt
+        for c in range(2):
+            b0, b1, b2 = JT[S + 3, c], JT[S + 4, c], JT[S + 5, c]
+            np.subtract(w1 * b2, w2 * b1, out=JT[S, c])
+            np.subtract(w2 * b0, w0 * b2, out=JT[S + 1, c])
+            np.subtract(w0 * b1, w1 * b0, out=JT[S + 2, c])
+        if not np.all(valid):
+            JT[:, :, ~valid] = np.nan
+            if reuse:
+                # the NaN rows overwrote the constant entries a reused buffer keeps from its
+                # creation (the 1s of cx, cy): the next call starts from fresh storage
+                self._buffers = None
+        return r, valid, JT.transpose(2, 1, 0)
+
+    def _new_buffers(self, M: int, P: int, S: int):
+        JT = np.empty((S + 6, 2, M))
+        if self._select is None:
+            Jpar = np.zeros((2, P, M))
+            Jpar[0, 2] = 1.0
+            Jpar[1, 3] = 1.0
+            return Jpar, JT
+        for c, k in enumerate(self._select):
+            if k < 5:  # core columns: the entries that do not change
+                JT[c] = 0.0
+                if k in (2, 3):
+                    JT[c, k - 2] = 1.0
+        return None, JT
+
+    def pad(self, a: np.ndarray) -> np.ndarray:
+        """Per-observation array ``(M, ...)`` to the per-view layout ``(V, n_max, ...)``
+        (zeros in the padding)."""
+        if self.uniform:
+            return a.reshape((self.n_views, self.n_max) + a.shape[1:])
+        out = np.zeros((self.n_views, self.n_max) + a.shape[1:])
+        out[self.view, self.slot] = a
+        return out
+
+    def unpad(self, a: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`pad`: ``(V, n_max, ...)`` to ``(M, ...)``."""
+        if self.uniform:
+            return a.reshape((self.n_obs,) + a.shape[2:])
+        return a[self.view, self.slot]
+
+
