@@ -64,6 +64,28 @@ def _trailing(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return np.moveaxis(a.reshape(a.shape[:2] + shape), (0, 1), (-2, -1))
 
 
+def _intrinsic_rows(out, params: np.ndarray, d_params: np.ndarray, b: np.ndarray) -> None:
+    """Write one block's ``d uv / d params`` ``(2, P, m)`` and ``d uv / d p_cam`` into ``b``
+    ``(2, 3, m)`` from the lens kernel's output ``out`` (``d uv / d m = [[fx, skew], [0,
+    fy]]``)."""
+    fx, fy, skew = float(params[0]), float(params[1]), float(params[4])
+    mx, my, a, Jd = out[0], out[1], out[4], out[5]  # a: d m / d p_cam; Jd: (2, D, m)
+    d_params[0, 0] = mx
+    d_params[0, 4] = my
+    d_params[1, 1] = my
+    if params.size > 5:
+        np.multiply(Jd[0], fx, out=d_params[0, 5:])
+        if skew != 0.0:
+            d_params[0, 5:] += skew * Jd[1]
+        np.multiply(Jd[1], fy, out=d_params[1, 5:])
+    for k in range(3):
+        b0 = b[0, k]
+        np.multiply(a[k], fx, out=b0)
+        if skew != 0.0:
+            b0 += skew * a[3 + k]
+        np.multiply(a[3 + k], fy, out=b[1, k])
+
+
 def _project_flat(lens: Model, params: np.ndarray, P: np.ndarray, pose, jacobian: bool):
     """Kernel shared by every entry point: ``P`` is ``(n, 3)``, ``pose`` None or ``(R, t)``.
 
@@ -114,26 +136,9 @@ def _project_flat(lens: Model, params: np.ndarray, P: np.ndarray, pose, jacobian
         uv[sl, 1] = fy * my + cy
         if not jacobian:
             continue
-        a = out[4]  # d m / d p_cam: a00 a01 a02 a10 a11 a12
-        Jd = out[5]  # (2, D, m)
-        d_params[0, 0, sl] = mx
-        d_params[0, 4, sl] = my
-        d_params[1, 1, sl] = my
-        if n_par > 5:
-            # d uv / d m = [[fx, skew], [0, fy]]
-            np.multiply(Jd[0], fx, out=d_params[0, 5:, sl])
-            if skew != 0.0:
-                d_params[0, 5:, sl] += skew * Jd[1]
-            np.multiply(Jd[1], fy, out=d_params[1, 5:, sl])
         # b = d uv / d p_cam, written straight into its final home
         dest = d_points if pose is None else d_pose
-        off = 0 if pose is None else 3
-        for k in range(3):
-            b0 = dest[0, off + k, sl]
-            np.multiply(a[k], fx, out=b0)
-            if skew != 0.0:
-                b0 += skew * a[3 + k]
-            np.multiply(a[3 + k], fy, out=dest[1, off + k, sl])
+        _intrinsic_rows(out, params, d_params[:, :, sl], dest[:, (0 if pose is None else 3):, sl])
         if pose is None:
             continue
         b = d_pose[:, 3:, sl]  # (2, 3, m): d uv / d p_cam

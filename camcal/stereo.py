@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import field
 
 import numpy as np
 
@@ -215,6 +216,7 @@ def _project_rectified(cam: Camera, R: np.ndarray, P: np.ndarray, u, v) -> np.nd
     return cam.project(rays)
 
 
+@dataclass(eq=False)  # arrays: no field-wise ==
 class StereoRectification:
     """Rectifying rotations, new projections and remap tables of a camera pair.
 
@@ -249,15 +251,18 @@ class StereoRectification:
         Source pixels to rectified ones and back, exact (no tables).
     """
 
-    def __init__(self, cameras, names, R1, R2, P1, P2, Q, valid1, valid2, image_size, vertical):
-        self.cameras: tuple[Camera, Camera] = cameras
-        self.names: tuple[str, str] = names
-        self.R1, self.R2, self.P1, self.P2, self.Q = R1, R2, P1, P2, Q
-        self.valid1: tuple[int, int, int, int] = valid1
-        self.valid2: tuple[int, int, int, int] = valid2
-        self.image_size: tuple[int, int] = image_size
-        self.vertical: bool = vertical
-        self._maps: dict[bool, tuple] = {}
+    cameras: tuple[Camera, Camera]
+    names: tuple[str, str]
+    R1: np.ndarray
+    R2: np.ndarray
+    P1: np.ndarray
+    P2: np.ndarray
+    Q: np.ndarray
+    valid1: tuple[int, int, int, int]
+    valid2: tuple[int, int, int, int]
+    image_size: tuple[int, int]
+    vertical: bool
+    _maps: dict = field(default_factory=dict, repr=False)
 
     @property
     def axis(self) -> int:

@@ -330,7 +330,7 @@ def test_the_last_step_by_residuals_alone_ends_where_a_full_evaluation_ends(monk
                         linearize(*a, **k))
     fast = solve(prob, z0, R, t)
     n_fast = len(calls)
-    monkeypatch.setattr(lm, "_final_step", lambda *a, **k: False)
+    monkeypatch.setattr(lm._Solve, "_final_step", lambda *a, **k: False)
     full = solve(prob, z0, R, t)
     assert fast.status == full.status == "cost"
     assert fast.n_evaluations == full.n_evaluations

@@ -118,13 +118,12 @@ def initialise(views: Views, lens: Model, fixed: Sequence[str], aspect: bool,
                                    f"at least {n_min} per view"))
         else:
             idx.append(i)
-    centre = _image_centre(views.image_size)
-    K0 = None if initial_camera is None else initial_camera.K
+    ctx = _Context(fixed, aspect, _image_centre(views.image_size),
+                   None if initial_camera is None else initial_camera.K, dropped, notes)
     if planar:
-        K, poses = _init_planar(views, idx, plane_from_board, fixed, aspect, centre, K0,
-                                dropped, notes)
+        K, poses = _init_planar(views, idx, plane_from_board, ctx)
     else:
-        K, poses = _init_dlt(views, idx, fixed, centre, K0, dropped)
+        K, poses = _init_dlt(views, idx, ctx)
     if not poses:
         reasons = "; ".join(f"view {o.view}: {o.reason}" for o in dropped)
         raise DegenerateError(f"no view could be initialised ({reasons})")
@@ -149,7 +148,20 @@ def initialise(views: Views, lens: Model, fixed: Sequence[str], aspect: bool,
     return Initial(p, poses, dropped, notes, planar)
 
 
-def _init_planar(views, idx, plane_from_board: Pose, fixed, aspect, centre, K0, dropped, notes):
+@dataclass(eq=False)  # arrays: no field-wise ==
+class _Context:
+    """What the closed forms of one camera share: what is held, where the image centre is,
+    given intrinsics ``K0`` (or None), and what they report (views dropped, notes)."""
+
+    fixed: Sequence[str]
+    aspect: bool
+    centre: np.ndarray
+    K0: np.ndarray | None
+    dropped: list
+    notes: list
+
+
+def _init_planar(views, idx, plane_from_board: Pose, ctx: _Context):
     # Board points in the plane's own frame, so that a board not at Z = 0 works too:
     # cam_from_board = cam_from_plane @ plane_from_board.
     planes = _in_plane(views, idx, plane_from_board)
@@ -157,19 +169,18 @@ def _init_planar(views, idx, plane_from_board: Pose, fixed, aspect, centre, K0, 
     Hs = {}
     for i, H, reason in zip(idx, Hl, why, strict=True):
         if H is None:
-            dropped.append(Outlier(i, None, f"no homography: {reason}"))
+            ctx.dropped.append(Outlier(i, None, f"no homography: {reason}"))
         else:
             Hs[i] = H
     if not Hs:
         return None, {}
     ids = sorted(Hs)
-    if K0 is not None:
-        K = K0.copy()
+    if ctx.K0 is not None:
+        K = ctx.K0.copy()
     else:
         sub = _subset(ids, _INIT_VIEWS)
         K = _zhang_start(np.stack([Hs[i] for i in sub]), [planes[i] for i in sub],
-                         [views.image_points[i] for i in sub], fixed, aspect, centre,
-                         views.image_size, notes)
+                         [views.image_points[i] for i in sub], ctx, views.image_size)
     R, t, ok = poses_from_homographies(K, np.stack([Hs[i] for i in ids]))
     Rp, tp = plane_from_board.R, plane_from_board.t
     t = t + np.einsum("vij,j->vi", R, tp)
@@ -179,8 +190,8 @@ def _init_planar(views, idx, plane_from_board: Pose, fixed, aspect, centre, K0, 
         if ok[k]:
             poses[i] = (R[k], t[k])
         else:
-            dropped.append(Outlier(i, None, "no pose from the homography: the board is seen "
-                                   "edge-on"))
+            ctx.dropped.append(Outlier(i, None, "no pose from the homography: the board is "
+                                       "seen edge-on"))
     return K, poses
 
 
@@ -195,7 +206,8 @@ def _homography_rms(Hs, planes, pixels) -> float:
     return float(median(out)) if out else float("nan")
 
 
-def _zhang_start(Hs, planes, pixels, fixed, aspect, centre, size, notes):
+def _zhang_start(Hs, planes, pixels, ctx: _Context, size):
+    fixed, aspect, centre, notes = ctx.fixed, ctx.aspect, ctx.centre, ctx.notes
     zero_skew = "skew" in fixed
     pp = centre if ("cx" in fixed and "cy" in fixed) else None
     attempts = [(zero_skew, pp), (True, pp), (True, centre)]
@@ -232,7 +244,8 @@ def _zhang_start(Hs, planes, pixels, fixed, aspect, centre, size, notes):
     return K
 
 
-def _init_dlt(views, idx, fixed, centre, K0, dropped):
+def _init_dlt(views, idx, ctx: _Context):
+    fixed, centre, K0, dropped = ctx.fixed, ctx.centre, ctx.K0, ctx.dropped
     Ks, poses = {}, {}
     for i in idx:
         try:

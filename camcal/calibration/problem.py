@@ -172,6 +172,26 @@ class RigProblem:
             self.subs.append(sub)
             self.pos.append(rows)
             self.sub_frames.append(frames_c)
+        self._layout(gframe)
+        self._JT = None
+        self._JT_nan = False  # the reused Jacobian storage holds NaN rows
+        self._blocks = None  # (J, per-camera blocks) of the last linearize_local
+        # cameras whose cam_from_rig is exactly the identity and not a parameter (camera 0)
+        self._is_rig_frame = [self.ext_offsets[c] is None and np.array_equal(
+            self.cam_R0[c], np.eye(3)) and not np.any(self.cam_t0[c]) for c in range(C)]
+        # columns of z each camera's rows depend on: its intrinsics, then its extrinsics
+        self.cols = []
+        for c in range(C):
+            cols = list(range(self.intr_offsets[c], self.intr_offsets[c + 1]))
+            if self.ext_offsets[c] is not None:
+                cols += list(range(self.ext_offsets[c], self.ext_offsets[c] + 6))
+            self.cols.append(np.array(cols, dtype=np.intp))
+        self.block_normal_equations = None if C == 1 else self._normal_equations
+
+    def _layout(self, gframe: np.ndarray) -> None:
+        """The per-frame layout of the sorted observations (``view``, ``slot``, ``n_max``,
+        ``uniform``, ``counts``) and, where it exists, the regular grid of each camera's rows."""
+        C = len(self.cameras)
         if C == 1:
             # The camera's problem is the whole problem: share its layout.
             s = self.subs[0]
@@ -203,20 +223,6 @@ class RigProblem:
                 grid.append((int(local[0, 0]), n_c))
             else:
                 self._grid = grid
-        self._JT = None
-        self._JT_nan = False  # the reused Jacobian storage holds NaN rows
-        self._blocks = None  # (J, per-camera blocks) of the last linearize_local
-        # cameras whose cam_from_rig is exactly the identity and not a parameter (camera 0)
-        self._is_rig_frame = [self.ext_offsets[c] is None and np.array_equal(
-            self.cam_R0[c], np.eye(3)) and not np.any(self.cam_t0[c]) for c in range(C)]
-        # columns of z each camera's rows depend on: its intrinsics, then its extrinsics
-        self.cols = []
-        for c in range(C):
-            cols = list(range(self.intr_offsets[c], self.intr_offsets[c + 1]))
-            if self.ext_offsets[c] is not None:
-                cols += list(range(self.ext_offsets[c], self.ext_offsets[c] + 6))
-            self.cols.append(np.array(cols, dtype=np.intp))
-        self.block_normal_equations = None if C == 1 else self._normal_equations
 
     # --- the solver's protocol ---------------------------------------------------------------
     @property
@@ -351,19 +357,8 @@ class RigProblem:
                 blk[n_c:n_c + 3] = np.einsum("jcm,jk->kcm", Jw, Rc)
                 blk[n_c + 3:] = np.einsum("jcm,jk->kcm", Jv, Rc)
             if e is not None:
-                # camera extrinsics: w' = w_c, v' = v_c - [a]_x w_c with a = R_c t_f; the row
-                # j^T (-[a]_x) of each pixel row j of J_v' is (a x j)^T
                 a = (t[self.sub_frames[c]] @ Rc.T)[sub.view].T  # (3, M_c), rows in sub order
-                a0, a1, a2 = a[0], a[1], a[2]
-                j0, j1, j2 = Jv[0], Jv[1], Jv[2]
-                rot = blk[Sc:Sc + 3]
-                rot[0] = Jw[0] + a1 * j2 - a2 * j1
-                rot[1] = Jw[1] + a2 * j0 - a0 * j2
-                rot[2] = Jw[2] + a0 * j1 - a1 * j0
-                w = z[e:e + 3]
-                if np.any(w):
-                    rot[:] = np.einsum("jcm,jk->kcm", rot, so3.left_jacobian(w))
-                blk[Sc + 3:Sc + 6] = Jv
+                _extrinsic_rows(blk[Sc:Sc + 6], Jw, Jv, a, z[e:e + 3])
             bad_c = ~vc
             if bad_c.any():
                 blk[:, :, bad_c] = np.nan
@@ -434,3 +429,20 @@ class RigProblem:
         out = np.zeros((self.n_views, self.n_max) + a.shape[1:])
         out[self.view, self.slot] = a
         return out
+
+
+def _extrinsic_rows(out: np.ndarray, Jw: np.ndarray, Jv: np.ndarray, a: np.ndarray,
+                    w: np.ndarray) -> None:
+    """Write a camera's extrinsic Jacobian rows ``(6, 2, M_c)`` from its pose Jacobian
+    ``Jw, Jv`` ``(3, 2, M_c)``: ``w' = w_c``, ``v' = v_c - [a]_x w_c`` with ``a = R_c t_f``
+    ``(3, M_c)`` (the row ``j^T (-[a]_x)`` of each pixel row ``j`` of ``J_v'`` is
+    ``(a x j)^T``), and the left Jacobian of the coordinates ``w`` away from the base."""
+    a0, a1, a2 = a[0], a[1], a[2]
+    j0, j1, j2 = Jv[0], Jv[1], Jv[2]
+    rot = out[:3]
+    rot[0] = Jw[0] + a1 * j2 - a2 * j1
+    rot[1] = Jw[1] + a2 * j0 - a0 * j2
+    rot[2] = Jw[2] + a0 * j1 - a1 * j0
+    if np.any(w):
+        rot[:] = np.einsum("jcm,jk->kcm", rot, so3.left_jacobian(w))
+    out[3:6] = Jv

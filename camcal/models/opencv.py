@@ -153,121 +153,152 @@ class OpenCVModel(PerspectiveModel):
         n = self.n_coeffs
         d = np.zeros(14)
         d[:n] = dist
-        k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4, tau_x, tau_y = d
-        rational, prism, tilt = n >= 8, n >= 12, n >= 14
-
-        x2 = x * x
-        y2 = y * y
-        r2 = x2 + y2
-        xy = x * y
-        # Horner form of OpenCV's 1 + k1 r^2 + k2 r^4 + k3 r^6.
-        num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        if rational:
-            iden = 1.0 / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
-            c = num * iden
-        else:
-            c = num
-        two_xy = 2.0 * xy
-        xd = x * c + p1 * two_xy + p2 * (r2 + 2.0 * x2)
-        yd = y * c + p1 * (r2 + 2.0 * y2) + p2 * two_xy
-        if prism:
-            r4 = r2 * r2
-            xd += r2 * (s1 + s2 * r2)
-            yd += r2 * (s3 + s4 * r2)
-
-        if jacobian:
-            dnum = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
-            if rational:
-                dden = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2)
-                dc = (dnum - c * dden) * iden  # d c / d r^2
-            else:
-                dc = dnum
-            e = 2.0 * dc
-            cross = e * xy + 2.0 * (p1 * x + p2 * y)
-            j00 = c + e * x2 + 2.0 * p1 * y + 6.0 * p2 * x
-            j01 = cross
-            j10 = cross.copy()
-            j11 = c + e * y2 + 6.0 * p1 * y + 2.0 * p2 * x
-            if prism:
-                gx = 2.0 * s1 + 4.0 * s2 * r2  # d (s1 r^2 + s2 r^4) / d r^2, times 2
-                gy = 2.0 * s3 + 4.0 * s4 * r2
-                j00 += gx * x
-                j01 += gx * y
-                j10 += gy * x
-                j11 += gy * y
-        if jacobian and jacobian != "xy":
-            Jd = np.empty((2, n) + x.shape)
-            # d/dk_i of x c: x r^(2i) / den; of the denominator terms: -x c r^(2i) / den.
-            rr = r2 if not rational else r2 * iden
-            Jd[0, 0] = x * rr
-            Jd[1, 0] = y * rr
-            rr2 = rr * r2
-            Jd[0, 1] = x * rr2
-            Jd[1, 1] = y * rr2
-            Jd[0, 2] = two_xy
-            Jd[1, 2] = r2 + 2.0 * y2
-            Jd[0, 3] = r2 + 2.0 * x2
-            Jd[1, 3] = two_xy
-            if n >= 5:
-                rr3 = rr2 * r2
-                Jd[0, 4] = x * rr3
-                Jd[1, 4] = y * rr3
-            if rational:
-                q = -c * r2 * iden
-                for col in (5, 6, 7):
-                    Jd[0, col] = x * q
-                    Jd[1, col] = y * q
-                    q = q * r2
-            if prism:
-                Jd[0, 8] = r2
-                Jd[1, 8] = 0.0
-                Jd[0, 9] = r4
-                Jd[1, 9] = 0.0
-                Jd[0, 10] = 0.0
-                Jd[1, 10] = r2
-                Jd[0, 11] = 0.0
-                Jd[1, 11] = r4
-
-        if not tilt:
+        t = _Terms(x, y, d, n)
+        xd, yd = t.distorted()
+        J = t.point_jacobian() if jacobian else None
+        Jd = t.coefficient_jacobian() if jacobian and jacobian != "xy" else None
+        if not t.tilt:
             if not jacobian:
                 return xd, yd
-            if jacobian == "xy":
-                return xd, yd, (j00, j01, j10, j11), None
-            return xd, yd, (j00, j01, j10, j11), Jd
+            return xd, yd, J, Jd
+        return _tilted(xd, yd, d[12], d[13], J, Jd, jacobian)
 
-        T, dTx, dTy = tilt_matrix(tau_x, tau_y, derivatives=True)
-        a = T[0, 0] * xd + T[0, 1] * yd + T[0, 2]
-        b = T[1, 0] * xd + T[1, 1] * yd + T[1, 2]
-        w = T[2, 0] * xd + T[2, 1] * yd + T[2, 2]
-        iw = 1.0 / w
-        mx = a * iw
-        my = b * iw
-        if not jacobian:
-            return mx, my
-        # d m / d (x'', y'') of the homography, then the chain rule.
-        g00 = (T[0, 0] - mx * T[2, 0]) * iw
-        g01 = (T[0, 1] - mx * T[2, 1]) * iw
-        g10 = (T[1, 0] - my * T[2, 0]) * iw
-        g11 = (T[1, 1] - my * T[2, 1]) * iw
-        J = (
-            g00 * j00 + g01 * j10,
-            g00 * j01 + g01 * j11,
-            g10 * j00 + g11 * j10,
-            g10 * j01 + g11 * j11,
-        )
-        if jacobian == "xy":
-            return mx, my, J, None
-        u0 = Jd[0, :12].copy()
-        u1 = Jd[1, :12]
-        Jd[0, :12] = g00 * u0 + g01 * u1
-        Jd[1, :12] = g10 * u0 + g11 * u1
-        for col, dT in ((12, dTx), (13, dTy)):
-            da = dT[0, 0] * xd + dT[0, 1] * yd + dT[0, 2]
-            db = dT[1, 0] * xd + dT[1, 1] * yd + dT[1, 2]
-            dw = dT[2, 0] * xd + dT[2, 1] * yd + dT[2, 2]
-            Jd[0, col] = (da - mx * dw) * iw
-            Jd[1, col] = (db - my * dw) * iw
-        return mx, my, J, Jd
+
+class _Terms:
+    """The Brown-Conrady polynomial's intermediates at normalised points ``(x, y)``, shared
+    by the distorted point and its derivatives (coefficients ``d``: OpenCV's 14, zero-padded;
+    ``n`` of them in the model)."""
+
+    def __init__(self, x, y, d, n: int):
+        self.x, self.y, self.d, self.n = x, y, d, n
+        k1, k2, p1, p2, k3, k4, k5, k6 = d[:8]
+        self.rational, self.prism, self.tilt = n >= 8, n >= 12, n >= 14
+        self.x2 = x * x
+        self.y2 = y * y
+        self.r2 = r2 = self.x2 + self.y2
+        self.xy = x * y
+        # Horner form of OpenCV's 1 + k1 r^2 + k2 r^4 + k3 r^6.
+        num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        if self.rational:
+            self.iden = 1.0 / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+            self.c = num * self.iden
+        else:
+            self.c = num
+        self.two_xy = 2.0 * self.xy
+
+    def distorted(self):
+        x, y, r2, c, two_xy = self.x, self.y, self.r2, self.c, self.two_xy
+        p1, p2 = self.d[2], self.d[3]
+        xd = x * c + p1 * two_xy + p2 * (r2 + 2.0 * self.x2)
+        yd = y * c + p1 * (r2 + 2.0 * self.y2) + p2 * two_xy
+        if self.prism:
+            s1, s2, s3, s4 = self.d[8:12]
+            self.r4 = r2 * r2
+            xd += r2 * (s1 + s2 * r2)
+            yd += r2 * (s3 + s4 * r2)
+        return xd, yd
+
+    def point_jacobian(self):
+        """``(j00, j01, j10, j11)``: d (x'', y'') / d (x, y)."""
+        k1, k2, p1, p2, k3, k4, k5, k6 = self.d[:8]
+        x, y, r2, c = self.x, self.y, self.r2, self.c
+        dnum = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+        if self.rational:
+            dden = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2)
+            dc = (dnum - c * dden) * self.iden  # d c / d r^2
+        else:
+            dc = dnum
+        e = 2.0 * dc
+        cross = e * self.xy + 2.0 * (p1 * x + p2 * y)
+        j00 = c + e * self.x2 + 2.0 * p1 * y + 6.0 * p2 * x
+        j01 = cross
+        j10 = cross.copy()
+        j11 = c + e * self.y2 + 6.0 * p1 * y + 2.0 * p2 * x
+        if self.prism:
+            s1, s2, s3, s4 = self.d[8:12]
+            gx = 2.0 * s1 + 4.0 * s2 * r2  # d (s1 r^2 + s2 r^4) / d r^2, times 2
+            gy = 2.0 * s3 + 4.0 * s4 * r2
+            j00 += gx * x
+            j01 += gx * y
+            j10 += gy * x
+            j11 += gy * y
+        return j00, j01, j10, j11
+
+    def coefficient_jacobian(self):
+        """``(2, n) + x.shape``: d (x'', y'') / d coefficients (before the tilt)."""
+        x, y, r2, n = self.x, self.y, self.r2, self.n
+        Jd = np.empty((2, n) + x.shape)
+        # d/dk_i of x c: x r^(2i) / den; of the denominator terms: -x c r^(2i) / den.
+        rr = r2 if not self.rational else r2 * self.iden
+        Jd[0, 0] = x * rr
+        Jd[1, 0] = y * rr
+        rr2 = rr * r2
+        Jd[0, 1] = x * rr2
+        Jd[1, 1] = y * rr2
+        Jd[0, 2] = self.two_xy
+        Jd[1, 2] = r2 + 2.0 * self.y2
+        Jd[0, 3] = r2 + 2.0 * self.x2
+        Jd[1, 3] = self.two_xy
+        if n >= 5:
+            rr3 = rr2 * r2
+            Jd[0, 4] = x * rr3
+            Jd[1, 4] = y * rr3
+        if self.rational:
+            q = -self.c * r2 * self.iden
+            for col in (5, 6, 7):
+                Jd[0, col] = x * q
+                Jd[1, col] = y * q
+                q = q * r2
+        if self.prism:
+            r4 = self.r4
+            Jd[0, 8] = r2
+            Jd[1, 8] = 0.0
+            Jd[0, 9] = r4
+            Jd[1, 9] = 0.0
+            Jd[0, 10] = 0.0
+            Jd[1, 10] = r2
+            Jd[0, 11] = 0.0
+            Jd[1, 11] = r4
+        return Jd
+
+
+def _tilted(xd, yd, tau_x: float, tau_y: float, Jxy, Jd, jacobian):
+    """The tilted sensor's homography (``tilt_matrix``) applied to the distorted point, with
+    the chain rule through ``Jxy`` (d (x'', y'') / d (x, y)) and ``Jd`` (by coefficient)."""
+    T, dTx, dTy = tilt_matrix(tau_x, tau_y, derivatives=True)
+    a = T[0, 0] * xd + T[0, 1] * yd + T[0, 2]
+    b = T[1, 0] * xd + T[1, 1] * yd + T[1, 2]
+    w = T[2, 0] * xd + T[2, 1] * yd + T[2, 2]
+    iw = 1.0 / w
+    mx = a * iw
+    my = b * iw
+    if not jacobian:
+        return mx, my
+    j00, j01, j10, j11 = Jxy
+    # d m / d (x'', y'') of the homography, then the chain rule.
+    g00 = (T[0, 0] - mx * T[2, 0]) * iw
+    g01 = (T[0, 1] - mx * T[2, 1]) * iw
+    g10 = (T[1, 0] - my * T[2, 0]) * iw
+    g11 = (T[1, 1] - my * T[2, 1]) * iw
+    J = (
+        g00 * j00 + g01 * j10,
+        g00 * j01 + g01 * j11,
+        g10 * j00 + g11 * j10,
+        g10 * j01 + g11 * j11,
+    )
+    if jacobian == "xy":
+        return mx, my, J, None
+    u0 = Jd[0, :12].copy()
+    u1 = Jd[1, :12]
+    Jd[0, :12] = g00 * u0 + g01 * u1
+    Jd[1, :12] = g10 * u0 + g11 * u1
+    for col, dT in ((12, dTx), (13, dTy)):
+        da = dT[0, 0] * xd + dT[0, 1] * yd + dT[0, 2]
+        db = dT[1, 0] * xd + dT[1, 1] * yd + dT[1, 2]
+        dw = dT[2, 0] * xd + dT[2, 1] * yd + dT[2, 2]
+        Jd[0, col] = (da - mx * dw) * iw
+        Jd[1, col] = (db - my * dw) * iw
+    return mx, my, J, Jd
 
 
 # A strong rational lens (k1 > 0 with k4 > 0, the usual shape of rational fits); the shorter

@@ -131,15 +131,6 @@ def _trial_cost(r, valid, used, all_used: bool, loss: Loss) -> float:
     return cost if np.isfinite(cost) else np.inf
 
 
-def _final_step(problem, z, R, t, used, all_used, loss, cost, ftol):
-    """``(cost, residuals)`` at ``(z, R, t)`` when the step there ends the solve by the cost
-    rule (it reduces the cost, by at most ``ftol`` relative), decided from its residuals alone
-    (no Jacobian); else None."""
-    r, valid = problem.residuals(z, R, t)
-    new_cost = _trial_cost(r, valid, used, all_used, loss)
-    return (new_cost, r) if 0.0 < cost - new_cost <= ftol * new_cost else None
-
-
 def _robust_cost(r, used, loss: Loss, all_used: bool = False) -> float:
     if type(loss) is Loss:
         return 0.5 * float(np.sum(r * r) if all_used else np.sum(r[used] ** 2))
@@ -212,118 +203,169 @@ def solve(
             f"solve: expected {problem.n_shared} shared parameters and {nv} poses, got "
             f"{z.size}, {R.shape[0]} rotations and {t.shape[0]} translations"
         )
-    # Every trial point is evaluated with its Jacobian: an accepted step (the usual case with
-    # Marquardt damping) then needs no second pass over the data at the next iteration.
-    r, valid, J = problem.linearize_local(z, R, t, reuse=True)
-    used = valid & finite_rows(r)
-    n_eval = 1
-    if not np.any(used):
-        return LMResult(z, R, t, np.inf, np.inf, 0, n_eval, "invalid_start",
-                        _MESSAGES["invalid_start"], False, used, np.zeros(used.size))
-    all_used = bool(np.all(used))
-    plain = type(loss) is Loss
-    cost = _robust_cost(r, used, loss, all_used)
-    initial_cost = cost
-    mu, nu = mu0, 2.0
-    stale = False  # J's storage was overwritten by a rejected trial's Jacobian
-    settled = False  # the last accepted step changed the cost by little, as its model said
+    st = _Solve(problem, loss, _Tolerances(ftol, xtol, gtol), z, R, t, mu0)
+    if not np.any(st.used):
+        return LMResult(z, R, t, np.inf, np.inf, 0, st.n_eval, "invalid_start",
+                        _MESSAGES["invalid_start"], False, st.used, np.zeros(st.used.size))
     status = "max_iterations"
-    it = 0
-    ne = None
-    lstsq_steps = 0  # damped systems that were singular, solved by least squares
-    while it < max_iterations:
-        it += 1
-        r, J, w, ne = _weighted_system(problem, r, J, used, all_used, plain, loss)
+    while st.it < max_iterations:
+        status = st.iterate()
+        if status != "max_iterations":
+            break
+    return st.result(status)
+
+
+@dataclass(frozen=True)
+class _Tolerances:
+    ftol: float
+    xtol: float
+    gtol: float
+
+
+class _Solve:
+    """The state of one :func:`solve`: the point, its residuals and Jacobian, the damping.
+
+    Every trial point is evaluated with its Jacobian: an accepted step (the usual case with
+    Marquardt damping) then needs no second pass over the data at the next iteration.
+    """
+
+    def __init__(self, problem, loss: Loss, tol: _Tolerances, z, R, t, mu0: float):
+        self.problem, self.loss, self.tol = problem, loss, tol
+        self.z, self.R, self.t = z, R, t
+        self.r, valid, self.J = problem.linearize_local(z, R, t, reuse=True)
+        self.used = valid & finite_rows(self.r)
+        self.n_eval = 1
+        self.all_used = bool(np.all(self.used))
+        self.plain = type(loss) is Loss
+        self.cost = self.initial_cost = (_robust_cost(self.r, self.used, loss, self.all_used)
+                                         if np.any(self.used) else np.inf)
+        self.mu, self.nu = mu0, 2.0
+        self.stale = False  # J's storage was overwritten by a rejected trial's Jacobian
+        self.settled = False  # the last accepted step changed the cost by little, as predicted
+        self.it = 0
+        self.ne = None
+        self.w = None
+        self.lstsq_steps = 0  # damped systems that were singular, solved by least squares
+
+    def _system(self) -> None:
+        self.r, self.J, self.w, self.ne = _weighted_system(
+            self.problem, self.r, self.J, self.used, self.all_used, self.plain, self.loss)
+
+    def _damping(self):
+        """``(d_shared, d_pose)`` of the normal equations, or None when the gradient test
+        (MINPACK's gtol: the cosine between the residual and each Jacobian column) is met."""
+        ne, r, w = self.ne, self.r, self.w
         d_shared = np.diag(ne.U).copy()
         d_pose = np.diagonal(ne.V, axis1=1, axis2=2).copy()
-        # MINPACK's gtol: the cosine between the residual and each Jacobian column
-        rnorm = np.sqrt(np.sum(r * r) if plain else np.sum(w[:, None] * r * r))
+        rnorm = np.sqrt(np.sum(r * r) if self.plain else np.sum(w[:, None] * r * r))
         cos_s = np.abs(ne.g_shared) / np.maximum(np.sqrt(d_shared) * rnorm, 1e-300)
         cos_p = np.abs(ne.g_pose) / np.maximum(np.sqrt(d_pose) * rnorm, 1e-300)
-        if max(cos_s.max(initial=0.0), cos_p.max(initial=0.0)) <= gtol:
-            status = "gradient"
-            break
+        if max(cos_s.max(initial=0.0), cos_p.max(initial=0.0)) <= self.tol.gtol:
+            return None
         # Marquardt's scaling by the diagonal, floored so a weakly observed direction still
         # gets damped.
         floor = 1e-9 * max(d_shared.max(initial=0.0), d_pose.max(initial=0.0))
-        d_shared = np.maximum(d_shared, floor)
-        d_pose = np.maximum(d_pose, floor)
-        accepted = False
+        return np.maximum(d_shared, floor), np.maximum(d_pose, floor)
+
+    def _step(self, d_shared, d_pose):
+        """The damped Schur step ``(dz, dv)`` and its predicted cost reduction."""
+        ne, mu = self.ne, self.mu
+        Sred, rhs, Vinv = schur_reduce(ne, mu * d_shared, mu * d_pose)
+        dz, how = scaled_solve(Sred, rhs)
+        if how != EXACT:
+            self.lstsq_steps += 1
+        dv = np.einsum("vij,vj->vi", Vinv, ne.g_pose - np.einsum("vsj,s->vj", ne.W, dz))
+        pred = 0.5 * (dz @ (ne.g_shared + mu * d_shared * dz)
+                      + np.sum(dv * (ne.g_pose + mu * d_pose * dv)))
+        return dz, dv, pred
+
+    def _final_step(self, z, R, t):
+        """``(cost, residuals)`` at ``(z, R, t)`` when the step there ends the solve by the
+        cost rule (it reduces the cost, by at most ``ftol`` relative), decided from its
+        residuals alone (no Jacobian); else None."""
+        r, valid = self.problem.residuals(z, R, t)
+        new_cost = _trial_cost(r, valid, self.used, self.all_used, self.loss)
+        return (new_cost, r) if 0.0 < self.cost - new_cost <= self.tol.ftol * new_cost else None
+
+    def _evaluate(self, admissible: bool, z, R, t):
+        """``(cost, r, J)`` of a trial point (inf where it is not admissible or a used
+        observation became invalid)."""
+        if not admissible:
+            # a non-finite step, or outside a parameter's bounds: rejected like a step that
+            # raises the cost, so the damping grows and the step shrinks back inside
+            return np.inf, None, None
+        # (the previous Jacobian buffer is free: everything needed is in ne)
+        r_new, valid_new, J_new = self.problem.linearize_local(z, R, t, reuse=True)
+        self.stale = self.stale or np.may_share_memory(J_new, self.J)
+        self.n_eval += 1
+        # NaN anywhere in the used residuals makes the cost NaN: rejected below
+        return _trial_cost(r_new, valid_new, self.used, self.all_used, self.loss), r_new, J_new
+
+    def iterate(self) -> str:
+        """One linearisation and the trials until a step is accepted; the status after it
+        (``"max_iterations"``: go on)."""
+        self.it += 1
+        self._system()
+        damping = self._damping()
+        if damping is None:
+            return "gradient"
+        ftol = self.tol.ftol
         first_trial = True
-        while not accepted:
-            Sred, rhs, Vinv = schur_reduce(ne, mu * d_shared, mu * d_pose)
-            dz, how = scaled_solve(Sred, rhs)
-            if how != EXACT:
-                lstsq_steps += 1
-            dv = np.einsum("vij,vj->vi", Vinv, ne.g_pose - np.einsum("vsj,s->vj", ne.W, dz))
-            pred = 0.5 * (dz @ (ne.g_shared + mu * d_shared * dz)
-                          + np.sum(dv * (ne.g_pose + mu * d_pose * dv)))
-            z_new = z + dz
-            R_new, t_new = retract_poses(R, t, dv)
+        while True:
+            dz, dv, pred = self._step(*damping)
+            z_new = self.z + dz
+            R_new, t_new = retract_poses(self.R, self.t, dv)
             admissible = bool(np.all(np.isfinite(z_new)) and np.all(np.isfinite(dv))) and (
-                problem.feasible(z_new))
-            last = (admissible and first_trial and settled and 0.0 < pred <= ftol * cost
-                    and _final_step(problem, z_new, R_new, t_new, used, all_used, loss, cost,
-                                    ftol))
+                self.problem.feasible(z_new))
+            last = (admissible and first_trial and self.settled
+                    and 0.0 < pred <= ftol * self.cost and self._final_step(z_new, R_new, t_new))
             if last:
                 # The last step of a converged solve: the step taken as always, but only its
                 # residuals computed. The solve ends where it always did; the Jacobian and the
                 # normal equations (for the covariance) are those of the point one step
                 # before, which this step moves by a relative ftol in cost.
-                z, R, t = z_new, R_new, t_new
-                cost, r = last
-                n_eval += 1
-                status = "cost"
-                break
+                self.z, self.R, self.t = z_new, R_new, t_new
+                self.cost, self.r = last
+                self.n_eval += 1
+                return "cost"
             first_trial = False
-            if not admissible:
-                # a non-finite step, or outside a parameter's bounds: rejected like a step that
-                # raises the cost, so the damping grows and the step shrinks back inside
-                new_cost = np.inf
-                r_new = J_new = None
-            else:
-                # (the previous Jacobian buffer is free: everything needed is in ne)
-                r_new, valid_new, J_new = problem.linearize_local(z_new, R_new, t_new,
-                                                                  reuse=True)
-                stale = stale or np.may_share_memory(J_new, J)
-                n_eval += 1
-                # NaN anywhere in the used residuals makes the cost NaN: rejected below
-                new_cost = _trial_cost(r_new, valid_new, used, all_used, loss)
-            rho = (cost - new_cost) / pred if pred > 0 else -1.0
+            new_cost, r_new, J_new = self._evaluate(admissible, z_new, R_new, t_new)
+            rho = (self.cost - new_cost) / pred if pred > 0 else -1.0
             if rho > 0:
-                accepted = True
-                reduction = cost - new_cost
-                small_step = problem.relative_step(z, t, dz, dv) <= xtol
-                z, R, t, cost = z_new, R_new, t_new, new_cost
-                r, J = r_new, J_new
-                stale = False
-                ne = None  # the next normal equations are at the new point
-                mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-                nu = 2.0
-                settled = reduction <= _SETTLED * cost and rho > 0.5
-                if reduction <= ftol * cost and pred <= ftol * cost:
-                    status = "cost"
-                elif small_step:
-                    status = "step"
-            else:
-                if pred <= 1e-3 * ftol * cost or problem.relative_step(z, t, dz, dv) <= xtol:
-                    # The model predicts essentially nothing: at the optimum to machine precision.
-                    status = "step"
-                    break
-                mu *= nu
-                nu *= 2.0
-                if mu > 1e16:
-                    status = "stalled"
-                    break
-        if status != "max_iterations":
-            break
-    if ne is None:
-        # stopped right after an accepted step: the normal equations at the final point, for
-        # the covariance, from the Jacobian already computed there
-        r, J, w, ne = _weighted_system(problem, r, J, used, all_used, plain, loss)
-    # otherwise ne is already at the final point (a gradient stop, or a rejected last trial)
-    success = status in ("gradient", "cost", "step")
-    r = np.where(used[:, None], r, 0.0) if not all_used else r
-    J = None if stale else problem.release(J)
-    return LMResult(z, R, t, cost, initial_cost, it, n_eval, status, _MESSAGES[status], success,
-                    used, w, ne, r, J, lstsq_steps)
+                return self._accept(dz, dv, pred, rho,
+                                    (z_new, R_new, t_new, new_cost, r_new, J_new))
+            if pred <= 1e-3 * ftol * self.cost or self.problem.relative_step(
+                    self.z, self.t, dz, dv) <= self.tol.xtol:
+                # The model predicts essentially nothing: at the optimum to machine precision.
+                return "step"
+            self.mu *= self.nu
+            self.nu *= 2.0
+            if self.mu > 1e16:
+                return "stalled"
+
+    def _accept(self, dz, dv, pred, rho, new) -> str:
+        reduction = self.cost - new[3]
+        small_step = self.problem.relative_step(self.z, self.t, dz, dv) <= self.tol.xtol
+        self.z, self.R, self.t, self.cost, self.r, self.J = new
+        self.stale = False
+        self.ne = None  # the next normal equations are at the new point
+        self.mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+        self.nu = 2.0
+        ftol = self.tol.ftol
+        self.settled = reduction <= _SETTLED * self.cost and rho > 0.5
+        if reduction <= ftol * self.cost and pred <= ftol * self.cost:
+            return "cost"
+        return "step" if small_step else "max_iterations"
+
+    def result(self, status: str) -> LMResult:
+        if self.ne is None:
+            # stopped right after an accepted step: the normal equations at the final point,
+            # for the covariance, from the Jacobian already computed there
+            self._system()
+        # otherwise ne is already at the final point (a gradient stop, or a rejected trial)
+        success = status in ("gradient", "cost", "step")
+        r = np.where(self.used[:, None], self.r, 0.0) if not self.all_used else self.r
+        J = None if self.stale else self.problem.release(self.J)
+        return LMResult(self.z, self.R, self.t, self.cost, self.initial_cost, self.it,
+                        self.n_eval, status, _MESSAGES[status], success, self.used, self.w,
+                        self.ne, r, J, self.lstsq_steps)
