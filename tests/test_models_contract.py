@@ -13,7 +13,7 @@ import pytest
 import camcal
 from camcal import models
 from camcal.errors import InputError
-from camcal.models import CORE_NAMES, PerspectiveModel
+from camcal.models import CORE_NAMES, PerspectiveModel, Splined
 
 # No warning may escape a model: off-domain points are masked, not divided by zero.
 pytestmark = pytest.mark.filterwarnings("error")
@@ -137,7 +137,11 @@ def test_jacobians_match_central_differences(name):
     np.testing.assert_allclose(res.uv, cam.project(X, pose), rtol=0, atol=1e-10)
 
     params = cam.params.copy()
-    J = central_difference(lambda p: cam.with_params(p).project(X, pose), params)
+    # A splined model's pixels are affine in each parameter (u = fx (u_st + sum w c) + ...),
+    # so a unit step is exact, and it lifts the smallest B-spline weights (1e-9 at a patch's
+    # edge) above the rounding noise that a 1e-6 step leaves (~3e-8 px).
+    step = 0.5 if isinstance(cam.lens, Splined) else 1e-6
+    J = central_difference(lambda p: cam.with_params(p).project(X, pose), params, step)
     assert rel_err(res.d_params, J) < 1e-6
 
     pp = pose.params
@@ -155,8 +159,12 @@ def test_lens_jacobians_off_axis_and_on_axis(name):
     lens = models.get(name)
     dist = np.array(lens.example[5:])
     pts = np.array([[0.0, 0.0, 1.0], [1e-7, -2e-7, 1.0], [3e-3, 1e-3, 2.0], [0.4, -0.3, 0.9]])
-    if not isinstance(lens, PerspectiveModel):
-        pts = np.vstack([pts, [[1.0, 0.5, -0.2], [0.3, -0.2, -0.5]]])  # beyond 90 degrees
+    # Beyond 90 degrees; not for a splined model whose knots end before 90 degrees, where its
+    # edge patch is extrapolated and its basis cancels to ~1e-10 (tests/test_splined.py checks
+    # behind the camera on a configuration whose knots reach 100 degrees).
+    if not isinstance(lens, PerspectiveModel) and not (isinstance(lens, Splined)
+                                                       and lens.fov < 180):
+        pts = np.vstack([pts, [[1.0, 0.5, -0.2], [0.3, -0.2, -0.5]]])
     m, valid, J_p, J_d = lens.project(pts, dist, jacobian=True)
     assert valid.all()
     for i, p in enumerate(pts):

@@ -1,7 +1,9 @@
 """Lens-model registry: ``camcal.models.names()``, ``camcal.models.get(name)``.
 
 Importing this package registers every built-in model; ``names()`` lists them in the order
-below (simplest first).
+below (simplest first). A configured family is named with its configuration
+(``splined:order=3:nx=16:ny=12:fov=120``): ``get`` parses any configuration of it, ``names()``
+lists its default one.
 """
 
 # isort: off
@@ -13,6 +15,7 @@ from camcal.models import ucm  # noqa: F401
 from camcal.models import eucm  # noqa: F401
 from camcal.models import ds  # noqa: F401
 from camcal.models import ocam  # noqa: F401
+from camcal.models import splined  # noqa: F401
 # isort: on
 from camcal.models.base import (
     CORE_GROUPS,
@@ -23,5 +26,8 @@ from camcal.models.base import (
     names,
     register,
 )
+from camcal.models.splined import Splined
 
-__all__ = ["CORE_GROUPS", "CORE_NAMES", "Model", "PerspectiveModel", "get", "names", "register"]
+__all__ = [
+    "CORE_GROUPS", "CORE_NAMES", "Model", "PerspectiveModel", "Splined", "get", "names", "register",
+]

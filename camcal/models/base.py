@@ -11,6 +11,7 @@ model's distortion coefficients ``dist_names`` in OpenCV order (see ``docs/conve
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import ClassVar
 
 import numpy as np
@@ -20,7 +21,7 @@ from camcal.models._solve import newton_2d
 
 __all__ = [
     "CORE_GROUPS", "CORE_NAMES", "INITIALISATIONS", "Model", "PerspectiveModel", "register", "get",
-    "names",
+    "names", "register_configured",
 ]
 
 CORE_NAMES: tuple[str, ...] = ("fx", "fy", "cx", "cy", "skew")
@@ -43,6 +44,10 @@ CORE_GROUPS: dict[str, tuple[str, ...]] = {
 INITIALISATIONS: tuple[str, ...] = ("perspective", "rays")
 
 _REGISTRY: dict[str, Model] = {}
+#: Configured families (``splined:order=3:nx=16:ny=12:fov=120``): the name before the first
+#: ``:`` -> a factory taking the whole lowercase name and returning the configured model (or
+#: raising InputError that lists the family's configuration keys).
+_CONFIGURED: dict[str, Callable[[str], Model]] = {}
 
 
 class Model:
@@ -247,6 +252,13 @@ class Model:
         """
         raise NotImplementedError
 
+    def regularization(self, params, image_size, n_measurements, **options):
+        """Regularisation residuals the model asks the solver to add (mrcal's, for a model
+        ported from mrcal), or None: the default, no regularisation. See
+        :meth:`camcal.models.splined.Splined.regularization` for the one model that has them.
+        """
+        return None
+
     def __repr__(self) -> str:
         return f"<lens model {self.name!r}: {', '.join(self.param_names)}>"
 
@@ -387,6 +399,16 @@ def register(cls: type[Model]) -> type[Model]:
     return cls
 
 
+def register_configured(family: str, factory: Callable[[str], Model]) -> None:
+    """Register a configured family: ``get("family:key=value:...")`` calls ``factory(name)``
+    (with the whole lowercase name), which parses the configuration and returns the model.
+    A family registers its default configuration with :func:`register` too, so that
+    :func:`names` lists it and the contract test runs over it."""
+    if not family or ":" in family or family in _CONFIGURED:
+        raise RuntimeError(f"configured family name {family!r} is empty, has ':' or is taken")
+    _CONFIGURED[family] = factory
+
+
 def names() -> tuple[str, ...]:
     """Names of all registered lens models, in registration order."""
     return tuple(_REGISTRY)
@@ -398,13 +420,19 @@ def get(name: str | Model) -> Model:
     Raises
     ------
     InputError
-        If no model has that name; the message lists the valid names.
+        If no model has that name; the message lists the valid names. A configured name
+        (``splined:order=3:nx=16:ny=12:fov=120``) goes to its family's parser, whose error for
+        a malformed configuration lists the valid keys.
     """
     if isinstance(name, Model):
         return name
-    try:
-        return _REGISTRY[str(name).lower()]
-    except KeyError:
-        raise InputError(
-            f"unknown lens model {name!r}; valid models are: {', '.join(_REGISTRY)}"
-        ) from None
+    key = str(name).lower()
+    if key in _REGISTRY:
+        return _REGISTRY[key]
+    family = key.partition(":")[0]
+    if family in _CONFIGURED:
+        return _CONFIGURED[family](key)
+    configured = "".join(f", {f}:KEY=VALUE:..." for f in _CONFIGURED)
+    raise InputError(
+        f"unknown lens model {name!r}; valid models are: {', '.join(_REGISTRY)}{configured}"
+    )
