@@ -168,6 +168,15 @@ def test_partition_of_unity_sparse_equals_dense_and_locality(config):
     dense[rows, 0, 2 * s.knots] = s.weights
     dense[rows, 1, 2 * s.knots + 1] = s.weights
     np.testing.assert_array_equal(dense, J_d)
+    # the solver's pixel blocks are the camera's parameter Jacobian, zero outside them
+    params = np.concatenate([[300.0, 290.0, 320.0, 240.0, 0.7], d])
+    J_cam = camcal.Camera(lens, params=params).project_jacobians(X).d_params
+    cols, blocks = s.pixel_blocks(params)
+    np.testing.assert_allclose(np.take_along_axis(J_cam, cols[:, None, :], axis=-1), blocks,
+                               rtol=1e-14, atol=1e-12)
+    rest = J_cam[..., 5:].copy()
+    np.put_along_axis(rest, cols[:, None, :] - 5, 0.0, axis=-1)
+    assert not rest.any()
     k = int(s.knots[0, 5])
     bump = np.zeros(lens.n_dist)
     bump[2 * k] = 0.1

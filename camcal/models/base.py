@@ -71,7 +71,8 @@ class Model:
     - ``start_free``: the distortion coefficients freed in a first refinement stage before the
       full model (``()`` = the core alone; ``None`` = no such stage);
     - ``bounds``: parameter name -> ``(low, high)``, the parameter's valid interval (kept
-      during refinement).
+      during refinement);
+    - ``auto_select``: whether ``model="auto"`` may try it.
 
     Domain rule, the same for every model: a point outside the model's domain (at or behind the
     camera for a perspective model, beyond the model's maximum angle for a fisheye) projects to
@@ -92,6 +93,9 @@ class Model:
     linear_radial: ClassVar[tuple[str, ...]] = ()
     start_free: ClassVar[tuple[str, ...] | None] = None
     bounds: ClassVar[dict[str, tuple[float, float]]] = {}
+    #: Whether ``model="auto"`` may try this model: False for a rich model (hundreds of
+    #: parameters, its own staged solve and regularisation), which is chosen by name.
+    auto_select: ClassVar[bool] = True
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

@@ -116,6 +116,32 @@ class SparseProjection(NamedTuple):
     knots: np.ndarray
     weights: np.ndarray
 
+    def pixel_blocks(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The knot part of ``d (u, v) / d params`` per point, as a solver stores it.
+
+        Parameters
+        ----------
+        params : (P,) array
+            The camera's full parameter vector (its core scales the weights).
+
+        Returns
+        -------
+        cols : (..., 2K) int array
+            Parameter indices: ``5 + 2 k`` and ``5 + 2 k + 1`` for each knot ``k``, interleaved.
+        J : (..., 2, 2K) array
+            ``d (u, v) / d params[cols]``: ``(fx w, skew w)`` in the ``u`` row, ``(0, fy w)``
+            in the ``v`` row, per knot. Every other knot column of the point is zero.
+        """
+        fx, fy, skew = float(params[0]), float(params[1]), float(params[4])
+        cols = np.empty(self.knots.shape[:-1] + (2 * self.knots.shape[-1],), dtype=np.intp)
+        cols[..., 0::2] = 5 + 2 * self.knots
+        cols[..., 1::2] = 6 + 2 * self.knots
+        J = np.zeros(cols.shape[:-1] + (2,) + cols.shape[-1:])
+        J[..., 0, 0::2] = fx * self.weights
+        J[..., 0, 1::2] = skew * self.weights
+        J[..., 1, 1::2] = fy * self.weights
+        return cols, J
+
 
 class Regularization(NamedTuple):
     """mrcal's regularisation terms of one camera, to append to the reprojection residuals.
@@ -169,6 +195,7 @@ class Splined(Model):
     family = ""
     initialisation = "rays"
     start_free = ()  # the stereographic core first, then the knots
+    auto_select = False  # chosen by name: hundreds of parameters, regularised, staged
 
     # --- the knot layout -----------------------------------------------------------------
 
