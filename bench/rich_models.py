@@ -9,7 +9,8 @@ dense pixel Jacobians (``Camera.project_jacobians``); the knot block of the norm
 ``J^T J`` accumulated from the sparse form against the dense product; ``opencv8`` for scale; and
 ``mrcal.project`` with gradients on the same points when mrcal's interpreter is there
 (``CAMCAL_MRCAL_PYTHON``, default ``/work/mrcal-venv/bin/python``). Medians of ``--repeat``
-runs; ratios against the sparse path.
+runs; ratios against the sparse path. The sparse path is also timed as the first calls of a
+fresh process, before glibc's mmap threshold has risen (see the comment in the code).
 
 Usage: ``python bench/rich_models.py [--repeat 21] [--views 50]``
 """
@@ -70,14 +71,18 @@ def projection_speed(args) -> None:
     o8 = camcal.models.get("opencv8")
     cam8 = camcal.Camera("opencv8", params=o8.example, image_size=(640, 480))
 
-    rows = []
-    t_sparse = median_time(lambda: lens._project_sparse_xyz(X, Y, Z, dist), args.repeat)
+    # Timed first, in a fresh process: glibc's mmap threshold is still at 128 KiB, so each
+    # (16, n) output is a fresh mapping whose pages fault in. Once a large array has been freed
+    # (as in any solver run) the threshold rises and the same call is several times faster.
+    t_fresh = median_time(lambda: lens._project_sparse_xyz(X, Y, Z, dist), args.repeat)
     sparse = lens.project_sparse(Xc, dist)
     J_dense = cam.project_jacobians(Xc).d_params.reshape(2 * n, -1)
-    rows += [
+    t_sparse = median_time(lambda: lens._project_sparse_xyz(X, Y, Z, dist), args.repeat)
+    rows = [
         ("splined project (no Jacobian)", median_time(lambda: lens._project_xyz(
             X, Y, Z, dist, False), args.repeat)),
         ("splined project + d m/dp + sparse knots (solver path)", t_sparse),
+        ("  the same, first calls of a fresh process", t_fresh),
         ("splined project_sparse (public, (n, 16) arrays)", median_time(
             lambda: lens.project_sparse(Xc, dist), args.repeat)),
         ("splined dense d m/d dist (2, 384, n) fallback", median_time(
