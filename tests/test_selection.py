@@ -119,5 +119,9 @@ def test_only_models_of_the_datas_kind_are_candidates(clean):
     names = selection.suitable_models(fitted, camcal.models.get("opencv5"))
     assert "opencv5" in names and "opencv8" in names
     assert all(camcal.models.get(n).initialisation == "perspective" for n in names)
-    assert set(selection.suitable_models(None, camcal.models.get("opencv5"))) == set(
-        camcal.models.names())
+    # every registered model the automatic choice may try (not the splined one, which needs
+    # its own staged fit)
+    assert set(selection.suitable_models(None, camcal.models.get("opencv5"))) == {
+        n for n in camcal.models.names() if camcal.models.get(n).auto_select}
+    assert not any(n.startswith("splined") for n in selection.suitable_models(
+        None, camcal.models.get("opencv5")))

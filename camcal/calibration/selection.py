@@ -438,16 +438,16 @@ def suitable_models(fitted, baseline: Model) -> list[str]:
     distortion can fold near the corners of a normal lens (and fail to unproject there) without
     the lens being wide.
     """
+    names = [n for n in models.names() if models.get(n).auto_select]
     if fitted is None:
-        return list(models.names())
+        return names
     sol = fitted.sol
     f = sol.obs.frame
     Xc = np.einsum("mij,mj->mi", sol.R[f], sol.obs.X) + sol.t[f]
     angle = np.degrees(np.arctan2(np.hypot(Xc[:, 0], Xc[:, 1]), Xc[:, 2]))
     if angle.size and float(np.max(angle)) < _WIDE_DEG:
-        return [n for n in models.names()
-                if models.get(n).initialisation == baseline.initialisation]
-    return list(models.names())
+        return [n for n in names if models.get(n).initialisation == baseline.initialisation]
+    return names
 
 
 def _model_fix(lens: Model, fix) -> tuple[str, ...]:
