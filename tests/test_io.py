@@ -34,6 +34,12 @@ def make_cam(model: str, skew: float = 0.0, seed: int = 0) -> camcal.Camera:
     )
 
 
+def _own_layout(lens, fmt: str) -> bool:
+    """Whether the model declares its own layout of its parameters in ``fmt`` (an order, or a
+    conversion by overriding ``to_format``)."""
+    return fmt in lens.format_layouts or type(lens).to_format is not models.Model.to_format
+
+
 def world_points(n: int = 50, seed: int = 1) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return np.column_stack([rng.uniform(-0.5, 0.5, (n, 2)), rng.uniform(1.0, 3.0, n)])
@@ -74,7 +80,7 @@ def test_round_trip_every_model_every_format_that_holds_it(tmp_path, model, fmt)
     if fmt in ("native", "json", "opencv"):
         # these hold every table model under its own name: bit-exact
         assert back == cam
-    elif hasattr(cam.lens, "to_format") or fmt == "ocam":
+    elif _own_layout(cam.lens, fmt) or fmt == "ocam":
         # the format lays the parameters out its own way (Kalibr's omni xi = alpha / (1 -
         # alpha), OCamCalib's affine terms): the same camera to rounding
         np.testing.assert_allclose(back.params, cam.params, rtol=1e-14, atol=1e-15)
@@ -325,7 +331,7 @@ def test_format_from_unknown_extension_and_unknown_format_name():
     with pytest.raises(InputError, match="pass the format"):
         io.format_from_path("cam.xml")
     with pytest.raises(InputError, match="valid formats are: native, json, opencv"):
-        io.dumps_camera(make_cam("opencv4"), "matlab")
+        io.dumps_camera(make_cam("opencv4"), "cahvor")
 
 
 @pytest.mark.parametrize(

@@ -232,9 +232,9 @@ def test_declared_facts():
         assert lens.bounds["alpha"] == (0.0, 1.0)
     assert models.get("ds").bounds["xi"] == (-1.0, 1.0)
     assert models.get("eucm").bounds["beta"][0] > 0
-    assert models.get("ucm").formats == {"kalibr": "omni-none"}
-    assert models.get("eucm").formats == {"kalibr": "eucm-none"}
-    assert models.get("ds").formats == {"kalibr": "ds-none"}
+    assert models.get("ucm").formats["kalibr"] == "omni-none"
+    assert models.get("eucm").formats["kalibr"] == "eucm-none"
+    assert models.get("ds").formats["kalibr"] == "ds-none"
     assert models.get("ds").kalibr_order == ("xi", "alpha", "fx", "fy", "cx", "cy")
     # default: the pinhole camera
     cam = camcal.Camera("eucm", K=np.diag([500.0, 500.0, 1.0]))

@@ -29,11 +29,13 @@ __all__ = [
     "as_str",
     "dump_opencv_yaml",
     "guard_input_error",
+    "dump_json",
     "dump_yaml",
     "load_json",
     "load_yaml",
     "need",
     "read_text",
+    "top_mapping",
     "yaml_float",
 ]
 
@@ -69,6 +71,11 @@ class CameraFile:
         (parameter names held), ``sigma_view_robust``, ``covariance`` (``names`` and
         ``matrix`` of the free parameters), ``noise_sigma``, ``rms_all``, ``warnings``,
         ``model_error``, ``validity`` (where the distortion is invertible).
+    valid_region : tuple of (u, v), optional
+        The outline (pixels, camcal's convention) of the part of the image where the
+        intrinsics are to be trusted, as mrcal's ``valid_intrinsics_region`` holds it; written
+        to mrcal files, from a file or from a calibration whose valid region does not cover
+        the image.
     source : Path, optional
         The file it was read from.
     """
@@ -82,6 +89,7 @@ class CameraFile:
     camcal_version: str | None = None
     date: str | None = None
     calibration: dict | None = None
+    valid_region: tuple[tuple[float, float], ...] | None = None
     source: Path | None = field(default=None, compare=False)
 
 
@@ -170,6 +178,12 @@ def load_json(text: str, source: str) -> dict:
     except ValueError as exc:
         raise FormatError(f"{source}: not valid JSON: {exc}") from None
     return _top_mapping(data, source, "JSON object")
+
+
+def top_mapping(data, source: str, what: str) -> dict:
+    """``data`` when it is a mapping nested no deeper than a camera file's, else a FormatError
+    naming ``source`` (``what``: the expected kind, for the message)."""
+    return _top_mapping(data, source, what)
 
 
 def _top_mapping(data, source: str, what: str) -> dict:
@@ -279,6 +293,38 @@ def dump_yaml(mapping: dict) -> str:
         mapping, Dumper=_dumper(), sort_keys=False, width=1 << 30, allow_unicode=True,
         default_flow_style=False,
     )
+
+
+def dump_json(value, indent: str = "") -> str:
+    """JSON text of plain data with one mapping entry (or mapping in a list) per line and lists
+    of numbers on one line; floats at full precision (``repr``).
+
+    Raises
+    ------
+    FormatError
+        A non-finite number.
+    """
+    import json
+
+    def inline(v) -> bool:
+        return not isinstance(v, dict) and not (isinstance(v, list) and any(
+            isinstance(x, dict) for x in v))
+
+    try:
+        if inline(value):
+            return json.dumps(value, allow_nan=False)
+        inner = indent + "  "
+        if isinstance(value, dict):
+            if not value:
+                return "{}"
+            items = [f"{inner}{json.dumps(str(k))}: {dump_json(v, inner)}" for k, v in
+                     value.items()]
+            return "{\n" + ",\n".join(items) + "\n" + indent + "}"
+        items = [inner + dump_json(v, inner) for v in value]
+        return "[\n" + ",\n".join(items) + "\n" + indent + "]"
+    except ValueError:
+        raise FormatError("cannot write a non-finite value (NaN or inf) to a camera file") \
+            from None
 
 
 def dump_opencv_yaml(mapping: dict) -> str:

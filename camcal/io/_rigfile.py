@@ -23,6 +23,7 @@ __all__ = [
     "as_rectification",
     "make_rig",
     "not_held",
+    "per_camera_paths",
     "pose_from_rectification",
     "pose_or_error",
     "rows",
@@ -175,6 +176,34 @@ def pose_from_rectification(rect: RigRectification) -> Pose:
     # the rotation of a file holds ~1e-16 of non-orthogonality: project it back
     U, _, Vt = np.linalg.svd(R)
     return Pose(U @ Vt, rect.R2.T @ (c2 - c1))
+
+
+def per_camera_paths(names, dest: Path, suffix: str, what: str,
+                     file_suffixes: tuple[str, ...] | None = None) -> dict[str, Path]:
+    """Where a format that keeps one file per camera writes each: ``dest`` with ``{camera}``
+    replaced by the name, else ``<name><suffix>`` in the folder ``dest``.
+
+    Raises
+    ------
+    InputError
+        ``dest`` names one file (ends in one of ``file_suffixes``, by default ``suffix``;
+        ``what`` says why that cannot do), or a camera name is no file name.
+    """
+    text = str(dest)
+    if "{camera}" in text:
+        out = {n: Path(text.replace("{camera}", n)) for n in names}
+    elif dest.suffix.lower() in (file_suffixes or (suffix,)):
+        raise InputError(
+            f"{what}; give a folder (writes "
+            f"{', '.join(n + suffix for n in names)}) or a path with {{camera}} (e.g. "
+            f"{dest.with_name(dest.stem + '_{camera}' + dest.suffix)}), not {dest.name}"
+        )
+    else:
+        out = {n: dest / f"{n}{suffix}" for n in names}
+    for n in names:
+        if "/" in n or n in (".", ".."):
+            raise InputError(f"camera name {n!r} cannot be a file name; rename the camera")
+    return out
 
 
 def rows(a, rows: int, cols: int, name: str, src: str) -> np.ndarray:

@@ -19,12 +19,16 @@ import numpy as np
 from camcal import models
 from camcal._dataclass import dataclass
 from camcal.camera import Camera
-from camcal.errors import FormatError
+from camcal.errors import FormatError, InputError
 
 __all__ = [
     "FORMATS",
     "FormatModel",
     "MODEL_TABLE",
+    "alias_for",
+    "alias_rows",
+    "file_values",
+    "params_from_alias",
     "camcal_model_for",
     "family_members",
     "model_table",
@@ -44,6 +48,10 @@ FORMATS: dict[str, str] = {
     "kalibr": "Kalibr camchain YAML (pinhole-radtan, pinhole-equi, omni-none, eucm-none, ds-none)",
     "colmap": "COLMAP cameras.txt (PINHOLE, OPENCV, FULL_OPENCV, OPENCV_FISHEYE)",
     "ocam": "OCamCalib calib_results.txt (Scaramuzza's polynomial model)",
+    "mrcal": "mrcal .cameramodel (LENSMODEL_PINHOLE, LENSMODEL_OPENCV4/5/8/12, splined)",
+    "basalt": "Basalt calibration.json (pinhole, kb4, ds, eucm, ucm)",
+    "matlab": "MATLAB cameraParameters struct as JSON (K, RadialDistortion, "
+    "TangentialDistortion; 1-based pixels)",
 }
 
 def _family(model: str) -> tuple[str, int]:
@@ -64,12 +72,15 @@ class FormatModel:
     name : str
         The model's name inside that format (``plumb_bob``, ``OPENCV_FISHEYE``...).
     model : str
-        The camcal model it is identical to.
+        The camcal model it is identical to (with ``alias``'s parameters tied or fixed).
+    alias : FormatAlias, optional
+        Set for a name the model declares in ``format_aliases``.
     """
 
     format: str
     name: str
     model: str
+    alias: models.FormatAlias | None = None
 
     @property
     def family(self) -> str:
@@ -81,14 +92,73 @@ class FormatModel:
 
 
 def model_table() -> tuple[FormatModel, ...]:
-    """Every (format, name in the format, camcal model) the registered models declare in their
-    ``formats``. ``native`` and ``json`` hold every registered model under its own name and are
-    not listed."""
+    """Every (format, name in the format, camcal model) the registered models declare
+    (:meth:`camcal.models.Model.format_names`). ``native`` and ``json`` hold every registered
+    model under its own name and are not listed."""
     return tuple(
         FormatModel(fmt, name, m)
         for m in models.names()
-        for fmt, name in models.get(m).formats.items()
+        for fmt, name in models.get(m).format_names().items()
     )
+
+
+def alias_rows(fmt: str) -> list[FormatModel]:
+    """The names ``fmt`` has for registered models with parameters tied or fixed
+    (``Model.format_aliases``): COLMAP's ``SIMPLE_RADIAL``, mrcal's ``LENSMODEL_STEREOGRAPHIC``."""
+    return [
+        FormatModel(fmt, name, m, alias)
+        for m in models.names()
+        for name, alias in models.get(m).format_aliases.get(fmt, {}).items()
+    ]
+
+
+def alias_for(fmt: str, name: str) -> FormatModel | None:
+    """The alias row ``fmt`` calls ``name``, or None."""
+    return next((r for r in alias_rows(fmt) if r.name == name), None)
+
+
+def params_from_alias(row: FormatModel, values) -> np.ndarray:
+    """The parameter vector ``(P,)`` of the values a file lists under an alias row (tied
+    parameters share a value, ``fixed`` ones have theirs, the rest are zero)."""
+    lens = models.get(row.model)
+    p = np.zeros(lens.n_params)
+    for n, v in row.alias.fixed.items():
+        p[lens.param_names.index(n)] = v
+    for entry, v in zip(row.alias.layout, values, strict=True):
+        for n in (entry,) if isinstance(entry, str) else entry:
+            p[lens.param_names.index(n)] = v
+    return p
+
+
+def _alias_holds(row: FormatModel, cam: Camera) -> np.ndarray | None:
+    """The values ``cam`` has under the alias ``row`` when they are exactly it, else None."""
+    if row.model != cam.model:
+        return None
+    values = []
+    for entry in row.alias.layout:
+        names = (entry,) if isinstance(entry, str) else entry
+        vals = {cam[n] for n in names}
+        if len(vals) != 1:
+            return None
+        values.append(vals.pop())
+    return values if np.array_equal(params_from_alias(row, values), cam.params) else None
+
+
+def file_values(cam: Camera, row: FormatModel, dist: np.ndarray) -> np.ndarray:
+    """The values a file of ``row.format`` lists for ``cam`` written as ``row`` (what
+    :func:`fit_to_format` returned): the model's :meth:`~camcal.models.Model.to_format`, or
+    the alias's layout.
+
+    Raises
+    ------
+    InputError
+        From the model's ``to_format``: values the format cannot express.
+    """
+    if row.alias is not None:
+        return np.asarray(_alias_holds(row, cam), dtype=np.float64)
+    lens = models.get(row.model)
+    return np.asarray(lens.to_format(row.format, np.concatenate([cam.params[:5], dist])),
+                      dtype=np.float64)
 
 
 #: The table as the models declare it at import time (:func:`model_table` sees later
@@ -96,9 +166,10 @@ def model_table() -> tuple[FormatModel, ...]:
 MODEL_TABLE: tuple[FormatModel, ...] = model_table()
 
 #: Formats that can store a non-zero skew (K[0, 1]).
-HOLDS_SKEW: frozenset[str] = frozenset({"native", "json", "opencv", "ros", "ocam"})
+HOLDS_SKEW: frozenset[str] = frozenset({"native", "json", "opencv", "ros", "ocam", "matlab"})
 #: Formats that require the image size.
-NEEDS_IMAGE_SIZE: frozenset[str] = frozenset({"opencv", "ros", "kalibr", "colmap", "ocam"})
+NEEDS_IMAGE_SIZE: frozenset[str] = frozenset({"opencv", "ros", "kalibr", "colmap", "ocam",
+                                              "mrcal", "basalt", "matlab"})
 _NATIVE = ("native", "json")
 #: The formats that hold every camcal model (camcal's own YAML and JSON).
 NATIVE_FORMATS = _NATIVE
@@ -117,11 +188,15 @@ def family_members(family: str) -> list[str]:
 def formats_holding(model: str) -> list[str]:
     """Formats that can store every coefficient of ``model`` (always includes ``native``)."""
     out = list(_NATIVE)
-    if model in models.names():
-        fam, n = _family(model)
-        for fmt in FORMATS:
-            if fmt not in out and any(r.family == fam and r.n_dist >= n for r in _rows(fmt)):
-                out.append(fmt)
+    try:
+        lens = models.get(model)
+    except InputError:
+        return out
+    fam, n = _family(model)
+    for fmt in FORMATS:
+        if fmt not in out and (lens.format_name(fmt) is not None or any(
+                r.family == fam and r.n_dist >= n for r in _rows(fmt))):
+            out.append(fmt)
     return out
 
 
@@ -137,6 +212,10 @@ def camcal_model_for(fmt: str, name: str, source: str, field: str = "model") -> 
     for r in _rows(fmt):
         if r.name == name:
             return r.model
+    for m in models.names():
+        configured = type(models.get(m)).from_format_name(fmt, name)
+        if configured is not None:
+            return configured
     valid = ", ".join(r.name for r in _rows(fmt))
     shown = repr(name) if len(repr(name)) <= 40 else repr(name)[:37] + "..."
     raise FormatError(
@@ -185,14 +264,21 @@ def fit_to_format(cam: Camera, fmt: str) -> tuple[FormatModel, np.ndarray]:
             f"cannot write the camera as {fmt}: it has no image_size and {fmt} needs one; "
             "build it with Camera(..., image_size=(width, height))"
         )
+    own = cam.lens.format_name(fmt)
+    if own is not None:
+        return FormatModel(fmt, own, cam.model), cam.dist
     fam, n = _family(cam.model)
     same = sorted((r for r in _rows(fmt) if r.family == fam), key=lambda r: r.n_dist)
     if not same:
-        raise _cannot(cam, fmt, "the format has no such model")
+        for r in alias_rows(fmt):
+            if _alias_holds(r, cam) is not None:
+                return r, cam.dist
+        aliases = [r for r in alias_rows(fmt) if r.model == cam.model]
+        why = "the format has no such model"
+        if aliases:
+            why += " (" + "; ".join(_alias_text(r) for r in aliases) + ")"
+        raise _cannot(cam, fmt, why)
     dist = cam.dist
-    for r in same:
-        if r.model == cam.model:
-            return r, dist.copy()
     needed = _needed(dist)
     for r in same:
         if r.n_dist >= needed:
@@ -205,6 +291,11 @@ def fit_to_format(cam: Camera, fmt: str) -> tuple[FormatModel, np.ndarray]:
     names = cam.param_names[5 + r.n_dist :]
     nz = ", ".join(f"{k} = {v:.6g}" for k, v in zip(names, extra, strict=True) if v != 0.0)
     raise _cannot(cam, fmt, f"its coefficients {nz} are non-zero")
+
+
+def _alias_text(row: FormatModel) -> str:
+    fixed = ", ".join(f"{k} = {v:g}" for k, v in row.alias.fixed.items())
+    return f"its {row.name} is {row.model} with {fixed or 'parameters tied'}"
 
 
 def _needed(dist: np.ndarray) -> int:
@@ -257,8 +348,6 @@ def make_camera(model: str, fx, fy, cx, cy, skew, dist, image_size, source: str)
     ``dist`` may be longer than the model's coefficients when the extra ones are zero (a
     family member read from a longer vector).
     """
-    from camcal.errors import InputError
-
     lens = models.get(model)
     d = np.asarray(dist, dtype=np.float64).reshape(-1)
     if d.size < lens.n_dist or np.any(d[lens.n_dist :] != 0.0):

@@ -12,6 +12,11 @@ The model is kept: a camera is written as the smallest COLMAP model that holds i
 model (``# camcal model of camera 1: opencv5``; COLMAP ignores comments), and a reader takes
 that model when it holds the values, else the smallest camcal model that does (a
 ``FULL_OPENCV`` camera with ``k4 = k5 = k6 = 0`` is ``opencv5``).
+
+COLMAP's names and parameter lists are the models' declarations: ``Model.formats["colmap"]``
+with ``fx, fy, cx, cy`` and the coefficients (``Model.format_layout("colmap")``), and the
+single-focal models read as ``fx = fy`` (``SIMPLE_PINHOLE``, ``SIMPLE_RADIAL``, ``RADIAL``:
+``Model.format_aliases["colmap"]``).
 """
 
 from __future__ import annotations
@@ -25,10 +30,13 @@ from camcal import models
 from camcal.errors import FormatError
 from camcal.io._common import CameraFile, as_size, yaml_float
 from camcal.io._table import (
+    alias_for,
     camcal_model_for,
+    file_values,
     fit_to_format,
     make_camera,
     model_with_hint,
+    params_from_alias,
     smallest_model,
 )
 
@@ -44,15 +52,6 @@ __all__ = [
 #: COLMAP pixel coordinate of the point camcal calls (0, 0): the centre of the top-left pixel.
 PIXEL_CENTER_OFFSET = 0.5
 
-# Parameter count of each model COLMAP writes with fx, fy, cx, cy first.
-_N_PARAMS = {"PINHOLE": 4, "OPENCV": 8, "FULL_OPENCV": 12, "OPENCV_FISHEYE": 8}
-# Models COLMAP has with one focal length; read (not written), as camcal models with fx = fy.
-# name -> (parameter count, camcal model, number of leading radial coefficients)
-_SINGLE_FOCAL = {
-    "SIMPLE_PINHOLE": (3, "pinhole", 0),
-    "SIMPLE_RADIAL": (4, "opencv4", 1),
-    "RADIAL": (5, "opencv4", 2),
-}
 _HINT = re.compile(r"^#\s*camcal model of camera (\d+):\s*(\S+)\s*$")
 
 
@@ -88,10 +87,12 @@ def dumps(cf: CameraFile, camera_id: int = 1) -> str:
     """COLMAP cameras.txt text for ``cf`` (one camera)."""
     cam = cf.camera
     row, dist = fit_to_format(cam, "colmap")
-    fx, fy, cx, cy = cam.params[:4]
-    cx, cy = colmap_from_camcal_pp(cx, cy)
+    values = file_values(cam, row, dist)
+    layout = models.get(row.model).format_layout("colmap")
+    i, j = layout.index("cx"), layout.index("cy")
+    values[i], values[j] = colmap_from_camcal_pp(values[i], values[j])
     w, h = cam.image_size
-    vals = " ".join(yaml_float(v) for v in np.concatenate([[fx, fy, cx, cy], dist]))
+    vals = " ".join(yaml_float(v) for v in values)
     return (
         "# Camera list with one line of data per camera:\n"
         "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
@@ -134,21 +135,25 @@ def loads(text: str, source: str) -> CameraFile:
         _integer(fields[2], "WIDTH", source), _integer(fields[3], "HEIGHT", source), source
     )
     p = _numbers(fields[4:], f"{name} parameters", source)
-    if name in _SINGLE_FOCAL:
-        n, model, n_radial = _SINGLE_FOCAL[name]
+    alias = alias_for("colmap", name)
+    if alias is not None:
+        n = len(alias.alias.layout)
         if p.size != n:
             raise FormatError(f"{source}: {name} takes {n} parameters, got {p.size}")
-        f, cx, cy = p[:3]
-        dist = np.zeros(models.get(model).n_dist)
-        dist[:n_radial] = p[3:]
-        fx = fy = f
+        full = params_from_alias(alias, p)
+        model = alias.model
+        fx, fy, cx, cy = full[:4]
+        dist = full[5:]
     else:
         row_model = camcal_model_for("colmap", name, source, "MODEL")
-        if p.size != _N_PARAMS[name]:
-            raise FormatError(f"{source}: {name} takes {_N_PARAMS[name]} parameters, got {p.size}")
-        fx, fy, cx, cy = p[:4]
-        hinted = model_with_hint(hints.get(fields[0]), row_model, p[4:])
-        model, dist = hinted or smallest_model("colmap", row_model, p[4:])
+        lens = models.get(row_model)
+        n = len(lens.format_layout("colmap"))
+        if p.size != n:
+            raise FormatError(f"{source}: {name} takes {n} parameters, got {p.size}")
+        full = lens.from_format("colmap", p)
+        fx, fy, cx, cy = full[:4]
+        hinted = model_with_hint(hints.get(fields[0]), row_model, full[5:])
+        model, dist = hinted or smallest_model("colmap", row_model, full[5:])
     cx, cy = colmap_from_camcal_pp(cx, cy, inverse=True)
     return CameraFile(
         camera=make_camera(model, fx, fy, cx, cy, 0.0, dist, size, source), format="colmap"

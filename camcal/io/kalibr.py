@@ -5,14 +5,13 @@ through PyYAML.
 
 Nothing here knows a camcal model by name: a model declares its Kalibr name in
 ``Model.formats["kalibr"]`` as Kalibr's command line spells it, ``<camera_model>-<distortion>``
-(``pinhole-radtan``, ``pinhole-equi``, ``omni-none``, ``eucm-none``, ``ds-none``). A model whose
-parameters Kalibr lays out otherwise declares it with ``to_format("kalibr", params)`` /
-``from_format("kalibr", values)``, the values being ``intrinsics`` followed by
-``distortion_coeffs`` (Kalibr's ``omni`` ``[xi, fu, fv, pu, pv]`` for ``ucm``); without them the
-model's coefficient vector is Kalibr's: the projection parameters Kalibr lists before
-``fu, fv, pu, pv`` in ``intrinsics``, then the ``distortion_coeffs`` (four for ``radtan`` and
-``equidistant``, one for ``fov``, none for ``none``). ``intrinsics`` are in OpenCV's pixel
-convention, without skew.
+(``pinhole-radtan``, ``pinhole-equi``, ``omni-none``, ``eucm-none``, ``ds-none``), and the values
+Kalibr lists for it - ``intrinsics`` followed by ``distortion_coeffs`` (four for ``radtan`` and
+``equidistant``, one for ``fov``, none for ``none``) - through ``Model.to_format("kalibr",
+params)`` / ``Model.from_format("kalibr", values)``: ``fu, fv, pu, pv`` and the coefficients by
+default, an order the model declares in ``format_layouts["kalibr"]`` (``ds``: ``xi, alpha``
+first), or a conversion (Kalibr's ``omni`` ``[xi, fu, fv, pu, pv]`` for ``ucm``).
+``intrinsics`` are in OpenCV's pixel convention, without skew.
 """
 
 from __future__ import annotations
@@ -43,6 +42,7 @@ from camcal.io._rigfile import (
 )
 from camcal.io._table import (
     camcal_model_for,
+    file_values,
     fit_to_format,
     formats_holding,
     make_camera,
@@ -71,23 +71,10 @@ def _split(name: str) -> tuple[str, str]:
     return cm, dm or "none"
 
 
-def _n_projection(model: str, dm: str) -> int:
-    """How many of the model's coefficients Kalibr lists in ``intrinsics`` (before fu)."""
-    n = models.get(model).n_dist - _N_DIST.get(dm, 0)
-    if n < 0:
-        raise FormatError(f"model {model} cannot be written as Kalibr's {dm}: too few coefficients")
-    return n
-
-
-def _kalibr_vector(cam, row, dist: np.ndarray, dm: str) -> np.ndarray:
+def _kalibr_vector(cam, row, dist: np.ndarray) -> np.ndarray:
     """``intrinsics + distortion_coeffs`` of ``cam`` as the format's model ``row``."""
-    lens = models.get(row.model)
-    own = getattr(lens, "to_format", None)
-    if own is None:
-        k = _n_projection(row.model, dm)
-        return np.concatenate([dist[:k], cam.params[:4], dist[k:]])
     try:
-        return np.asarray(own("kalibr", np.concatenate([cam.params[:5], dist])), dtype=float)
+        return file_values(cam, row, dist)
     except InputError as exc:
         others = ", ".join(f for f in formats_holding(cam.model) if f != "kalibr")
         err = FormatError(f"cannot write this {cam.model!r} camera as kalibr: {exc}; formats "
@@ -100,7 +87,7 @@ def camera_to_mapping(cam, topic: str) -> dict:
     """One camera of a camchain (without ``T_cn_cnm1`` and ``cam_overlaps``)."""
     row, dist = fit_to_format(cam, "kalibr")
     cm, dm = _split(row.name)
-    vec = _kalibr_vector(cam, row, dist, dm)
+    vec = _kalibr_vector(cam, row, dist)
     n = _N_DIST.get(dm, 0)
     w, h = cam.image_size
     return {
@@ -146,26 +133,22 @@ def camera_from_mapping(c, source: str, key: str = "cam0", hint: str | None = No
     dm = _DIST_ALIASES.get(dm, dm)
     model = camcal_model_for("kalibr", f"{cm}-{dm}", source,
                              f"{w}camera_model + {w}distortion_model")
-    own = getattr(models.get(model), "from_format", None)
-    k = None if own is not None else _n_projection(model, dm)
-    intr = as_float(need(c, "intrinsics", source, w), w + "intrinsics", source,
-                    None if k is None else k + 4)
+    intr = as_float(need(c, "intrinsics", source, w), w + "intrinsics", source)
     dist = as_float(need(c, "distortion_coeffs", source, w), w + "distortion_coeffs", source,
-                    _N_DIST.get(dm, None if k is None else models.get(model).n_dist - k))
+                    _N_DIST.get(dm, 0))
     res = need(c, "resolution", source, w)
     if not isinstance(res, list) or len(res) != 2:
         raise FormatError(f"{source}: {w}resolution must be [width, height], got {res!r}")
     size = as_size(res[0], res[1], source, w + "resolution")
-    if own is not None:
-        try:
-            p = np.asarray(own("kalibr", np.concatenate([intr, dist])), dtype=np.float64)
-        except (InputError, ValueError) as exc:
-            raise FormatError(f"{source}: {key}: {exc}") from None
-        return make_camera(model, *p[:5], p[5:], size, source)
-    fx, fy, cx, cy = intr[k:]
-    coeffs = np.concatenate([intr[:k], dist])
+    try:
+        # the model checks the count (its message lists what Kalibr's intrinsics hold)
+        p = np.asarray(models.get(model).from_format("kalibr", np.concatenate([intr, dist])),
+                       dtype=np.float64)
+    except (InputError, ValueError) as exc:
+        raise FormatError(f"{source}: {w}intrinsics: {exc}") from None
+    coeffs = p[5:]
     model, coeffs = model_with_hint(hint, model, coeffs) or (model, coeffs)
-    return make_camera(model, fx, fy, cx, cy, 0.0, coeffs, size, source)
+    return make_camera(model, *p[:5], coeffs, size, source)
 
 
 def from_mapping(d: dict, source: str, text: str = "") -> CameraFile:

@@ -3,8 +3,10 @@
 Keys: ``image_width``, ``image_height``, ``camera_matrix`` (3x3 ``!!opencv-matrix``),
 ``distortion_coefficients`` (1xN, OpenCV order), plus ``avg_reprojection_error`` and
 ``nr_of_frames`` when known. camcal adds ``distortion_model`` (the camcal model name) so a fisheye
-camera is not mistaken for ``opencv4``; a file without it is read by the length of the
-distortion vector (4, 5, 8, 12, 14: OpenCV's own convention; 0 is a pinhole).
+camera is not mistaken for ``opencv4``; a file without it holds ``cv::calibrateCamera``'s
+``distCoeffs``, which OpenCV's calib3d defines by its elements (4, 5, 8, 12 or 14; 0 is a
+pinhole): it is read as the model of the calib3d API (``Model.opencv_api``) with those
+coefficients, and a file with ``fisheye_model`` set as the model of OpenCV's fisheye API.
 ``cv2.FileStorage(path, cv2.FILE_STORAGE_READ)`` reads what this writes.
 """
 
@@ -35,16 +37,24 @@ from camcal.io._rigfile import (
     not_held,
     pose_or_error,
 )
-from camcal.io._table import camcal_model_for, family_members, fit_to_format, make_camera
+from camcal.io._table import camcal_model_for, fit_to_format, make_camera
 from camcal.rig import Rig
 
 __all__ = ["dumps", "from_mapping", "read_matrix", "sniff"]
 
 
-def _by_length() -> dict[int, str]:
-    """OpenCV's own convention for files without a model name: the vector's length names the
-    member of the OpenCV family (4, 5, 8, 12, 14; 0 is a pinhole)."""
-    return {models.get(m).n_dist: m for m in family_members("opencv")}
+def _api_models(api: str) -> list[str]:
+    """Registered models whose coefficients OpenCV's ``api`` takes (``Model.opencv_api``),
+    fewest coefficients first."""
+    out = [m for m in models.names() if models.get(m).opencv_api == api]
+    return sorted(out, key=lambda m: models.get(m).n_dist)
+
+
+def _calib3d_vectors() -> dict[int, str]:
+    """OpenCV calib3d's own definition of a ``distCoeffs`` vector without a model name: its
+    elements are the coefficients of the calib3d model that has exactly those (4, 5, 8, 12,
+    14; none is a pinhole)."""
+    return {models.get(m).n_dist: m for m in _api_models("calib3d")}
 
 
 def dumps(cf: CameraFile) -> str:
@@ -104,14 +114,15 @@ def model_for(name, dist: np.ndarray, source: str, key: str) -> str:
     """The camcal model of a distortion vector: by the file's model name, else by its length
     (OpenCV's convention)."""
     if name is None:
-        by_length = _by_length()
-        if dist.size not in by_length:
+        vectors = _calib3d_vectors()
+        if dist.size not in vectors:
+            fisheye = ", ".join(models.get(m).formats["opencv"] for m in _api_models("fisheye"))
             raise FormatError(
                 f"{source}: {key} has {dist.size} coefficients; OpenCV uses "
-                f"{', '.join(str(n) for n in sorted(by_length) if n)} "
-                "(add distortion_model: fisheye for a fisheye camera)"
+                f"{', '.join(str(n) for n in sorted(vectors) if n)} "
+                f"(add distortion_model: {fisheye} for a fisheye camera)"
             )
-        return by_length[dist.size]
+        return vectors[dist.size]
     field = "distortion_model" + key[1:] if key.startswith("D") else "distortion_model"
     return camcal_model_for("opencv", as_str(name, field, source), source, field)
 
@@ -122,7 +133,8 @@ def from_mapping(d: dict, source: str) -> CameraFile:
     dist = read_matrix(d, "distortion_coefficients", source).reshape(-1)
     name = d.get("distortion_model")
     if name is None and d.get("fisheye_model"):
-        name = "fisheye"
+        # some tools mark cv::fisheye's D with a flag instead of a model name
+        name = next(models.get(m).formats["opencv"] for m in _api_models("fisheye"))
     model = model_for(name, dist, source, "distortion_coefficients")
     check_k(K, "camera_matrix", source)
     size = as_size(need(d, "image_width", source), need(d, "image_height", source), source)
@@ -147,8 +159,9 @@ def sniff(text: str, d: dict) -> bool:
 
 
 def standard_models() -> set[str]:
-    """OpenCV's standard model, which its stereo functions and file assume (by vector length)."""
-    return set(family_members("opencv"))
+    """OpenCV's standard model (its calib3d API), which its stereo functions and file assume
+    (``D1``, ``D2`` as calib3d defines a ``distCoeffs`` vector)."""
+    return set(_api_models("calib3d"))
 
 
 def essential_fundamental(rig: Rig, a: str, b: str):

@@ -35,6 +35,7 @@ from camcal.io._rigfile import (
     RigRectification,
     make_rig,
     not_held,
+    per_camera_paths,
     pose_from_rectification,
     why_not,
 )
@@ -165,21 +166,8 @@ def pair_files(rf: RigFile, rectify, dest: Path) -> dict[Path, str]:
 
 
 def _ros_paths(names: Sequence[str], dest: Path) -> dict[str, Path]:
-    text = str(dest)
-    if "{camera}" in text:
-        out = {n: Path(text.replace("{camera}", n)) for n in names}
-    elif dest.suffix.lower() in (".yaml", ".yml"):
-        raise InputError(
-            f"ROS keeps one camera_info file per camera; give a folder (writes "
-            f"{', '.join(n + '.yaml' for n in names)}) or a path with {{camera}} (e.g. "
-            f"{dest.with_name(dest.stem + '_{camera}' + dest.suffix)}), not {dest.name}"
-        )
-    else:
-        out = {n: dest / f"{n}.yaml" for n in names}
-    for n in names:
-        if "/" in n or n in (".", ".."):
-            raise InputError(f"camera name {n!r} cannot be a file name; rename the camera")
-    return out
+    return per_camera_paths(names, dest, ".yaml", "ROS keeps one camera_info file per camera",
+                            (".yaml", ".yml"))
 
 
 def pair_from_mappings(maps: list[tuple[dict, str, Path]]) -> RigFile:

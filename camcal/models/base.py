@@ -11,7 +11,8 @@ model's distortion coefficients ``dist_names`` in OpenCV order (see ``docs/conve
 
 from __future__ import annotations
 
-from typing import ClassVar
+from collections.abc import Mapping
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -19,8 +20,8 @@ from camcal.errors import InputError
 from camcal.models._solve import newton_2d
 
 __all__ = [
-    "CORE_GROUPS", "CORE_NAMES", "INITIALISATIONS", "Model", "PerspectiveModel", "register", "get",
-    "names",
+    "CORE_GROUPS", "CORE_NAMES", "FILE_CORE", "FormatAlias", "INITIALISATIONS", "Model",
+    "OPENCV_APIS", "PerspectiveModel", "register", "get", "names",
 ]
 
 CORE_NAMES: tuple[str, ...] = ("fx", "fy", "cx", "cy", "skew")
@@ -42,6 +43,59 @@ CORE_GROUPS: dict[str, tuple[str, ...]] = {
 #: targets only.
 INITIALISATIONS: tuple[str, ...] = ("perspective", "rays")
 
+#: The intrinsic core as most file formats list it: no skew (a format that holds skew writes
+#: the matrix ``K``).
+FILE_CORE: tuple[str, ...] = ("fx", "fy", "cx", "cy")
+
+#: OpenCV's APIs a model's coefficients belong to (``Model.opencv_api``): ``"calib3d"`` -
+#: ``cv::projectPoints``' ``distCoeffs`` (4, 5, 8, 12 or 14 of them; a shorter vector is the
+#: longer one with the rest zero), ``"fisheye"`` - ``cv::fisheye``'s ``D``.
+OPENCV_APIS: tuple[str, ...] = ("calib3d", "fisheye")
+
+
+class FormatAlias(NamedTuple):
+    """Another name a file format has for a model with some parameters tied or fixed (COLMAP's
+    ``SIMPLE_RADIAL`` is ``opencv4`` with ``fx = fy`` and only ``k1``): ``Model.format_aliases``.
+
+    A reader takes it; a writer uses it only for a camera that no other name of the format
+    holds and whose parameters are exactly what the alias implies.
+
+    Attributes
+    ----------
+    layout : tuple
+        The file's values in order: each a parameter name, or a tuple of names that one value
+        sets (``("fx", "fy")``: a single focal length).
+    fixed : mapping of str to float
+        Values of parameters the file does not list; every other parameter is zero.
+    """
+
+    layout: tuple
+    fixed: Mapping[str, float] = {}
+
+    def names(self) -> tuple[str, ...]:
+        """Every parameter the layout sets, in order."""
+        return tuple(n for e in self.layout for n in ((e,) if isinstance(e, str) else e))
+
+def _check_format_facts(cls, all_names: tuple[str, ...]) -> None:
+    """The format facts of a model class name its own parameters (a typo fails at import)."""
+    if cls.opencv_api is not None and cls.opencv_api not in OPENCV_APIS:
+        raise RuntimeError(f"{cls.__name__}.opencv_api must be one of {OPENCV_APIS} or None")
+    for fmt, layout in cls.format_layouts.items():
+        want = sorted(n for n in all_names if n != "skew")
+        if sorted(layout) != want:
+            raise RuntimeError(
+                f"{cls.__name__}.format_layouts[{fmt!r}] must list each of {want} once"
+            )
+    for fmt, aliases in cls.format_aliases.items():
+        for name, alias in aliases.items():
+            named = list(alias.names()) + list(alias.fixed)
+            if len(set(named)) != len(named) or any(n not in all_names for n in named):
+                raise RuntimeError(
+                    f"{cls.__name__}.format_aliases[{fmt!r}][{name!r}] must name parameters "
+                    f"of the model, each once"
+                )
+
+
 _REGISTRY: dict[str, Model] = {}
 
 
@@ -59,7 +113,18 @@ class Model:
       another (``pinhole`` and ``opencv4 .. opencv14``), so a camera of one is exactly a camera
       of a longer one with the extra coefficients zero (file formats rely on it);
     - ``formats``: file format -> the name this model has in that format (``{"ros":
-      "plumb_bob"}``); read by :mod:`camcal.io`;
+      "plumb_bob"}``); read by :mod:`camcal.io` through :meth:`format_names` (which a model
+      whose name carries its configuration overrides, with :meth:`from_format_name` the
+      other way);
+    - ``format_layouts``: file format -> the parameters a file of that format lists for the
+      model, in the file's order, where it is not ``(fx, fy, cx, cy, *dist_names)``
+      (:meth:`format_layout`; Kalibr's ``ds`` lists ``xi, alpha`` first); a layout that is a
+      conversion rather than an order is :meth:`to_format` / :meth:`from_format` overridden
+      (Kalibr's ``omni`` for ``ucm``);
+    - ``format_aliases``: file format -> other names it has for the model with parameters
+      tied or fixed (:class:`FormatAlias`);
+    - ``opencv_api``: which of OpenCV's APIs (:data:`OPENCV_APIS`) takes the model's
+      coefficients, or None;
     - ``initialisation``: one of :data:`INITIALISATIONS`;
     - ``linear_radial``: the two coefficients of ``x_d = x (1 + k1 r^2 + k2 r^4)`` that Zhang's
       linear least squares (Zhang 2000, section 3.3) can seed, or ``()``;
@@ -83,6 +148,9 @@ class Model:
     example: ClassVar[tuple[float, ...]] = ()
     family: ClassVar[str] = ""
     formats: ClassVar[dict[str, str]] = {}
+    format_layouts: ClassVar[dict[str, tuple[str, ...]]] = {}
+    format_aliases: ClassVar[dict[str, dict[str, FormatAlias]]] = {}
+    opencv_api: ClassVar[str | None] = None
     initialisation: ClassVar[str] = "perspective"
     linear_radial: ClassVar[tuple[str, ...]] = ()
     start_free: ClassVar[tuple[str, ...] | None] = None
@@ -112,6 +180,7 @@ class Model:
             raise RuntimeError(f"{cls.__name__}.start_free must name distortion coefficients")
         if cls.name and len(cls.example) != len(CORE_NAMES) + len(cls.dist_names):
             raise RuntimeError(f"{cls.__name__}.example must hold all {cls.__name__} parameters")
+        _check_format_facts(cls, all_names)
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -146,6 +215,62 @@ class Model:
         are the equidistant model); a model of another shape overrides it.
         """
         return self.default_dist()
+
+    # --- file formats (read by camcal.io) -------------------------------------------------
+    def format_names(self) -> dict[str, str]:
+        """File format -> this model's name in it: :attr:`formats`. A model whose name carries
+        its configuration (a spline's order and knots) overrides this to derive the names
+        from it."""
+        return dict(self.formats)
+
+    def format_name(self, fmt: str) -> str | None:
+        """This model's name in file format ``fmt``, or None when the format has none."""
+        return self.format_names().get(fmt)
+
+    @classmethod
+    def from_format_name(cls, fmt: str, name: str) -> str | None:
+        """The camcal model name of a configured model of this class that format ``fmt``
+        calls ``name`` (mrcal's ``LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_...``), or None.
+
+        Only a class whose format names carry a configuration overrides it; names listed in
+        :attr:`formats` are found without it."""
+        return None
+
+    def format_layout(self, fmt: str) -> tuple[str, ...]:
+        """The parameters a file of format ``fmt`` lists for this model, in the file's order:
+        :attr:`format_layouts` for ``fmt``, else ``(fx, fy, cx, cy, *dist_names)``."""
+        return self.format_layouts.get(fmt, FILE_CORE + tuple(self.dist_names))
+
+    def to_format(self, fmt: str, params) -> np.ndarray:
+        """The values a file of format ``fmt`` lists for the parameter vector ``params``
+        ``(P,)``, in :meth:`format_layout` order (skew is not among them).
+
+        A model whose format stores other quantities than its parameters (Kalibr's ``omni``
+        for ``ucm``) overrides it and :meth:`from_format`; either raises InputError for
+        parameters the format cannot express."""
+        p = np.asarray(params, dtype=np.float64).reshape(-1)
+        return np.array([p[self.param_names.index(n)] for n in self.format_layout(fmt)])
+
+    def from_format(self, fmt: str, values) -> np.ndarray:
+        """The parameter vector ``(P,)`` (skew 0) of the values a file of format ``fmt`` lists,
+        the inverse of :meth:`to_format`.
+
+        Raises
+        ------
+        InputError
+            Not as many values as the layout has; the message lists the layout.
+        """
+        layout = self.format_layout(fmt)
+        v = np.asarray(values, dtype=np.float64).reshape(-1)
+        if v.size != len(layout):
+            raise InputError(
+                f"{fmt} lists {len(layout)} values for {self.name} ({', '.join(layout)}); "
+                f"got {v.size}"
+            )
+        p = np.zeros(self.n_params)
+        for n, x in zip(layout, v, strict=True):
+            p[self.param_names.index(n)] = x
+        return p
 
     def project(self, p_cam: np.ndarray, dist: np.ndarray, jacobian: bool = False):
         """Camera-frame points to distorted normalised coordinates.

@@ -21,7 +21,6 @@ from __future__ import annotations
 import numpy as np
 
 from camcal.models.base import Model, register
-from camcal.models.eucm import _reorder_from, _reorder_to
 from camcal.models.ucm import _w, equidistant_fit
 
 __all__ = ["DoubleSphere"]
@@ -44,12 +43,13 @@ class DoubleSphere(Model):
     # 150 degrees
     example = (190.0, 189.0, 321.3, 238.7, 0.2, 0.2, 0.55)
     family = "ds"
-    formats = {"kalibr": "ds-none"}
+    formats = {"kalibr": "ds-none", "basalt": "ds"}
     initialisation = "rays"
     start_free = ()
     bounds = {"xi": (-1.0, 1.0), "alpha": (0.0, 1.0)}
     #: Kalibr's intrinsics order.
     kalibr_order = ("xi", "alpha", "fx", "fy", "cx", "cy")
+    format_layouts = {"kalibr": kalibr_order}
 
     def default_dist(self) -> np.ndarray:
         """``xi = 0, alpha = 0``: the pinhole camera."""
@@ -135,13 +135,4 @@ class DoubleSphere(Model):
         rays /= np.linalg.norm(np.where(ok[..., None], rays, 1.0), axis=-1, keepdims=True)
         rays[~ok] = np.nan
         return rays, ok
-
-    # --- file formats ------------------------------------------------------------------
-    def to_format(self, fmt: str, params) -> np.ndarray:
-        """Kalibr ``ds`` intrinsics ``[xi, alpha, fu, fv, pu, pv]``."""
-        return _reorder_to(self, fmt, params)
-
-    def from_format(self, fmt: str, values) -> np.ndarray:
-        """Inverse of :meth:`to_format` (skew 0)."""
-        return _reorder_from(self, fmt, values)
 

@@ -20,9 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from camcal.errors import InputError
 from camcal.models.base import Model, register
-from camcal.models.ucm import _only_kalibr, _w, equidistant_fit, unified_project, unified_unproject
+from camcal.models.ucm import _w, equidistant_fit, unified_project, unified_unproject
 
 __all__ = ["ExtendedUnifiedCamera"]
 
@@ -43,12 +42,13 @@ class ExtendedUnifiedCamera(Model):
     # 148 degrees
     example = (200.0, 199.0, 321.3, 238.7, 0.2, 0.55, 1.3)
     family = "eucm"
-    formats = {"kalibr": "eucm-none"}
+    formats = {"kalibr": "eucm-none", "basalt": "eucm"}
     initialisation = "rays"
     start_free = ()
     bounds = {"alpha": (0.0, 1.0), "beta": (BETA_MIN, np.inf)}
     #: Kalibr's intrinsics order.
     kalibr_order = ("alpha", "beta", "fx", "fy", "cx", "cy")
+    format_layouts = {"kalibr": kalibr_order}
 
     def default_dist(self) -> np.ndarray:
         """``alpha = 0, beta = 1``: the pinhole camera."""
@@ -73,32 +73,3 @@ class ExtendedUnifiedCamera(Model):
         """Closed form (:func:`camcal.models.ucm.unified_unproject`)."""
         dist = self.check_dist(dist)
         return unified_unproject(m, float(dist[0]), float(dist[1]))
-
-    # --- file formats ------------------------------------------------------------------
-    def to_format(self, fmt: str, params) -> np.ndarray:
-        """Kalibr ``eucm`` intrinsics ``[alpha, beta, fu, fv, pu, pv]``."""
-        return _reorder_to(self, fmt, params)
-
-    def from_format(self, fmt: str, values) -> np.ndarray:
-        """Inverse of :meth:`to_format` (skew 0)."""
-        return _reorder_from(self, fmt, values)
-
-
-def _reorder_to(lens: Model, fmt: str, params) -> np.ndarray:
-    _only_kalibr(lens, fmt)
-    p = np.asarray(params, dtype=np.float64).reshape(-1)
-    return np.array([p[lens.param_names.index(n)] for n in lens.kalibr_order])
-
-
-def _reorder_from(lens: Model, fmt: str, values) -> np.ndarray:
-    _only_kalibr(lens, fmt)
-    v = np.asarray(values, dtype=np.float64).reshape(-1)
-    if v.size != len(lens.kalibr_order):
-        raise InputError(
-            f"Kalibr {lens.formats['kalibr']} intrinsics are [{', '.join(lens.kalibr_order)}]; "
-            f"got {v.size} values"
-        )
-    p = np.zeros(lens.n_params)
-    for n, x in zip(lens.kalibr_order, v, strict=True):
-        p[lens.param_names.index(n)] = x
-    return p

@@ -50,7 +50,8 @@ class Fisheye(Model):
     example = (190.0, 189.0, 321.3, 238.7, 0.2, 0.03, -0.006, 0.0008, -0.0001)
     family = "fisheye"
     formats = {"opencv": "fisheye", "ros": "equidistant", "kalibr": "pinhole-equi",
-               "colmap": "OPENCV_FISHEYE"}
+               "colmap": "OPENCV_FISHEYE", "basalt": "kb4"}
+    opencv_api = "fisheye"
     initialisation = "rays"
     start_free = ()  # the equidistant core first, then k1..k4
 

@@ -27,7 +27,7 @@ from typing import ClassVar
 import numpy as np
 
 from camcal.models._solve import smallest_positive_root
-from camcal.models.base import PerspectiveModel, register
+from camcal.models.base import FILE_CORE, FormatAlias, PerspectiveModel, register
 
 __all__ = ["OpenCVModel", "tilt_matrix"]
 
@@ -281,11 +281,23 @@ _EXAMPLE_FULL = (
 
 
 # Names of the members of the family in other file formats (each format's model holding exactly
-# these coefficients); ``opencv`` FileStorage uses camcal's own names.
+# these coefficients); ``opencv`` FileStorage uses camcal's own names. MATLAB's
+# cameraParameters has two or three radial coefficients and the tangential pair, named here by
+# its NumRadialDistortionCoefficients.
 _FORMAT_NAMES: dict[int, dict[str, str]] = {
-    4: {"kalibr": "pinhole-radtan", "colmap": "OPENCV"},
-    5: {"ros": "plumb_bob"},
-    8: {"ros": "rational_polynomial", "colmap": "FULL_OPENCV"},
+    4: {"kalibr": "pinhole-radtan", "colmap": "OPENCV", "mrcal": "LENSMODEL_OPENCV4",
+        "matlab": "NumRadialDistortionCoefficients=2"},
+    5: {"ros": "plumb_bob", "mrcal": "LENSMODEL_OPENCV5",
+        "matlab": "NumRadialDistortionCoefficients=3"},
+    8: {"ros": "rational_polynomial", "colmap": "FULL_OPENCV", "mrcal": "LENSMODEL_OPENCV8"},
+    12: {"mrcal": "LENSMODEL_OPENCV12"},
+}
+# COLMAP's single-focal models with leading radial terms only (read as fx = fy, the rest 0).
+_FORMAT_ALIASES: dict[int, dict[str, dict[str, FormatAlias]]] = {
+    4: {"colmap": {
+        "SIMPLE_RADIAL": FormatAlias((("fx", "fy"),) + FILE_CORE[2:] + ("k1",)),
+        "RADIAL": FormatAlias((("fx", "fy"),) + FILE_CORE[2:] + ("k1", "k2")),
+    }},
 }
 
 
@@ -309,6 +321,8 @@ def _declare(n: int, description: str) -> type[OpenCVModel]:
             "example": example,
             "family": "opencv",
             "formats": {"opencv": f"opencv{n}", **_FORMAT_NAMES.get(n, {})},
+            "format_aliases": _FORMAT_ALIASES.get(n, {}),
+            "opencv_api": "calib3d",
             "linear_radial": ("k1", "k2"),
             # many coefficients: a radial start (core + k1, k2) before the full model
             "start_free": ("k1", "k2") if n > 5 else None,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from camcal.models.base import PerspectiveModel, register
+from camcal.models.base import FILE_CORE, FormatAlias, PerspectiveModel, register
 
 
 @register
@@ -18,7 +18,11 @@ class Pinhole(PerspectiveModel):
     example = (520.0, 515.0, 321.3, 238.7, 0.4)
     # the empty member of the OpenCV family: an opencv camera with every coefficient zero
     family = "opencv"
-    formats = {"opencv": "pinhole", "colmap": "PINHOLE"}
+    formats = {"opencv": "pinhole", "colmap": "PINHOLE", "mrcal": "LENSMODEL_PINHOLE",
+               "basalt": "pinhole"}
+    # COLMAP's single-focal pinhole, read as fx = fy
+    format_aliases = {"colmap": {"SIMPLE_PINHOLE": FormatAlias((("fx", "fy"),) + FILE_CORE[2:])}}
+    opencv_api = "calib3d"
 
     def _distort_xy(self, x, y, dist, jacobian):
         if not jacobian:

@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from camcal.errors import InputError
-from camcal.models.base import Model, register
+from camcal.models.base import FILE_CORE, FormatAlias, Model, register
 
 __all__ = [
     "UnifiedCamera",
@@ -233,7 +233,9 @@ class UnifiedCamera(Model):
     # the domain ends at 152 degrees, the unprojection at |m| = 4.08
     example = (160.0, 159.0, 321.3, 238.7, 0.2, 0.53)
     family = "ucm"
-    formats = {"kalibr": "omni-none"}
+    formats = {"kalibr": "omni-none", "basalt": "ucm"}
+    # alpha = 1/2 is the stereographic projection |m| = 2 tan(theta / 2), mrcal's
+    format_aliases = {"mrcal": {"LENSMODEL_STEREOGRAPHIC": FormatAlias(FILE_CORE, {"alpha": 0.5})}}
     initialisation = "rays"
     start_free = ()  # the core first, from the equidistant fit of alpha; then alpha
     bounds = {"alpha": (0.0, 1.0)}
@@ -264,17 +266,15 @@ class UnifiedCamera(Model):
 
     # --- file formats ------------------------------------------------------------------
     def to_format(self, fmt: str, params) -> np.ndarray:
-        """The parameters as format ``fmt`` orders them: Kalibr ``omni`` ``[xi, fu, fv, pu,
-        pv]`` (:func:`to_omni`)."""
-        _only_kalibr(self, fmt)
-        return to_omni(params)
+        """The values format ``fmt`` lists: Kalibr's ``omni`` ``[xi, fu, fv, pu, pv]``
+        (:func:`to_omni`); other formats list the parameters themselves (Basalt's ``ucm`` is
+        this ``alpha`` form)."""
+        if fmt == "kalibr":
+            return to_omni(params)
+        return super().to_format(fmt, params)
 
     def from_format(self, fmt: str, values) -> np.ndarray:
-        """Inverse of :meth:`to_format` (:func:`from_omni`)."""
-        _only_kalibr(self, fmt)
-        return from_omni(values)
-
-
-def _only_kalibr(lens: Model, fmt: str) -> None:
-    if fmt != "kalibr":
-        raise InputError(f"model {lens.name!r} has no parameter layout for format {fmt!r}")
+        """Inverse of :meth:`to_format` (:func:`from_omni` for Kalibr)."""
+        if fmt == "kalibr":
+            return from_omni(values)
+        return super().from_format(fmt, values)
