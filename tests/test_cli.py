@@ -203,8 +203,8 @@ def _bad_cases(demo, images, tmp):
         ),
         (["calibrate", "--corners", corners, "--model", "nosuch", "-o", o], "nosuch", o),
         (["calibrate", "--corners", corners, "--fix", "k9", "-o", o], "k9", o),
-        (["calibrate", "--corners", corners, "-o", o, "--format", "matlab"], "matlab", o),
-        (["convert", cam, "--to", "matlab", "-o", o], "matlab", o),
+        (["calibrate", "--corners", corners, "-o", o, "--format", "cahvor"], "cahvor", o),
+        (["convert", cam, "--to", "cahvor", "-o", o], "cahvor", o),
         (
             ["calibrate", "--corners", corners, "-o", tmp / "no" / "dir" / "c.yaml"],
             "does not exist",

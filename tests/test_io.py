@@ -17,7 +17,7 @@ from camcal.io import colmap
 from camcal.io._table import model_table
 
 TABLE_MODELS = list(models.names())
-FOREIGN = ["opencv", "ros", "kalibr", "colmap", "ocam"]
+FOREIGN = ["opencv", "ros", "kalibr", "colmap", "ocam", "mrcal", "basalt", "matlab"]
 
 
 def make_cam(model: str, skew: float = 0.0, seed: int = 0) -> camcal.Camera:

@@ -455,3 +455,103 @@ def test_camera_files_are_written_without_pyyaml(files, tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "False"
+
+
+# --- mrcal, Basalt, MATLAB (issue 24): the same fuzzing -------------------------------------
+DS = camcal.Camera("ds", params=[190.0, 189.0, 321.3, 238.7, 0.0, 0.2, 0.55],
+                   image_size=(640, 480))
+NEW_FORMATS = ["mrcal", "basalt", "basalt_rig", "matlab"]
+
+
+@pytest.fixture(scope="module")
+def new_files(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("fuzz_new")
+    region = ((12.0, 10.0), (620.0, 11.5), (628.0, 470.0), (9.0, 466.0))
+    rig = camcal.Rig({"a": DS, "b": DS.with_params(DS.params + np.r_[0.5, 0.5, 1, 1, 0, 0.01, 0])},
+                     {"a": camcal.Pose.identity(),
+                      "b": camcal.Pose.from_rvec([0.01, 0.2, -0.03], [-0.1, 0.002, 0.01])})
+    return {
+        "mrcal": io.save_camera(io.CameraFile(CAM5, valid_region=region),
+                                tmp / "cam.cameramodel"),
+        "basalt": io.save_camera(DS, tmp / "calib_basalt.json"),
+        "basalt_rig": rig_io.save_rig(rig, tmp / "calibration.json")[0],
+        "matlab": io.save_camera(CAM5.with_params([*CAM5.params[:4], 0.3, *CAM5.params[5:]]),
+                                 tmp / "cam_matlab.json"),
+    }
+
+
+@pytest.mark.parametrize("fmt", ["basalt", "basalt_rig", "matlab"])
+@SETTINGS
+@given(data=st.data())
+def test_basalt_and_matlab_readers_on_damaged_fields(new_files, tmp_path, fmt, data):
+    exc, path, action = _damaged_json(new_files[fmt], tmp_path, data, io.load_camera_file)
+    if exc is not None and action == "junk":
+        msg = str(exc)
+        assert any(n in msg for n in _field_names(path)) or "image size" in msg or \
+            "one entry per camera" in msg, (path, msg)
+
+
+@SETTINGS
+@given(data=st.data())
+def test_basalt_rig_reader_on_damaged_fields(new_files, tmp_path, data):
+    _damaged_json(new_files["basalt_rig"], tmp_path, data, rig_io.load_rig_file)
+
+
+@SETTINGS
+@given(data=st.data())
+def test_mrcal_reader_on_damaged_fields(new_files, tmp_path, data):
+    from camcal.io import mrcal
+
+    src = new_files["mrcal"]
+    tree = mrcal.parse(src.read_text(), str(src))
+    d, path, action = _mutated_mapping(json.loads(json.dumps(tree)), data.draw, None)
+    bad = tmp_path / "bad.cameramodel"
+    try:
+        bad.write_text(repr(d))  # a Python literal again (NaN and inf are not: refused)
+    except (ValueError, RecursionError):
+        assume(False)
+    exc = _check(bad, io.load_camera_file)
+    if exc is not None and action == "junk":
+        msg = str(exc)
+        assert any(n in msg for n in _field_names(path)) or "image size" in msg or \
+            "not a valid mrcal" in msg, (path, msg)
+    _check(bad, rig_io.load_rig_file)
+
+
+@pytest.mark.parametrize("fmt", NEW_FORMATS)
+@SETTINGS
+@given(data=st.data())
+def test_new_readers_on_truncated_and_garbled_text(new_files, tmp_path, fmt, data):
+    text = new_files[fmt].read_text()
+    kind = data.draw(st.sampled_from(["truncate", "insert", "replace"]))
+    i = data.draw(st.integers(0, len(text)))
+    if kind == "truncate":
+        text = text[:i]
+    else:
+        piece = data.draw(st.sampled_from(
+            ["nan", "NaN", "Infinity", "1e999", "-", ":", "{", "[", "]", "'", '"', "#", "\\",
+             "__import__('os')", "b'x'", "{1, 2}", "1j", "None", "True", "\x00", "1" * 5000,
+             "[" * 100, "(" * 300, "~"]))
+        j = i if kind == "insert" else min(len(text), i + data.draw(st.integers(1, 12)))
+        text = text[:i] + piece + text[j:]
+    bad = tmp_path / new_files[fmt].name
+    bad.write_text(text)
+    _check(bad, io.load_camera_file)
+    _check(bad, rig_io.load_rig_file)
+
+
+@pytest.mark.parametrize("fmt", NEW_FORMATS)
+def test_new_undamaged_files_read_back(new_files, fmt):
+    cam = io.load_camera(new_files[fmt])
+    assert np.all(np.isfinite(cam.params)) and cam.image_size == (640, 480)
+
+
+def test_new_readers_exit_2_on_the_command_line(new_files, tmp_path, capsys):
+    from camcal import cli
+
+    for fmt, good in new_files.items():
+        bad = tmp_path / good.name
+        bad.write_text(good.read_text()[: len(good.read_text()) // 2])
+        assert cli.main(["show", str(bad)]) == 2, fmt
+        err = capsys.readouterr().err.strip()
+        assert str(bad) in err and "\n" not in err and "Traceback" not in err, (fmt, err)

@@ -333,7 +333,7 @@ def test_more_than_two_cameras_in_a_stereo_format(tmp_path):
             save_rig(rig, tmp_path / path, fmt)
         assert "3" in str(e.value) and "formats that hold it: native, json, kalibr" in str(e.value)
     assert sorted(x.name for x in tmp_path.iterdir()) == []
-    assert rig_io.rig_formats_holding(rig) == ["native", "json", "kalibr"]
+    assert rig_io.rig_formats_holding(rig) == ["native", "json", "kalibr", "mrcal"]
 
 
 def test_kalibr_refuses_k3_with_the_formats_that_can(tmp_path):

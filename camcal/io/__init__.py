@@ -1,8 +1,10 @@
-"""Camera files: camcal's native YAML/JSON, OpenCV FileStorage, ROS camera_info, Kalibr
-camchain, COLMAP cameras.txt and OCamCalib's calib_results.txt.
+"""Camera files: camcal's native YAML/JSON, OpenCV FileStorage, ROS camera_info (ROS 1 and
+ROS 2 write the same keys), Kalibr camchain, COLMAP cameras.txt, OCamCalib's calib_results.txt,
+mrcal's .cameramodel, Basalt's calibration.json and MATLAB's cameraParameters struct as JSON.
 
 ``load_camera(path)`` recognises the format from the content; ``save_camera(cam, path)`` picks
-it from the file name (``*.json`` native JSON, ``cameras.txt`` COLMAP, ``calib_results*.txt`` or
+it from the file name (``*.json`` native JSON - Basalt or MATLAB with ``basalt`` or ``matlab`` in
+the name -, ``*.cameramodel`` mrcal, ``cameras.txt`` COLMAP, ``calib_results*.txt`` or
 ``*ocam*.txt`` OCamCalib, names with ``camchain`` Kalibr, ``camera_info`` or ``ros`` ROS,
 ``opencv`` OpenCV, other ``*.yaml`` native; a name that does not tell is an error listing the
 formats) or from ``format=``. One table
@@ -22,9 +24,9 @@ from pathlib import Path
 
 from camcal.camera import Camera
 from camcal.errors import CalibrationError, FormatError, InputError
-from camcal.io import colmap, kalibr, native, ocam, opencv, ros
+from camcal.io import basalt, colmap, kalibr, matlab, mrcal, native, ocam, opencv, ros
 from camcal.io._atomic import STDOUT, atomic_write_bytes, atomic_write_text, is_stdout
-from camcal.io._common import CameraFile, load_yaml, read_text
+from camcal.io._common import CameraFile, load_json, load_yaml, read_text
 from camcal.io._table import (
     FORMATS,
     MODEL_TABLE,
@@ -90,6 +92,9 @@ NAME_HINTS: dict[str, str] = {
     "kalibr": "*camchain*.yaml, *kalibr*.yaml",
     "colmap": "cameras.txt, *colmap*.txt",
     "ocam": "calib_results*.txt, *ocam*.txt",
+    "mrcal": "*.cameramodel",
+    "basalt": "*basalt*.json",
+    "matlab": "*matlab*.json",
 }
 
 
@@ -103,7 +108,9 @@ def format_from_path(path: str | os.PathLike) -> str:
     ``*.json`` is native JSON; ``*.yaml``/``*.yml`` is Kalibr when the name has ``camchain``
     or ``kalibr``, ROS with ``camera_info`` or ``ros``, OpenCV with ``opencv``, else native;
     ``*.txt`` is COLMAP only when named ``cameras.txt`` or with ``colmap``, OCamCalib when named
-    ``calib_results*.txt`` or with ``ocam``; ``"-"`` (standard output) is native.
+    ``calib_results*.txt`` or with ``ocam``; ``*.cameramodel`` is mrcal; a ``*.json`` with
+    ``basalt`` or ``matlab`` in the name is Basalt's or MATLAB's; ``"-"`` (standard output) is
+    native.
 
     Raises
     ------
@@ -117,8 +124,16 @@ def format_from_path(path: str | os.PathLike) -> str:
     name = p.name.lower()
     suffix = p.suffix.lower()
     tokens = set(re.split(r"[^a-z0-9]+", p.stem.lower()))
+    if suffix == mrcal.SUFFIX:
+        return "mrcal"
     if suffix == ".json":
-        return "json"
+        hits = [fmt for fmt in ("basalt", "matlab") if fmt in tokens]
+        if len(hits) > 1:
+            raise InputError(
+                f"the name {p.name!r} fits several camera file formats ({', '.join(hits)}); "
+                f"pass the format explicitly (format= / --format); formats: {_formats_list()}"
+            )
+        return hits[0] if hits else "json"
     if suffix == ".txt":
         hits = [
             fmt
@@ -169,6 +184,7 @@ def _as_camera_file(camera, std, rms, n_views, target) -> CameraFile:
             rms=rms if rms is not None else cf.rms,
             n_views=n_views if n_views is not None else cf.n_views,
             target=target if target is not None else cf.target,
+            valid_region=cf.valid_region,
         )
     if not isinstance(camera, Camera):
         # a calibration result: take what it knows
@@ -186,10 +202,20 @@ def _as_camera_file(camera, std, rms, n_views, target) -> CameraFile:
         if n_views is None and getattr(res, "per_view_rms", None) is not None:
             n_views = len(res.per_view_rms)
         return CameraFile(camera=cam, std=std, rms=rms, n_views=n_views, target=target,
-                          calibration=native.calibration_from_result(res))
+                          calibration=native.calibration_from_result(res),
+                          valid_region=_region_of(res))
     elif std is not None:
         std = native.std_from_result(camera.param_names, std)
     return CameraFile(camera=camera, std=std, rms=rms, n_views=n_views, target=target)
+
+
+def _region_of(res) -> tuple[tuple[float, float], ...] | None:
+    """The outline of a result's valid region when it does not cover the image (what mrcal's
+    ``valid_intrinsics_region`` holds), else None."""
+    v = getattr(res, "validity", None)
+    if not isinstance(v, dict) or v.get("covers_image", True) or not v.get("polygon"):
+        return None
+    return tuple((float(u), float(w)) for u, w in v["polygon"])
 
 
 def dumps_camera(
@@ -206,6 +232,9 @@ def dumps_camera(
         "kalibr": kalibr.dumps,
         "colmap": colmap.dumps,
         "ocam": ocam.dumps,
+        "mrcal": mrcal.dumps,
+        "basalt": basalt.dumps,
+        "matlab": matlab.dumps,
     }[fmt](cf)
 
 
@@ -288,11 +317,23 @@ def parse_guarded(parse, src: str):
 
 def _parse_camera(text: str, src: str, fmt: str | None) -> CameraFile:
     stripped = text.lstrip()
+    if fmt == "mrcal" or (fmt is None and mrcal.sniff(text)):
+        return mrcal.loads(text, src)
     if fmt == "ocam" or (fmt is None and ocam.sniff(text)):
         return ocam.loads(text, src)
     if fmt == "colmap" or (fmt is None and not stripped.startswith("{") and colmap.sniff(text)):
         return colmap.loads(text, src)
+    if fmt == "basalt":
+        return basalt.loads(text, src)
+    if fmt == "matlab":
+        return matlab.loads(text, src)
     if fmt in ("native", "json") or (fmt is None and stripped.startswith("{")):
+        if fmt is None:
+            d = load_json(text, src)
+            for module in (basalt, matlab):
+                if module.sniff(d):
+                    return module.from_mapping(d, src)
+            return native.from_mapping(d, src, "json")
         return native.loads(text, src)
     d = load_yaml(text, src)
     if fmt is None:
@@ -337,7 +378,8 @@ def load_camera(path: str | os.PathLike, format: str | None = None) -> Camera:
 def format_notes(camera, fmt: str, source_format: str | None = None) -> list[str]:
     """What writing ``camera`` as ``fmt`` changes that a user should be told (the command line
     prints these): COLMAP's half-pixel shift of the principal point (when writing COLMAP, or
-    when the camera was read from COLMAP, ``source_format="colmap"``) and a model written
+    when the camera was read from COLMAP, ``source_format="colmap"``), MATLAB's one-pixel
+    shift (its pixels are 1-based) likewise, and a model written
     under another name (an ``opencv5`` camera with ``k3 = 0`` is COLMAP's ``OPENCV``).
 
     Parameters
@@ -367,6 +409,11 @@ def format_notes(camera, fmt: str, source_format: str | None = None) -> list[str
         notes.append(colmap.shift_note(ox, oy, inverse=True))
     if fmt == "colmap" and source_format != "colmap":
         notes.append(colmap.shift_note(cx, cy))
+    if source_format == "matlab" and fmt != "matlab":
+        ox, oy = matlab.matlab_from_camcal_pp(cx, cy)
+        notes.append(matlab.shift_note(ox, oy, inverse=True))
+    if fmt == "matlab" and source_format != "matlab":
+        notes.append(matlab.shift_note(cx, cy))
     if fmt not in ("native", "json"):
         try:
             row, _ = fit_to_format(camera, fmt)

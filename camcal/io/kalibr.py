@@ -133,7 +133,12 @@ def camera_from_mapping(c, source: str, key: str = "cam0", hint: str | None = No
     dm = _DIST_ALIASES.get(dm, dm)
     model = camcal_model_for("kalibr", f"{cm}-{dm}", source,
                              f"{w}camera_model + {w}distortion_model")
+    layout = models.get(model).format_layout("kalibr")
+    k = len(layout) - _N_DIST.get(dm, 0)
     intr = as_float(need(c, "intrinsics", source, w), w + "intrinsics", source)
+    if intr.size != k:
+        raise FormatError(f"{source}: {w}intrinsics must have {k} values "
+                          f"({', '.join(layout[:k])}), got {intr.size}")
     dist = as_float(need(c, "distortion_coeffs", source, w), w + "distortion_coeffs", source,
                     _N_DIST.get(dm, 0))
     res = need(c, "resolution", source, w)
@@ -141,7 +146,6 @@ def camera_from_mapping(c, source: str, key: str = "cam0", hint: str | None = No
         raise FormatError(f"{source}: {w}resolution must be [width, height], got {res!r}")
     size = as_size(res[0], res[1], source, w + "resolution")
     try:
-        # the model checks the count (its message lists what Kalibr's intrinsics hold)
         p = np.asarray(models.get(model).from_format("kalibr", np.concatenate([intr, dist])),
                        dtype=np.float64)
     except (InputError, ValueError) as exc:

@@ -26,6 +26,14 @@ Formats (``save_rig(rig, path, format)``; :func:`load_rig` recognises them from 
     Kalibr camchain: ``cam0`` .. ``camN``, each with ``T_cn_cnm1`` (its pose relative to the
     previous camera, 4x4) and ``cam_overlaps``; camera names travel in ``rostopic``
     (``/left/image_raw``).
+``mrcal``
+    One mrcal ``.cameramodel`` per camera (a folder gets ``<name>.cameramodel``; or a path with
+    ``{camera}`` in it), each ``rt_cam_ref`` the camera's ``cam_from_rig``; read from the files
+    (or a folder of them), named by their stems, poses relative to the first.
+``basalt``
+    Basalt's ``calibration.json``: every camera's intrinsics, resolution and ``T_imu_cam``
+    (the IMU frame put at the first camera; see :mod:`camcal.io.basalt`); cameras read back
+    as ``cam0``, ``cam1``, ...
 
 The rectification (``R1 R2 P1 P2 Q``) is the one given (``rectification=``, e.g. from
 ``camcal.stereo_rectify``) or, where a format needs or holds it, computed by
@@ -42,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from camcal.errors import CalibrationError, FormatError, InputError
-from camcal.io import kalibr, native, opencv, ros
+from camcal.io import basalt, kalibr, mrcal, native, opencv, ros
 from camcal.io._atomic import STDOUT, atomic_write_text, is_stdout
 from camcal.io._common import dump_opencv_yaml, dump_yaml, load_json, load_yaml, read_text
 from camcal.io._rigfile import (
@@ -77,6 +85,8 @@ RIG_FORMATS: dict[str, str] = {
     "intrinsics.yml + extrinsics.yml",
     "ros": "ROS camera_info per camera of a stereo pair (R, P of the rectification)",
     "kalibr": "Kalibr camchain (cam0..camN, T_cn_cnm1, cam_overlaps)",
+    "mrcal": "mrcal .cameramodel per camera (rt_cam_ref = cam_from_rig)",
+    "basalt": "Basalt calibration.json (intrinsics, resolution, T_imu_cam of every camera)",
 }
 _NAME_HINTS = {
     "native": "*.yaml",
@@ -84,6 +94,8 @@ _NAME_HINTS = {
     "opencv": "*opencv*.yml, *stereo*.yml, intrinsics.yml (+ extrinsics.yml), or a folder",
     "ros": "a folder, or a path with {camera}",
     "kalibr": "*camchain*.yaml",
+    "mrcal": "a folder, or a path with {camera} and .cameramodel",
+    "basalt": "*basalt*.json, calibration.json",
 }
 
 
@@ -248,6 +260,10 @@ def _dumps_checked(rf: RigFile, fmt: str, dest: Path) -> dict[Path, str]:
     if fmt == "kalibr":
         models_by_key = {f"cam{i}": rf.rig.camera(n).model for i, n in enumerate(rf.rig.names)}
         return {dest: kalibr.hint_header(models_by_key) + dump_yaml(kalibr.chain_mapping(rf))}
+    if fmt == "mrcal":
+        return mrcal.rig_files(rf, dest)
+    if fmt == "basalt":
+        return {dest: basalt.rig_dumps(rf)}
     raise InputError(f"unknown rig file format {fmt!r}; valid formats are: "
                      f"{', '.join(RIG_FORMATS)}")
 
@@ -265,9 +281,10 @@ def _two_files(dest: Path) -> bool:
 def rig_format_from_path(path: str | os.PathLike) -> str:
     """The format :func:`save_rig` uses for ``path`` when none is given.
 
-    ``*.json`` native JSON; ``*.yaml``/``*.yml`` Kalibr with ``camchain`` or ``kalibr`` in the
-    name, OpenCV with ``opencv``, ``stereo``, ``intrinsics``, ROS with ``{camera}``, ``ros``
-    or ``camera_info``, else native; ``"-"`` native.
+    ``*.json`` native JSON (Basalt with ``basalt`` in the name or named ``calibration.json``);
+    ``*.yaml``/``*.yml`` Kalibr with ``camchain`` or ``kalibr`` in the name, OpenCV with
+    ``opencv``, ``stereo``, ``intrinsics``, ROS with ``{camera}``, ``ros`` or ``camera_info``,
+    else native; ``*.cameramodel`` with ``{camera}`` mrcal; ``"-"`` native.
 
     Raises
     ------
@@ -287,7 +304,9 @@ def rig_format_from_path(path: str | os.PathLike) -> str:
     name = p.name.lower()
     tokens = set(re.split(r"[^a-z0-9]+", p.stem.lower()))
     if p.suffix.lower() == ".json":
-        return "json"
+        return "basalt" if "basalt" in tokens or name == "calibration.json" else "json"
+    if p.suffix.lower() == mrcal.SUFFIX and "{camera}" in str(path):
+        return "mrcal"
     if p.suffix.lower() in (".yaml", ".yml"):
         hits = [f for f, hit in (
             ("kalibr", "camchain" in name or "kalibr" in tokens),
@@ -307,8 +326,8 @@ def dumps_rig(rig, format: str = "native", *, std=None, rectification=None,
     """The text :func:`save_rig` would write in a single-file format (``native``, ``json``,
     ``kalibr``, or ``opencv`` in one file); ``corners`` paths are written as given."""
     fmt = _check_format(format)
-    if fmt == "ros":
-        raise InputError("ROS writes one file per camera; use save_rig with a folder")
+    if fmt in ("ros", "mrcal"):
+        raise InputError(f"{fmt} writes one file per camera; use save_rig with a folder")
     rf = _as_rig_file(rig, std, rectification, target, views, corners)
     (text,) = _dumps(rf, fmt, Path("rig.yaml")).values()
     return text
@@ -385,7 +404,7 @@ def save_rig(
                    for n, c in corners.items()}
     rf = _as_rig_file(rig, std, rectification, target, views, corners)
     files = _dumps(rf, fmt, dest)
-    if fmt in ("opencv", "ros") and not is_stdout(path) and "{camera}" not in str(path) \
+    if fmt in ("opencv", "ros", "mrcal") and not is_stdout(path) and "{camera}" not in str(path) \
             and _is_folder(dest) and not dest.is_dir():
         _mkdir(dest)
     if is_stdout(path):
@@ -427,8 +446,12 @@ def _parse_one(path: Path) -> tuple[str, dict, str, str]:
     opencv-extrinsics, opencv, ros, kalibr."""
     text = read_text(path, "rig file")
     src = str(path)
+    if mrcal.sniff(text):
+        return "mrcal", mrcal.parse(text, src), src, text
     if text.lstrip().startswith("{"):
         d = load_json(text, src)
+        if basalt.sniff(d):
+            return "basalt", d, src, text
         kind = "json"
     else:
         d = load_yaml(text, src)
@@ -523,10 +546,11 @@ def _input_paths(path) -> list[Path]:
     if isinstance(path, str | os.PathLike):
         p = Path(path)
         if p.is_dir():
-            found = [q for q in sorted(p.iterdir()) if q.suffix.lower() in (".yml", ".yaml",
-                                                                           ".json")]
+            found = [q for q in sorted(p.iterdir()) if q.suffix.lower() in (
+                ".yml", ".yaml", ".json", mrcal.SUFFIX)]
             if not found:
-                raise InputError(f"folder {p} holds no rig files (.yaml, .yml, .json)")
+                raise InputError(f"folder {p} holds no rig files (.yaml, .yml, .json, "
+                                 f"{mrcal.SUFFIX})")
             return found
         return [p]
     if isinstance(path, Sequence) and path and all(isinstance(q, str | os.PathLike)
@@ -549,7 +573,11 @@ def _load(paths: list[Path]) -> RigFile:
         rf = {"native": lambda: native.rig_from_mapping(d, src, "native"),
               "json": lambda: native.rig_from_mapping(d, src, "json"),
               "opencv": lambda: opencv.stereo_from_mapping(d, src),
-              "kalibr": lambda: kalibr.chain_from_mapping(d, src, kalibr.model_hints(text))}[kind]()
+              "kalibr": lambda: kalibr.chain_from_mapping(d, src, kalibr.model_hints(text)),
+              "basalt": lambda: basalt.rig_from_mapping(d, src),
+              "mrcal": lambda: mrcal.rig_from_files([(text, src, parsed[0][4])])}[kind]()
+    elif kinds == ["mrcal"]:
+        rf = mrcal.rig_from_files([(text, src, p) for _, _, src, text, p in parsed])
     elif kinds == ["ros"]:
         rf = ros.pair_from_mappings([(d, src, p) for _, d, src, _, p in parsed])
     elif kinds == ["opencv-extrinsics", "opencv-intrinsics"] and len(parsed) == 2:
@@ -560,7 +588,8 @@ def _load(paths: list[Path]) -> RigFile:
     else:
         listing = ", ".join(f"{p} ({k})" for k, _, _, _, p in parsed)
         raise FormatError(f"these files do not make one rig: {listing}; give one rig file, the "
-                          "two files of OpenCV's stereo sample or a ROS stereo pair")
+                          "two files of OpenCV's stereo sample, a ROS stereo pair or mrcal "
+                          ".cameramodel files")
     return _replace(rf, source=sources)
 
 
@@ -582,4 +611,8 @@ def is_rig_file(path) -> bool:
         return False
     if kind == "kalibr":
         return isinstance(d.get("cam1"), dict)
-    return kind != "ros"
+    if kind == "basalt":
+        v = d.get("value0")
+        return isinstance(v, dict) and isinstance(v.get("intrinsics"), list) and \
+            len(v["intrinsics"]) > 1
+    return kind not in ("ros", "mrcal")

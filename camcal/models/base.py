@@ -238,7 +238,8 @@ class Model:
 
     def format_layout(self, fmt: str) -> tuple[str, ...]:
         """The parameters a file of format ``fmt`` lists for this model, in the file's order:
-        :attr:`format_layouts` for ``fmt``, else ``(fx, fy, cx, cy, *dist_names)``."""
+        :attr:`format_layouts` for ``fmt``, else ``(fx, fy, cx, cy, *dist_names)``. A model
+        whose format stores other quantities (see :meth:`to_format`) returns their names."""
         return self.format_layouts.get(fmt, FILE_CORE + tuple(self.dist_names))
 
     def to_format(self, fmt: str, params) -> np.ndarray:

@@ -265,6 +265,13 @@ class UnifiedCamera(Model):
         return unified_unproject(m, float(dist[0]), 1.0)
 
     # --- file formats ------------------------------------------------------------------
+    def format_layout(self, fmt: str) -> tuple[str, ...]:
+        """What format ``fmt`` lists: Kalibr's ``omni`` quantities ``(xi, fu, fv, pu, pv)``
+        (not this model's parameters: :meth:`to_format` converts), else the parameters."""
+        if fmt == "kalibr":
+            return ("xi", "fu", "fv", "pu", "pv")
+        return super().format_layout(fmt)
+
     def to_format(self, fmt: str, params) -> np.ndarray:
         """The values format ``fmt`` lists: Kalibr's ``omni`` ``[xi, fu, fv, pu, pv]``
         (:func:`to_omni`); other formats list the parameters themselves (Basalt's ``ucm`` is
