@@ -24,7 +24,9 @@ does the same to observations):
    on every parameter with the models' analytic Jacobians
    (:func:`camcal.camera.project_camera_frame`), from the better of the starts; skew is held at
    0 unless the source has skew;
-5. the verdict: the fit error at every ray (RMS and worst, pixels, and a map over the grid); a
+5. the verdict: the fit error at every ray and at the centre of every grid cell inside the
+   region, rays the fit did not see (so that a model with many coefficients, a spline, is held
+   to the lens between the fitted rays too): RMS and worst, pixels, and a map over the grid; a
    worst error above ``tol`` (default :data:`DEFAULT_TOL`, 0.1 px: below what a calibration
    resolves, so the converted camera is the same camera) is refused with the figures, unless
    ``tol=None``.
@@ -54,6 +56,7 @@ DEFAULT_GRID: tuple[int, int] = (80, 60)
 _PERSPECTIVE_LIMIT = 1e-6
 _FAR = 1e4  # px: the residual of a ray the trial parameters leave outside the model's domain
 _STILL = 1e-9  # px: a step that moves no projection by more than this ends the fit
+_BLAS_COLUMNS = 40
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,9 +73,12 @@ class ModelConversion:
     worst : float
         Largest reprojection difference, px.
     pixels : (n, 2) array
-        The source pixels whose rays were fitted.
+        The source pixels where the difference was measured: the fitted grid's, then the
+        centres of its cells (rays the fit did not see).
     errors : (n,) array
         The difference at each, px.
+    n_fitted : int
+        How many of them (the first) were fitted.
     grid : (ny, nx, 2) array
         The grid the pixels were taken from (:func:`camcal.grid.image_grid`).
     error_map : (ny, nx) array
@@ -89,6 +95,7 @@ class ModelConversion:
     worst: float
     pixels: np.ndarray
     errors: np.ndarray
+    n_fitted: int
     grid: np.ndarray
     error_map: np.ndarray
     max_angle: float
@@ -97,8 +104,8 @@ class ModelConversion:
     def summary(self) -> str:
         """One line: the models, the fit error and the region."""
         return (f"{self.source.model} -> {self.camera.model}: fit error rms {self.rms:.3g} px, "
-                f"worst {self.worst:.3g} px over {self.errors.size} rays up to "
-                f"{self.max_angle:.1f} degrees off the axis")
+                f"worst {self.worst:.3g} px over {self.errors.size} rays ({self.n_fitted} "
+                f"fitted) up to {self.max_angle:.1f} degrees off the axis")
 
 
 def convert_model(camera: Camera, model, region=None, *, grid=DEFAULT_GRID,
@@ -172,12 +179,14 @@ def convert_model(camera: Camera, model, region=None, *, grid=DEFAULT_GRID,
             f"domain holds them ({_wider(lens, max_angle)})"
         )
     err = np.hypot(*(proj - uv).T)
-    rms, worst = float(np.sqrt(np.mean(err**2))), float(err.max())
+    held_uv, held_err = _held_out(camera, lens, params, region)
+    all_err = np.concatenate([err, held_err])
+    rms, worst = float(np.sqrt(np.mean(all_err**2))), float(all_err.max())
     if tol is not None and worst > tol:
         raise InputError(
             f"cannot convert the {camera.model} camera to {lens.name} within {tol:g} px: the "
             f"best fit is off by {worst:.3g} px at worst (rms {rms:.3g} px) over its valid "
-            f"region ({uv.shape[0]} rays up to {max_angle:.1f} degrees off the axis); "
+            f"region ({all_err.size} rays up to {max_angle:.1f} degrees off the axis); "
             f"{lens.name} cannot represent this lens there - choose a model with more "
             "coefficients, or accept the error with tol= (camcal convert --tol)"
         )
@@ -185,9 +194,24 @@ def convert_model(camera: Camera, model, region=None, *, grid=DEFAULT_GRID,
     where = np.flatnonzero(region.mask.ravel())
     where = where[ok] if ok is not None else where
     emap.ravel()[where] = err
-    return ModelConversion(camera=fitted, source=camera, rms=rms, worst=worst, pixels=uv,
-                           errors=err, grid=region.pixels, error_map=emap,
+    return ModelConversion(camera=fitted, source=camera, rms=rms, worst=worst,
+                           pixels=np.concatenate([uv, held_uv]), errors=all_err,
+                           n_fitted=uv.shape[0], grid=region.pixels, error_map=emap,
                            max_angle=max_angle, tol=tol)
+
+
+def _held_out(camera: Camera, lens, params, region) -> tuple[np.ndarray, np.ndarray]:
+    """The difference at the centres of the grid's cells inside the region: pixels whose rays
+    the fit did not see. A ray the fitted model cannot project counts as infinitely wrong."""
+    g = region.pixels
+    centres = 0.25 * (g[:-1, :-1] + g[1:, :-1] + g[:-1, 1:] + g[1:, 1:]).reshape(-1, 2)
+    centres = centres[region.contains(centres)]
+    rays, ok = camera.unproject(centres, return_ok=True)
+    centres, rays = centres[ok], rays[ok]
+    proj, valid = project_camera_frame(lens, params, rays)
+    err = np.full(centres.shape[0], np.inf)
+    err[valid] = np.hypot(*(proj[valid] - centres[valid]).T)
+    return centres, err
 
 
 def _wider(lens, max_angle: float) -> str:
@@ -256,8 +280,11 @@ def _start(camera: Camera, lens, rays, uv, free, dist0) -> np.ndarray:
 
 
 def _normal_equations(J: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``J^T J`` and ``J^T r`` by summation rather than BLAS: a few thousand rows by a dozen
-    columns, where a threaded BLAS on a busy machine was measured 50x slower than one thread."""
+    """``J^T J`` and ``J^T r``: by summation for a dozen columns (a threaded BLAS on a busy
+    machine was measured 50x slower than one thread on 9600 x 18), by BLAS for many (a
+    spline's hundreds, where its flops win)."""
+    if J.shape[1] > _BLAS_COLUMNS:
+        return J.T @ J, J.T @ r
     return np.einsum("ki,kj->ij", J, J), np.einsum("ki,k->i", J, r)
 
 

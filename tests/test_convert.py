@@ -50,8 +50,9 @@ def test_double_sphere_to_opencv8_over_a_120_degree_lens():
     assert err.max() < 0.05
     # the map: the fitted errors where the region is, NaN elsewhere
     assert conv.error_map.shape == conv.grid.shape[:2]
-    assert np.nanmax(conv.error_map) == conv.worst
-    assert np.count_nonzero(np.isfinite(conv.error_map)) == conv.errors.size
+    assert np.nanmax(conv.error_map) <= conv.worst
+    assert np.count_nonzero(np.isfinite(conv.error_map)) == conv.n_fitted
+    assert conv.errors.size > 1.9 * conv.n_fitted  # and the centres of the grid's cells
     assert conv.camera["skew"] == 0.0
 
 
@@ -110,7 +111,11 @@ def example(model: str) -> camcal.Camera:
                          image_size=(640, 480))
 
 
-PAIRS = [(a, b) for a in models.names() for b in models.names()]
+#: Models with few enough parameters for every pair to be fitted in a unit test's time; a
+#: spline's hundreds of knots (seconds per fit with its dense Jacobian) are tested apart.
+LEAN = [m for m in models.names() if models.get(m).n_params <= 30]
+RICH = [m for m in models.names() if m not in LEAN]
+PAIRS = [(a, b) for a in LEAN for b in LEAN]
 GRID = (24, 18)
 
 
@@ -138,11 +143,29 @@ def test_every_pair_round_trips_where_representable_and_refuses_where_not(a, b):
     if _superset(a, b):
         assert conv.worst < 1e-6, (a, b, conv.worst)
     back = convert_model(conv.camera, a, grid=GRID, tol=None)
+    # where both the source and the converted camera are valid (the back conversion fits the
+    # converted camera's region)
     uv, rays = region_rays(src, 400)
+    inside = valid_region(conv.camera, grid=GRID).contains(uv)
+    assert inside.mean() > 0.5, (a, b)
+    uv, rays = uv[inside], rays[inside]
     again = back.camera.project(rays)
     ok = np.all(np.isfinite(again), axis=1)
     assert ok.mean() > 0.95, (a, b)
     assert np.hypot(*(again[ok] - uv[ok]).T).max() <= 2 * DEFAULT_TOL, (a, b)
+
+
+@pytest.mark.skipif(not RICH, reason="no registered model has more than 30 parameters (mrcal's "
+                    "splined model has hundreds): nothing to test apart")
+@pytest.mark.parametrize("model", RICH or ["none"])
+def test_a_rich_model_holds_a_smooth_lens_and_converts_back(model):
+    src = wide_ds()
+    conv = convert_model(src, model)
+    assert conv.worst <= DEFAULT_TOL
+    uv, rays = region_rays(src, 600)
+    assert np.hypot(*(conv.camera.project(rays) - uv).T).max() <= DEFAULT_TOL
+    back = convert_model(conv.camera, "ds")
+    np.testing.assert_allclose(back.camera.params, src.params, rtol=0, atol=0.05)
 
 
 def test_the_cli_converts_maps_and_refuses(tmp_path, capsys):

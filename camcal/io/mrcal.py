@@ -46,6 +46,7 @@ from camcal.io._common import (
     as_float,
     as_size,
     as_str,
+    guard_input_error,
     need,
     top_mapping,
     yaml_float,
@@ -149,7 +150,8 @@ def from_mapping(d: dict, source: str, hint: str | None = None) -> tuple[CameraF
     name, key = _lensmodel(d, source)
     alias = alias_for("mrcal", name)
     model = alias.model if alias is not None else camcal_model_for("mrcal", name, source, key)
-    lens = models.get(model)
+    # a configured name (splined) is checked by its family's parser
+    lens = guard_input_error(lambda: models.get(model), f"{source}: {key}")
     n = len(alias.alias.layout) if alias is not None else len(lens.format_layout("mrcal"))
     values = as_float(need(d, "intrinsics", source), "intrinsics", source)
     if values.size != n:
