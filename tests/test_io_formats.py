@@ -488,3 +488,20 @@ def test_convert_command_between_the_new_formats(tmp_path, capsys):
     assert cli.main(["convert", str(src), "--to", "basalt", "-o", str(tmp_path / "b.json")]) == 2
     assert "formats that hold" in capsys.readouterr().err
     assert not (tmp_path / "b.json").exists()
+
+
+def test_a_result_whose_valid_region_misses_part_of_the_image_writes_it_to_mrcal(tmp_path):
+    cam = example_camera("opencv5")
+    outline = [[5.0, 5.0], [630.0, 8.0], [600.0, 470.0], [12.0, 440.0]]
+
+    class Result:  # what camcal.calibrate returns, as far as a camera file is concerned
+        camera = cam
+        std = None
+        rms = 0.2
+        per_view_rms = [0.2, 0.2]
+        validity = {"fraction": 0.9, "covers_image": False, "polygon": outline}
+
+    text = io.dumps_camera(Result(), "mrcal")
+    assert mrcal.parse(text, "x")["valid_intrinsics_region"] == [*outline, outline[0]]
+    Result.validity = {"fraction": 1.0, "covers_image": True, "polygon": outline}
+    assert "valid_intrinsics_region" not in mrcal.parse(io.dumps_camera(Result(), "mrcal"), "x")
