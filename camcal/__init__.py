@@ -21,6 +21,7 @@ _LAZY: dict[str, str] = {
     "calibrate_rig": "camcal.calibration.driver",
     "Camera": "camcal.camera",
     "compare": "camcal.comparison",
+    "convert_model": "camcal.convert",
     "Detection": "camcal.detection",
     "check_board_size": "camcal.detection",
     "detect": "camcal.detection",
@@ -75,6 +76,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from camcal.calibration.result import CalibrationResult, RigResult  # noqa: F401
     from camcal.camera import Camera  # noqa: F401
     from camcal.comparison import compare  # noqa: F401
+    from camcal.convert import convert_model  # noqa: F401
     from camcal.detection import (  # noqa: F401
         Detection,
         check_board_size,

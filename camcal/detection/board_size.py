@@ -2,7 +2,7 @@
 
 A chessboard spec with fewer inner corners than the printed board is still "found" (OpenCV's
 detectors return a sub-grid), and calibrates, usually badly and always with the wrong
-geometry. Each chessboard :class:`~camcal.detect.Detection` records the sides beyond which the
+geometry. Each chessboard :class:`~camcal.detection.Detection` records the sides beyond which the
 pattern goes on (``Detection.continues``); :func:`check_board_size` decides from them whether
 the images show a larger board and which size fits them, by detecting again with the larger
 sizes on a few of the images.

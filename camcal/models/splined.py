@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from typing import ClassVar, NamedTuple
 
 import numpy as np
@@ -189,13 +190,20 @@ class Splined(Model):
     u_edge: ClassVar[float] = 0.0
     segments_per_u: ClassVar[float] = 0.0
     #: mrcal's name of this configuration (``LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx=16...``),
-    #: for a future mrcal file format; ``formats`` stays empty until camcal.io has one.
+    #: also its ``formats["mrcal"]``.
     mrcal_lensmodel: ClassVar[str] = ""
     # Each configuration is its own family: no configuration is a prefix of another.
     family = ""
     initialisation = "rays"
     start_free = ()  # the stereographic core first, then the knots
     auto_select = False  # chosen by name: hundreds of parameters, regularised, staged
+
+    @classmethod
+    def from_format_name(cls, fmt: str, name: str) -> str | None:
+        """The camcal name of the configuration mrcal calls ``name``
+        (``LENSMODEL_SPLINED_STEREOGRAPHIC_order=3_Nx=16_Ny=12_fov_x_deg=120``), or None."""
+        m = _MRCAL_NAME.fullmatch(str(name)) if fmt == "mrcal" else None
+        return None if m is None else _canonical(*(int(g) for g in m.groups()))
 
     # --- the knot layout -----------------------------------------------------------------
 
@@ -716,6 +724,14 @@ def _example(order: int, nx: int, ny: int, spu: float) -> tuple[float, ...]:
     return (f, 0.998 * f, 321.3, 238.7, 0.0, *(round(float(v), 12) for v in knots))
 
 
+def _mrcal_name(order: int, nx: int, ny: int, fov: int) -> str:
+    return f"LENSMODEL_SPLINED_STEREOGRAPHIC_order={order}_Nx={nx}_Ny={ny}_fov_x_deg={fov}"
+
+
+_MRCAL_NAME = re.compile(r"LENSMODEL_SPLINED_STEREOGRAPHIC_order=(\d+)_Nx=(\d+)_Ny=(\d+)"
+                         r"_fov_x_deg=(\d+)")
+
+
 def _make(order: int, nx: int, ny: int, fov: int) -> type[Splined]:
     u_edge = 2.0 * math.tan(math.radians(fov) / 4.0)
     extra = 1 if order == 2 else 2  # mrcal's NextraIntervals
@@ -731,8 +747,8 @@ def _make(order: int, nx: int, ny: int, fov: int) -> type[Splined]:
         "description": (f"mrcal's splined stereographic model, order-{order} B-spline "
                         f"corrections on {nx} x {ny} knots spanning {fov} degrees across"),
         "example": _example(order, nx, ny, spu),
-        "mrcal_lensmodel": (f"LENSMODEL_SPLINED_STEREOGRAPHIC_order={order}_Nx={nx}_Ny={ny}"
-                            f"_fov_x_deg={fov}"),
+        "mrcal_lensmodel": _mrcal_name(order, nx, ny, fov),
+        "formats": {"mrcal": _mrcal_name(order, nx, ny, fov)},
         "__module__": __name__,
         "__doc__": f"The splined model ``{name}`` (see :class:`Splined`).",
     }
