@@ -102,24 +102,44 @@ def _raise_broken_pipe() -> None:
 
 
 def _expand_images(patterns: Sequence[str]) -> list[Path]:
-    """Paths from the command line; patterns the shell did not expand are globbed here."""
+    """Paths from the command line: images and videos; a folder gives its images and videos
+    (natural order: f2.png before f10.png); patterns the shell did not expand are globbed
+    here."""
+    from camcal.capture.address import is_video
+
     out: list[Path] = []
     for p in patterns:
         if not Path(p).exists() and any(c in p for c in "*?["):
-            hits = sorted(glob.glob(p))
+            hits = sorted(glob.glob(p), key=_natural)
             if not hits:
                 raise InputError(f"no file matches {p!r}; check the pattern")
-            out.extend(Path(h) for h in hits)
+            out.extend(Path(h) for h in hits if not Path(h).is_dir())
+        elif Path(p).is_dir():
+            from camcal.capture.sources import expand_paths
+
+            out.extend(Path(h) for h in expand_paths(p))
         else:
             out.append(Path(p))
     for p in out:
         if not p.exists():
-            raise InputError(f"image {p} does not exist; check the path")
-        if p.is_dir():
-            raise InputError(f"{p} is a folder; give image files (e.g. {p}/*.png)")
+            what = "video" if is_video(p) else "image"
+            raise InputError(f"{what} {p} does not exist; check the path")
     if not out:
         raise InputError("no images given")
     return out
+
+
+_DIGIT_RUNS = re.compile(r"(\d+)")
+
+
+def _natural(text: str):
+    return [int(s) if s.isdigit() else s for s in _DIGIT_RUNS.split(text)]
+
+
+def _has_video(images) -> bool:
+    from camcal.capture.address import is_video
+
+    return any(is_video(p) for p in images)
 
 
 def _check_output(path: str | None, what: str = "output") -> Path | None:
@@ -217,28 +237,58 @@ def _progress(console, label: str):
     return prog
 
 
-def _detect(images, spec: str, console, quiet: bool = False, workers: int | None = None):
-    """Run camcal.detect with a progress bar (on stderr when ``console`` is None)."""
+def _detect(images, spec: str, console, quiet: bool = False, workers: int | None = None,
+            every: int = 1, max_frames: int | None = None):
+    """Run camcal.detect with a progress bar (on stderr when ``console`` is None). Videos in
+    ``images`` give one detection per frame; the bar then counts frames."""
     import sys
 
     from camcal.detect import detect
 
     total = len(images)
+    kw = {"workers": workers, "every": every, "max_frames": max_frames}
     # no bar when stderr is no terminal: decided before rich is imported, which a script or a
     # pipe then never pays for
     if quiet or (console is None and not sys.stderr.isatty()):
-        return detect(images, spec, workers=workers)
+        return detect(images, spec, **kw)
     if console is None:
         console = _console(stderr=True)
     if not console.is_terminal:
-        return detect(images, spec, workers=workers)
+        return detect(images, spec, **kw)
     with _progress(console, "detecting") as prog:
         task = prog.add_task("detect", total=total)
 
         def cb(done, n, d):
-            prog.update(task, completed=done)
+            prog.update(task, completed=done, total=n)
 
-        return detect(images, spec, workers=workers, progress=cb)
+        return detect(images, spec, progress=cb, **kw)
+
+
+def _triage(images, spec: str, console, options=None, workers: int | None = None,
+            every: int = 1, max_frames: int | None = None):
+    """Run camcal.capture.triage with a progress line on a terminal: frames, frames/s, boards
+    found, kept."""
+    from camcal.capture import triage
+
+    kw = {"options": options, "workers": workers, "every": every, "max_frames": max_frames}
+    if console is None or not console.is_terminal:
+        return triage([str(p) for p in images], spec, **kw)
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    columns = (TextColumn("triage"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("{task.fields[line]}"))
+    with Progress(*columns, console=console, transient=True) as prog:
+        task = prog.add_task("triage", total=None, line="")
+        state = {"shown": 0.0}
+
+        def cb(stats):
+            if stats.seconds - state["shown"] >= 0.1 or stats.frames == stats.total:
+                state["shown"] = stats.seconds
+                prog.update(task, completed=stats.frames, total=stats.total or None,
+                            line=f"{stats.fps:.0f} frames/s, {stats.boards} boards, "
+                            f"{stats.kept} kept")
+
+        return triage([str(p) for p in images], spec, progress=cb, **kw)
 
 
 def _each_image_job(jobs, label: str, work, describe) -> list[str]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from camcal import io
+from camcal.capture.address import is_video
 from camcal.cli._common import (
     RAW,
     _check_output,
@@ -37,7 +38,7 @@ def run(args) -> int:
         raise InputError(
             f"--alpha must be in [0, 1] (0: only valid pixels, 1: all), got {args.alpha}"
         )
-    outs = [out_dir / p.name for p in images]
+    outs = [out_dir / _video_name(p) for p in images]
     for src, dst in zip(images, outs, strict=True):
         if dst.exists() and dst.resolve() == src.resolve():
             raise InputError(f"-o {out_dir} would overwrite the input {src}; choose another folder")
@@ -58,14 +59,19 @@ def run(args) -> int:
 
     def work(job):
         src, dst = job
+        if is_video(src):
+            _check_video_size(src, cam)
+            write_video(src, dst, lambda f: undistort_image(f, cam, maps=maps)[0])
+            return
         res, _ = undistort_image(_read_image(src), cam, maps=maps)
         io.atomic_write_bytes(dst, _encode_image(dst, res))
 
     failed = _each_image_job(list(zip(images, outs, strict=True)), "undistorting", work,
                              lambda job: job[0].name)
     new = maps.camera
+    what = "video(s) and image(s)" if any(is_video(p) for p in images) else "image(s)"
     print(
-        f"wrote {len(images) - len(failed)} image(s) to {out_dir}; pinhole camera of the "
+        f"wrote {len(images) - len(failed)} {what} to {out_dir}; pinhole camera of the "
         f"undistorted images: fx={new['fx']:.6g} fy={new['fy']:.6g} cx={new['cx']:.6g} "
         f"cy={new['cy']:.6g}"
     )
@@ -75,20 +81,68 @@ def run(args) -> int:
     return _exit_after("undistort", failed)
 
 
+def _video_name(path: Path) -> str:
+    """The output name of an input: its own, except a video in a container camcal cannot
+    write, which becomes .mkv (FFV1)."""
+    from camcal.capture.writer import DEFAULT_FOURCC
+
+    if is_video(path) and path.suffix.lower() not in DEFAULT_FOURCC:
+        return path.stem + ".mkv"
+    return path.name
+
+
+def _check_video_size(path: Path, cam) -> None:
+    from camcal.capture import video_info
+
+    size = video_info(path).size
+    if tuple(size) != tuple(cam.image_size):
+        w, h = cam.image_size
+        raise InputError(f"{path} is {size[0]}x{size[1]} but the camera was calibrated at "
+                         f"{w}x{h}; undistort videos of that camera")
+
+
+def write_video(src: Path, dst: Path, transform) -> int:
+    """Write ``transform(frame)`` of every frame of video ``src`` (BGR) to ``dst``, at the
+    source's frame rate, atomically (a failure leaves nothing). Returns the frames written."""
+    from camcal.capture import open_source, video_info
+    from camcal.capture.writer import VideoWriter
+
+    info = video_info(src)
+    writer = None
+    try:
+        for f in open_source(src, grey=False):
+            out = transform(f.image)
+            if writer is None:
+                writer = VideoWriter(dst, info.fps, (out.shape[1], out.shape[0]),
+                                     colour=out.ndim == 3)
+            writer.write(out)
+    except BaseException:
+        if writer is not None:
+            writer._discard()
+        raise
+    if writer is None:
+        raise InputError(f"{src} has no frame")
+    writer.close()
+    return writer.frames
+
+
 def add_parser(sub) -> None:
     """Declare the ``undistort`` command."""
     raw = RAW
     d = sub.add_parser(
         "undistort",
         formatter_class=raw,
-        help="undistort images with a camera file",
+        help="undistort images or videos with a camera file",
         description="Remap images to a distortion-free pinhole view (maps from camcal's lens "
-        "model, resampling by cv2.remap). Fisheye cameras go to a pinhole view of --fov.",
+        "model, resampling by cv2.remap). Fisheye cameras go to a pinhole view of --fov. A "
+        "video gives a video of the same name (every frame, at its frame rate; MPEG-4 in "
+        ".mp4 and .mov, MJPEG in .avi, lossless FFV1 in .mkv).",
         epilog="examples:\n  camcal undistort left.yaml left*.jpg -o undistorted/\n"
+        "  camcal undistort left.yaml capture.mp4 -o undistorted/\n"
         "  camcal undistort fisheye.yaml img.png -o out/ --fov 100",
     )
     d.add_argument("camera", help="camera file (any supported format)")
-    d.add_argument("images", nargs="+", metavar="IMAGE")
+    d.add_argument("images", nargs="+", metavar="INPUT", help="images or videos")
     d.add_argument("-o", "--output", required=True, help="output folder (created if needed)")
     d.add_argument(
         "--alpha",

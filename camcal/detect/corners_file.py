@@ -8,7 +8,9 @@ Format (``format_version`` 1), UTF-8 JSON::
       "target": "chessboard:9x6:0.025",          # spec string, see camcal.targets
       "detections": [
         {
-          "source": "left01.jpg",                 # path as given, or the image index
+          "source": "left01.jpg",                 # path as given, the image index, or
+                                                  # a video's frame: "capture.mp4#123"
+          "frame": 123,                           # optional; the frame number in a video
           "image_size": [640, 480],               # width, height; null if unreadable
           "ok": true,
           "reason": "",                           # why ok is false
@@ -24,8 +26,9 @@ Format (``format_version`` 1), UTF-8 JSON::
     }
 
 Object points are not stored: they follow from ``target`` and ``ids``. ``warnings`` and
-``continues`` were added within version 1 (a reader that does not know them ignores them; a
-file without them reads as none). Floats are written with
+``continues`` were added within version 1, and so was ``frame`` (a reader that does not know
+them ignores them; a file without them reads as none, and a source ``"capture.mp4#123"``
+without ``frame`` reads as frame 123). Floats are written with
 ``repr`` precision (they read back bit-identical). The file is written to a temporary file in
 the same folder and moved into place, so a crash never leaves half a file.
 """
@@ -92,6 +95,7 @@ def save_corners(detections, path) -> None:
                 "continues": [str(c) for c in d.continues],
                 "ids": [int(i) for i in d.ids],
                 "pixels": [[float(u), float(v)] for u, v in np.asarray(d.pixels).reshape(-1, 2)],
+                **({} if d.frame is None else {"frame": int(d.frame)}),
             }
             for d in dets
         ],
@@ -195,6 +199,14 @@ def _detection(e, k: int, target, path: str) -> Detection:
         if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
             raise FormatError(f"{where}: {key} must be a list of strings, got {v!r:.40}")
         lists[key] = tuple(v)
+    frame = e.get("frame")
+    if frame is None and isinstance(source, str):
+        from camcal.capture.address import parse_address
+
+        frame = parse_address(source)[1]
+    elif frame is not None:
+        if isinstance(frame, bool) or not isinstance(frame, int) or frame < 0:
+            raise FormatError(f"{where}: frame must be a non-negative integer, got {frame!r:.40}")
     sharp = e.get("sharpness")
     sharp = float("nan") if sharp is None else float(as_float(sharp, w + "sharpness", src, 1)[0])
     try:
@@ -202,6 +214,7 @@ def _detection(e, k: int, target, path: str) -> Detection:
             source, size, ids=ids, pixels=px.reshape(-1, 2), object_points=target.points(ids),
             ok=flags["ok"], reason=reason, target=target.spec, sharpness=sharp,
             ambiguous=flags["ambiguous"], warnings=lists["warnings"], continues=lists["continues"],
+            frame=frame,
         )
     except (InputError, ValueError) as exc:
         raise FormatError(f"{where} is malformed: {exc}") from None

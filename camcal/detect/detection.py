@@ -18,7 +18,8 @@ class Detection:
     Attributes
     ----------
     source : str or int
-        The image path, or its index when images were given as arrays.
+        The image path, its index when images were given as arrays, or the frame's address
+        ``"capture.mp4#123"`` for a frame of a video (:mod:`camcal.capture.address`).
     image_size : (width, height) or None
         None when the image could not be read.
     ids : (n,) int array
@@ -52,6 +53,9 @@ class Detection:
         Chessboards: sides of the board frame (``"-x"``, ``"+x"``, ``"-y"``, ``"+y"``) beyond
         which the chessboard pattern goes on past the detected corners, i.e. the printed
         board is larger than the spec (empty when it is not, or it could not be seen).
+    frame : int or None
+        The frame number in its video (presentation order, from 0) when the image is a frame
+        of a video; None for an image.
     """
 
     source: str | int
@@ -67,6 +71,7 @@ class Detection:
     seconds: float = 0.0
     warnings: tuple = ()
     continues: tuple = ()
+    frame: int | None = None
 
     @property
     def n(self) -> int:

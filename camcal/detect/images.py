@@ -128,8 +128,14 @@ def as_detection_image(a, bit_depth: int | None = None) -> tuple[Grey | None, st
 
 def read_detection_image(path, bit_depth: int | None = None) -> tuple[Grey | None, str]:
     """Read an image file as :class:`Grey` at its full bit depth (16-bit PNG/TIFF stay 16-bit
-    until scaled), or ``(None, reason)`` (missing, empty, unreadable)."""
+    until scaled), or ``(None, reason)`` (missing, empty, unreadable). A frame address
+    ``"capture.mp4#123"`` reads frame 123 of the video (:mod:`camcal.capture.address`)."""
     p = os.fspath(path)
+    if "#" in p:
+        from camcal.capture.address import parse_address
+
+        if parse_address(p)[1] is not None:
+            return _read_video_frame(p, bit_depth)
     if not os.path.exists(p):
         return None, f"file not found: {p}"
     if os.path.isdir(p):
@@ -145,6 +151,17 @@ def read_detection_image(path, bit_depth: int | None = None) -> tuple[Grey | Non
     return as_detection_image(img, bit_depth)
 
 
+def _read_video_frame(address: str, bit_depth):
+    from camcal.capture.sources import read_frame
+    from camcal.errors import InputError
+
+    try:
+        img = read_frame(address, grey=True)
+    except InputError as exc:
+        return None, str(exc)
+    return as_detection_image(img, bit_depth)
+
+
 def to_gray(a, bit_depth: int | None = None) -> tuple[np.ndarray | None, str]:
     """An array as a uint8 grey image (scaled as :func:`as_detection_image`), or
     ``(None, reason)``."""
@@ -153,7 +170,7 @@ def to_gray(a, bit_depth: int | None = None) -> tuple[np.ndarray | None, str]:
 
 
 def read_gray(path, bit_depth: int | None = None) -> tuple[np.ndarray | None, str]:
-    """Read an image file as uint8 grey (scaled as :func:`as_detection_image`), or
-    ``(None, reason)``."""
+    """Read an image file (or a video's frame, ``"capture.mp4#123"``) as uint8 grey (scaled as
+    :func:`as_detection_image`), or ``(None, reason)``."""
     g, reason = read_detection_image(path, bit_depth)
     return (None, reason) if g is None else (g.u8, "")

@@ -131,6 +131,8 @@ def detect(
     options: FinderOptions | None = None,
     *,
     bit_depth: int | None = None,
+    every: int = 1,
+    max_frames: int | None = None,
 ) -> list[Detection]:
     """Find a calibration target in each image.
 
@@ -143,9 +145,12 @@ def detect(
 
     Parameters
     ----------
-    images : iterable of paths or arrays
+    images : iterable of paths or arrays, or a video, folder or glob pattern
         Paths (str / PathLike) or image arrays (grey, BGR or BGRA; uint8, uint16 or any
-        integer type, float).
+        integer type, float). A video (``"capture.mp4"``, alone or in the list) gives one
+        Detection per frame, with ``source`` ``"capture.mp4#123"`` and ``frame`` 123 (see
+        :mod:`camcal.capture`); a folder or a pattern (``"frames/*.png"``) its images in
+        natural order.
     target : Target or spec string
         e.g. ``"chessboard:9x6:0.025"`` (see :mod:`camcal.targets`).
     workers : int, optional
@@ -157,6 +162,10 @@ def detect(
     bit_depth : int, optional
         Bits per sample of every image (e.g. 12 for a 12-bit sensor stored in uint16); by
         default each image's depth is read from its values.
+    every : int
+        Detect only every ``every``-th image or frame (1: all).
+    max_frames : int, optional
+        Detect at most this many images or frames.
 
     Returns
     -------
@@ -166,10 +175,13 @@ def detect(
     Raises
     ------
     InputError
-        Malformed target spec, ``images`` a single string or not iterable, bad ``workers`` or
-        ``bit_depth``.
+        Malformed target spec, ``images`` a single image path or not iterable, bad ``workers``
+        or ``bit_depth``; a missing, unreadable or truncated video (naming the frame).
     """
     t = parse(target)
+    images = _frames_input(images, every, max_frames, t, workers, progress, options, bit_depth)
+    if isinstance(images, _Done):
+        return images.detections
     if isinstance(images, (str, os.PathLike)) or (
         isinstance(images, np.ndarray) and images.ndim == 2
     ):
@@ -207,6 +219,44 @@ def detect(
     finally:
         results.close()
     return out
+
+
+class _Done:
+    def __init__(self, detections):
+        self.detections = detections
+
+
+def _frames_input(images, every, max_frames, t, workers, progress, options, bit_depth):
+    """Videos, folders and patterns go through :mod:`camcal.capture` (a video is streamed,
+    never held in memory); a list of images comes back as it is (sliced by ``every`` and
+    ``max_frames``)."""
+    single = isinstance(images, str | os.PathLike)
+    listed = isinstance(images, list | tuple)
+    if every == 1 and max_frames is None and not single and not (
+            listed and any(isinstance(x, str | os.PathLike) for x in images)):
+        return images  # arrays or an iterator: as before
+    from camcal.capture import address, sources
+
+    if single:
+        p = os.fspath(images)
+        if not (address.is_video(p) or os.path.isdir(p)
+                or (not os.path.exists(p) and any(c in p for c in "*?["))):
+            raise InputError("images must be a list of paths or arrays; wrap a single image in "
+                             "[ ] (a video, a folder or a pattern such as 'frames/*.png' is "
+                             "read as a whole)")
+        items = sources.expand_paths(p)
+    else:
+        items = [x for it in images for x in (
+            sources.expand_paths(it) if isinstance(it, str | os.PathLike) and os.path.isdir(it)
+            else [it])]
+    if any(address.is_video(x) for x in items):
+        from camcal.capture.detect import detect_frames
+
+        return _Done(detect_frames(items, t, workers, progress, options, bit_depth=bit_depth,
+                                   every=every, max_frames=max_frames))
+    every, max_frames = sources._check_every(every, max_frames)
+    items = items[::every]
+    return items if max_frames is None else items[:max_frames]
 
 
 def _threaded(items: list, workers: int, job: Callable):

@@ -3,13 +3,18 @@
 from camcal.synth.hard import HardSet, hard_set
 from camcal.synth.render import Rendering, pattern_labels, render
 from camcal.synth.scene import board_points, in_image, observe, random_poses, wide_angle_views
+from camcal.synth.video import VideoTruth, board_video, images_to_video, motion_kernel
 
 __all__ = [
     "HardSet",
     "Rendering",
+    "VideoTruth",
     "board_points",
+    "board_video",
     "hard_set",
+    "images_to_video",
     "in_image",
+    "motion_kernel",
     "observe",
     "pattern_labels",
     "random_poses",

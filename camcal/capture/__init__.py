@@ -1,0 +1,58 @@
+"""Captures: frame sources (image lists, folders, videos), rig pairing, and triage.
+
+``open_source(path)`` gives a :class:`FrameSource` for a video (any container FFmpeg reads),
+a folder, a glob pattern or a list of images, read one frame at a time; a frame of a video is
+addressed ``"capture.mp4#123"`` (:mod:`camcal.capture.address`). ``triage(source, target)``
+judges every frame at video speed (no board, blurred, same pose as a kept frame) and detects
+the target in full in the frames it keeps (:mod:`camcal.capture.triage`);
+``pair_frames`` pairs the frames of a rig's videos by number or by timestamp.
+"""
+
+from camcal.capture.address import VIDEO_EXTENSIONS, frame_address, is_video, parse_address
+from camcal.capture.blur import MAX_BLUR_PX
+from camcal.capture.pairing import detect_rig, pair_frames, pair_sources
+from camcal.capture.sources import (
+    Frame,
+    FrameSource,
+    ImageSource,
+    VideoInfo,
+    VideoSource,
+    expand_paths,
+    open_source,
+    read_frame,
+    video_info,
+)
+from camcal.capture.triage import (
+    TriageOptions,
+    TriageResult,
+    TriageStats,
+    Verdict,
+    triage,
+    triage_stream,
+)
+
+__all__ = [
+    "MAX_BLUR_PX",
+    "VIDEO_EXTENSIONS",
+    "Frame",
+    "FrameSource",
+    "ImageSource",
+    "TriageOptions",
+    "TriageResult",
+    "TriageStats",
+    "Verdict",
+    "VideoInfo",
+    "VideoSource",
+    "detect_rig",
+    "expand_paths",
+    "frame_address",
+    "is_video",
+    "open_source",
+    "pair_frames",
+    "pair_sources",
+    "parse_address",
+    "read_frame",
+    "triage",
+    "triage_stream",
+    "video_info",
+]

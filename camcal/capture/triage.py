@@ -1,0 +1,460 @@
+"""Triage of a capture at video speed: every frame judged, the useful few detected in full.
+
+Each frame goes through cheap stages first, and only a frame that could be kept pays for the
+full detection (the ladder of :mod:`camcal.detect.finders` and its sub-pixel refinement):
+
+1. **No board** (in parallel, ``workers`` threads): a chessboard is searched once with
+   OpenCV's classic quad search on a copy of at most ``quick_side`` pixels (the first rung of
+   the detection ladder, 1-3 ms on an empty 640x480 frame, where the full ladder spends about
+   0.2 s on its slower searches). A frame where that search finds nothing is rejected. Other
+   targets (ChArUco, AprilGrid, circle grids) are detected in full here: their detectors
+   already run on bounded copies.
+2. **Blurred** (in parallel): the edge width of the board found, measured across its edges
+   from the coarse corners at full resolution (:mod:`camcal.capture.blur`); a frame whose
+   motion blur beyond the sharpest board of the capture exceeds ``max_blur`` pixels is
+   rejected.
+3. **Duplicate** (in frame order): a board whose corners lie within ``min_move`` pixels
+   (root mean square over the corners, for the best of the grid's symmetric orderings) of a
+   frame already kept is nearly the same pose, as in the long stretches where a hand holds
+   the board still; rejected, naming the kept frame.
+4. **Kept**: detected in full (:func:`camcal.detect.detect_one`, so the detection is exactly
+   the one ``camcal.detect`` gives for that frame as an array).
+
+Every rejection carries its reason. Stages 3-4 depend on the frames kept before, so they run
+in frame order in the calling thread while the workers go on with the next frames; the
+result is the same for any number of workers. A frame is dropped once it is judged.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import field
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from camcal._dataclass import dataclass
+from camcal.capture._stream import ordered_map
+from camcal.capture.blur import (
+    BASE_PX,
+    MAX_BLUR_PX,
+    blur_beyond,
+    board_edge_width,
+    directional_widths,
+    grid_edges,
+    object_edges,
+)
+from camcal.capture.sources import Frame, FrameSource, open_source
+from camcal.detect.detection import Detection
+from camcal.detect.finders import FinderOptions, _to_full, reduce
+from camcal.detect.images import as_detection_image
+from camcal.detect.pipeline import detect_one
+from camcal.errors import InputError
+from camcal.targets import Charuco, Chessboard, parse
+
+__all__ = [
+    "KEPT",
+    "NO_BOARD",
+    "BLURRED",
+    "DUPLICATE",
+    "UNREADABLE",
+    "TriageOptions",
+    "TriageResult",
+    "TriageStats",
+    "Verdict",
+    "triage",
+    "triage_stream",
+]
+
+KEPT, NO_BOARD, BLURRED, DUPLICATE, UNREADABLE = (
+    "kept", "no board", "blurred", "duplicate", "unreadable")
+
+
+class TriageOptions:
+    """What triage keeps.
+
+    Attributes
+    ----------
+    max_blur : float
+        Largest motion blur of a kept frame, pixels (default
+        :data:`camcal.capture.blur.MAX_BLUR_PX`, 3 px).
+    min_move : float or None
+        Smallest root-mean-square corner displacement from every kept frame for a frame to be
+        kept, pixels; default 5 % of the image diagonal (40 px at 640x480, 110 px at
+        1920x1080).
+    quick_side : int
+        Long side of the copy the quick chessboard search runs on, pixels (default 640, the
+        first rung of the detection ladder).
+    presence_side : int or None
+        Long side of the copy OpenCV's chessboard presence test (``cv2.checkChessboard``,
+        what ``CALIB_CB_FAST_CHECK`` runs) sees before the quick search, pixels (default 320;
+        None: no presence test).
+    finder : FinderOptions, optional
+        Options of the full detection of kept frames.
+    """
+
+    def __init__(self, max_blur: float = MAX_BLUR_PX, min_move: float | None = None,
+                 quick_side: int = 640, presence_side: int | None = 320,
+                 finder: FinderOptions | None = None):
+        for name, v in (("max_blur", max_blur), ("min_move", min_move)):
+            if v is not None and not (isinstance(v, int | float) and math.isfinite(v)
+                                      and v >= 0):
+                raise InputError(f"{name} must be a non-negative number of pixels, got {v!r}")
+        if isinstance(quick_side, bool) or not isinstance(quick_side, int) or quick_side < 64:
+            raise InputError(f"quick_side must be an integer of at least 64 pixels, got "
+                             f"{quick_side!r}")
+        self.max_blur = float(max_blur)
+        self.min_move = None if min_move is None else float(min_move)
+        if presence_side is not None and (isinstance(presence_side, bool) or not isinstance(
+                presence_side, int) or presence_side < 64):
+            raise InputError(f"presence_side must be None or an integer of at least 64 "
+                             f"pixels, got {presence_side!r}")
+        self.quick_side = quick_side
+        self.presence_side = presence_side
+        self.finder = finder
+
+
+class Verdict(NamedTuple):
+    """What triage decided about one frame.
+
+    Attributes
+    ----------
+    number : int
+        Frame number (the index of an image in its list).
+    source : str or int
+        The frame's address (``"capture.mp4#12"``), image path, or array index.
+    status : str
+        ``"kept"``, ``"no board"``, ``"blurred"``, ``"duplicate"`` or ``"unreadable"``.
+    reason : str
+        Why it was rejected (empty when kept).
+    edge_width : float
+        Edge width of the board, pixels (NaN without a board).
+    blur : float
+        Motion blur beyond the sharpest board so far, pixels (NaN without a board).
+    duplicate_of : str or int or None
+        The kept frame a duplicate repeats.
+    detection : Detection or None
+        The full detection of a kept frame (None otherwise).
+    timestamp : float or None
+        Presentation time, seconds (None for images).
+    """
+
+    number: int
+    source: str | int
+    status: str
+    reason: str = ""
+    edge_width: float = float("nan")
+    blur: float = float("nan")
+    duplicate_of: str | int | None = None
+    detection: Detection | None = None
+    timestamp: float | None = None
+
+    @property
+    def kept(self) -> bool:
+        return self.status == KEPT
+
+
+@dataclass(eq=False)
+class TriageStats:
+    """Counts and speed so far (what the progress line shows).
+
+    Attributes
+    ----------
+    frames : int
+        Frames judged.
+    boards : int
+        Frames where a board was found (kept, blurred or duplicate).
+    kept : int
+    rejected : dict
+        Status -> count of rejected frames.
+    seconds : float
+        Wall-clock time since the start.
+    total : int
+        Frames the source announces (0 when unknown).
+    """
+
+    frames: int = 0
+    boards: int = 0
+    kept: int = 0
+    rejected: dict = field(default_factory=dict)
+    seconds: float = 0.0
+    total: int = 0
+
+    @property
+    def fps(self) -> float:
+        """Frames judged per second of wall-clock time."""
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+    def line(self) -> str:
+        """One line for a terminal: ``"1200 frames, 143 fps; 310 boards, 24 kept"``."""
+        return (f"{self.frames} frames, {self.fps:.0f} fps; {self.boards} boards, "
+                f"{self.kept} kept")
+
+
+class TriageResult(NamedTuple):
+    """Everything :func:`triage` found.
+
+    Attributes
+    ----------
+    detections : list of Detection
+        The kept frames' detections, in frame order (what ``camcal.calibrate`` takes).
+    verdicts : list of Verdict
+        One per frame judged, in frame order (kept ones carry their detection).
+    stats : TriageStats
+    image_size : (width, height) or None
+        Of the kept frames (None when none was kept).
+    """
+
+    detections: list
+    verdicts: list
+    stats: TriageStats
+    image_size: tuple[int, int] | None
+
+
+class _Quick(NamedTuple):
+    """A frame after the parallel stages (1-2): the frame itself is kept only when the board
+    could be kept (it is needed for the full detection)."""
+
+    frame: Frame
+    status: str
+    reason: str = ""
+    corners: np.ndarray | None = None  # (n, 2) coarse corners, or refined points
+    ids: np.ndarray | None = None  # point ids of ``corners`` (None: the whole grid, in order)
+    width: float = float("nan")
+    detection: Detection | None = None  # when stage 1 detected in full (not chessboards)
+
+
+def _quick(frame: Frame, t, opt: TriageOptions, bit_depth) -> _Quick:
+    if frame.image is None:
+        return _Quick(frame, UNREADABLE, frame.reason or "unreadable")
+    img, reason = as_detection_image(frame.image, bit_depth)
+    if img is None:
+        return _Quick(frame, UNREADABLE, reason)
+    try:
+        if isinstance(t, Chessboard):
+            return _quick_chessboard(frame, img, t, opt)
+        return _quick_other(frame, img, t, opt, bit_depth)
+    except cv2.error as exc:
+        return _Quick(frame, NO_BOARD, "OpenCV error while detecting: "
+                      + str(exc).strip().splitlines()[-1])
+
+
+def _quick_chessboard(frame, img, t: Chessboard, opt: TriageOptions) -> _Quick:
+    if opt.presence_side:
+        tiny, _, _ = reduce(img.u8, opt.presence_side)
+        if not cv2.checkChessboard(tiny, (t.cols, t.rows)):
+            return _Quick(frame, NO_BOARD, f"no {t.cols}x{t.rows} chessboard (presence test on "
+                          f"a {tiny.shape[1]}x{tiny.shape[0]} copy)")
+    small, sx, sy = reduce(img.u8, opt.quick_side)
+    found, corners = cv2.findChessboardCorners(small, (t.cols, t.rows), flags=0)
+    if not found:
+        return _Quick(frame, NO_BOARD, f"no {t.cols}x{t.rows} chessboard found (quick search "
+                      f"on a {small.shape[1]}x{small.shape[0]} copy)")
+    coarse = _to_full(np.asarray(corners, dtype=np.float64).reshape(-1, 2), sx, sy)
+    width, _ = board_edge_width(img.u8, coarse, grid_edges(t.rows, t.cols))
+    return _Quick(frame, KEPT, corners=coarse, width=width)
+
+
+def _quick_other(frame, img, t, opt: TriageOptions, bit_depth) -> _Quick:
+    d = detect_one(frame.image, t, frame.source, opt.finder, bit_depth=bit_depth)
+    d.frame = frame.frame
+    if not d.ok:
+        return _Quick(frame, NO_BOARD, d.reason)
+    if isinstance(t, Charuco):
+        width, _ = board_edge_width(img.u8, d.pixels, object_edges(d.object_points, t.square))
+    else:
+        width = directional_widths(img.u8, d.pixels)
+    return _Quick(frame, KEPT, corners=d.pixels, ids=d.ids, width=width, detection=d)
+
+
+class _Judge:
+    """Stages 3-4 (module docstring), in frame order."""
+
+    def __init__(self, t, opt: TriageOptions, bit_depth, stats: TriageStats):
+        self.t, self.opt, self.bit_depth, self.stats = t, opt, bit_depth, stats
+        self.base = BASE_PX
+        self.kept_corners: list[np.ndarray] = []  # (n, 2) each
+        self.kept_ids: list[np.ndarray | None] = []
+        self.kept_sources: list = []
+        self.orders = _orderings(t) if isinstance(t, Chessboard) else None
+
+    def __call__(self, q: _Quick) -> Verdict:
+        f = q.frame
+        out = self._judge(q)
+        s = self.stats
+        s.frames += 1
+        if out.status in (KEPT, BLURRED, DUPLICATE):
+            s.boards += 1
+        if out.status == KEPT:
+            s.kept += 1
+        else:
+            s.rejected[out.status] = s.rejected.get(out.status, 0) + 1
+        return out._replace(timestamp=f.timestamp)
+
+    def _judge(self, q: _Quick) -> Verdict:
+        f = q.frame
+        if q.status != KEPT:
+            return Verdict(f.number, f.source, q.status, q.reason)
+        w = q.width
+        if math.isfinite(w):
+            self.base = min(self.base, w)
+            blur = blur_beyond(w, self.base)
+            if blur > self.opt.max_blur:
+                return Verdict(f.number, f.source, BLURRED,
+                               f"motion blur {blur:.1f} px (edges {w:.1f} px wide, the sharpest "
+                               f"board {self.base:.1f} px; the limit is {self.opt.max_blur:g} px)",
+                               w, blur)
+        else:
+            blur = float("nan")
+        size = f.image.shape[1], f.image.shape[0]
+        min_move = self.opt.min_move
+        if min_move is None:
+            min_move = 0.05 * math.hypot(*size)
+        near, dist = self._nearest(q)
+        if near is not None and dist < min_move:
+            kept = self.kept_sources[near]
+            return Verdict(f.number, f.source, DUPLICATE,
+                           f"nearly the pose of kept frame {_name(kept)} (corners {dist:.1f} px "
+                           f"away; a new view moves them {min_move:.0f} px)", w, blur, kept)
+        d = q.detection
+        if d is None:
+            d = detect_one(f.image, self.t, f.source, self.opt.finder, bit_depth=self.bit_depth)
+            d.frame = f.frame
+        if not d.ok:
+            return Verdict(f.number, f.source, NO_BOARD, d.reason, w, blur)
+        self.kept_corners.append(q.corners)
+        self.kept_ids.append(q.ids)
+        self.kept_sources.append(f.source)
+        return Verdict(f.number, f.source, KEPT, "", w, blur, None, d)
+
+    def _nearest(self, q: _Quick) -> tuple[int | None, float]:
+        if not self.kept_corners:
+            return None, math.inf
+        if self.orders is not None:  # whole grids in OpenCV's order, up to its symmetries
+            K = np.stack(self.kept_corners)  # (k, n, 2)
+            best = math.inf, None
+            for order in self.orders:
+                d = np.sqrt(((K - q.corners[order][None]) ** 2).sum(axis=-1).mean(axis=-1))
+                j = int(np.argmin(d))
+                if d[j] < best[0]:
+                    best = float(d[j]), j
+            return best[1], best[0]
+        best = math.inf, None
+        for j, (c, ids) in enumerate(zip(self.kept_corners, self.kept_ids, strict=True)):
+            common, ia, ib = np.intersect1d(ids, q.ids, return_indices=True)
+            if common.size < 4:
+                continue
+            d = float(np.sqrt(((c[ia] - q.corners[ib]) ** 2).sum(axis=-1).mean()))
+            if d < best[0]:
+                best = d, j
+        return best[1], best[0]
+
+
+def _orderings(t: Chessboard) -> list[np.ndarray]:
+    """Index orders of a ``rows x cols`` grid under which OpenCV may return the same board:
+    either direction of the rows and of the columns (and the transposes of a square grid)."""
+    idx = np.arange(t.rows * t.cols).reshape(t.rows, t.cols)
+    out = [idx, idx[::-1], idx[:, ::-1], idx[::-1, ::-1]]
+    if t.rows == t.cols:
+        out += [o.T for o in out]
+    return [o.ravel() for o in out]
+
+
+def _name(src) -> str:
+    return os.path.basename(src) if isinstance(src, str) else f"image {src}"
+
+
+def triage_stream(source, target, options: TriageOptions | None = None, *,
+                  workers: int | None = None, bit_depth: int | None = None,
+                  every: int = 1, max_frames: int | None = None,
+                  stats: TriageStats | None = None) -> Iterator[Verdict]:
+    """Judge every frame of a capture; yield one :class:`Verdict` per frame, in frame order.
+
+    Parameters
+    ----------
+    source : FrameSource, video path, folder, glob, or list of paths / arrays
+        See :func:`camcal.capture.open_source`.
+    target : Target or spec string
+    options : TriageOptions, optional
+    workers : int, optional
+        Threads for the parallel stages; default one per core.
+    bit_depth : int, optional
+        As in :func:`camcal.detect`.
+    every, max_frames : int
+        Judge only every ``every``-th frame, at most ``max_frames`` of them.
+    stats : TriageStats, optional
+        Updated as frames are judged (``stats.seconds`` included).
+
+    Yields
+    ------
+    Verdict
+
+    Raises
+    ------
+    InputError
+        A bad source (missing, unreadable, truncated: raised when the stream reaches the
+        frame), bad options.
+    """
+    t = parse(target)
+    opt = options or TriageOptions()
+    if not isinstance(opt, TriageOptions):
+        raise InputError("options must be a camcal.capture.TriageOptions")
+    src = source if isinstance(source, FrameSource) and every == 1 and max_frames is None \
+        else open_source(source, every=every, max_frames=max_frames)
+    stats = stats if stats is not None else TriageStats()
+    stats.total = len(src)
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
+        raise InputError(f"workers must be a positive integer, got {workers!r}")
+    judge = _Judge(t, opt, bit_depth, stats)
+    t0 = time.perf_counter()
+    for q in ordered_map(lambda f: _quick(f, t, opt, bit_depth), src, int(workers)):
+        v = judge(q)
+        stats.seconds = time.perf_counter() - t0
+        yield v
+
+
+def triage(source, target, options: TriageOptions | None = None, *,
+           workers: int | None = None, bit_depth: int | None = None, every: int = 1,
+           max_frames: int | None = None,
+           progress: Callable[[TriageStats], None] | None = None) -> TriageResult:
+    """Judge every frame of a capture and detect the target in full in the frames kept.
+
+    The frames are read one at a time and dropped once judged; what is returned holds the
+    verdicts and the kept frames' detections, never an image. See the module docstring for
+    the stages and :func:`triage_stream` for the parameters.
+
+    Parameters
+    ----------
+    progress : callable, optional
+        ``progress(stats)`` after each frame (in the calling thread), with the
+        :class:`TriageStats` so far.
+
+    Returns
+    -------
+    TriageResult
+
+    Raises
+    ------
+    InputError
+        See :func:`triage_stream`; also when the kept frames differ in size.
+    """
+    stats = TriageStats()
+    verdicts = []
+    for v in triage_stream(source, target, options, workers=workers, bit_depth=bit_depth,
+                           every=every, max_frames=max_frames, stats=stats):
+        verdicts.append(v)
+        if progress is not None:
+            progress(stats)
+    dets = [v.detection for v in verdicts if v.detection is not None]
+    sizes = {d.image_size for d in dets}
+    if len(sizes) > 1:
+        raise InputError(f"the kept frames have {len(sizes)} different sizes "
+                         f"({', '.join(f'{w}x{h}' for w, h in sorted(sizes))}); one camera's "
+                         "frames have one size - triage each camera's capture on its own")
+    return TriageResult(dets, verdicts, stats, sizes.pop() if sizes else None)
