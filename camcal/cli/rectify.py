@@ -118,6 +118,12 @@ def run(args) -> int:
     first, second = _expand_images(args.images), _expand_images(args.right)
     rig = _load_rig(args.rig)
     a, b = _pick_cameras(rig, args.cameras)
+    videos = [p for p in (*first, *second) if is_video(p)]
+    if videos:
+        return _run_videos(args, first, second, rig, (a, b), out_dir, alpha_of(args))
+    if args.max_offset is not None:
+        raise InputError("--max-offset pairs the frames of two videos by time; images are "
+                         "paired by the number in their names")
     pairs = pair_by_number(first, second, (a, b))
     outs = _outputs(pairs, out_dir)
     alpha = 0.0 if args.alpha is None and args.fov is None else args.alpha
@@ -143,9 +149,76 @@ def run(args) -> int:
     return _exit_after("rectify", failed)
 
 
+def alpha_of(args):
+    return 0.0 if args.alpha is None and args.fov is None else args.alpha
+
+
+def _run_videos(args, first, second, rig, names, out_dir: Path, alpha) -> int:
+    """One video per camera: frames paired by number (or by time within --max-offset),
+    rectified, written as two videos of the inputs' names; nothing is left on failure."""
+    from camcal.capture import pair_sources, video_info
+    from camcal.capture.writer import VideoWriter
+    from camcal.stereo import rectify_images, stereo_rectify
+
+    if len(first) != 1 or len(second) != 1 or not (is_video(first[0]) and is_video(second[0])):
+        raise InputError("give one video per camera (left.mp4 --right right.mp4), or images "
+                         "for both")
+    src = first[0], second[0]
+    outs = [out_dir / _out_name(p) for p in src]
+    if outs[0].name == outs[1].name:
+        raise InputError(f"both videos are named {src[0].name}; their rectified videos would "
+                         "overwrite each other in -o: rename one")
+    for p, o in zip(src, outs, strict=True):
+        if o.exists() and o.resolve() == p.resolve():
+            raise InputError(f"-o {out_dir} would overwrite the input {p}; choose another folder")
+    infos = [video_info(p) for p in src]
+    for p, info, name in zip(src, infos, names, strict=True):
+        if tuple(info.size) != tuple(rig.camera(name).image_size):
+            w, h = rig.camera(name).image_size
+            raise InputError(f"{p} is {info.size[0]}x{info.size[1]} but camera {name} of the "
+                             f"rig was calibrated at {w}x{h}")
+    rect = stereo_rectify(rig, names[0], names[1], alpha=alpha, fov=args.fov)
+    _make_folder(out_dir)
+    size = tuple(int(v) for v in rect.image_size)
+    pairs = pair_sources({names[0]: _colour(src[0]), names[1]: _colour(src[1])},
+                         args.max_offset)
+    n = 0
+    with VideoWriter(outs[0], infos[0].fps, size, colour=True) as wa, \
+            VideoWriter(outs[1], infos[1].fps, size, colour=True) as wb:
+        for group in pairs:
+            ra, rb = rectify_images(rect, group[names[0]].image, group[names[1]].image)
+            wa.write(ra)
+            wb.write(rb)
+            n += 1
+        if n == 0:
+            raise InputError(f"no frame of {src[0]} has a partner in {src[1]} within "
+                             f"--max-offset {args.max_offset} s")
+    print(f"wrote {n} rectified frame pair(s) to {outs[0]} and {outs[1]} ({names[0]} / "
+          f"{names[1]})")
+    return 0
+
+
+def _colour(path: Path):
+    from camcal.capture import open_source
+
+    return open_source(path, grey=False)
+
+
+def _out_name(path: Path) -> str:
+    from camcal.capture.writer import DEFAULT_FOURCC
+
+    return path.name if path.suffix.lower() in DEFAULT_FOURCC else path.stem + ".mkv"
+
+
 def _rect_text(r) -> str:
     x, y, w, h = r
     return f"x={x} y={y} {w}x{h}"
+
+
+def is_video(path) -> bool:
+    from camcal.capture.address import is_video as video  # on use: --help imports no cv2
+
+    return video(path)
 
 
 def add_parser(sub) -> None:
@@ -157,11 +230,13 @@ def add_parser(sub) -> None:
         description="Rotate both cameras of a stereo pair so that matching points lie on the "
         "same row (Bouguet's method, as OpenCV's stereoRectify), and remap the images to those "
         "pinhole views. Images are paired by the number in their file names (left07.jpg with "
-        "right07.jpg); the rectified images keep their names in the output folder. A fisheye "
-        "pair goes to a pinhole view of --fov degrees.",
+        "right07.jpg); the rectified images keep their names in the output folder. Two videos "
+        "(one per camera) are paired frame by frame, or by timestamp with --max-offset, and "
+        "give two rectified videos. A fisheye pair goes to a pinhole view of --fov degrees.",
         epilog="examples:\n"
         "  camcal rectify rig.yaml left*.jpg --right right*.jpg -o rectified/\n"
         "  camcal rectify rig.yaml left*.png --right right*.png -o out/ --alpha 1\n"
+        "  camcal rectify rig.yaml left.mp4 --right right.mp4 -o rectified/\n"
         "  camcal rectify fisheye_rig.yaml cam0_*.png --right cam1_*.png -o out/ --fov 100",
     )
     d.add_argument("rig", help="rig file (camcal.save_rig)")
@@ -182,6 +257,14 @@ def add_parser(sub) -> None:
         default=None,
         help="horizontal field of view of the rectified views, degrees (for fisheye pairs; "
         "excludes --alpha)",
+    )
+    d.add_argument(
+        "--max-offset",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="videos: pair frames by timestamp, at most this far apart (default: by frame "
+        "number, and the videos must have the same length)",
     )
     d.add_argument(
         "--cameras",

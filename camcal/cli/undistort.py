@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from camcal import io
-from camcal.capture.address import is_video
 from camcal.cli._common import (
     RAW,
     _check_output,
@@ -124,6 +123,12 @@ def write_video(src: Path, dst: Path, transform) -> int:
         raise InputError(f"{src} has no frame")
     writer.close()
     return writer.frames
+
+
+def is_video(path) -> bool:
+    from camcal.capture.address import is_video as video  # on use: --help imports no cv2
+
+    return video(path)
 
 
 def add_parser(sub) -> None:
