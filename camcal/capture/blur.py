@@ -13,13 +13,15 @@ its columns); a family's width is the median over its edges, and the board's edg
 larger of the two: a motion of ``L`` pixels widens the family whose normal it is closer to by
 at least ``0.7 L`` (at 45 degrees to both) and up to ``L``.
 
-A lens and sensor blur every frame alike (the 13 OpenCV sample images at 640x480 measure 2.0
-to 2.9 px, renders 1.1-1.5 px), so a frame is judged by the blur beyond the sharpest board of
-the capture: ``blur = sqrt(width^2 - base^2)``, with ``base`` the smallest width seen so far
-in the capture and at most :data:`BASE_PX` (motion widens a ramp roughly in quadrature with
-the optics' own width). A frame whose blur exceeds :data:`MAX_BLUR_PX` (3 px) is rejected: a
-corner moving 3 px during the exposure is also displaced by the rolling shutter of the
-camera that blurred it (the motion during the readout), which no calibration models.
+A lens and sensor blur every frame alike (the 13 left OpenCV sample images at 640x480 measure
+2.0 to 3.0 px, sharp renders 1.0-1.5 px), so a frame is judged by the blur beyond the sharpest
+board of the capture: ``blur = sqrt(width^2 - base^2)``, with ``base`` the smallest width seen
+so far in the capture and at most :data:`BASE_PX` (motion widens a ramp roughly in quadrature
+with the optics' own width; with ``BASE_PX`` = 2 px the softest sample image reads 2.2 px of
+blur). On 640x480 renders a streak of ``L`` px in any direction read 0.55-1.0 ``L`` of blur,
+and sharp frames under 1 px. A frame whose blur exceeds :data:`MAX_BLUR_PX` (3 px) is
+rejected: a corner moving 3 px during the exposure is also displaced by the rolling shutter
+of the camera that blurred it (the motion during the readout), which no calibration models.
 
 Targets without square edges (circle grids, AprilGrids) are measured by
 :func:`directional_widths`: the widths along 0, 45, 90 and 135 degrees in a patch around each

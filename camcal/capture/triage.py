@@ -3,10 +3,14 @@
 Each frame goes through cheap stages first, and only a frame that could be kept pays for the
 full detection (the ladder of :mod:`camcal.detect.finders` and its sub-pixel refinement):
 
-1. **No board** (in parallel, ``workers`` threads): a chessboard is searched once with
-   OpenCV's classic quad search on a copy of at most ``quick_side`` pixels (the first rung of
-   the detection ladder, 1-3 ms on an empty 640x480 frame, where the full ladder spends about
-   0.2 s on its slower searches). A frame where that search finds nothing is rejected. Other
+1. **No board** (in parallel, ``workers`` threads): for a chessboard, OpenCV's presence test
+   (``cv2.checkChessboard``, what ``CALIB_CB_FAST_CHECK`` runs) on a copy of at most
+   ``presence_side`` (320) pixels, then, where it passes, the classic quad search on a copy
+   of at most ``quick_side`` (640) pixels, the first rung of the detection ladder; a frame
+   where either finds nothing is rejected. The full ladder spends about 0.2 s on an empty
+   640x480 frame in its slower searches; the presence test alone took half the time of the
+   quick search on cluttered frames without a board (and passed every sharp board of the
+   bench's renders, 450 of 450, where the quick search on the 320 px copy found 444). Other
    targets (ChArUco, AprilGrid, circle grids) are detected in full here: their detectors
    already run on bounded copies.
 2. **Blurred** (in parallel): the edge width of the board found, measured across its edges
