@@ -7,11 +7,14 @@ once it has judged it holds a bounded amount of memory whatever the length of th
 paths, arrays); a camera device (live calibration) is a later source of the same shape.
 
 Videos are decoded by OpenCV's ``VideoCapture`` (its wheel carries FFmpeg: any container and
-codec FFmpeg reads). Measured against PyAV (``python bench/capture.py --decode``, a loaded
-two-core machine, 200 frames): the grey frames of an H.264 1920x1080 video at 194 frames/s
-with OpenCV (luma plane, no colour conversion) against 207 with PyAV's luma plane and 158 with
-its grey conversion; an MPEG-4 part 2 video 294 against 325 / 213; at 640x480, 908 against
-942 (H.264). PyAV is at most 10 % faster, and only when the luma plane is taken by hand, so
+codec FFmpeg reads). Measured against PyAV on the same files (``python bench/capture.py
+--decode``, 200 frames, a shared two-core machine): at a load of about 2, grey frames of an
+H.264 1920x1080 video at 194 frames/s from OpenCV's luma plane against 207 from PyAV's luma
+plane (taken by hand) and 158 from its grey conversion, MPEG-4 part 2 at 294 against 325 /
+213, H.264 at 640x480 908 against 942; at a load of 9-10, 127 against 193 (1920x1080 MPEG-4)
+and 132 against 193 (640x480 H.264), with OpenCV ahead on MJPEG (181 against 110 at
+1920x1080). PyAV gains 5-50 % only through its luma plane by hand, and decoding is not what
+bounds triage (OpenCV decodes 1920x1080 at three times the 40 frames/s triage needs), so
 camcal has no dependency on it.
 
 Grey frames are the decoder's luma plane as it is (``CAP_PROP_CONVERT_RGB = 0``), without a
