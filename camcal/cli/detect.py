@@ -113,7 +113,7 @@ def add_parser(sub) -> None:
     d = sub.add_parser(
         "detect",
         formatter_class=raw,
-        help="find a target in images or videos, write a corners file",
+        help="find a target in images, write a corners file",
         description="Find a calibration target in each image (in parallel) and write the "
         "corners file that `camcal calibrate --corners` reads. A video (any container FFmpeg "
         "reads: mp4, avi, mkv, mov) is triaged: every frame is judged, frames without the "

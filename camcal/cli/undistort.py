@@ -137,7 +137,7 @@ def add_parser(sub) -> None:
     d = sub.add_parser(
         "undistort",
         formatter_class=raw,
-        help="undistort images or videos with a camera file",
+        help="undistort images with a camera file",
         description="Remap images to a distortion-free pinhole view (maps from camcal's lens "
         "model, resampling by cv2.remap). Fisheye cameras go to a pinhole view of --fov. A "
         "video gives a video of the same name (every frame, at its frame rate; MPEG-4 in "
