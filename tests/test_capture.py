@@ -23,7 +23,7 @@ from camcal.capture import (
 from camcal.capture._stream import ordered_map
 from camcal.capture.blur import blur_beyond, board_edge_width, grid_edges, profile_widths
 from camcal.capture.writer import VideoWriter
-from camcal.detect import Detection
+from camcal.detection import Detection
 from camcal.errors import InputError
 from camcal.synth import motion_kernel
 

@@ -16,8 +16,8 @@ from _shared_data import dataset
 import camcal
 from camcal import cli
 from camcal.capture import TriageOptions, open_source, triage
-from camcal.detect import load_corners, save_corners
-from camcal.detect.images import read_gray
+from camcal.detection import load_corners, save_corners
+from camcal.detection.images import read_gray
 from camcal.synth import board_video, images_to_video
 
 TARGET = "chessboard:9x6:0.03"

@@ -1,7 +1,7 @@
 """An ordered, bounded parallel map over a stream: frames are decoded in one thread, judged
 in ``workers`` threads, and handed back in order, with at most ``depth`` frames alive.
 
-Threads, as in :mod:`camcal.detect.pipeline`: OpenCV releases the GIL while it decodes and
+Threads, as in :mod:`camcal.detection.pipeline`: OpenCV releases the GIL while it decodes and
 searches, so the decoder and the workers overlap on two cores. The decoder takes a slot of a
 semaphore before it reads a frame and the consumer gives it back when it has taken the
 frame's result: a slow consumer stops the decoding instead of piling frames up, so memory is

@@ -3,7 +3,7 @@
 A frame of a video is addressed by the video's path, ``#`` and its frame number: the index of
 the frame in presentation order, counted from 0 (the frame OpenCV's ``VideoCapture`` returns
 after seeking to ``CAP_PROP_POS_FRAMES = 123``). Corners files, reports and messages write
-sources this way, and :func:`camcal.detect.images.read_gray` reads them back. An image file is
+sources this way, and :func:`camcal.detection.images.read_gray` reads them back. An image file is
 its own address (a ``#`` in an image's name stays part of the name: only a path whose part
 before the last ``#`` is a video, by its extension, is a frame address).
 """

@@ -2,7 +2,7 @@
 
 Motion blur spreads an edge along the direction of motion only: an edge parallel to the motion
 stays sharp, so a measure taking the steepest slope in any direction (as
-:attr:`camcal.detect.Detection.sharpness` does) sees a board moving along one of its axes as
+:attr:`camcal.detection.Detection.sharpness` does) sees a board moving along one of its axes as
 sharp. Here each edge is measured across itself. A chessboard (or ChArUco) edge between two
 neighbouring corners separates a black and a white square; a grey-level profile through its
 midpoint, along its normal, sampled every half pixel (bilinear), gives its width as the
@@ -36,7 +36,7 @@ import math
 import cv2
 import numpy as np
 
-from camcal.detect.refine import _windows
+from camcal.detection.refine import _windows
 
 __all__ = [
     "BASE_PX",

@@ -1,7 +1,7 @@
-"""``camcal.detect`` of a video: one :class:`~camcal.detect.Detection` per frame, streamed.
+"""``camcal.detect`` of a video: one :class:`~camcal.detection.Detection` per frame, streamed.
 
 A video's frames are decoded one at a time and detected in worker threads (the ordered,
-bounded map of :mod:`camcal.capture._stream`), each with :func:`camcal.detect.detect_one`
+bounded map of :mod:`camcal.capture._stream`), each with :func:`camcal.detection.detect_one`
 on the frame's array: the detections are exactly those of the frames given as arrays, with
 ``source`` the frame's address (``"capture.mp4#123"``) and ``frame`` its number. Only the
 detections are kept, never the frames.
@@ -14,8 +14,8 @@ from collections.abc import Callable
 
 from camcal.capture._stream import ordered_map
 from camcal.capture.sources import Frame, open_source
-from camcal.detect.detection import Detection
-from camcal.detect.pipeline import detect_one
+from camcal.detection.detection import Detection
+from camcal.detection.pipeline import detect_one
 from camcal.errors import InputError
 
 __all__ = ["detect_frames"]

@@ -17,7 +17,7 @@ from collections.abc import Iterator
 
 from camcal.capture._stream import ordered_map
 from camcal.capture.sources import Frame, FrameSource, open_source
-from camcal.detect.detection import Detection
+from camcal.detection.detection import Detection
 from camcal.errors import InputError
 
 __all__ = ["pair_sources", "pair_frames", "detect_rig"]

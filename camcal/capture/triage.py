@@ -1,7 +1,7 @@
 """Triage of a capture at video speed: every frame judged, the useful few detected in full.
 
 Each frame goes through cheap stages first, and only a frame that could be kept pays for the
-full detection (the ladder of :mod:`camcal.detect.finders` and its sub-pixel refinement):
+full detection (the ladder of :mod:`camcal.detection.finders` and its sub-pixel refinement):
 
 1. **No board** (in parallel, ``workers`` threads): for a chessboard, OpenCV's presence test
    (``cv2.checkChessboard``, what ``CALIB_CB_FAST_CHECK`` runs) on a copy of at most
@@ -21,7 +21,7 @@ full detection (the ladder of :mod:`camcal.detect.finders` and its sub-pixel ref
    (root mean square over the corners, for the best of the grid's symmetric orderings) of a
    frame already kept is nearly the same pose, as in the long stretches where a hand holds
    the board still; rejected, naming the kept frame.
-4. **Kept**: detected in full (:func:`camcal.detect.detect_one`, so the detection is exactly
+4. **Kept**: detected in full (:func:`camcal.detection.detect_one`, so the detection is exactly
    the one ``camcal.detect`` gives for that frame as an array).
 
 Every rejection carries its reason. Stages 3-4 depend on the frames kept before, so they run
@@ -53,10 +53,10 @@ from camcal.capture.blur import (
     object_edges,
 )
 from camcal.capture.sources import Frame, FrameSource, open_source
-from camcal.detect.detection import Detection
-from camcal.detect.finders import FinderOptions, _to_full, reduce
-from camcal.detect.images import as_detection_image
-from camcal.detect.pipeline import detect_one
+from camcal.detection.detection import Detection
+from camcal.detection.finders import FinderOptions, _to_full, reduce
+from camcal.detection.images import as_detection_image
+from camcal.detection.pipeline import detect_one
 from camcal.errors import InputError
 from camcal.targets import Charuco, Chessboard, parse
 
