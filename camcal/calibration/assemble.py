@@ -12,7 +12,13 @@ import numpy as np
 from camcal.calibration.projection import projection_model
 from camcal.calibration.result import CameraResult, RigResult
 from camcal.calibration.start import CameraStart
-from camcal.calibration.summary import Summary, extrinsics_cov, std_of, validity_check
+from camcal.calibration.summary import (
+    Summary,
+    extrinsics_cov,
+    std_of,
+    validity_check,
+    warp_cov,
+)
 from camcal.calibration.views import CameraViews, Outlier
 from camcal.camera import Camera
 from camcal.geometry.pose import Pose
@@ -130,10 +136,14 @@ def rig_result(summ: Summary, cams: list[CameraViews], starts: list[CameraStart]
              for c, n in enumerate(names)}
     rig = Rig({n: results[n].camera for n in names}, poses)
     cov_names, cov, cov_v = _joint_covariance(summ, names)
+    wc, wv = warp_cov(summ, "classical"), warp_cov(summ, "views")
     out = RigResult(
         rig=rig, rig_from_board=summ.poses, rms=summ.rms, per_frame_rms=summ.per_frame_rms,
         covariance=cov, covariance_names=cov_names, covariance_views=cov_v,
         sigma=summ.unc.sigma, dof=summ.unc.dof, status=res.status, message=res.message,
         iterations=sum(s.iterations for s in sol.stages), cost=res.cost,
-        camera_results=results, stages=sol.stages, fallbacks=list(summ.unc.fallbacks))
+        camera_results=results, stages=sol.stages, fallbacks=list(summ.unc.fallbacks),
+        board_warp=None if sol.warp is None else tuple(float(v) for v in sol.warp.values),
+        board_warp_std={} if wc is None else std_of(*wc),
+        board_warp_std_views={} if wv is None else std_of(*wv))
     return out, msgs

@@ -86,6 +86,7 @@ def calibrate(
     cross_validate: bool = False,
     jackknife: bool = False,
     profile: bool = False,
+    board_warp: bool = False,
     options: CalibrationOptions | None = None,
 ) -> CalibrationResult:
     """Calibrate one camera from views of a target (the input of ``cv2.calibrateCamera``).
@@ -143,8 +144,13 @@ def calibrate(
         else refined, warm-started. Honest where the linearised sigma is not (a curved cost
         valley, as the rational model's); a warning names the parameters whose interval is not
         ``theta +- 2 sigma``. Least squares only (``robust=None``).
+    board_warp : bool
+        Also estimate the board's flex: mrcal's two-parameter ``calobject_warp`` (the middle
+        of the board standing out of the plane of its edges by ``board_warp`` along x and y,
+        in the target's unit; :mod:`camcal.calibration.warp`), freed in the last stages after
+        the planar closed forms (``board_warp``, ``board_warp_std`` in the result).
     options : CalibrationOptions, optional
-        All of ``robust`` .. ``profile`` as one object, instead of the keywords.
+        All of ``robust`` .. ``board_warp`` as one object, instead of the keywords.
 
     Returns
     -------
@@ -172,7 +178,7 @@ def calibrate(
     """
     opts = _options(options, robust=robust, reject=reject, outlier_threshold=outlier_threshold,
                     stages=stages, max_iterations=max_iterations, cross_validate=cross_validate,
-                    jackknife=jackknife, profile=profile)
+                    jackknife=jackknife, profile=profile, board_warp=board_warp)
     spec = CameraSpec("camera", model, fix, initial_camera)
     views = check_views(object_points, image_points, image_size)
     return CalibrationResult(run([single_camera(views)], [spec], opts))
@@ -181,7 +187,7 @@ def calibrate(
 def calibrate_rig(views, image_sizes=None, models="opencv5", fix=None, robust=None,
                   cameras=None, *, reject: bool = True, outlier_threshold: float = 5.5,
                   stages: bool = True, max_iterations: int = 100, cross_validate: bool = False,
-                  jackknife: bool = False, profile: bool = False,
+                  jackknife: bool = False, profile: bool = False, board_warp: bool = False,
                   options: CalibrationOptions | None = None) -> RigResult:
     """Calibrate several cameras together from frames of a target seen by any of them.
 
@@ -202,8 +208,9 @@ def calibrate_rig(views, image_sizes=None, models="opencv5", fix=None, robust=No
     cameras : dict name -> Camera, optional
         Known intrinsics, held fixed (only the extrinsics and poses are estimated for these).
     reject, outlier_threshold, stages, max_iterations, cross_validate, jackknife, profile,
-    options : as for ``calibrate``; ``cross_validate``, ``jackknife`` and ``profile`` work on
-        every camera (the halves are halves of the frames).
+    board_warp, options : as for ``calibrate``; ``cross_validate``, ``jackknife`` and
+        ``profile`` work on every camera (the halves are halves of the frames); the board's
+        flex is one, shared by every camera that sees the board.
 
     Returns
     -------
@@ -218,7 +225,7 @@ def calibrate_rig(views, image_sizes=None, models="opencv5", fix=None, robust=No
     """
     opts = _options(options, robust=robust, reject=reject, outlier_threshold=outlier_threshold,
                     stages=stages, max_iterations=max_iterations, cross_validate=cross_validate,
-                    jackknife=jackknife, profile=profile)
+                    jackknife=jackknife, profile=profile, board_warp=board_warp)
     if not isinstance(views, Mapping) or not views:
         raise InputError("views must be a dict camera name -> list of per-frame views")
     names = list(views)
@@ -315,12 +322,12 @@ def _fit_cameras(cams, specs, opts) -> tuple[Fit, list[CameraStart]]:
         return start.fitted, [start]
     starts = [fit_camera(cv.compact, spec, opts, final=False)
               for cv, spec in zip(cams, specs, strict=True)]
-    fitted = fit(_joined(cams, starts), opts.robust, opts.reject, opts.outlier_threshold,
-                 False, opts.max_iterations)
+    fitted = fit(_joined(cams, starts, opts.board_warp), opts.robust, opts.reject,
+                 opts.outlier_threshold, False, opts.max_iterations)
     return fitted, starts
 
 
-def _joined(cams: list[CameraViews], starts: list[CameraStart]):
+def _joined(cams: list[CameraViews], starts: list[CameraStart], warp: bool = False):
     """The joint solution at the cameras' own fits, joined through the frames they share."""
     names = [cv.name for cv in cams]
     own, blocks, inits = {}, [], []
@@ -337,4 +344,4 @@ def _joined(cams: list[CameraViews], starts: list[CameraStart]):
                         cams[0].n_frames)
     return start_solution([cv.by_frame for cv in cams], inits, blocks,
                           np.stack([cam_from_rig[n][0] for n in names]),
-                          np.stack([cam_from_rig[n][1] for n in names]), poses)
+                          np.stack([cam_from_rig[n][1] for n in names]), poses, warp)

@@ -47,6 +47,9 @@ class CalibrationOptions:
     profile : bool
         Also the profile-likelihood +-2 sigma intervals of every camera's free intrinsics
         (least squares only).
+    board_warp : bool
+        Also estimate the board's flex (mrcal's two-parameter ``calobject_warp``,
+        :mod:`camcal.calibration.warp`), freed in the last refinement stages.
     blas_threads : int or None
         Threads the BLAS may use inside the calibration. The dense algebra here is on small
         matrices, where a second BLAS thread costs more in synchronisation than it gains (and
@@ -61,6 +64,7 @@ class CalibrationOptions:
     cross_validate: bool = False
     jackknife: bool = False
     profile: bool = False
+    board_warp: bool = False
     blas_threads: int | None = 1
 
     def __post_init__(self):

@@ -34,6 +34,7 @@ import numpy as np
 from camcal._dataclass import dataclass
 from camcal._rows import norms
 from camcal._stats import median, unique_indices
+from camcal.calibration.warp import BoardWarp
 from camcal.geometry import so3
 from camcal.models.base import Model
 from camcal.optimize import ReprojectionProblem
@@ -135,7 +136,7 @@ class RigProblem:
     """
 
     def __init__(self, cameras: Sequence[CameraBlock], cam_R: np.ndarray, cam_t: np.ndarray,
-                 obs: Observations):
+                 obs: Observations, warp: BoardWarp | None = None):
         self.cameras = list(cameras)
         C = len(self.cameras)
         self.cam_R0 = np.asarray(cam_R, dtype=np.float64).reshape(C, 3, 3)
@@ -153,6 +154,13 @@ class RigProblem:
         n_intr = int(self.intr_offsets[-1])
         self.ext_offsets = [None] + [n_intr + 6 * (c - 1) for c in range(1, C)]
         self._n_shared = n_intr + 6 * (C - 1)
+        # the board's flex: held (the points moved once) or free (two coordinates after the
+        # extrinsics, shared by every camera)
+        self.warp = warp if warp is not None and warp.free else None
+        self.warp_offset = self._n_shared if self.warp is not None else None
+        if self.warp is not None:
+            self._n_shared += 2
+        X_all = obs.X if warp is None or warp.free else warp.apply(obs.X)
         # Observations sorted by frame (then camera): per-frame blocks contiguous, as the solver's
         # normal equations want them.
         order = np.lexsort((obs.cam, obs.frame))
@@ -167,8 +175,11 @@ class RigProblem:
             fr = gframe[rows]
             frames_c = unique_indices(fr)
             local = np.searchsorted(frames_c, fr)
-            sub = ReprojectionProblem(cb.lens, cb.params, bases[c], obs.X[order][rows],
-                                      obs.uv[order][rows], local, int(frames_c.size))
+            X_c = X_all[order][rows]
+            sub = ReprojectionProblem(cb.lens, cb.params, bases[c], X_c,
+                                      obs.uv[order][rows], local, int(frames_c.size),
+                                      None if self.warp is None else
+                                      (self.warp.shape(X_c), self.warp.values))
             self.subs.append(sub)
             self.pos.append(rows)
             self.sub_frames.append(frames_c)
@@ -179,10 +190,13 @@ class RigProblem:
         # cameras whose cam_from_rig is exactly the identity and not a parameter (camera 0)
         self._is_rig_frame = [self.ext_offsets[c] is None and np.array_equal(
             self.cam_R0[c], np.eye(3)) and not np.any(self.cam_t0[c]) for c in range(C)]
-        # columns of z each camera's rows depend on: its intrinsics, then its extrinsics
+        # columns of z each camera's rows depend on: its intrinsics, the warp, its extrinsics
+        # (the order of its block in linearize_local)
         self.cols = []
         for c in range(C):
             cols = list(range(self.intr_offsets[c], self.intr_offsets[c + 1]))
+            if self.warp is not None:
+                cols += [self.warp_offset, self.warp_offset + 1]
             if self.ext_offsets[c] is not None:
                 cols += list(range(self.ext_offsets[c], self.ext_offsets[c] + 6))
             self.cols.append(np.array(cols, dtype=np.intp))
@@ -238,7 +252,17 @@ class RigProblem:
         return len(self.cameras)
 
     def camera_z(self, z: np.ndarray, c: int) -> np.ndarray:
-        return z[self.intr_offsets[c]:self.intr_offsets[c + 1]]
+        """Camera ``c``'s own problem's ``z``: its intrinsics (and the free warp)."""
+        zc = z[self.intr_offsets[c]:self.intr_offsets[c + 1]]
+        if self.warp is None:
+            return zc
+        return np.concatenate([zc, z[self.warp_offset:self.warp_offset + 2]])
+
+    def warp_values(self, z: np.ndarray) -> np.ndarray | None:
+        """The board warp ``(2,)`` at ``z`` (None: not free in this problem)."""
+        if self.warp is None:
+            return None
+        return self.warp.values + z[self.warp_offset:self.warp_offset + 2]
 
     def camera_params(self, z: np.ndarray, c: int) -> np.ndarray:
         """Full parameter vector ``(P_c,)`` of camera ``c`` at ``z``."""
@@ -280,8 +304,11 @@ class RigProblem:
         for c in range(self.n_cameras):
             sub = self.subs[c]
             p = sub.params(self.camera_z(z, c))
-            dp = sub.basis @ self.camera_z(dz, c)
+            dp = sub.basis @ self.camera_z(dz, c)[:sub.n_intr]
             steps.append(np.max(np.abs(dp) / (np.abs(p) + 1e-6), initial=0.0))
+        if self.warp is not None:
+            dw = dz[self.warp_offset:self.warp_offset + 2]
+            steps.append(np.max(np.abs(dw) / (np.abs(self.warp_values(z)) + 1e-6)))
         scale = norms(t)
         for c in range(1, self.n_cameras):
             e = dz[self.ext_offsets[c]:self.ext_offsets[c] + 6]
@@ -371,8 +398,12 @@ class RigProblem:
                 cols = (slice(None),)
             else:
                 dst, src, cols = JT, blk, (slice(None), pos)
-            if Sc:
-                dst[(slice(o, o + Sc),) + cols] = src[:Sc]
+            Si = sub.n_intr
+            if Si:
+                dst[(slice(o, o + Si),) + cols] = src[:Si]
+            if Sc > Si:  # the warp's two columns, shared by the cameras
+                wo = self.warp_offset
+                dst[(slice(wo, wo + 2),) + cols] = src[Si:Sc]
             if e is not None:
                 dst[(slice(e, e + 6),) + cols] = src[Sc:n_c]
             dst[(slice(S, None),) + cols] = src[n_c:]

@@ -15,6 +15,7 @@ import numpy as np
 from camcal._dataclass import dataclass
 from camcal.calibration.problem import CameraBlock, Observations, RigProblem
 from camcal.calibration.result import Stage
+from camcal.calibration.warp import WARP_NAMES, BoardWarp
 from camcal.camera import project_camera_frame
 from camcal.models.base import CORE_NAMES, Model
 from camcal.optimize import LMResult, solve
@@ -37,6 +38,8 @@ class Solution:
     problem: RigProblem | None = None
     result: LMResult | None = None
     stages: list[Stage] = field(default_factory=list)
+    #: The board's flex (None: a flat board); ``free``: estimated in the last stage.
+    warp: BoardWarp | None = None
 
     @property
     def n_cameras(self) -> int:
@@ -55,9 +58,9 @@ def stage_plan(lens: Model, free: Sequence[str]) -> list[tuple[str, tuple[str, .
     return plan
 
 
-def _solve_stage(sol: Solution, frees: Sequence[tuple[str, ...]], loss: Loss, **kw):
+def _solve_stage(sol: Solution, frees: Sequence[tuple[str, ...]], loss: Loss, warp, **kw):
     cams = [replace(cb, free=tuple(f)) for cb, f in zip(sol.cameras, frees, strict=True)]
-    prob = RigProblem(cams, sol.cam_R, sol.cam_t, sol.obs)
+    prob = RigProblem(cams, sol.cam_R, sol.cam_t, sol.obs, warp)
     res = solve(prob, np.zeros(prob.n_shared), sol.R, sol.t, loss=loss, **kw)
     return prob, res
 
@@ -67,9 +70,12 @@ def rebase(sol: Solution, prob: RigProblem, res: LMResult) -> Solution:
     z = res.z
     cams = [replace(cb, params=prob.camera_params(z, c)) for c, cb in enumerate(prob.cameras)]
     ext = [prob.extrinsics(z, c) for c in range(prob.n_cameras)]
+    warp = sol.warp
+    if prob.warp is not None:
+        warp = warp.at(prob.warp_values(z))
     return replace(sol, cameras=cams, cam_R=np.stack([e[0] for e in ext]),
                    cam_t=np.stack([e[1] for e in ext]), R=res.R, t=res.t, problem=prob,
-                   result=res)
+                   result=res, warp=warp)
 
 
 def refine(sol: Solution, loss: Loss, staged: bool = True, max_iterations: int = 100,
@@ -105,13 +111,16 @@ def refine(sol: Solution, loss: Loss, staged: bool = True, max_iterations: int =
                 kw["mu0"] = mu0
         else:
             kw = {"ftol": 1e-6, "xtol": 1e-6, "gtol": 1e-6}
-        prob, res = _solve_stage(sol, frees, loss, max_iterations=max_iterations if last else 30,
-                                 **kw)
+        # the board's flex is freed in the last stage only (the planar starts assume it flat)
+        warp = sol.warp if sol.warp is None or last else sol.warp.held()
+        prob, res = _solve_stage(sol, frees, loss, warp,
+                                 max_iterations=max_iterations if last else 30, **kw)
         if not last and not np.isfinite(res.cost):
             continue
         sol = rebase(sol, prob, res)
         rms = float(np.sqrt(2.0 * res.cost / max(1, np.count_nonzero(res.used))))
-        stages.append(Stage(name if label is None else f"{label}", tuple(frees[0]), res.status,
+        free0 = tuple(frees[0]) + (WARP_NAMES if prob.warp is not None else ())
+        stages.append(Stage(name if label is None else f"{label}", free0, res.status,
                             res.iterations, rms))
     if not np.isfinite(res.cost):
         sol = replace(sol, problem=prob, result=res)
@@ -126,7 +135,8 @@ def residuals_at(sol: Solution, obs: Observations, frame_index: np.ndarray | Non
     kept-frame numbering as ``sol.obs``).
     """
     f = obs.frame if frame_index is None else frame_index
-    Y = np.einsum("mij,mj->mi", sol.R[f], obs.X) + sol.t[f]
+    X = obs.X if sol.warp is None else sol.warp.apply(obs.X)
+    Y = np.einsum("mij,mj->mi", sol.R[f], X) + sol.t[f]
     r = np.full((obs.X.shape[0], 2), np.nan)
     for c, cb in enumerate(sol.cameras):
         m = obs.cam == c

@@ -159,6 +159,11 @@ class RigResult:
         Each camera's part, in the rig's order.
     fallbacks : list of str
         Where a statistic fell back to a weaker computation (also in ``warnings``).
+    board_warp : (warp_x, warp_y) or None
+        With ``board_warp=True``: the board's flex, mrcal's ``calobject_warp`` (how far the
+        middle of the board stands out of the plane of its edges along x and y, target units;
+        :mod:`camcal.calibration.warp`). ``board_warp_std`` and ``board_warp_std_views`` hold
+        its classical and view-robust one sigma (``warp_x``, ``warp_y``).
     """
 
     rig: Rig
@@ -179,6 +184,9 @@ class RigResult:
     warnings: list = field(default_factory=list)
     model_error: list = field(default_factory=list)
     fallbacks: list = field(default_factory=list)
+    board_warp: tuple | None = None
+    board_warp_std: dict = field(default_factory=dict)
+    board_warp_std_views: dict = field(default_factory=dict)
 
     # --- per-camera views, keyed by camera name ---------------------------------------------
     @property
@@ -275,6 +283,7 @@ class RigResult:
         std = self.std
         for n in names:
             lines += _camera_lines(self, n, std.get(n, {}))
+        lines += _warp_lines(self.board_warp, self.board_warp_std)
         for w in self.warnings:
             lines.append(f"  warning: {w}")
         return "\n".join(lines)
@@ -303,6 +312,14 @@ def _camera_lines(res: RigResult, n: str, std: dict) -> list[str]:
                                                     zip(pose.t, st, strict=True))
                      + f"; baseline {res.rig.baseline(names[0], n):.6g}")
     return lines
+
+
+def _warp_lines(warp, std: dict) -> list[str]:
+    if warp is None:
+        return []
+    return ["  board warp " + ", ".join(
+        f"{n} = {v: .4g}" + (f" +- {std[n]:.2g}" if n in std else "")
+        for n, v in zip(("warp_x", "warp_y"), warp, strict=True)) + " (target units)"]
 
 
 def _of_camera(attr: str, doc: str) -> property:
@@ -398,6 +415,9 @@ class CalibrationResult:
     stages = _of_rig("stages", "The refinement stages.")
     warnings = _of_rig("warnings", "Everything also issued as a warning.")
     fallbacks = _of_rig("fallbacks", "Statistics that fell back.")
+    board_warp = _of_rig("board_warp", "The board's flex (warp_x, warp_y), or None.")
+    board_warp_std = _of_rig("board_warp_std", "One sigma of the board's flex.")
+    board_warp_std_views = _of_rig("board_warp_std_views", "View-robust sigma of the flex.")
 
     @property
     def success(self) -> bool:
@@ -501,6 +521,7 @@ class CalibrationResult:
                 lines.append(f"  {name:<{width}} = {value: .6g} +- {self.std[name]:.2g}")
             else:
                 lines.append(f"  {name:<{width}} = {value: .6g} (fixed)")
+        lines += _warp_lines(self.board_warp, self.board_warp_std)
         for w in self.warnings:
             lines.append(f"  warning: {w}")
         return "\n".join(lines)

@@ -110,7 +110,8 @@ def hold_intrinsics(sol: Solution, params) -> Solution:
     """``sol`` with camera 0's intrinsics held at ``params``: only the poses are fitted."""
     cb = sol.cameras[0]
     block = replace(cb, params=np.asarray(params, dtype=np.float64), free=())
-    return replace(sol, cameras=[block], problem=None, result=None, stages=[])
+    warp = None if sol.warp is None else sol.warp.held()
+    return replace(sol, cameras=[block], problem=None, result=None, stages=[], warp=warp)
 
 
 @dataclass

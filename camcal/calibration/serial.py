@@ -218,6 +218,9 @@ def rig_result_to_dict(res) -> dict:
                     "iterations": int(s.iterations), "rms": _num(s.rms)} for s in res.stages],
         "warnings": list(res.warnings), "model_error": list(res.model_error),
         "fallbacks": list(res.fallbacks),
+        "board_warp": None if res.board_warp is None else [float(v) for v in res.board_warp],
+        "board_warp_std": _std(res.board_warp_std),
+        "board_warp_std_views": _std(res.board_warp_std_views),
     }
 
 
@@ -252,6 +255,9 @@ def rig_result_from_dict(d: dict, cls, camera_cls, stage_cls):
             stages=[stage_cls(s["name"], tuple(s["free"]), s["status"], int(s["iterations"]),
                               _back_num(s["rms"])) for s in d["stages"]],
             warnings=list(d["warnings"]), model_error=list(d["model_error"]),
-            fallbacks=list(d.get("fallbacks", [])))
+            fallbacks=list(d.get("fallbacks", [])),
+            board_warp=None if d.get("board_warp") is None else tuple(d["board_warp"]),
+            board_warp_std=_std_back(d.get("board_warp_std")),
+            board_warp_std_views=_std_back(d.get("board_warp_std_views")))
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise FormatError(f"malformed camcal result: {type(exc).__name__}: {exc}") from None

@@ -21,6 +21,7 @@ from camcal.calibration.options import CalibrationOptions, CameraSpec
 from camcal.calibration.problem import CameraBlock, Observations
 from camcal.calibration.refine import Solution
 from camcal.calibration.views import Views, resolve_fix
+from camcal.calibration.warp import BoardWarp
 from camcal.camera import Camera
 from camcal.errors import CalibrationError, InputError
 from camcal.models.base import Model
@@ -61,9 +62,10 @@ def observations(per_camera: list[Views | None], keep: list[dict[int, int] | lis
 
 
 def start_solution(per_camera: list[Views], inits: list[Initial], blocks: list[CameraBlock],
-                   cam_R=None, cam_t=None, frame_poses=None) -> Solution:
+                   cam_R=None, cam_t=None, frame_poses=None, warp: bool = False) -> Solution:
     """The solution at the closed-form start: each camera's kept views; frame poses from
-    ``frame_poses`` (frame -> (R, t)) or, for one camera, from its initialisation."""
+    ``frame_poses`` (frame -> (R, t)) or, for one camera, from its initialisation; with
+    ``warp``, a flat board whose flex the last stage estimates."""
     keep = [sorted(init.poses) for init in inits]
     obs = observations(per_camera, keep)
     C = len(blocks)
@@ -73,7 +75,9 @@ def start_solution(per_camera: list[Views], inits: list[Initial], blocks: list[C
     t = np.stack([frame_poses[f][1] for f in obs.frames])
     cam_R = np.tile(np.eye(3), (C, 1, 1)) if cam_R is None else cam_R
     cam_t = np.zeros((C, 3)) if cam_t is None else cam_t
-    return Solution(blocks, cam_R, cam_t, obs, R, t)
+    flex = BoardWarp.of_points([X for v in per_camera for X in v.object_points]) if warp \
+        else None
+    return Solution(blocks, cam_R, cam_t, obs, R, t, warp=flex)
 
 
 @dataclass(eq=False)  # arrays: no field-wise ==
@@ -96,6 +100,7 @@ class _Settings:
     stages: bool
     max_iterations: int
     tol: float | None
+    warp: bool = False
 
     def run(self, sol: Solution) -> Fit:
         return fit(sol, self.robust, self.reject, self.threshold, self.stages,
@@ -105,7 +110,7 @@ class _Settings:
 def _settings(opts: CalibrationOptions, final: bool) -> _Settings:
     if final:
         return _Settings(opts.robust, opts.reject, opts.outlier_threshold, opts.stages,
-                         opts.max_iterations, None)
+                         opts.max_iterations, None, opts.board_warp)
     # no outlier stage in a rig camera's own fit: the joint fit judges every corner once, at
     # a robust fit
     return _Settings(opts.robust, False, opts.outlier_threshold, True, _START_ITERATIONS,
@@ -136,7 +141,7 @@ def fit_camera(views: Views, spec: CameraSpec, opts: CalibrationOptions,
     check_determined(init, lens, free, aspect)
     block = CameraBlock(spec.name, lens, init.params, free, aspect, views.image_size)
     run = _settings(opts, final)
-    fitted = run.run(start_solution([views], [init], [block]))
+    fitted = run.run(start_solution([views], [init], [block], warp=run.warp))
     if initial_camera is None and {"fx", "fy"} & set(free) and (
             _near_degenerate(init) or not fitted.sol.result.success):
         fitted = _restart(views, lens, fixed, aspect, init, block, fitted, run)
@@ -176,7 +181,8 @@ def _restart(views: Views, lens: Model, fixed, aspect: bool, init: Initial,
         try:
             alt_init = initialise(views, lens, fixed, aspect,
                                   Camera(lens, params=p, image_size=views.image_size))
-            alt = run.run(start_solution([views], [alt_init], [replace(block, params=p)]))
+            alt = run.run(start_solution([views], [alt_init], [replace(block, params=p)],
+                                         warp=run.warp))
         except CalibrationError:
             continue
         if _better_fit(alt, fitted):

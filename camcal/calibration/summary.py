@@ -309,3 +309,15 @@ def extrinsics_cov(summ: Summary, c: int, which: str = "classical"):
         return None
     cov_z = summ.unc.classical if which == "classical" else summ.unc.views
     return _EXTRINSIC_NAMES, cov_z[e:e + 6, e:e + 6]
+
+
+def warp_cov(summ: Summary, which: str = "classical"):
+    """``(names, covariance (2, 2))`` of the board's flex, or None when it was not estimated."""
+    prob = summ.sol.problem
+    if prob.warp is None:
+        return None
+    from camcal.calibration.warp import WARP_NAMES
+
+    w = prob.warp_offset
+    cov_z = summ.unc.classical if which == "classical" else summ.unc.views
+    return WARP_NAMES, cov_z[w:w + 2, w:w + 2]

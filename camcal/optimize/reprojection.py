@@ -38,6 +38,10 @@ class ReprojectionProblem:
     view : (M,) int array
         View index of each observation, in ``[0, n_views)``; every view needs observations.
     n_views : int
+    warp : ((M, 2) array, (2,) array), optional
+        A free board warp (:mod:`camcal.calibration.warp`): each point's two shape values and
+        the warp at ``z = 0``. Its two coordinates follow the intrinsics' in ``z``; a point
+        moves along the board's normal (its Z) by ``shape @ (w0 + z_w)``.
 
     Raises
     ------
@@ -45,7 +49,8 @@ class ReprojectionProblem:
         Inconsistent shapes or a view without observations.
     """
 
-    def __init__(self, lens: Model, p0, basis, object_points, pixels, view, n_views: int):
+    def __init__(self, lens: Model, p0, basis, object_points, pixels, view, n_views: int,
+                 warp=None):
         self.lens = lens
         self.p0 = np.asarray(p0, dtype=np.float64).copy()
         self.basis = np.asarray(basis, dtype=np.float64)
@@ -78,6 +83,12 @@ class ReprojectionProblem:
         self.n_max = int(counts.max())
         self.uniform = bool(np.all(counts == self.n_max))
         self.X_pad = self.pad(self.X)
+        self.n_intr = int(self.basis.shape[1])
+        self.warp = None
+        if warp is not None:
+            shape, w0 = warp
+            self.warp_shape_pad = self.pad(np.asarray(shape, dtype=np.float64)[order])
+            self.warp = np.asarray(w0, dtype=np.float64)
         self._buffers = None
         # When every basis column picks one parameter (the usual case: fixed parameters simply
         # removed), the shared Jacobian columns are written directly, without the basis product.
@@ -96,11 +107,16 @@ class ReprojectionProblem:
         """Largest relative step: intrinsics and translations relative to their size,
         rotations in radians."""
         p_full = self.params(z)
-        return max(
-            np.max(np.abs(self.basis @ dz) / (np.abs(p_full) + 1e-6), initial=0.0),
+        k = self.n_intr
+        steps = [
+            np.max(np.abs(self.basis @ dz[:k]) / (np.abs(p_full) + 1e-6), initial=0.0),
             np.max(np.abs(dv[:, :3]), initial=0.0),
             np.max(norms(dv[:, 3:]) / (norms(t) + 1e-12)),
-        )
+        ]
+        if self.warp is not None:
+            w = self.warp_values(z)
+            steps.append(np.max(np.abs(dz[k:k + 2]) / (np.abs(w) + 1e-6)))
+        return max(steps)
 
     def release(self, J: np.ndarray) -> np.ndarray:
         """``J``, with the problem's reusable storage given up if ``J`` lives in it."""
@@ -114,20 +130,32 @@ class ReprojectionProblem:
 
     @property
     def n_shared(self) -> int:
-        return int(self.basis.shape[1])
+        return self.n_intr + (0 if self.warp is None else 2)
 
     def params(self, z: np.ndarray) -> np.ndarray:
         """Full parameter vector ``(P,)`` of the free-parameter vector ``z`` ``(S,)``."""
-        return self.p0 + self.basis @ z
+        return self.p0 + self.basis @ (z if self.warp is None else z[:self.n_intr])
 
-    def _camera_points(self, R, t):
+    def warp_values(self, z: np.ndarray) -> np.ndarray | None:
+        """The board warp ``(2,)`` at ``z`` (None: no free warp)."""
+        return None if self.warp is None else self.warp + z[self.n_intr:self.n_intr + 2]
+
+    def _points(self, z) -> np.ndarray:
+        """The padded board points ``(V, n_max, 3)`` at ``z`` (warped when the warp is free)."""
+        if self.warp is None:
+            return self.X_pad
+        X = self.X_pad.copy()
+        X[..., 2] += self.warp_shape_pad @ self.warp_values(z)
+        return X
+
+    def _camera_points(self, R, t, X_pad):
         # One batched (n_max, 3) @ (3, 3) product per view instead of a gather of M rotations.
-        RX = np.matmul(self.X_pad, R.transpose(0, 2, 1))
+        RX = np.matmul(X_pad, R.transpose(0, 2, 1))
         return self.unpad(RX), self.unpad(RX + t[:, None, :])
 
     def residuals(self, z, R, t):
         """Residuals ``(M, 2)`` (pixels, NaN where invalid) and the valid flags ``(M,)``."""
-        _, Xc = self._camera_points(R, t)
+        _, Xc = self._camera_points(R, t, self._points(z))
         uv, valid = project_camera_frame(self.lens, self.params(z), Xc)
         return uv - self.uv, valid
 
@@ -148,9 +176,9 @@ class ReprojectionProblem:
         S = self.n_shared
         return r, valid, J[..., :S], J[..., S:]
 
-    def _camera_points_t(self, R, t):
+    def _camera_points_t(self, R, t, X_pad):
         """``R X`` and ``R X + t`` as component rows ``(3, M)`` (each row contiguous)."""
-        RX = np.matmul(R, self.X_pad.transpose(0, 2, 1))  # (V, 3, n_max)
+        RX = np.matmul(R, X_pad.transpose(0, 2, 1))  # (V, 3, n_max)
         if self.uniform:
             RXt = RX.transpose(1, 0, 2).reshape(3, -1)
             return RXt, RXt + np.repeat(t.T, self.n_max, axis=1)
@@ -167,7 +195,7 @@ class ReprojectionProblem:
         blocks for its Gram matrix. With ``reuse`` the storage belongs to the problem (valid
         until the next call with ``reuse``) and nothing large is allocated.
         """
-        RXt, Xct = self._camera_points_t(R, t)
+        RXt, Xct = self._camera_points_t(R, t, self._points(z))
         params = self.params(z)
         lens = self.lens
         dist = lens.check_dist(params[5:])
@@ -190,32 +218,7 @@ class ReprojectionProblem:
             Jpar, JT = self._buffers
         else:
             Jpar, JT = self._new_buffers(M, P, S)
-        # d uv / d params: u row (mx, 0, 1, 0, my, fx Jd_x + skew Jd_y), v row
-        # (0, my, 0, 1, 0, fy Jd_y); constant entries were written with the buffers.
-        if self._select is not None:
-            for c, k in enumerate(self._select):
-                if k == 0:
-                    JT[c, 0] = mx
-                elif k == 1:
-                    JT[c, 1] = my
-                elif k == 4:
-                    JT[c, 0] = my
-                elif k >= 5:
-                    np.multiply(Jd[0, k - 5], fx, out=JT[c, 0])
-                    if skew != 0.0:
-                        JT[c, 0] += skew * Jd[1, k - 5]
-                    np.multiply(Jd[1, k - 5], fy, out=JT[c, 1])
-        else:
-            Jpar[0, 0] = mx
-            Jpar[0, 4] = my
-            Jpar[1, 1] = my
-            if P > 5:
-                np.multiply(Jd[0], fx, out=Jpar[0, 5:])
-                if skew != 0.0:
-                    Jpar[0, 5:] += skew * Jd[1]
-                np.multiply(Jd[1], fy, out=Jpar[1, 5:])
-            for c in range(2):
-                np.matmul(self.basis.T, Jpar[c], out=JT[:S, c])
+        self._intrinsic_columns(JT, Jpar, mx, my, Jd, params)
         # d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc, one contiguous row per entry
         a00, a01, a02, a10, a11, a12 = a
         bu = JT[S + 3:, 0]
@@ -232,6 +235,8 @@ class ReprojectionProblem:
             np.subtract(w1 * b2, w2 * b1, out=JT[S, c])
             np.subtract(w2 * b0, w0 * b2, out=JT[S + 1, c])
             np.subtract(w0 * b1, w1 * b0, out=JT[S + 2, c])
+        if self.warp is not None:
+            self._warp_columns(JT, R)
         if not np.all(valid):
             JT[:, :, ~valid] = np.nan
             if reuse:
@@ -239,6 +244,51 @@ class ReprojectionProblem:
                 # creation (the 1s of cx, cy): the next call starts from fresh storage
                 self._buffers = None
         return r, valid, JT.transpose(2, 1, 0)
+
+    def _intrinsic_columns(self, JT, Jpar, mx, my, Jd, params) -> None:
+        """Write the intrinsics' Jacobian rows ``JT[:n_intr]`` from the lens kernel's output.
+
+        d uv / d params: u row (mx, 0, 1, 0, my, fx Jd_x + skew Jd_y), v row (0, my, 0, 1, 0,
+        fy Jd_y); constant entries were written with the buffers."""
+        fx, fy, skew = float(params[0]), float(params[1]), float(params[4])
+        P = params.size
+        if self._select is not None:
+            for c, k in enumerate(self._select):
+                if k == 0:
+                    JT[c, 0] = mx
+                elif k == 1:
+                    JT[c, 1] = my
+                elif k == 4:
+                    JT[c, 0] = my
+                elif k >= 5:
+                    np.multiply(Jd[0, k - 5], fx, out=JT[c, 0])
+                    if skew != 0.0:
+                        JT[c, 0] += skew * Jd[1, k - 5]
+                    np.multiply(Jd[1, k - 5], fy, out=JT[c, 1])
+            return
+        Jpar[0, 0] = mx
+        Jpar[0, 4] = my
+        Jpar[1, 1] = my
+        if P > 5:
+            np.multiply(Jd[0], fx, out=Jpar[0, 5:])
+            if skew != 0.0:
+                Jpar[0, 5:] += skew * Jd[1]
+            np.multiply(Jd[1], fy, out=Jpar[1, 5:])
+        for c in range(2):
+            np.matmul(self.basis.T, Jpar[c], out=JT[:self.n_intr, c])
+
+    def _warp_columns(self, JT, R) -> None:
+        """The warp's two Jacobian rows: a point moves along its board's normal, ``d Xc / d w_k
+        = R[:, 2] shape_k``, so each row is ``(d uv / d Xc) R[:, 2]`` times the shape value."""
+        S = self.n_shared
+        k0 = self.n_intr
+        normal = self.unpad(np.broadcast_to(R[:, None, :, 2], (self.n_views, self.n_max, 3)))
+        shape = self.unpad(self.warp_shape_pad)  # (M, 2)
+        for c in range(2):
+            g = (JT[S + 3, c] * normal[:, 0] + JT[S + 4, c] * normal[:, 1]
+                 + JT[S + 5, c] * normal[:, 2])
+            np.multiply(g, shape[:, 0], out=JT[k0, c])
+            np.multiply(g, shape[:, 1], out=JT[k0 + 1, c])
 
     def _new_buffers(self, M: int, P: int, S: int):
         JT = np.empty((S + 6, 2, M))
