@@ -230,3 +230,32 @@ def test_the_same_warp_and_rms_as_mrcals_calobject_warp(tmp_path):
     assert rms == pytest.approx(res.rms, rel=1e-4)
     np.testing.assert_allclose(cam.params[[0, 1, 2, 3]], res.camera.params[[0, 1, 2, 3]],
                                atol=0.05)
+
+
+# --- the model-error advice is tried before it is given ------------------------------------
+def test_a_bent_board_gets_advice_to_fit_its_flex():
+    _, uvs = bent_views(noise=0.3)
+    res, msgs = quiet(camcal.calibrate, [OBJ] * 20, uvs, SIZE)
+    assert res.model_error
+    for m in res.model_error:
+        assert "tried" in m and "board_warp=True" in m, m
+        assert "model 'opencv8'" in m  # tried too, and named with its figure
+
+
+def test_a_lean_model_gets_advice_to_use_the_richer_one():
+    rational = camcal.Camera("opencv8", K=CAM.K, dist=[-0.28, 0.09, 1e-3, -5e-4, 0.0, 0.5, -0.2,
+                                                       0.1], image_size=SIZE)
+    poses = random_poses(rational, OBJ, 20, seed=5, fill=(0.6, 0.95))
+    uvs = observe(rational, OBJ, poses, 0.3, seed=6)
+    res, _ = quiet(camcal.calibrate, [OBJ] * 20, uvs, SIZE, model="opencv5")
+    assert res.model_error
+    assert all("use model 'opencv8'" in m for m in res.model_error), res.model_error
+
+
+def test_without_advice_the_next_model_is_proposed_untried():
+    from camcal.calibration.options import CalibrationOptions
+
+    _, uvs = bent_views(noise=0.3)
+    res, _ = quiet(camcal.calibrate, [OBJ] * 20, uvs, SIZE,
+                   options=CalibrationOptions(advise=False))
+    assert res.model_error and all(m.endswith("try model 'opencv8'") for m in res.model_error)

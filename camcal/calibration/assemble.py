@@ -54,7 +54,7 @@ def _dropped(start: CameraStart, cv: CameraViews) -> list[Outlier]:
 
 
 def _camera_result(summ: Summary, c: int, cv: CameraViews, start: CameraStart, label: str,
-                   msgs: Messages, vinv) -> CameraResult:
+                   msgs: Messages, vinv, advice=None) -> CameraResult:
     cb = summ.sol.cameras[c]
     camera = Camera(cb.lens, params=cb.params, image_size=cv.image_size)
     names, cov = summ.camera_block_cov(c, "classical")
@@ -65,7 +65,7 @@ def _camera_result(summ: Summary, c: int, cv: CameraViews, start: CameraStart, l
     valid_msg, region = validity_check(camera)
     if valid_msg:
         msgs.general.append(who + valid_msg)
-    model_msgs = summ.model_error(c, label)
+    model_msgs = summ.model_error(c, label, None if advice is None else lambda: advice(c))
     msgs.model_error += model_msgs
     ext = extrinsics_cov(summ, c, "classical")
     ext_v = extrinsics_cov(summ, c, "views")
@@ -112,10 +112,12 @@ def _joint_covariance(summ: Summary, names):
     return tuple(cov_names), T @ summ.unc.classical @ T.T, T @ summ.unc.views @ T.T
 
 
-def rig_result(summ: Summary, cams: list[CameraViews], starts: list[CameraStart]
-               ) -> tuple[RigResult, Messages]:
+def rig_result(summ: Summary, cams: list[CameraViews], starts: list[CameraStart],
+               advice=None) -> tuple[RigResult, Messages]:
     """The result of a fitted calibration and its messages (not issued yet: the driver issues
-    them once, when every stage has added its own)."""
+    them once, when every stage has added its own). ``advice(c)``: the text that ends camera
+    ``c``'s model-error warnings (:mod:`camcal.calibration.advice`), asked only where there is
+    model-error evidence."""
     sol, res = summ.sol, summ.sol.result
     names = [cv.name for cv in cams]
     single = len(names) == 1
@@ -131,7 +133,7 @@ def rig_result(summ: Summary, cams: list[CameraViews], starts: list[CameraStart]
     results = {}
     for c, cv in enumerate(cams):
         results[cv.name] = _camera_result(summ, c, cv, starts[c], "" if single else cv.name,
-                                          msgs, vinv)
+                                          msgs, vinv, advice)
     poses = {n: (Pose.identity() if c == 0 else Pose._trusted(sol.cam_R[c], sol.cam_t[c]))
              for c, n in enumerate(names)}
     rig = Rig({n: results[n].camera for n in names}, poses)

@@ -268,7 +268,7 @@ def run(cams: list[CameraViews], specs: list[CameraSpec], opts: CalibrationOptio
         specs, rankings = _choose_models(cams, specs, opts)
         fitted, starts = _fit_cameras(cams, specs, opts)
         summ = Summary(fitted, cams[0].n_frames, [cv.counts() for cv in cams])
-        result, msgs = rig_result(summ, cams, starts)
+        result, msgs = rig_result(summ, cams, starts, _advice(fitted, cams, specs, opts))
         later: list[tuple[str, type[Warning] | None]] = []
         add_uncertainty_extras(result, fitted, opts, later)
         for name, (ranking, note) in rankings.items():
@@ -290,6 +290,16 @@ def _finish(result: RigResult, msgs: Messages, later) -> None:
     for m, cat in later:
         if cat is not None:
             _warn.warn(m, cat)
+
+
+def _advice(fitted: Fit, cams, specs, opts):
+    """``advice(c)`` for the model-error warnings: each remedy tried (``opts.advise``), or the
+    untried next richer model."""
+    if not opts.advise:
+        return None
+    from camcal.calibration.advice import advise
+
+    return lambda c: advise(fitted.sol, c, cams[c], specs[c].fix, fitted.loss)
 
 
 def _choose_models(cams, specs, opts) -> tuple[list[CameraSpec], dict]:

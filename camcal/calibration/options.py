@@ -50,6 +50,10 @@ class CalibrationOptions:
     board_warp : bool
         Also estimate the board's flex (mrcal's two-parameter ``calobject_warp``,
         :mod:`camcal.calibration.warp`), freed in the last refinement stages.
+    advise : bool
+        Where the residuals show model error, fit the family's next richer model and the
+        board's flex before the warning proposes either, and say what each gave
+        (:mod:`camcal.calibration.advice`); False proposes the next richer model untried.
     blas_threads : int or None
         Threads the BLAS may use inside the calibration. The dense algebra here is on small
         matrices, where a second BLAS thread costs more in synchronisation than it gains (and
@@ -65,6 +69,7 @@ class CalibrationOptions:
     jackknife: bool = False
     profile: bool = False
     board_warp: bool = False
+    advise: bool = True
     blas_threads: int | None = 1
 
     def __post_init__(self):

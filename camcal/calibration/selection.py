@@ -106,11 +106,14 @@ def with_model(sol: Solution, lens: Model, fix) -> Solution:
     return replace(sol, cameras=[block], problem=None, result=None, stages=[])
 
 
-def hold_intrinsics(sol: Solution, params) -> Solution:
-    """``sol`` with camera 0's intrinsics held at ``params``: only the poses are fitted."""
+def hold_intrinsics(sol: Solution, params, warp=None) -> Solution:
+    """``sol`` with camera 0's intrinsics held at ``params`` (and the board's flex at ``warp``,
+    a :class:`~camcal.calibration.warp.BoardWarp`, default ``sol``'s): only the poses are
+    fitted."""
     cb = sol.cameras[0]
     block = replace(cb, params=np.asarray(params, dtype=np.float64), free=())
-    warp = None if sol.warp is None else sol.warp.held()
+    warp = sol.warp if warp is None else warp
+    warp = None if warp is None else warp.held()
     return replace(sol, cameras=[block], problem=None, result=None, stages=[], warp=warp)
 
 
@@ -403,8 +406,8 @@ def _held_out(start: Solution, train, test, loss: Loss, max_iterations: int):
     baseline calibration kept). Also the first combination the training fit left
     undetermined ("" if none)."""
     trained = fit_subset(restrict(start, train), loss, max_iterations)
-    held = refine(hold_intrinsics(restrict(start, test), trained.camera.params), loss, False,
-                  max_iterations)
+    held = refine(hold_intrinsics(restrict(start, test), trained.camera.params,
+                                  trained.sol.warp), loss, False, max_iterations)
     if not np.isfinite(held.result.cost):
         raise CalibrationError("the held-out views could not be fitted with these intrinsics")
     sq = np.sum(final_residuals(held) ** 2, axis=1)

@@ -167,13 +167,24 @@ class Summary:
                            "tilted views")
         return out
 
-    def model_error(self, c: int, label: str = "") -> list[str]:
-        """The model-error evidence of camera ``c`` as warning texts."""
+    def model_error(self, c: int, label: str = "", advice=None) -> list[str]:
+        """The model-error evidence of camera ``c`` as warning texts, each ending with
+        ``advice`` (a callable giving the text, asked only when there is evidence: see
+        :mod:`camcal.calibration.advice`; None: the next richer model, untried)."""
         cb = self.sol.problem.cameras[c]
         who = f"camera {label}: " if label else ""
-        richer = next_richer_model(cb.lens.name)
-        advice = (f"try model {richer!r}" if richer else
-                  "try a model with more coefficients")
+        found = self._evidence(c, who, "{advice}")
+        if not found:
+            return []
+        if advice is None:
+            richer = next_richer_model(cb.lens.name)
+            text = (f"try model {richer!r}" if richer else "try a model with more coefficients")
+        else:
+            text = advice()
+        return [m.replace("{advice}", text) for m in found]
+
+    def _evidence(self, c: int, who: str, advice: str) -> list[str]:
+        cb = self.sol.problem.cameras[c]
         out = []
         n_obs = int(np.count_nonzero(self.fit.all_obs.cam == c))
         if self.evidence[c] >= max(_MIN_EVIDENCE, 5e-3 * n_obs):
