@@ -147,5 +147,13 @@ def rig_result(summ: Summary, cams: list[CameraViews], starts: list[CameraStart]
         camera_results=results, stages=sol.stages, fallbacks=list(summ.unc.fallbacks),
         board_warp=None if sol.warp is None else tuple(float(v) for v in sol.warp.values),
         board_warp_std={} if wc is None else std_of(*wc),
-        board_warp_std_views={} if wv is None else std_of(*wv))
+        board_warp_std_views={} if wv is None else std_of(*wv),
+        regularization_share=_regularization_share(summ))
     return out, msgs
+
+
+def _regularization_share(summ: Summary) -> float | None:
+    prob, res = summ.sol.problem, summ.sol.result
+    if prob.prior(res.z) is None:
+        return None
+    return float(prob.prior_cost(res.z) / res.cost) if res.cost > 0 else 0.0

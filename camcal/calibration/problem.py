@@ -180,6 +180,8 @@ class RigProblem:
                                       obs.uv[order][rows], local, int(frames_c.size),
                                       None if self.warp is None else
                                       (self.warp.shape(X_c), self.warp.values))
+            if C > 1:
+                sub.use_dense()  # the rig assembles its cameras' dense blocks
             self.subs.append(sub)
             self.pos.append(rows)
             self.sub_frames.append(frames_c)
@@ -200,7 +202,9 @@ class RigProblem:
             if self.ext_offsets[c] is not None:
                 cols += list(range(self.ext_offsets[c], self.ext_offsets[c] + 6))
             self.cols.append(np.array(cols, dtype=np.intp))
-        self.block_normal_equations = None if C == 1 else self._normal_equations
+        self.block_normal_equations = (self.subs[0].block_normal_equations if C == 1
+                                       else self._normal_equations)
+        self._priors = self._regularization()
 
     def _layout(self, gframe: np.ndarray) -> None:
         """The per-frame layout of the sorted observations (``view``, ``slot``, ``n_max``,
@@ -280,6 +284,42 @@ class RigProblem:
         parts = [self.camera_params(z, c) for c in range(self.n_cameras)]
         parts.append(z[self.intr_offsets[-1]:])
         return np.concatenate(parts)
+
+    def _regularization(self) -> list:
+        """Per camera whose lens asks for regularisation (a splined model: mrcal's terms,
+        :meth:`camcal.models.splined.Splined.regularization`): ``(columns of z, residuals at
+        z = 0, Jacobian in z)``; the terms are linear in the parameters."""
+        out = []
+        n_meas = 2 * self.n_obs
+        for c, cb in enumerate(self.cameras):
+            free = set(cb.free)
+            reg = cb.lens.regularization(
+                cb.params, cb.image_size, n_meas, free_core=bool(free & {"cx", "cy"}),
+                free_knots=bool(free & set(cb.lens.dist_names)), n_cameras=self.n_cameras)
+            if reg is None or reg.residuals.size == 0:
+                continue
+            Jz = reg.jacobian(cb.lens.n_params) @ self.subs[c].basis
+            cols = np.arange(self.intr_offsets[c], self.intr_offsets[c + 1])
+            out.append((cols, reg.residuals, Jz))
+        return out
+
+    def prior(self, z: np.ndarray):
+        """The cameras' regularisation residuals ``(R,)`` and their Jacobian ``(R, S)`` at
+        ``z`` (None: no camera has any)."""
+        if not self._priors:
+            return None
+        r = [r0 + Jz @ z[cols] for cols, r0, Jz in self._priors]
+        J = np.zeros((sum(x.size for x in r), self.n_shared))
+        row = 0
+        for (cols, _, Jz), rc in zip(self._priors, r, strict=True):
+            J[row:row + rc.size, cols] = Jz
+            row += rc.size
+        return np.concatenate(r), J
+
+    def prior_cost(self, z: np.ndarray) -> float:
+        """``0.5 |prior residuals|^2`` at ``z`` (the regularisation's part of the cost)."""
+        p = self.prior(z)
+        return 0.0 if p is None else 0.5 * float(p[0] @ p[0])
 
     def release(self, J: np.ndarray) -> np.ndarray:
         """``J``, with the problem's reusable storage given up if ``J`` lives in it (the

@@ -47,13 +47,16 @@ class Solution:
 
 
 def stage_plan(lens: Model, free: Sequence[str]) -> list[tuple[str, tuple[str, ...]]]:
-    """The sequence of ``(stage name, free parameters)`` for one camera."""
-    core = tuple(n for n in free if n in CORE_NAMES)
+    """The sequence of ``(stage name, free parameters)`` for one camera: the model's first
+    stage (:meth:`camcal.models.base.Model.first_stage`), then everything."""
     plan = []
-    if lens.start_free is not None:
-        start = core + tuple(n for n in free if n in lens.start_free)
-        if start != tuple(free):
-            plan.append(("radial start" if lens.start_free else "core start", start))
+    start = lens.first_stage(free)
+    if start is not None and start != tuple(free):
+        if not any(n in CORE_NAMES for n in start):
+            name = "core held"
+        else:
+            name = "radial start" if lens.start_free else "core start"
+        plan.append((name, start))
     plan.append(("full", tuple(free)))
     return plan
 

@@ -164,6 +164,9 @@ class RigResult:
         middle of the board stands out of the plane of its edges along x and y, target units;
         :mod:`camcal.calibration.warp`). ``board_warp_std`` and ``board_warp_std_views`` hold
         its classical and view-robust one sigma (``warp_x``, ``warp_y``).
+    regularization_share : float or None
+        For a model with regularisation terms (a splined one, mrcal's): their share of the
+        final cost (mrcal aims at about 1 %); None without such terms.
     """
 
     rig: Rig
@@ -187,6 +190,7 @@ class RigResult:
     board_warp: tuple | None = None
     board_warp_std: dict = field(default_factory=dict)
     board_warp_std_views: dict = field(default_factory=dict)
+    regularization_share: float | None = None
 
     # --- per-camera views, keyed by camera name ---------------------------------------------
     @property
@@ -284,6 +288,8 @@ class RigResult:
         for n in names:
             lines += _camera_lines(self, n, std.get(n, {}))
         lines += _warp_lines(self.board_warp, self.board_warp_std)
+        if self.regularization_share is not None:
+            lines.append(f"  regularisation: {self.regularization_share:.2%} of the cost")
         for w in self.warnings:
             lines.append(f"  warning: {w}")
         return "\n".join(lines)
@@ -418,6 +424,8 @@ class CalibrationResult:
     board_warp = _of_rig("board_warp", "The board's flex (warp_x, warp_y), or None.")
     board_warp_std = _of_rig("board_warp_std", "One sigma of the board's flex.")
     board_warp_std_views = _of_rig("board_warp_std_views", "View-robust sigma of the flex.")
+    regularization_share = _of_rig("regularization_share",
+                                   "The regularisation's share of the cost, or None.")
 
     @property
     def success(self) -> bool:
@@ -522,6 +530,8 @@ class CalibrationResult:
             else:
                 lines.append(f"  {name:<{width}} = {value: .6g} (fixed)")
         lines += _warp_lines(self.board_warp, self.board_warp_std)
+        if self.regularization_share is not None:
+            lines.append(f"  regularisation: {self.regularization_share:.2%} of the cost")
         for w in self.warnings:
             lines.append(f"  warning: {w}")
         return "\n".join(lines)

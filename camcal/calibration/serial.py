@@ -221,6 +221,8 @@ def rig_result_to_dict(res) -> dict:
         "board_warp": None if res.board_warp is None else [float(v) for v in res.board_warp],
         "board_warp_std": _std(res.board_warp_std),
         "board_warp_std_views": _std(res.board_warp_std_views),
+        "regularization_share": None if res.regularization_share is None
+        else _num(res.regularization_share),
     }
 
 
@@ -258,6 +260,7 @@ def rig_result_from_dict(d: dict, cls, camera_cls, stage_cls):
             fallbacks=list(d.get("fallbacks", [])),
             board_warp=None if d.get("board_warp") is None else tuple(d["board_warp"]),
             board_warp_std=_std_back(d.get("board_warp_std")),
-            board_warp_std_views=_std_back(d.get("board_warp_std_views")))
+            board_warp_std_views=_std_back(d.get("board_warp_std_views")),
+            regularization_share=d.get("regularization_share"))
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise FormatError(f"malformed camcal result: {type(exc).__name__}: {exc}") from None

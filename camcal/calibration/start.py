@@ -132,6 +132,8 @@ def fit_camera(views: Views, spec: CameraSpec, opts: CalibrationOptions,
         From the stages.
     """
     lens = models.get(spec.model)
+    if lens.initialisation == "seeded" and spec.initial_camera is None:
+        return _fit_seeded(views, spec, opts, final)
     fixed, aspect = resolve_fix(lens, spec.held)
     initial_camera = spec.initial_camera
     if initial_camera is not None and initial_camera.model != lens.name:
@@ -145,6 +147,35 @@ def fit_camera(views: Views, spec: CameraSpec, opts: CalibrationOptions,
     if initial_camera is None and {"fx", "fy"} & set(free) and (
             _near_degenerate(init) or not fitted.sol.result.success):
         fitted = _restart(views, lens, fixed, aspect, init, block, fitted, run)
+    return CameraStart(lens, fixed, init, fitted)
+
+
+def _fit_seeded(views: Views, spec: CameraSpec, opts: CalibrationOptions,
+                final: bool) -> CameraStart:
+    """A seeded model (a splined one), as mrcal calibrates it: the lean ``seed_model`` in
+    full (closed form, stages, outliers), this model fitted to its projection
+    (:meth:`~camcal.models.base.Model.seed_from`), then refined on the corners the seed kept,
+    from its poses: the model's first stage (the knots with the core held), then everything."""
+    from camcal.calibration.selection import _model_fix
+
+    lens = models.get(spec.model)
+    seed_lens = models.get(lens.seed_model)
+    seed = fit_camera(views, replace(spec, model=seed_lens.name,
+                                     fix=_model_fix(seed_lens, spec.fix)), opts, final)
+    fixed, aspect = resolve_fix(lens, spec.held)
+    free = tuple(n for n in lens.param_names if n not in fixed)
+    sol = seed.fitted.sol
+    cb = sol.cameras[0]
+    params = lens.seed_from(Camera(cb.lens, params=cb.params, image_size=views.image_size))
+    block = CameraBlock(spec.name, lens, params, free, aspect, views.image_size)
+    # the seed's stages stay in the record, named as such
+    stages = [replace(st, name=f"{seed_lens.name} seed, {st.name}") for st in sol.stages]
+    start = replace(sol, cameras=[block], problem=None, result=None, stages=stages)
+    run = _settings(opts, final)
+    fitted = fit(start, opts.robust, run.reject, run.threshold, True, run.max_iterations,
+                 run.tol)
+    init = Initial(params, seed.init.poses, seed.init.dropped, seed.init.notes,
+                   seed.init.planar)
     return CameraStart(lens, fixed, init, fitted)
 
 

@@ -33,6 +33,7 @@ from camcal._dataclass import dataclass
 from camcal.errors import DegenerateError
 from camcal.optimize import LMResult, marginal_covariance
 from camcal.optimize.linalg import EXACT, scaled_inverse
+from camcal.optimize.sparse import KnotJacobian
 
 __all__ = ["Uncertainty", "covariances"]
 
@@ -81,6 +82,8 @@ def _frame_scores(problem, result: LMResult, S_info: np.ndarray) -> np.ndarray:
     if J is None or r is None:
         r, valid, J = problem.linearize_local(result.z, result.R, result.t, reuse=True)
         used = used & valid
+    if isinstance(J, KnotJacobian):
+        J = J.to_dense()  # once, for the per-frame Gram matrices
     if np.all(used) and np.all(result.weights == 1.0):
         rw, Jw = r, J  # least squares on every corner: nothing to mask or weight (no copies)
     else:

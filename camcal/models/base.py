@@ -40,8 +40,10 @@ CORE_GROUPS: dict[str, tuple[str, ...]] = {
 #: ``"perspective"`` - homographies and Zhang's closed form (planar target) or the DLT (3D
 #: target), valid for lenses close to a pinhole; ``"rays"`` - an equidistant start found without
 #: a pinhole assumption (ray homographies on the unit sphere), for wide-angle lenses, planar
-#: targets only.
-INITIALISATIONS: tuple[str, ...] = ("perspective", "rays")
+#: targets only; ``"seeded"`` - a lean model (``Model.seed_model``) is calibrated in full first
+#: and this model fitted to its projection (``Model.seed_from``), as mrcal does for its splined
+#: models.
+INITIALISATIONS: tuple[str, ...] = ("perspective", "rays", "seeded")
 
 #: The intrinsic core as most file formats list it: no skew (a format that holds skew writes
 #: the matrix ``K``).
@@ -129,7 +131,8 @@ class Model:
       tied or fixed (:class:`FormatAlias`);
     - ``opencv_api``: which of OpenCV's APIs (:data:`OPENCV_APIS`) takes the model's
       coefficients, or None;
-    - ``initialisation``: one of :data:`INITIALISATIONS`;
+    - ``initialisation``: one of :data:`INITIALISATIONS` (``seed_model`` and
+      :meth:`seed_from` for ``"seeded"``);
     - ``linear_radial``: the two coefficients of ``x_d = x (1 + k1 r^2 + k2 r^4)`` that Zhang's
       linear least squares (Zhang 2000, section 3.3) can seed, or ``()``;
     - ``start_free``: the distortion coefficients freed in a first refinement stage before the
@@ -137,6 +140,8 @@ class Model:
     - ``bounds``: parameter name -> ``(low, high)``, the parameter's valid interval (kept
       during refinement);
     - ``auto_select``: whether ``model="auto"`` may try it.
+    - ``knot_sparse``: its points depend on a few distortion parameters each (a spline's
+      knots), given by ``_project_sparse_xyz``.
 
     Domain rule, the same for every model: a point outside the model's domain (at or behind the
     camera for a perspective model, beyond the model's maximum angle for a fisheye) projects to
@@ -163,6 +168,12 @@ class Model:
     #: Whether ``model="auto"`` may try this model: False for a rich model (hundreds of
     #: parameters, its own staged solve and regularisation), which is chosen by name.
     auto_select: ClassVar[bool] = True
+    #: With ``initialisation = "seeded"``: the lean model calibrated first.
+    seed_model: ClassVar[str] = ""
+    #: Each point depends on a few of the distortion parameters only (a spline's knots): the
+    #: model provides ``_project_sparse_xyz`` and the solver keeps its Jacobian sparse
+    #: (:mod:`camcal.optimize.sparse`).
+    knot_sparse: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -380,6 +391,18 @@ class Model:
             False where the model is not invertible at ``m`` or the solver did not converge.
         """
         raise NotImplementedError
+
+    def first_stage(self, free) -> tuple[str, ...] | None:
+        """The parameters freed in a first refinement stage before all of ``free``: the
+        intrinsic core and :attr:`start_free` (None: no such stage)."""
+        if self.start_free is None:
+            return None
+        return tuple(n for n in free if n in CORE_NAMES or n in self.start_free)
+
+    def seed_from(self, camera) -> np.ndarray:
+        """This model's parameters fitted to ``camera``'s projection (the ``"seeded"``
+        initialisation); only a seeded model defines it."""
+        raise NotImplementedError(f"model {self.name!r} is not seeded from another")
 
     def regularization(self, params, image_size, n_measurements, **options):
         """Regularisation residuals the model asks the solver to add (mrcal's, for a model

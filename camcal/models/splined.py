@@ -194,9 +194,13 @@ class Splined(Model):
     mrcal_lensmodel: ClassVar[str] = ""
     # Each configuration is its own family: no configuration is a prefix of another.
     family = ""
-    initialisation = "rays"
-    start_free = ()  # the stereographic core first, then the knots
+    # mrcal's way: a lean model calibrated in full, the spline fitted to its projection, then
+    # the knots refined with the core held, then everything
+    initialisation = "seeded"
+    seed_model = "opencv8"
+    start_free = ()
     auto_select = False  # chosen by name: hundreds of parameters, regularised, staged
+    knot_sparse = True  # a point touches the (order + 1)^2 knots of its patch only
 
     @classmethod
     def from_format_name(cls, fmt: str, name: str) -> str | None:
@@ -473,6 +477,40 @@ class Splined(Model):
         return ok
 
     # --- seeding -------------------------------------------------------------------------
+
+    def first_stage(self, free) -> tuple[str, ...] | None:
+        """The knots alone, the core held at the seed's (mrcal's "core held, spline freed")."""
+        knots = tuple(n for n in free if n in self.dist_names)
+        return knots if knots and len(knots) < len(tuple(free)) else None
+
+    def seed_from(self, camera, grid: tuple[int, int] = (48, 36)) -> np.ndarray:
+        """Parameters reproducing ``camera``'s projection: its ``K`` as the core (skew
+        included) and the knots fitted (:meth:`fit_knots`) to its rays over the image (a
+        ``grid`` of pixels that it unprojects).
+
+        Raises
+        ------
+        InputError
+            The camera has no image size, or unprojects too few of the pixels.
+        """
+        from camcal.grid import image_grid
+
+        if camera.image_size is None:
+            raise InputError("seeding a splined model needs the seed camera's image size")
+        px = image_grid(camera.image_size, grid).reshape(-1, 2)
+        rays, ok = camera.unproject(px, return_ok=True)
+        if np.count_nonzero(ok) < 16:
+            raise InputError(f"the seed camera ({camera.model}) unprojects only "
+                             f"{np.count_nonzero(ok)} of {px.shape[0]} pixels: no spline can "
+                             "be fitted to it")
+        K = camera.K
+        core = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]])
+        rays = rays[ok]
+        m = np.empty((rays.shape[0], 2))
+        m[:, 1] = (px[ok, 1] - core[3]) / core[1]
+        m[:, 0] = (px[ok, 0] - core[2] - core[4] * m[:, 1]) / core[0]
+        u = 2.0 * rays[:, :2] / (np.linalg.norm(rays, axis=1) + rays[:, 2])[:, None]
+        return np.concatenate([core, self.fit_knots(u, m)])
 
     def fit_knots(self, u: np.ndarray, m: np.ndarray, ridge: float = 1e-9) -> np.ndarray:
         """Knot values whose model maps the stereographic coordinates ``u`` closest to ``m``.

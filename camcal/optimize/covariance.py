@@ -90,7 +90,10 @@ def marginal_covariance(problem: LeastSquaresProblem, result: LMResult) -> Margi
     n_free = problem.n_shared + 6 * problem.n_views
     dof = int(2 * np.count_nonzero(used) - n_free)
     if np.all(w[used] == 1.0):
-        rss = 2.0 * result.cost  # least squares: the cost is half the residual sum of squares
+        # least squares: the cost is half the residual sum of squares (and of the prior terms,
+        # which are not measurements)
+        prior = problem.prior(result.z)
+        rss = 2.0 * result.cost - (0.0 if prior is None else float(prior[0] @ prior[0]))
     else:
         r = result.residuals
         if r is None:

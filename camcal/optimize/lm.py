@@ -40,6 +40,7 @@ from camcal.optimize.linalg import EXACT, scaled_solve
 from camcal.optimize.normal import NormalEquations, normal_equations_local, schur_reduce
 from camcal.optimize.problem import LeastSquaresProblem
 from camcal.optimize.robust import Loss, get_loss
+from camcal.optimize.sparse import KnotJacobian
 
 __all__ = ["LMResult", "solve", "retract_poses"]
 
@@ -139,17 +140,42 @@ def _robust_cost(r, used, loss: Loss, all_used: bool = False) -> float:
 
 
 
-def _weighted_system(problem, r, J, used, all_used: bool, plain: bool, loss):
-    """Zero the unused residuals, weight the rest by the IRLS weights of ``loss`` and form the
-    block normal equations; returns ``(r, J, w, ne)``."""
+def _masked(J, used: np.ndarray):
+    """``J`` with the rows of unused observations zeroed (dense or :class:`KnotJacobian`)."""
+    if isinstance(J, KnotJacobian):
+        return J.masked(used)
+    return np.where(used[:, None, None], J, 0.0)
+
+
+def _storage(J):
+    """The array a Jacobian lives in (what a later linearisation may overwrite)."""
+    return J.dense if isinstance(J, KnotJacobian) else J
+
+
+def _weighted_system(problem, z, r, J, used, all_used: bool, plain: bool, loss):
+    """Zero the unused residuals, weight the rest by the IRLS weights of ``loss``, form the
+    block normal equations and add the problem's prior terms; returns ``(r, J, w, ne)``."""
     if not all_used:
         r = np.where(used[:, None], r, 0.0)
-        J = np.where(used[:, None, None], J, 0.0)
+        J = _masked(J, used)
     if plain:
         # least squares: unit weights, no reweighting pass over the Jacobian
-        return r, J, used.astype(np.float64), normal_equations_local(problem, r, J, None)
-    w = np.where(used, loss.weight(sq_norms(r)), 0.0)
-    return r, J, w, normal_equations_local(problem, r, J, w)
+        w = used.astype(np.float64)
+        ne = normal_equations_local(problem, r, J, None)
+    else:
+        w = np.where(used, loss.weight(sq_norms(r)), 0.0)
+        ne = normal_equations_local(problem, r, J, w)
+    prior = problem.prior(z)
+    if prior is not None:
+        rp, Jp = prior
+        ne.U += Jp.T @ Jp
+        ne.g_shared -= Jp.T @ rp
+    return r, J, w, ne
+
+
+def _prior_cost(problem, z) -> float:
+    prior = problem.prior(z)
+    return 0.0 if prior is None else 0.5 * float(prior[0] @ prior[0])
 
 def solve(
     problem: LeastSquaresProblem,
@@ -237,8 +263,9 @@ class _Solve:
         self.n_eval = 1
         self.all_used = bool(np.all(self.used))
         self.plain = type(loss) is Loss
-        self.cost = self.initial_cost = (_robust_cost(self.r, self.used, loss, self.all_used)
-                                         if np.any(self.used) else np.inf)
+        self.cost = self.initial_cost = (
+            _robust_cost(self.r, self.used, loss, self.all_used) + _prior_cost(problem, z)
+            if np.any(self.used) else np.inf)
         self.mu, self.nu = mu0, 2.0
         self.stale = False  # J's storage was overwritten by a rejected trial's Jacobian
         self.settled = False  # the last accepted step changed the cost by little, as predicted
@@ -249,7 +276,8 @@ class _Solve:
 
     def _system(self) -> None:
         self.r, self.J, self.w, self.ne = _weighted_system(
-            self.problem, self.r, self.J, self.used, self.all_used, self.plain, self.loss)
+            self.problem, self.z, self.r, self.J, self.used, self.all_used, self.plain,
+            self.loss)
 
     def _damping(self):
         """``(d_shared, d_pose)`` of the normal equations, or None when the gradient test
@@ -285,6 +313,7 @@ class _Solve:
         residuals alone (no Jacobian); else None."""
         r, valid = self.problem.residuals(z, R, t)
         new_cost = _trial_cost(r, valid, self.used, self.all_used, self.loss)
+        new_cost += _prior_cost(self.problem, z)
         return (new_cost, r) if 0.0 < self.cost - new_cost <= self.tol.ftol * new_cost else None
 
     def _evaluate(self, admissible: bool, z, R, t):
@@ -296,10 +325,11 @@ class _Solve:
             return np.inf, None, None
         # (the previous Jacobian buffer is free: everything needed is in ne)
         r_new, valid_new, J_new = self.problem.linearize_local(z, R, t, reuse=True)
-        self.stale = self.stale or np.may_share_memory(J_new, self.J)
+        self.stale = self.stale or np.may_share_memory(_storage(J_new), _storage(self.J))
         self.n_eval += 1
         # NaN anywhere in the used residuals makes the cost NaN: rejected below
-        return _trial_cost(r_new, valid_new, self.used, self.all_used, self.loss), r_new, J_new
+        cost = _trial_cost(r_new, valid_new, self.used, self.all_used, self.loss)
+        return cost + _prior_cost(self.problem, z), r_new, J_new
 
     def iterate(self) -> str:
         """One linearisation and the trials until a step is accepted; the status after it

@@ -20,7 +20,8 @@ import numpy as np
 
 from camcal._dataclass import dataclass
 
-__all__ = ["NormalEquations", "normal_equations", "normal_equations_local", "schur_reduce"]
+__all__ = ["NormalEquations", "normal_equations", "normal_equations_local",
+           "per_view_normal_equations", "schur_reduce"]
 
 
 @dataclass(eq=False)  # arrays: no field-wise ==
@@ -67,8 +68,15 @@ def normal_equations_local(problem, r, J, w) -> NormalEquations:
     """
     own = problem.block_normal_equations
     if own is not None:
-        # a problem that knows more sparsity than the per-view blocks (a rig's cameras)
+        # a problem that knows more sparsity than the per-view blocks (a rig's cameras, a
+        # splined model's knots)
         return own(r, J, w)
+    return per_view_normal_equations(problem, r, J, w)
+
+
+def per_view_normal_equations(problem, r, J, w) -> NormalEquations:
+    """:func:`normal_equations_local`'s per-view assembly for a dense ``(M, 2, S + 6)``
+    Jacobian, whatever sparsity the problem declares (``problem`` gives the layout)."""
     K = J.shape[2]
     S = K - 6
     V = problem.n_views

@@ -63,5 +63,10 @@ class LeastSquaresProblem(Protocol):
     def relative_step(self, z, t, dz, dv) -> float:
         """The step's size, tested against ``xtol``."""
 
+    def prior(self, z) -> tuple[np.ndarray, np.ndarray] | None:
+        """Residuals ``(R,)`` not tied to any view and their Jacobian ``(R, S)`` in ``z``
+        (a splined model's regularisation), added to the cost and the normal equations; None
+        where there are none."""
+
     def release(self, J: np.ndarray) -> np.ndarray:
         """``J``, no longer referenced by the problem (see the module docstring)."""

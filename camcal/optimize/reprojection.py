@@ -95,9 +95,38 @@ class ReprojectionProblem:
         B = self.basis
         unit = (np.count_nonzero(B, axis=0) == 1) & np.all((B == 0) | (B == 1), axis=0)
         self._select = [int(np.argmax(B[:, c])) for c in range(B.shape[1])] if unit.all() else None
+        self._knots = None
+        if lens.knot_sparse and self._select is not None:
+            self._knots = self._knot_layout()
 
-    #: The generic per-view assembly of the normal equations is the whole sparsity here.
+    #: The generic per-view assembly of the normal equations is the whole sparsity here (a
+    #: knot-sparse lens sets its own, :func:`camcal.optimize.sparse.knot_normal_equations`).
     block_normal_equations = None
+
+    def _knot_layout(self):
+        """``(dense z columns, z column of each knot's x and y value (-1: fixed))`` for a
+        knot-sparse lens: the core (and the warp) stay dense."""
+        P = self.p0.size
+        full_to_z = np.full(P, -1, dtype=np.intp)
+        full_to_z[self._select] = np.arange(len(self._select))
+        dense = [c for c, k in enumerate(self._select) if k < 5]
+        if self.warp is not None:
+            dense += [self.n_intr, self.n_intr + 1]
+        self.block_normal_equations = self._knot_normal_equations
+        nk = (P - 5) // 2
+        return (np.array(dense, dtype=np.intp), full_to_z[5 + 2 * np.arange(nk)],
+                full_to_z[6 + 2 * np.arange(nk)])
+
+    def _knot_normal_equations(self, r, J, w):
+        from camcal.optimize.sparse import knot_normal_equations
+
+        return knot_normal_equations(self, r, J, w)
+
+    def use_dense(self) -> None:
+        """Give the Jacobian dense, whatever the lens (a rig's camera: the rig assembles its
+        cameras' dense blocks)."""
+        self._knots = None
+        self.block_normal_equations = None
 
     def feasible(self, z: np.ndarray) -> bool:
         """Whether the parameters lie inside the model's ``bounds``."""
@@ -118,8 +147,15 @@ class ReprojectionProblem:
             steps.append(np.max(np.abs(dz[k:k + 2]) / (np.abs(w) + 1e-6)))
         return max(steps)
 
+    def prior(self, z) -> None:
+        """No prior terms: a problem of one camera's views holds only its reprojections (the
+        regularisation of a rich model is its rig problem's, which knows every camera)."""
+        return None
+
     def release(self, J: np.ndarray) -> np.ndarray:
         """``J``, with the problem's reusable storage given up if ``J`` lives in it."""
+        if self._knots is not None:
+            return J  # the knot path allocates afresh at every call
         if self._buffers is not None and np.may_share_memory(J, self._buffers[1]):
             self._buffers = None
         return J
@@ -195,6 +231,8 @@ class ReprojectionProblem:
         blocks for its Gram matrix. With ``reuse`` the storage belongs to the problem (valid
         until the next call with ``reuse``) and nothing large is allocated.
         """
+        if self._knots is not None:
+            return self._linearize_knots(z, R, t)
         RXt, Xct = self._camera_points_t(R, t, self._points(z))
         params = self.params(z)
         lens = self.lens
@@ -219,24 +257,9 @@ class ReprojectionProblem:
         else:
             Jpar, JT = self._new_buffers(M, P, S)
         self._intrinsic_columns(JT, Jpar, mx, my, Jd, params)
-        # d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc, one contiguous row per entry
-        a00, a01, a02, a10, a11, a12 = a
-        bu = JT[S + 3:, 0]
-        bv = JT[S + 3:, 1]
-        for j, (au, av) in enumerate(((a00, a10), (a01, a11), (a02, a12))):
-            np.multiply(au, fx, out=bu[j])
-            if skew != 0.0:
-                bu[j] += skew * av
-            np.multiply(av, fy, out=bv[j])
-        # j^T (-[w]_x) = (w x j)^T for each pixel row j of d uv / d Xc, w = R X
-        w0, w1, w2 = RXt
-        for c in range(2):
-            b0, b1, b2 = JT[S + 3, c], JT[S + 4, c], JT[S + 5, c]
-            np.subtract(w1 * b2, w2 * b1, out=JT[S, c])
-            np.subtract(w2 * b0, w0 * b2, out=JT[S + 1, c])
-            np.subtract(w0 * b1, w1 * b0, out=JT[S + 2, c])
+        _pose_rows(JT, S, a, params, RXt)
         if self.warp is not None:
-            self._warp_columns(JT, R)
+            self._warp_columns(JT, R, S, self.n_intr)
         if not np.all(valid):
             JT[:, :, ~valid] = np.nan
             if reuse:
@@ -244,6 +267,49 @@ class ReprojectionProblem:
                 # creation (the 1s of cx, cy): the next call starts from fresh storage
                 self._buffers = None
         return r, valid, JT.transpose(2, 1, 0)
+
+    def _linearize_knots(self, z, R, t):
+        """:meth:`linearize_local` for a knot-sparse lens: the Jacobian as a
+        :class:`~camcal.optimize.sparse.KnotJacobian` (fresh arrays each call)."""
+        from camcal.optimize.sparse import KnotJacobian
+
+        RXt, Xct = self._camera_points_t(R, t, self._points(z))
+        params = self.params(z)
+        dist = self.lens.check_dist(params[5:])
+        mx, my, valid, _, a, knots, weights = self.lens._project_sparse_xyz(
+            Xct[0], Xct[1], Xct[2], dist)
+        fx, fy, cx, cy, skew = (float(v) for v in params[:5])
+        M = mx.shape[0]
+        r = np.empty((M, 2))
+        r[:, 0] = fx * mx + skew * my + cx - self.uv[:, 0]
+        r[:, 1] = fy * my + cy - self.uv[:, 1]
+        dense_cols, zx, zy = self._knots
+        D = dense_cols.size
+        JT = np.zeros((D + 6, 2, M))
+        for i, c in enumerate(dense_cols):
+            k = self._select[c] if c < self.n_intr else -1
+            if k == 0:
+                JT[i, 0] = mx
+            elif k == 1:
+                JT[i, 1] = my
+            elif k in (2, 3):
+                JT[i, k - 2] = 1.0
+            elif k == 4:
+                JT[i, 0] = my
+        _pose_rows(JT, D, a, params, RXt)
+        if self.warp is not None:
+            self._warp_columns(JT, R, D, D - 2)
+        kn = np.ascontiguousarray(knots.T)  # (M, K)
+        wt = np.ascontiguousarray(weights.T)
+        if not np.all(valid):
+            bad = ~valid
+            r[bad] = np.nan
+            JT[:, :, bad] = np.nan
+            wt[bad] = np.nan
+            kn[bad] = 0
+        C = np.array([[fx, skew], [0.0, fy]])
+        return r, valid, KnotJacobian(JT.transpose(2, 1, 0), dense_cols, kn, wt, C, zx, zy,
+                                      self.n_shared)
 
     def _intrinsic_columns(self, JT, Jpar, mx, my, Jd, params) -> None:
         """Write the intrinsics' Jacobian rows ``JT[:n_intr]`` from the lens kernel's output.
@@ -277,11 +343,10 @@ class ReprojectionProblem:
         for c in range(2):
             np.matmul(self.basis.T, Jpar[c], out=JT[:self.n_intr, c])
 
-    def _warp_columns(self, JT, R) -> None:
-        """The warp's two Jacobian rows: a point moves along its board's normal, ``d Xc / d w_k
-        = R[:, 2] shape_k``, so each row is ``(d uv / d Xc) R[:, 2]`` times the shape value."""
-        S = self.n_shared
-        k0 = self.n_intr
+    def _warp_columns(self, JT, R, S: int, k0: int) -> None:
+        """The warp's two Jacobian rows ``JT[k0:k0 + 2]`` (the pose's at ``JT[S:]``): a point
+        moves along its board's normal, ``d Xc / d w_k = R[:, 2] shape_k``, so each row is
+        ``(d uv / d Xc) R[:, 2]`` times the shape value."""
         normal = self.unpad(np.broadcast_to(R[:, None, :, 2], (self.n_views, self.n_max, 3)))
         shape = self.unpad(self.warp_shape_pad)  # (M, 2)
         for c in range(2):
@@ -320,3 +385,22 @@ class ReprojectionProblem:
         return a[self.view, self.slot]
 
 
+def _pose_rows(JT: np.ndarray, S: int, a, params: np.ndarray, RXt) -> None:
+    """Write the pose's six Jacobian rows ``JT[S:S + 6]`` from ``a = d m / d Xc`` (six rows):
+    ``d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc``, one contiguous row per entry, and the
+    rotation's ``j^T (-[w]_x) = (w x j)^T`` for each pixel row ``j``, ``w = R X``."""
+    fx, fy, skew = float(params[0]), float(params[1]), float(params[4])
+    a00, a01, a02, a10, a11, a12 = a
+    bu = JT[S + 3:, 0]
+    bv = JT[S + 3:, 1]
+    for j, (au, av) in enumerate(((a00, a10), (a01, a11), (a02, a12))):
+        np.multiply(au, fx, out=bu[j])
+        if skew != 0.0:
+            bu[j] += skew * av
+        np.multiply(av, fy, out=bv[j])
+    w0, w1, w2 = RXt
+    for c in range(2):
+        b0, b1, b2 = JT[S + 3, c], JT[S + 4, c], JT[S + 5, c]
+        np.subtract(w1 * b2, w2 * b1, out=JT[S, c])
+        np.subtract(w2 * b0, w0 * b2, out=JT[S + 1, c])
+        np.subtract(w0 * b1, w1 * b0, out=JT[S + 2, c])
