@@ -40,7 +40,7 @@ import numpy as np
 
 from camcal.detection.detection import Detection
 from camcal.errors import FormatError, InputError
-from camcal.io._atomic import atomic_write_text
+from camcal.io.atomic import atomic_write_text
 from camcal.targets import parse
 
 __all__ = ["save_corners", "load_corners", "FORMAT_VERSION"]
@@ -157,7 +157,7 @@ def _text(d: dict, key: str, path: str) -> str:
 
 def _detection(e, k: int, target, path: str) -> Detection:
     """Detection ``k`` of a corners file; every field checked, errors name it."""
-    from camcal.io._common import as_float, as_int, need
+    from camcal.io.fields import as_float, as_int, need
 
     where = f"{path}: detection {k} (detections[{k}])"
     if not isinstance(e, dict):

@@ -23,7 +23,6 @@ from pathlib import Path
 from camcal.camera import Camera
 from camcal.errors import CalibrationError, FormatError, InputError
 from camcal.io import colmap, kalibr, native, ocam, opencv, ros
-from camcal.io._atomic import STDOUT, atomic_write_bytes, atomic_write_text, is_stdout
 from camcal.io._common import CameraFile, load_yaml, read_text
 from camcal.io._table import (
     FORMATS,
@@ -32,6 +31,7 @@ from camcal.io._table import (
     FormatModel,
     formats_holding,
 )
+from camcal.io.atomic import STDOUT, atomic_write_bytes, atomic_write_text, is_stdout
 from camcal.io.rig import (
     RIG_FORMATS,
     RigFile,

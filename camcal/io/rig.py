@@ -43,7 +43,6 @@ import numpy as np
 
 from camcal.errors import CalibrationError, FormatError, InputError
 from camcal.io import kalibr, native, opencv, ros
-from camcal.io._atomic import STDOUT, atomic_write_text, is_stdout
 from camcal.io._common import dump_opencv_yaml, dump_yaml, load_json, load_yaml, read_text
 from camcal.io._rigfile import (
     POSE_SIGMA_NAMES,
@@ -52,6 +51,7 @@ from camcal.io._rigfile import (
     RigRectification,
     as_rectification,
 )
+from camcal.io.atomic import STDOUT, atomic_write_text, is_stdout
 from camcal.rig import Rig
 
 __all__ = [
