@@ -19,10 +19,19 @@ Layout (``format_version: 1``)::
       profile_interval_views: {...}  # +-2 sigma, null: the data do not bound that side
       covariance: {names: [fx, ...], matrix: [[...], ...]}
       noise_sigma: 0.14
+      dof: 1234                   # degrees of freedom of noise_sigma
       rms_all: 0.22
       warnings: [...]
       model_error: [...]
       validity: {fraction: 1.0, ...}
+      board_poses:                # one per view the calibration was given, in its order
+        - {R: [[...], [...], [...]], t: [...]}   # cam_from_board; null: view dropped
+      outliers: [{view: 3, index: 17, reason: ...}, {view: 5, index: null, reason: ...}]
+
+With ``board_poses`` and the corners file of the calibration, a report re-projects every corner
+through the saved camera and pose: the calibration's own residuals, nothing solved again
+(``board_poses`` and ``outliers`` were added within version 1: a reader that does not know
+them ignores them).
 
 Numbers are written with Python's shortest round-tripping ``repr``, so reading gives back the
 exact same floats.
@@ -81,7 +90,8 @@ from camcal.io._table import make_camera
 from camcal.rig import Rig
 
 __all__ = ["FORMAT_VERSION", "to_mapping", "from_mapping", "dumps", "loads", "sniff",
-           "rig_calibration_from_result", "rig_frames"]
+           "board_poses", "calibration_outliers", "rig_calibration_from_result", "rig_frames",
+           "source_text"]
 
 FORMAT_VERSION = 1
 
@@ -155,6 +165,9 @@ def calibration_from_result(res) -> dict | None:
         v = getattr(res, attr, None)
         if v is not None and np.isfinite(v):
             out[key] = float(v)
+    dof = getattr(res, "dof", None)
+    if dof is not None:
+        out["dof"] = int(dof)
     for key in ("warnings", "model_error"):
         v = getattr(res, key, None)
         if v:
@@ -163,6 +176,69 @@ def calibration_from_result(res) -> dict | None:
     if validity:
         out["validity"] = {k: v for k, v in validity.items() if k in (
             "fraction", "radius_px", "covers_image", "image_size")}
+    poses = getattr(res, "cam_from_board", None)
+    if poses is not None:
+        out["board_poses"] = [_pose_mapping(p) for p in poses]
+        out["outliers"] = [_outlier_mapping(o, "view") for o in getattr(res, "outliers", ())]
+    return out
+
+
+def _outlier_mapping(o, key: str) -> dict:
+    return {key: int(o.view), "index": None if o.index is None else int(o.index),
+            "reason": str(o.reason)}
+
+
+def _pose_back(p, src: str, where: str):
+    """A pose ``{R, t}`` of a file (None for null); FormatError naming the entry."""
+    if p is None:
+        return None
+    if not isinstance(p, dict):
+        raise FormatError(f"{src}: {where} must be a mapping with R, t")
+    R = rows(need(p, "R", src, f"{where}."), 3, 3, f"{where}.R", src)
+    t = as_float(need(p, "t", src, f"{where}."), f"{where}.t", src, 3)
+    return pose_or_error(R, t, where, src)
+
+
+def board_poses(cf: CameraFile) -> list | None:
+    """The view poses ``cam_from_board`` a native camera file records
+    (``calibration.board_poses``), one per view (None: dropped); None when it has none.
+
+    Raises
+    ------
+    FormatError
+        A malformed entry (the message names it).
+    """
+    cal = cf.calibration or {}
+    src = str(cf.source) if cf.source else "camera file"
+    poses = cal.get("board_poses")
+    if poses is None:
+        return None
+    if not isinstance(poses, list):
+        raise FormatError(f"{src}: calibration.board_poses must be a list, one pose per view")
+    return [_pose_back(p, src, f"calibration.board_poses[{k}]") for k, p in enumerate(poses)]
+
+
+def calibration_outliers(outliers, src: str, where: str, key: str) -> list[tuple]:
+    """``(view, index or None, reason)`` of each entry of a ``calibration.outliers`` list
+    (``key`` names the view: ``"view"`` in a camera file, ``"frame"`` in a rig file).
+
+    Raises
+    ------
+    FormatError
+        Not a list of such mappings (the message names the entry).
+    """
+    if outliers is None:
+        return []
+    if not isinstance(outliers, list):
+        raise FormatError(f"{src}: {where} must be a list")
+    out = []
+    for k, o in enumerate(outliers):
+        try:
+            idx = o.get("index")
+            out.append((int(o[key]), None if idx is None else int(idx), str(o.get("reason", ""))))
+        except (AttributeError, KeyError, TypeError, ValueError):
+            raise FormatError(f"{src}: {where}[{k}] must have {key}, index (or null) and "
+                              "reason") from None
     return out
 
 
@@ -369,7 +445,9 @@ def _pose_mapping(p) -> dict | None:
             "t": FlowList(float(v) for v in p.t)}
 
 
-def _source_text(d) -> str | None:
+def source_text(d) -> str | None:
+    """How a rig file names the image of detection ``d`` (``#N`` for an array input; None for
+    a missing or failed one)."""
     src = getattr(d, "source", None) if d is not None and getattr(d, "ok", True) else None
     return None if src is None else (str(src) if not isinstance(src, int | np.integer)
                                      else f"#{int(src)}")
@@ -430,16 +508,14 @@ def rig_calibration_from_result(res, views=None, corners=None) -> dict | None:
     for f, p in enumerate(rfb):
         e: dict = {"rig_from_board": _pose_mapping(p)}
         if views is not None:
-            e["sources"] = {n: _source_text(views[n][f] if f < len(views[n]) else None)
+            e["sources"] = {n: source_text(views[n][f] if f < len(views[n]) else None)
                             for n in names if n in views}
         frames.append(e)
     out["frames"] = frames
     outl = getattr(res, "outliers", None)
     if isinstance(outl, dict):
-        out["outliers"] = {
-            n: [{"frame": int(o.view), "index": None if o.index is None else int(o.index),
-                 "reason": str(o.reason)} for o in outl.get(n) or ()]
-            for n in names}
+        out["outliers"] = {n: [_outlier_mapping(o, "frame") for o in outl.get(n) or ()]
+                           for n in names}
     return out
 
 
@@ -468,17 +544,7 @@ def rig_frames(rf: RigFile) -> tuple[list, list | None]:
         where = f"calibration.frames[{f}]"
         if not isinstance(e, dict):
             raise FormatError(f"{src}: {where} must be a mapping (rig_from_board, sources)")
-        p = e.get("rig_from_board")
-        if p is None:
-            poses.append(None)
-        else:
-            if not isinstance(p, dict):
-                raise FormatError(f"{src}: {where}.rig_from_board must be a mapping with R, t")
-            R = rows(need(p, "R", src, f"{where}.rig_from_board."), 3, 3,
-                     f"{where}.rig_from_board.R", src)
-            t = as_float(need(p, "t", src, f"{where}.rig_from_board."),
-                         f"{where}.rig_from_board.t", src, 3)
-            poses.append(pose_or_error(R, t, f"{where}.rig_from_board", src))
+        poses.append(_pose_back(e.get("rig_from_board"), src, f"{where}.rig_from_board"))
         s = e.get("sources")
         if s is not None and (not isinstance(s, dict) or any(
                 k not in rf.rig.names or not (v is None or isinstance(v, str))
