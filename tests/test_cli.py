@@ -357,3 +357,33 @@ def test_help_is_wrapped_to_the_terminal_without_shutil(columns, monkeypatch):
     own.formatter_class = argparse.RawDescriptionHelpFormatter
     assert got == own.format_help()
     assert max(len(line) for line in got.splitlines()[:3]) <= max(columns, 80)
+
+
+def test_calibrate_help_says_detection_runs_on_threads():
+    """``--workers`` sets the detection's threads (camcal.detect runs a thread pool), not
+    processes."""
+    out = _io.StringIO()
+    with contextlib.redirect_stdout(out), pytest.raises(SystemExit) as stop:
+        cli.main(["calibrate", "--help"])
+    assert stop.value.code == 0
+    text = " ".join(out.getvalue().split())
+    assert "detection threads" in text and "processes" not in text
+
+
+def test_calibrate_json_holds_the_whole_result(images, tmp_path):
+    """``camcal calibrate --json``: the keys users read, and the whole result
+    (``RigResult.to_dict``) that ``camcal report`` reads back."""
+    paths, _ = images
+    code, out, err = run("calibrate", *paths, "--target", SPEC, "--model", "opencv4",
+                         "--workers", "1", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    for key in ("camera", "rms", "rms_all_corners", "status", "std", "std_views", "noise_sigma",
+                "model_error", "rejected_regions", "validity", "cross_validation",
+                "profile_interval", "profile_interval_views", "model_ranking", "views",
+                "outliers", "warnings", "output", "details", "command"):
+        assert key in d, key
+    res = camcal.CalibrationResult.from_dict(d["result"])
+    assert res.rms == d["rms"] and res.std == d["std"] and res.std_views == d["std_views"]
+    assert [v["rms"] for v in d["views"]] == [None if not np.isfinite(v) else v
+                                              for v in res.per_view_rms]

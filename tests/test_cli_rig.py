@@ -101,3 +101,26 @@ def test_rig_file_is_written_and_loads_back(corner_files, tmp_path):
                      "--allow-unpaired", "-o", str(folder) + "/", "--format", "opencv"])
     assert code == 0
     assert sorted(p.name for p in folder.iterdir()) == ["extrinsics.yml", "intrinsics.yml"]
+
+
+def test_a_camera_without_sources_is_named_and_both_spellings_agree(corner_files, tmp_path):
+    """``--camera NAME`` alone says what to give; ``--camera left FILE`` (one source) works as
+    before, and a corners file mixed with images is refused by name."""
+    code = cli.main(["calibrate", "--camera", "left", "--camera", "right",
+                     str(corner_files["right"])])
+    assert code == 2
+    code = cli.main(["calibrate", "--camera", "left", str(corner_files["left"]), "x.png",
+                     "--camera", "right", str(corner_files["right"])])
+    assert code == 2
+
+
+def test_the_rig_takes_the_options_of_one_camera(corner_files, capsys):
+    """One pipeline on the command line too: --no-reject and --cross-validate reach
+    calibrate_rig (they were ignored with --camera)."""
+    base = ["calibrate", "--camera", "left", str(corner_files["left"]), "--camera", "right",
+            str(corner_files["right"]), "--fix", "k3", "--allow-unpaired", "--json"]
+    assert cli.main(base + ["--cross-validate", "--no-reject"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    res = camcal.RigResult.from_dict(d["result"])
+    for cr in res.camera_results.values():
+        assert cr.cross_validation is not None and cr.outliers == []

@@ -426,7 +426,7 @@ def _workers_option(p: argparse.ArgumentParser) -> None:
         "--workers",
         type=_positive_int,
         default=None,
-        help="detection processes (default: one per core)",
+        help="detection threads (default: one per core)",
     )
 
 

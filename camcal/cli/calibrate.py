@@ -1,12 +1,21 @@
-"""``camcal calibrate``."""
+"""``camcal calibrate``: one camera from images or a corners file; a rig with ``--camera``
+(:mod:`camcal.cli.rig`). What both do alike (options, warnings, checks, report, JSON) is
+:mod:`camcal.cli._calibration`.
+"""
 
 from __future__ import annotations
-
-import warnings
 
 import numpy as np
 
 from camcal import io, models
+from camcal.cli._calibration import (
+    Plan,
+    calibrate_quietly,
+    check_result,
+    plan,
+    result_json,
+    write_report,
+)
 from camcal.cli._common import (
     _TARGET_HELP,
     EXIT_OK,
@@ -20,35 +29,22 @@ from camcal.cli._common import (
     _info_console,
     _load_corners,
     _param_table,
-    _parse_fix,
     _parse_target,
     _print_failures,
     _source_name,
     _views,
     _workers_option,
 )
-from camcal.errors import CalibrationError, InputError
+from camcal.errors import InputError
 
 
 def _run_calibration(ok, image_size, model, fix, robust, **options):
+    """``camcal.calibrate`` on the found detections ``ok``, its warnings caught
+    (:func:`~camcal.cli._calibration.calibrate_quietly`): ``(result, warnings)``."""
     from camcal.calibration import calibrate
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        res = calibrate(
-            [d.object_points for d in ok],
-            [d.pixels for d in ok],
-            image_size,
-            model=model,
-            fix=fix,
-            robust=robust,
-            **options,
-        )
-    notes = [str(w.message) for w in caught]
-    for w in getattr(res, "warnings", []) or []:
-        if w not in notes:
-            notes.append(w)
-    return res, notes
+    return calibrate_quietly(calibrate, [d.object_points for d in ok], [d.pixels for d in ok],
+                             image_size, model=model, fix=fix, robust=robust, **options)
 
 
 def _worst(res, ok, n_views: int = 3, n_corners: int = 5):
@@ -171,53 +167,28 @@ def _print_result(con, res, ok, notes, fails) -> None:
 
 
 def run(args) -> int:
+    p = plan(args)
     if args.camera:
         from camcal.cli.rig import run_rig
 
-        return run_rig(args)
+        return run_rig(args, p)
     if not args.images and not args.corners:
         raise InputError("give IMAGES... or --corners FILE (see camcal calibrate --help)")
     if args.images and args.corners:
         raise InputError("give either IMAGES... or --corners FILE, not both")
     auto = args.model.lower() == "auto"
     lens = None if auto else models.get(args.model)
-    fix = _parse_fix(args.fix, args.estimate_skew)
     out = _check_output(args.output)
-    report = _check_output(args.report, "report")
     fmt = None
     if out is not None:
         fmt = args.format or io.format_from_path(out)
         if lens is not None:
             _check_format_holds(lens.name, fmt)
-    robust = None if args.robust in (None, "none") else args.robust
-    if args.corners:
-        dets = _load_corners(args.corners, args.target)
-        target = args.target or next((d.target for d in dets if d.target), None)
-    else:
-        if not args.target:
-            raise InputError(
-                "--target SPEC is needed with images, e.g. --target chessboard:9x6:0.025"
-            )
-        _parse_target(args.target)
-        images = _expand_images(args.images)
-        dets = _detect(
-            [str(p) for p in images], args.target, None, quiet=args.json, workers=args.workers
-        )
-        target = args.target
+    dets, target = _sources(args)
     ok, size = _views(dets)
     _stop_if_board_larger(dets, args.workers)
-    fails = _failures(dets)
-    res, notes = _run_calibration(ok, size, "auto" if auto else lens.name, fix, robust,
-                                  reject=not args.no_reject,
-                                  cross_validate=args.cross_validate, profile=args.profile)
-    if not res.success:
-        raise CalibrationError(f"the solver did not converge ({res.status}: {res.message})")
-    from camcal.calibration.summary import implausible
-
-    problems = implausible(res)
-    if problems:
-        # nothing is written: a camera file that cannot be right is worse than none
-        raise CalibrationError("the result is implausible: " + "; ".join(problems))
+    res, notes = _run_calibration(ok, size, "auto" if auto else lens.name, **p.options)
+    check_result(res)
     notes_out = []
     if out is not None:
         # a format that cannot hold the result gets the native file beside it, not nothing
@@ -225,37 +196,58 @@ def run(args) -> int:
         if why:
             notes_out.append(why)
         notes_out += io.format_notes(res.camera, fmt)
-    if report is not None:
-        from camcal.report import write_report
-
-        write_report(res, report, corners=ok, command=_command_line())
+    write_report(res, p, ok)
     if args.json:
-        d = _result_json(res, ok, notes, out, fmt, target)
-        from camcal.report import json_details
-
-        d["details"] = json_details(res, ok)
-        d["corners_file"] = args.corners
-        d["command"] = _command_line()
-        d["output_notes"] = notes_out
-        d["detection_warnings"] = _detection_warnings(dets)
-        import json
-
-        print(json.dumps(d, indent=2))
+        _print_json(res, ok, notes, (out, fmt, target, notes_out), args, p, dets)
     else:
-        con = _info_console(out)
-        _print_result(con, res, ok, notes, fails)
-        for w in _detection_warnings(dets)[:10]:
-            for text in w["warnings"]:
-                con.print(f"[yellow]warning:[/] {_source_name(w['source'])}: {text}")
-        for n in notes_out:
-            con.print(f"[yellow]note:[/] {n}")
-        if out is not None:
-            con.print(f"wrote {out} ({fmt})")
-        else:
-            con.print("no camera file written (give -o FILE to write one)")
-        if report is not None:
-            con.print(f"wrote the report {report}")
+        _print_text(res, ok, notes, (out, fmt, notes_out), p, dets)
     return EXIT_OK
+
+
+def _sources(args) -> tuple[list, str | None]:
+    """The detections of IMAGES (detected here) or of --corners, and the target."""
+    if args.corners:
+        dets = _load_corners(args.corners, args.target)
+        return dets, args.target or next((d.target for d in dets if d.target), None)
+    if not args.target:
+        raise InputError("--target SPEC is needed with images, e.g. --target chessboard:9x6:0.025")
+    _parse_target(args.target)
+    images = _expand_images(args.images)
+    dets = _detect([str(p) for p in images], args.target, None, quiet=args.json,
+                   workers=args.workers)
+    return dets, args.target
+
+
+def _print_json(res, ok, notes, written, args, p: Plan, dets) -> None:
+    import json
+
+    out, fmt, target, notes_out = written
+    d = _result_json(res, ok, notes, out, fmt, target)
+    from camcal.report import json_details
+
+    d["details"] = json_details(res, ok)
+    d["corners_file"] = args.corners
+    d["output_notes"] = notes_out
+    d["detection_warnings"] = _detection_warnings(dets)
+    d.update(result_json(res, p))
+    print(json.dumps(d, indent=2))
+
+
+def _print_text(res, ok, notes, written, p: Plan, dets) -> None:
+    out, fmt, notes_out = written
+    con = _info_console(out)
+    _print_result(con, res, ok, notes, _failures(dets))
+    for w in _detection_warnings(dets)[:10]:
+        for text in w["warnings"]:
+            con.print(f"[yellow]warning:[/] {_source_name(w['source'])}: {text}")
+    for n in notes_out:
+        con.print(f"[yellow]note:[/] {n}")
+    if out is not None:
+        con.print(f"wrote {out} ({fmt})")
+    else:
+        con.print("no camera file written (give -o FILE to write one)")
+    if p.report is not None:
+        con.print(f"wrote the report {p.report}")
 
 
 def _stop_if_board_larger(dets, workers) -> None:
@@ -274,13 +266,6 @@ def _detection_warnings(dets) -> list[dict]:
              "warnings": list(d.warnings)} for d in dets if d.warnings]
 
 
-def _command_line() -> str:
-    import shlex
-    import sys
-
-    return "camcal " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-
-
 def add_parser(sub) -> None:
     """Declare the ``calibrate`` command."""
     raw = RAW
@@ -295,7 +280,7 @@ def add_parser(sub) -> None:
         "  camcal calibrate left*.jpg --target chessboard:9x6:0.03 --model opencv5 --fix k3 "
         "-o left.yaml\n"
         "  camcal calibrate --corners corners.json --model fisheye -o cam.yaml --format kalibr\n"
-        "  camcal calibrate --camera left 'left*.jpg' --camera right 'right*.jpg' "
+        "  camcal calibrate --camera left left*.jpg --camera right right*.jpg "
         "--target chessboard:9x6:0.03 --fix k3 -o rig.yaml\n"
         "  camcal calibrate imgs/*.png --target charuco:11x8:0.015:0.011:DICT_5X5_100 "
         "--robust huber --json\n\n"
@@ -305,12 +290,13 @@ def add_parser(sub) -> None:
     d.add_argument("--corners", help="corners file from `camcal detect` instead of images")
     d.add_argument(
         "--camera",
-        nargs=2,
+        nargs="+",
         action="append",
         metavar=("NAME", "SOURCE"),
-        help="a camera of a rig: its name and its images (a quoted pattern, e.g. 'left*.jpg') "
-        "or its corners file (.json); repeat for each camera, the first defines the rig frame; "
-        "frames are matched by the number in the file names",
+        help="a camera of a rig: its name, then its images (the files that follow, as the "
+        "shell expands left*.jpg, or a quoted pattern 'left*.jpg') or its corners file (.json); "
+        "repeat for each camera, the first defines the rig frame; frames are matched by the "
+        "number in the file names",
     )
     d.add_argument(
         "--allow-unpaired",
@@ -324,6 +310,21 @@ def add_parser(sub) -> None:
         help="lens model (default opencv5), or auto (chosen by held-out reprojection error; "
         "a rig takes NAME=MODEL,...): " + ", ".join(models.names()),
     )
+    _add_calibration_options(d)
+    d.add_argument("-o", "--output", help="camera file to write")
+    d.add_argument(
+        "--format",
+        choices=list(io.FORMATS),
+        default=None,
+        help="file format (default: from the file name; .yaml is native)",
+    )
+    d.add_argument("--json", action="store_true", help="print a machine-readable result")
+    _workers_option(d)
+    d.set_defaults(func=run)
+
+
+def _add_calibration_options(d) -> None:
+    """The options of the calibration itself (one camera or a rig alike)."""
     d.add_argument(
         "--cross-validate",
         action="store_true",
@@ -361,13 +362,3 @@ def add_parser(sub) -> None:
         default=None,
         help="robust loss (default none)",
     )
-    d.add_argument("-o", "--output", help="camera file to write")
-    d.add_argument(
-        "--format",
-        choices=list(io.FORMATS),
-        default=None,
-        help="file format (default: from the file name; .yaml is native)",
-    )
-    d.add_argument("--json", action="store_true", help="print a machine-readable result")
-    _workers_option(d)
-    d.set_defaults(func=run)

@@ -1,17 +1,26 @@
-"""``camcal calibrate --camera NAME SOURCE ...``: a stereo pair or rig from the command line.
+"""``camcal calibrate --camera NAME SOURCE... ...``: a stereo pair or rig from the command line.
 
-Frames are matched across cameras by the number in the file name (``left07.jpg`` with
-``right07.jpg``; the last run of digits in the name, without its extension).
+Each ``--camera`` takes the camera's name, then its images (the files that follow it, as the
+shell expands ``left*.jpg``, or a quoted pattern that is globbed here) or its corners file. Frames
+are matched across cameras by the number in the file name (``left07.jpg`` with ``right07.jpg``;
+the last run of digits in the name, without its extension). The options, the checks of the
+result, the report and the JSON are those of one camera (:mod:`camcal.cli._calibration`).
 """
 
 from __future__ import annotations
 
 import json
-import warnings
 from pathlib import Path
 
 import numpy as np
 
+from camcal.cli._calibration import (
+    Plan,
+    calibrate_quietly,
+    check_result,
+    result_json,
+    write_report,
+)
 from camcal.cli._common import (
     EXIT_OK,
     _check_output,
@@ -20,13 +29,13 @@ from camcal.cli._common import (
     _expand_images,
     _load_corners,
     _param_table,
-    _parse_fix,
     _parse_target,
     frame_number,
 )
 from camcal.errors import InputError
 
 __all__ = ["frame_number", "match_frames", "run_rig"]
+
 
 def match_frames(per_camera: dict, allow_unpaired: bool = False):
     """Align each camera's detections by frame number.
@@ -80,27 +89,40 @@ def match_frames(per_camera: dict, allow_unpaired: bool = False):
     return numbers, {name: [t[k] for k in numbers] for name, t in by_cam.items()}
 
 
-def _sources(args, con):
-    """Detections per camera from ``--camera NAME SOURCE`` (an image pattern or a corners
-    file), the target, and each camera's corners file (None where SOURCE was images)."""
-    names = [c[0] for c in args.camera]
+def _camera_args(args) -> list[tuple[str, list[str]]]:
+    """``(name, sources)`` of each ``--camera NAME SOURCE...``."""
+    cams = []
+    for given in args.camera:
+        if len(given) < 2:
+            raise InputError(f"--camera {given[0]} names no images: give --camera NAME "
+                             "IMAGE... (or a quoted pattern, or its corners file)")
+        cams.append((given[0], list(given[1:])))
+    names = [n for n, _ in cams]
     if len(set(names)) != len(names):
         raise InputError(f"camera names must differ, got {names}")
-    per = {}
-    files = {}
+    return cams
+
+
+def _sources(args, con):
+    """Detections per camera from ``--camera NAME SOURCE...`` (images, patterns or one
+    corners file), the target, and each camera's corners file (None where SOURCE was images)."""
+    per, files = {}, {}
     target = args.target
-    for name, source in args.camera:
+    for name, sources in _camera_args(args):
         files[name] = None
-        if source.endswith(".json"):
-            dets = _load_corners(source)
+        if len(sources) == 1 and sources[0].endswith(".json"):
+            dets = _load_corners(sources[0])
             target = target or next((d.target for d in dets if d.target), None)
-            files[name] = source
+            files[name] = sources[0]
         else:
+            if any(s.endswith(".json") for s in sources):
+                raise InputError(f"--camera {name}: give its images or one corners file "
+                                 "(.json), not both")
             if not args.target:
                 raise InputError("--target SPEC is needed with images, e.g. "
                                  "--target chessboard:9x6:0.025")
             _parse_target(args.target)
-            images = _expand_images([source])
+            images = _expand_images(sources)
             dets = _detect([str(p) for p in images], args.target, con, quiet=args.json,
                            workers=args.workers)
         per[name] = dets
@@ -178,66 +200,60 @@ def _rig_json(res, numbers, out, fmt) -> dict:
             "output": None if out is None else {"path": str(out), "format": fmt}}
 
 
-def run_rig(args) -> int:
+def run_rig(args, p: Plan) -> int:
+    """``camcal calibrate --camera ...`` with the options ``p`` (:func:`~camcal.cli.
+    _calibration.plan` of ``args``)."""
     from camcal.calibration import calibrate_rig
 
     if args.images or args.corners:
         raise InputError("with --camera give each camera's images (or corners file) as "
-                         "--camera NAME SOURCE, not as IMAGES or --corners")
+                         "--camera NAME SOURCE..., not as IMAGES or --corners")
     # a rig format may write a folder (OpenCV's two files, one ROS file per camera)
     if args.output and (args.output.endswith("/") or Path(args.output).is_dir()):
         out = Path(args.output)
     else:
         out = _check_output(args.output)
-    fmt = args.format
-    report = _check_output(getattr(args, "report", None), "report")
-    err_con = _console(stderr=True)
-    per, target, files = _sources(args, err_con)
+    per, target, files = _sources(args, _console(stderr=True))
     numbers, views = match_frames(per, args.allow_unpaired)
     if not numbers:
         raise InputError("no frame number is shared by every camera; name the images like "
                          "left07.jpg / right07.jpg")
-    fix = _parse_fix(args.fix, args.estimate_skew)
-    robust = None if args.robust in (None, "none") else args.robust
     model = _per_camera_option(args.model, list(views), "--model")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        res = calibrate_rig(views, None, models=model, fix=fix, robust=robust)
-    notes = [str(w.message) for w in caught]
-    written = []
-    corners: dict = {}
+    res, notes = calibrate_quietly(calibrate_rig, views, None, models=model, **p.options)
+    check_result(res)
+    written, corners = [], {}
     if out is not None:
         from camcal.io import save_rig
 
-        corners, written = _corners_files(out, fmt, per, files)
-        save_rig(res, out, fmt, target=target, views=views, corners=corners or None)
-    if report is not None:
-        from camcal.cli.calibrate import _command_line
-        from camcal.report import write_report
-
-        write_report(res, report, corners=views, command=_command_line())
+        corners, written = _corners_files(out, args.format, per, files)
+        save_rig(res, out, args.format, target=target, views=views, corners=corners or None)
+    write_report(res, p, views)
     if args.json:
-        from camcal.cli.calibrate import _command_line
-        from camcal.io.rig import dumps_rig
-
-        d = _rig_json(res, numbers, out, fmt)
-        # the native rig file's content, with every frame's pose and the corners files by
-        # absolute path: `camcal report result.json` rebuilds the rig report from it
-        here = {n: str(Path(c).resolve()) for n, c in (corners or files).items() if c}
-        d["rig_file"] = json.loads(dumps_rig(res, "json", target=target, views=views,
-                                             corners=here or None))
-        d["command"] = _command_line()
-        print(json.dumps(d, indent=2))
+        _print_json(res, numbers, (out, target, views, corners or files), args, p)
         return EXIT_OK
     _print_rig(_console(), res, numbers, notes)
     con = _console()
-    for p in written:
-        con.print(f"wrote {p} (the detections, for camcal report and recalibration)")
+    for f in written:
+        con.print(f"wrote {f} (the detections, for camcal report and recalibration)")
     if out is not None:
         con.print(f"wrote {out}")
-    if report is not None:
-        con.print(f"wrote the report {report}")
+    if p.report is not None:
+        con.print(f"wrote the report {p.report}")
     return EXIT_OK
+
+
+def _print_json(res, numbers, written, args, p: Plan) -> None:
+    from camcal.io.rig import dumps_rig
+
+    out, target, views, corners = written
+    d = _rig_json(res, numbers, out, args.format)
+    # the native rig file's content, with every frame's image and the corners files by
+    # absolute path: `camcal report result.json` finds each frame's detections from it
+    here = {n: str(Path(c).resolve()) for n, c in corners.items() if c}
+    d["rig_file"] = json.loads(dumps_rig(res, "json", target=target, views=views,
+                                         corners=here or None))
+    d.update(result_json(res, p))
+    print(json.dumps(d, indent=2))
 
 
 def _print_rig(con, res, numbers, notes) -> None:
