@@ -122,7 +122,7 @@ def rig_scene(n_frames: int, folder: Path):
 
 def timed_file(rig_file: Path, out: Path, repeat: int):
     """As :func:`timed`, for ``load_result(rig file)`` + ``write_report``."""
-    from camcal.report import load_result
+    from camcal.calibration.files import load_result
 
     times, cpu = [], []
     for _ in range(repeat):

@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 import camcal
+from camcal.calibration.files import load_result
 from camcal.cli import main
 from camcal.detection import Detection, save_corners
 from camcal.geometry import Pose
-from camcal.report import json_details, load_result, metrics, write_report
+from camcal.report import json_details, metrics, write_report
 from camcal.report.data import from_result
 from camcal.synth import observe, random_poses, render
 from camcal.targets import parse
@@ -239,18 +240,45 @@ def test_load_result_from_json_with_details_gives_the_same_records(scene, tmp_pa
     assert a.std == pytest.approx(b.std) and a.sigma == pytest.approx(b.sigma)
 
 
-def test_camera_file_with_corners_recomputes_the_residuals(scene, tmp_path):
+def test_camera_file_with_corners_reprojects_through_the_poses_it_records(scene, tmp_path):
+    """A camera file camcal writes from a result records every view's pose and the outliers:
+    the report re-projects the corners through them, the calibration's own residuals with
+    nothing solved again."""
     res, dets, _ = scene
     camcal.save_camera(res, tmp_path / "camera.yaml", target=SPEC)
     save_corners(dets, tmp_path / "corners.json")
     data = load_result(tmp_path / "camera.yaml")  # corners.json beside it is found
     cd = data.cameras[0]
+    assert cd.has_residuals and not any("recomputed" in n for n in data.notes)
+    ref = from_result(res, corners=dets).cameras[0]
+    np.testing.assert_allclose(cd.r, ref.r, rtol=0, atol=1e-9, equal_nan=True)
+    np.testing.assert_array_equal(cd.kept, ref.kept)
+    np.testing.assert_allclose(cd.per_view_rms, ref.per_view_rms, rtol=1e-12, equal_nan=True)
+    assert cd.drop_reasons == ref.drop_reasons and cd.rejected == ref.rejected
+    assert cd.std == pytest.approx(res.std, rel=1e-12)
+    assert cd.std_views == pytest.approx(res.std_views, rel=1e-12)
+    assert cd.sigma == pytest.approx(res.sigma, rel=1e-12)
+
+
+@pytest.mark.parametrize("name", ["camera.yaml", "camera_opencv.yml"])
+def test_camera_file_without_poses_estimates_them_with_the_intrinsics_held(scene, tmp_path,
+                                                                          name):
+    """A camera file without poses (an older camcal, a bare camera, a foreign format): each
+    view's pose is estimated with the intrinsics held at the file's values, and the page says
+    so."""
+    res, dets, _ = scene
+    camcal.save_camera(res.camera, tmp_path / name, std=res.std)
+    save_corners(dets, tmp_path / "corners.json")
+    data = load_result(tmp_path / name, corners=tmp_path / "corners.json")
+    cd = data.cameras[0]
     assert cd.has_residuals and any("recomputed" in n for n in data.notes)
     ref = from_result(res, corners=dets).cameras[0]
     # the file's intrinsics are the optimum, so the re-estimated poses give the same residuals
     m = ref.kept & cd.kept
+    assert m.sum() > 0.9 * ref.kept.sum()
     np.testing.assert_allclose(cd.r[m], ref.r[m], atol=1e-6)
-    assert cd.std == pytest.approx(res.std, rel=1e-12)
+    if name.endswith(".yaml"):  # the native file keeps the sigmas; OpenCV's holds none
+        assert cd.std == pytest.approx(res.std, rel=1e-12)
 
 
 # --- the page -------------------------------------------------------------------------------
@@ -322,27 +350,40 @@ def test_a_result_keeps_its_pixels_so_a_bare_report_has_residuals(scene, tmp_pat
     assert 'id="residuals"' in text and 'id="coverage"' in text
 
 
-def test_duck_typed_extras_appear_when_the_result_has_them(scene, tmp_path):
-    """View-robust sigma, projection uncertainty and a valid region (the uncertainty issue)."""
+def test_uncertainty_extras_appear_when_the_result_has_them(scene, tmp_path):
+    """View-robust sigma, projection-uncertainty maps and the valid region are drawn from the
+    result; a result without them (as one read from a file that does not hold them) leaves
+    them out, and the page says so."""
     res, dets, _ = scene
-
-    class WithUncertainty:
-        def __init__(self, r):
-            self._r = r
-            self.std_views = {k: 2.0 * v for k, v in r.std.items()}
-            self.valid_region = np.array([[50, 40], [590, 40], [590, 440], [50, 440]], float)
-
-        def __getattr__(self, name):
-            return getattr(self._r, name)
-
-        def projection_uncertainty(self, pixels, distance=None):
-            d = np.linalg.norm(np.asarray(pixels) - [320, 240], axis=-1)
-            return 0.05 + 1e-6 * d**2 * (1.0 if distance is None else 0.5)
-
-    text = _page(tmp_path, WithUncertainty(res), corners=dets)
+    text = _page(tmp_path, res, corners=dets)
     assert "+- sigma (view-robust)" in text and 'id="uncertainty-camera"' in text
-    assert "valid region" in text and "no <code>projection_uncertainty</code>" not in text
+    assert "valid region of the fitted distortion" in text
+    assert "Projection-uncertainty maps: not shown" not in text
     assert "figure could not be drawn" not in text
+    lean = res.replace(std_views={}, projection=None)
+    assert res.std_views and res.projection is not None  # the original is unchanged
+    text = _page(tmp_path, lean, corners=dets)
+    assert "+- sigma (view-robust)" not in text and 'id="uncertainty-camera"' not in text
+    assert "View-robust sigma: not in this result" in text
+    assert "Projection-uncertainty maps: not shown" in text
+
+
+def test_a_single_camera_is_the_rig_of_one_and_shows_no_rig_sections(scene, tmp_path):
+    """One camera, from calibrate or from calibrate_rig with one camera: the same page, with
+    no rig, baseline or rig-geometry sections (those are for several cameras)."""
+    res, dets, _ = scene
+    for result, name in ((res, "camera"), (None, "left")):
+        if result is None:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                result = camcal.calibrate_rig({"left": dets})
+        text = _page(tmp_path, result, corners=dets if name == "camera" else {"left": dets})
+        for anchor in ("rig", "rig-graph", "geometry-rig", "rig-rectified"):
+            assert f'id="{anchor}"' not in text, anchor
+        assert 'id="geometry-boards"' in text and f'id="field-{name}"' in text
+        assert "Baselines" not in text and f"Residuals - {name}" not in text
+        assert "opencv5 camera, 640 x 480 px, 11 views" in text
+    np.testing.assert_allclose(result.cameras["left"].params, res.camera.params, rtol=1e-9)
 
 
 def test_fisheye_page(tmp_path):

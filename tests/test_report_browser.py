@@ -112,8 +112,8 @@ def test_rig_page_from_the_rig_file(browser, tmp_path):
     """``camcal report rig.yaml``: the page rebuilt from the native rig file and the corners
     files it names (residuals re-projected through the saved frame poses)."""
     import camcal
+    from camcal.calibration.files import load_result
     from camcal.detection import save_corners
-    from camcal.report import load_result
 
     result, corners = make_rig(tmp_path, images=True)
     for n, dets in corners.items():

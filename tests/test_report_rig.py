@@ -15,11 +15,11 @@ import yaml
 from test_report import SPEC, make_rig
 
 import camcal
+from camcal.calibration.files import load_result
 from camcal.cli import main
 from camcal.cli.rig import match_frames
 from camcal.detection import Detection, load_corners, save_corners
 from camcal.geometry import Pose
-from camcal.report import load_result
 from camcal.report.data import from_result
 from camcal.synth import random_poses, render
 from camcal.targets import parse
@@ -257,3 +257,40 @@ def test_frames_a_camera_did_not_see_are_not_counted_as_dropped():
     s = metrics.summary(right)
     assert (s["views"], s["views_used"], s["views_dropped"], s["frames_not_seen"]) == (8, 8, 0,
                                                                                        2)
+
+
+def test_shell_expanded_camera_images_are_the_quoted_pattern(rendered, tmp_path, capsys):
+    """``--camera left left*.png --camera right right*.png`` as the shell gives it (the files
+    that follow each name; issue 26 item 2: it ended with "unrecognized arguments") is the
+    calibration of the quoted pattern that camcal globs."""
+    left = sorted(str(p) for p in rendered.glob("left*.png"))
+    right = sorted(str(p) for p in rendered.glob("right*.png"))
+    assert len(left) == len(right) == 8
+    assert main(["calibrate", "--camera", "left", *left, "--camera", "right", *right,
+                 "--target", SPEC, "--fix", "k3", "--allow-unpaired", "-o",
+                 str(tmp_path / "shell.yaml")]) == 0
+    assert main(["calibrate", "--camera", "left", str(rendered / "left*.png"), "--camera",
+                 "right", str(rendered / "right*.png"), "--target", SPEC, "--fix", "k3",
+                 "--allow-unpaired", "-o", str(tmp_path / "quoted.yaml")]) == 0
+    assert camcal.load_rig(tmp_path / "shell.yaml") == camcal.load_rig(tmp_path / "quoted.yaml")
+    assert "unrecognized" not in capsys.readouterr().err
+
+
+def test_report_on_a_rig_of_images_has_every_residual(rendered, tmp_path, capsys):
+    """``camcal report`` on the rig file and on the JSON of a rig calibrated from images:
+    each camera's residual sections are there (issue 26 item 4: the cameras were shown but no
+    residuals, as the JSON of a rig from images named no corners file)."""
+    args = ["calibrate", "--camera", "left", str(rendered / "left*.png"), "--camera", "right",
+            str(rendered / "right*.png"), "--target", SPEC, "--fix", "k3", "--allow-unpaired"]
+    assert main(args + ["-o", str(tmp_path / "rig.yaml")]) == 0
+    capsys.readouterr()
+    assert main(args + ["--json"]) == 0
+    (tmp_path / "result.json").write_text(capsys.readouterr().out)
+    for src in (tmp_path / "rig.yaml", tmp_path / "result.json"):
+        page = tmp_path / f"{src.stem}.html"
+        assert main(["report", str(src), "-o", str(page)]) == 0
+        text = page.read_text()
+        for anchor in ("field-left", "field-right", "hist-left", "hist-right", "views-right",
+                       "coverage-left", "rig-graph", "rig-rectified"):
+            assert f'id="{anchor}"' in text, (src.name, anchor)
+        assert "Not in this report" not in text and "figure could not be drawn" not in text

@@ -8,7 +8,8 @@ from camcal.cli._common import EXIT_OK, RAW, _check_output, _console, _positive_
 
 
 def run(args) -> int:
-    from camcal.report import load_result, write_report
+    from camcal.calibration.files import load_result
+    from camcal.report import write_report
 
     out = _check_output(args.output, "report")
     t0 = time.perf_counter()

@@ -207,35 +207,55 @@ def _unit(data: ReportData) -> str:
 
 
 # --- sections -------------------------------------------------------------------------------
-def _summary(page: _Page, data: ReportData, sums: list) -> None:
-    page.h2("summary", "Summary")
-    cams = data.cameras
+# Every section is drawn per camera; the page asks once whether there are several
+# (``data.is_rig``, in :func:`render`): then each camera's part gets its name as a heading or
+# prefix (``who``), and the sections of several cameras (rig, baselines, the rig's geometry)
+# are added. A single camera is the rig of one and shows none of them.
+def _names_of(data: ReportData, several: bool) -> dict:
+    """Camera name -> what its part of the page is titled by: its name when the result has
+    several cameras, else nothing."""
+    return {cd.name: (cd.name if several else "") for cd in data.cameras}
+
+
+def _camera_items(cd: CameraData, s: dict, who: str) -> list[tuple[str, str]]:
+    pre = f"{who}: " if who else ""
     items = []
-    if data.is_rig:
-        items.append(("cameras", ", ".join(f"{c.name} ({c.camera.model})" for c in cams)))
-        items.append(("frames", str(len(data.rig_from_board or ()))))
-    for cd, s in zip(cams, sums, strict=True):
-        pre = f"{cd.name}: " if data.is_rig else ""
-        if not data.is_rig:
-            items.append(("model", _e(cd.camera.model)))
-        size = cd.camera.image_size
-        items.append((pre + "image size", f"{size[0]} x {size[1]} px"))
-        if cd.n_views:
-            items.append((pre + "views used", f"{s['views_used']} of {s['views']}"
-                          + (f" ({s['views_dropped']} dropped)" if s["views_dropped"] else "")
-                          + (f"; {s['frames_not_seen']} frame(s) not seen"
-                             if s["frames_not_seen"] else "")))
-        if s["corners"] is not None:
-            items.append((pre + "corners kept", f"{s['corners_kept']} of {s['corners']} "
-                          f"({s['corners_rejected']} rejected)"))
-        items.append((pre + "RMS, kept corners", _px(s["rms_kept"])))
-        if s["rms_all"] is not None:
-            items.append((pre + "RMS, all corners", _px(s["rms_all"])))
-        if cd.rejected_regions:
-            items.append((pre + "rejected corners lie", _e(cd.rejected_regions)))
-        if cd.sigma is not None:
-            items.append((pre + "noise estimate", f"{cd.sigma:.4f} px per coordinate"
-                          + (f" (dof {cd.dof})" if cd.dof else "")))
+    if not who:
+        items.append(("model", _e(cd.camera.model)))
+    size = cd.camera.image_size
+    items.append((pre + "image size", f"{size[0]} x {size[1]} px"))
+    if cd.n_views:
+        items.append((pre + "views used", f"{s['views_used']} of {s['views']}"
+                      + (f" ({s['views_dropped']} dropped)" if s["views_dropped"] else "")
+                      + (f"; {s['frames_not_seen']} frame(s) not seen"
+                         if s["frames_not_seen"] else "")))
+    if s["corners"] is not None:
+        items.append((pre + "corners kept", f"{s['corners_kept']} of {s['corners']} "
+                      f"({s['corners_rejected']} rejected)"))
+    items.append((pre + "RMS, kept corners", _px(s["rms_kept"])))
+    if s["rms_all"] is not None:
+        items.append((pre + "RMS, all corners", _px(s["rms_all"])))
+    if cd.rejected_regions:
+        items.append((pre + "rejected corners lie", _e(cd.rejected_regions)))
+    if cd.sigma is not None:
+        items.append((pre + "noise estimate", f"{cd.sigma:.4f} px per coordinate"
+                      + (f" (dof {cd.dof})" if cd.dof else "")))
+    return items
+
+
+def _rig_items(data: ReportData) -> list[tuple[str, str]]:
+    """The summary's lines about several cameras."""
+    return [("cameras", ", ".join(f"{_e(c.name)} ({_e(c.camera.model)})" for c in data.cameras)),
+            ("frames", str(len(data.rig_from_board or ())))]
+
+
+def _summary(page: _Page, data: ReportData, sums: list, who: dict, items: list) -> None:
+    """The summary: ``items`` (the rig's, when there are several cameras), each camera's
+    counts, RMS and noise, the command, the warnings, dropped views and rejected corners."""
+    page.h2("summary", "Summary")
+    items = list(items)
+    for cd, s in zip(data.cameras, sums, strict=True):
+        items += _camera_items(cd, s, who[cd.name])
     if data.status:
         items.append(("optimiser", _e(data.status)))
     if data.target:
@@ -259,36 +279,52 @@ def _summary(page: _Page, data: ReportData, sums: list) -> None:
             f"<li>{_e(w)}</li>" for w in data.warnings) + "</ul></div>")
     else:
         page.add('<p class="sub">none: the calibration raised no warning.</p>')
-    dropped_rows = []
-    for cd in cams:
-        for i, why in sorted(cd.drop_reasons.items()):
-            if data.is_rig and why == metrics.NOT_SEEN:
-                continue
-            dropped_rows.append(([_e(cd.label)] if data.is_rig else []) + [
-                str(i), _e(_name(cd.sources[i] if i < len(cd.sources) else None)), _e(why)])
-    if dropped_rows:
+    _dropped_views(page, data.cameras, who)
+    _rejected_corners(page, data.cameras, who)
+
+
+def _camera_column(who: dict) -> tuple[list[str], object]:
+    """The tables' "camera" column when the page has several cameras: ``(head, cell)``."""
+    if any(who.values()):
+        return ["camera"], lambda cd: [_e(cd.name)]
+    return [], lambda cd: []
+
+
+def _source_of(cd: CameraData, i: int) -> str:
+    return _e(_name(cd.sources[i] if i < len(cd.sources) else None))
+
+
+def _dropped_views(page: _Page, cams: list, who: dict) -> None:
+    head, cell = _camera_column(who)
+    rows = [cell(cd) + [str(i), _source_of(cd, i), _e(why)]
+            for cd in cams for i, why in sorted(cd.drop_reasons.items())
+            if why != metrics.NOT_SEEN]
+    if rows:
         page.add("<h3>Dropped views</h3>")
-        head = (["camera"] if data.is_rig else []) + ["view", "image", "reason"]
-        page.add(_table(head, dropped_rows, left=len(head)))
-    rej = [(cd, v, c, why) for cd in cams for v, c, why in cd.rejected]
-    if rej:
-        page.add(f"<h3>Rejected corners ({len(rej)})</h3>")
-        rows = []
-        for cd, v, c, why in rej[:50]:
-            cid = c
-            if cd.has_residuals:
-                k = np.flatnonzero((cd.view == v) & (cd.corner == c))
-                cid = int(cd.ids[k[0]]) if k.size else c
-            rows.append(([_e(cd.label)] if data.is_rig else []) + [
-                str(v), _e(_name(cd.sources[v] if v < len(cd.sources) else None)), str(cid),
-                _e(why)])
-        head = (["camera"] if data.is_rig else []) + ["view", "image", "corner id", "reason"]
+        head = head + ["view", "image", "reason"]
         page.add(_table(head, rows, left=len(head)))
-        if len(rej) > 50:
-            page.p(f"... and {len(rej) - 50} more (all of them are in the appendix).")
 
 
-def _parameters(page: _Page, data: ReportData) -> None:
+def _rejected_corners(page: _Page, cams: list, who: dict) -> None:
+    rej = [(cd, v, c, why) for cd in cams for v, c, why in cd.rejected]
+    if not rej:
+        return
+    head, cell = _camera_column(who)
+    page.add(f"<h3>Rejected corners ({len(rej)})</h3>")
+    rows = []
+    for cd, v, c, why in rej[:50]:
+        cid = c
+        if cd.has_residuals:
+            k = np.flatnonzero((cd.view == v) & (cd.corner == c))
+            cid = int(cd.ids[k[0]]) if k.size else c
+        rows.append(cell(cd) + [str(v), _source_of(cd, v), str(cid), _e(why)])
+    head = head + ["view", "image", "corner id", "reason"]
+    page.add(_table(head, rows, left=len(head)))
+    if len(rej) > 50:
+        page.p(f"... and {len(rej) - 50} more (all of them are in the appendix).")
+
+
+def _parameters(page: _Page, data: ReportData, who: dict) -> None:
     page.h2("parameters", "Parameters +- one sigma")
     robust = any(cd.std_views is not None for cd in data.cameras)
     page.p("Classical sigma: from the Gauss-Newton covariance, assuming independent pixel noise "
@@ -296,8 +332,8 @@ def _parameters(page: _Page, data: ReportData) -> None:
            + ("View-robust sigma: the cluster-robust (sandwich) covariance over views, which "
               "stays honest when residuals are correlated within a view; trust it over the "
               "classical one where they differ." if robust else
-              "View-robust sigma: not in this result (this camcal's calibration does not "
-              "compute it yet), so only the classical sigma is shown."))
+              "View-robust sigma: not in this result (the file it was read from does not hold "
+              "it), so only the classical sigma is shown."))
     profiled = any(cd.profile_interval for cd in data.cameras)
     if profiled:
         page.p("Profile +-2 sigma: the profile-likelihood interval (every other parameter "
@@ -306,39 +342,42 @@ def _parameters(page: _Page, data: ReportData) -> None:
                "parameter is not to be trusted (the data leave it free along a curved "
                "valley): quote the interval.")
     for cd in data.cameras:
-        if data.is_rig:
+        if who[cd.name]:
             page.add(f"<h3>{_e(cd.name)} ({_e(cd.camera.model)})</h3>")
-        head = ["parameter", "value", "+- sigma (classical)"]
+        _parameter_table(page, cd, robust, profiled)
+
+
+def _parameter_table(page: _Page, cd: CameraData, robust: bool, profiled: bool) -> None:
+    """One camera's parameters: value, classical sigma, view-robust sigma, profile interval
+    (the columns the page has), and the correlation of the free ones."""
+    head = ["parameter", "value", "+- sigma (classical)"]
+    head += ["+- sigma (view-robust)"] if robust else []
+    head += ["profile +-2 sigma"] if profiled else []
+    head.append("sigma / |value|")
+    rows, cls = [], []
+    for n, v in zip(cd.camera.param_names, cd.camera.params, strict=True):
+        s = cd.std.get(n)
+        fixed = s is None and (n in cd.fixed or bool(cd.std))
+        cell = (f'<span data-param="{_e(n)}" data-value="{float(v)!r}">{_fmt(v)}</span>')
+        row = [f"<code>{_e(n)}</code>", cell,
+               "fixed" if fixed else (_fmt(s, 3) if s is not None else "-")]
         if robust:
-            head.append("+- sigma (view-robust)")
+            sv = (cd.std_views or {}).get(n)
+            row.append("fixed" if fixed else (_fmt(sv, 3) if sv is not None else "-"))
         if profiled:
-            head.append("profile +-2 sigma")
-        head.append("sigma / |value|")
-        rows, cls = [], []
-        for n, v in zip(cd.camera.param_names, cd.camera.params, strict=True):
-            s = cd.std.get(n)
-            fixed = s is None and (n in cd.fixed or bool(cd.std))
-            cell = (f'<span data-param="{_e(n)}" data-value="{float(v)!r}">{_fmt(v)}</span>')
-            row = [f"<code>{_e(n)}</code>", cell,
-                   "fixed" if fixed else (_fmt(s, 3) if s is not None else "-")]
-            if robust:
-                sv = (cd.std_views or {}).get(n)
-                row.append("fixed" if fixed else (_fmt(sv, 3) if sv is not None else "-"))
-            if profiled:
-                lh = (cd.profile_interval or {}).get(n)
-                row.append("fixed" if fixed else (_interval(lh) if lh is not None else "-"))
-            row.append(f"{s / abs(v):.2%}" if s is not None and v != 0 else "-")
-            rows.append(row)
-            cls.append("fixed" if fixed else "")
-        page.add(_table(head, rows, cls=cls,
-                        attrs=f' class="params" data-camera="{_e(cd.label)}"'))
-        if not cd.std:
-            page.p('<span class="sub">No uncertainties in this result.</span>')
-        if cd.covariance is not None and 1 < len(cd.covariance_names) <= 30:
-            page.add(f'<figure id="corr-{_e(cd.label)}" class="table">'
-                     + _correlation_table(cd) + "<figcaption>Correlation of the free parameters "
-                     "(from the classical covariance). Values near +-1 (dark) mean the data "
-                     "barely separate the two parameters.</figcaption></figure>")
+            lh = (cd.profile_interval or {}).get(n)
+            row.append("fixed" if fixed else (_interval(lh) if lh is not None else "-"))
+        row.append(f"{s / abs(v):.2%}" if s is not None and v != 0 else "-")
+        rows.append(row)
+        cls.append("fixed" if fixed else "")
+    page.add(_table(head, rows, cls=cls, attrs=f' class="params" data-camera="{_e(cd.name)}"'))
+    if not cd.std:
+        page.p('<span class="sub">No uncertainties in this result.</span>')
+    if cd.covariance is not None and 1 < len(cd.covariance_names) <= 30:
+        page.add(f'<figure id="corr-{_e(cd.name)}" class="table">'
+                 + _correlation_table(cd) + "<figcaption>Correlation of the free parameters "
+                 "(from the classical covariance). Values near +-1 (dark) mean the data "
+                 "barely separate the two parameters.</figcaption></figure>")
 
 
 def _interval(lh) -> str:
@@ -372,19 +411,19 @@ def _correlation_table(cd: CameraData) -> str:
             f"<tbody>{''.join(rows)}</tbody></table></div>")
 
 
-def _views(page: _Page, data: ReportData, cd: CameraData, anchor: str, max_thumbs: int) -> None:
+def _views(page: _Page, cd: CameraData, who: str, max_thumbs: int) -> None:
     from camcal.report import svg
 
     if not cd.n_views:
         return
-    page.add(f"<h3 id=\"{anchor}\">Per-view RMS" + (f" - {_e(cd.name)}" if cd.name else "")
+    page.add(f'<h3 id="pv-{_e(cd.name)}">Per-view RMS' + (f" - {_e(who)}" if who else "")
              + "</h3>")
     page.svg_figure(lambda: svg.per_view_rms(cd),
                 "Bars: each view's RMS over the corners it kept; orange: views with rejected "
                 "corners; red crosses: dropped views. One view far above the others usually "
                 "means a wrong detection, motion blur or a bent board. Hover a bar for its "
                 "view and value.",
-                f"per-view RMS {cd.label}", f"views-{cd.label}")
+                f"per-view RMS {cd.name}", f"views-{cd.name}")
     rows, cls = [], []
     rej_n = {}
     for v, _, _ in cd.rejected:
@@ -406,7 +445,7 @@ def _views(page: _Page, data: ReportData, cd: CameraData, anchor: str, max_thumb
     # a long table folds away (print shows it folded); a short one is simply shown
     page.add(table if cd.n_views <= 40 else
              f"<details><summary>Table of the {cd.n_views} views</summary>{table}</details>")
-    _thumbnails(page, cd, max_thumbs)
+    _thumbnails(page, cd, who, max_thumbs)
 
 
 def _thumbnail_views(cd: CameraData, max_thumbs: int) -> list[int]:
@@ -427,7 +466,7 @@ def _read_image(src):
     return read_gray(src)
 
 
-def _thumbnails(page: _Page, cd: CameraData, max_thumbs: int) -> None:
+def _thumbnails(page: _Page, cd: CameraData, who: str, max_thumbs: int) -> None:
     from camcal.report import plots
 
     if not cd.has_residuals:
@@ -498,7 +537,7 @@ def _thumbnails(page: _Page, cd: CameraData, max_thumbs: int) -> None:
     if figs:
         extra = (f" Showing {len(figs)} of {n_img} views with images: the worst by RMS and "
                  "the dropped ones." if len(pick) < n_img else "")
-        page.add(f"<h3>Thumbnails{f' - {_e(cd.name)}' if cd.name else ''}</h3>")
+        page.add(f"<h3>Thumbnails{f' - {_e(who)}' if who else ''}</h3>")
         page.p(f"Cyan crosses: detected corners; yellow: residuals magnified {gain:.0f}x "
                "(from the observed corner towards where the calibration projects it, capped "
                "at 8 % of the diagonal); red circles: the three worst corners of each view; red "
@@ -508,21 +547,21 @@ def _thumbnails(page: _Page, cd: CameraData, max_thumbs: int) -> None:
         page.note("Images that could not be read: " + _e("; ".join(failed[:10])))
 
 
-def _residuals(page: _Page, cd: CameraData, anchor: str) -> None:
+def _residuals(page: _Page, cd: CameraData, who: str) -> None:
     from camcal.report import plots, svg
 
-    if cd.name:
-        page.add(f'<h3 id="{anchor}">Residuals - {_e(cd.name)}</h3>')
+    if who:
+        page.add(f'<h3 id="res-{_e(cd.name)}">Residuals - {_e(who)}</h3>')
     page.figure(lambda: plots.residual_field(cd),
                 "Every residual (projected minus observed) as an arrow at its corner, all views "
                 "together. Random directions are noise; swirls, radial patterns or one region "
                 "pointing one way mean the lens model or the board geometry does not fit.",
-                f"residual vectors {cd.label}", f"field-{cd.label}")
+                f"residual vectors {cd.name}", f"field-{cd.name}")
     page.svg_figure(lambda: svg.residual_histogram(cd),
                 "The residual coordinates of the kept corners against the Gaussian of the noise "
                 "level the calibration estimated. Heavier tails than the curve (right, log "
                 "scale) are outliers or model error.",
-                f"residual histogram {cd.label}", f"hist-{cd.label}")
+                f"residual histogram {cd.name}", f"hist-{cd.name}")
     reg = metrics.regional(cd.uv[cd.kept], cd.r[cd.kept], cd.camera.image_size)
     nz = np.isfinite(reg.bias_z)
     high = int(np.sum(reg.bias_z[nz] > 3))
@@ -531,35 +570,35 @@ def _residuals(page: _Page, cd: CameraData, anchor: str) -> None:
                 "residual per cell (arrows), coloured by its size in standard errors; values "
                 f"above about 3 are bias beyond noise ({high} of {int(nz.sum())} cells here). "
                 "Right: the residual spread per cell. Grey: no corners.",
-                f"regional residual map {cd.label}", f"regional-{cd.label}")
+                f"regional residual map {cd.name}", f"regional-{cd.name}")
     cc = cd.camera.params[2:4]
     rad = metrics.radial(cd.uv[cd.kept], cd.r[cd.kept], cc)
     page.figure(lambda: plots.radial_plot(rad),
                 "Residuals against the distance from the principal point. A binned mean of the "
                 "radial component that drifts away from zero at large radii means the radial "
                 "distortion terms are too few (try a richer model).",
-                f"residual against radius {cd.label}", f"radial-{cd.label}")
+                f"residual against radius {cd.name}", f"radial-{cd.name}")
 
 
-def _coverage(page: _Page, cd: CameraData, anchor: str) -> None:
+def _coverage(page: _Page, cd: CameraData, who: str) -> None:
     from camcal.report import plots
 
-    if cd.name:
-        page.add(f'<h3 id="{anchor}">Coverage - {_e(cd.name)}</h3>')
+    if who:
+        page.add(f'<h3 id="cov-{_e(cd.name)}">Coverage - {_e(who)}</h3>')
     used = cd.used[cd.view]
     cov = metrics.coverage(cd.uv[used], cd.camera.image_size)
     page.figure(lambda: plots.coverage_map(cov, cd.uv[used], cd.camera.image_size),
                 "Where the corners of the used views lie. The lens model is fitted only where "
                 "there are corners; in hatched cells (none) it is extrapolated - add views with "
                 "the board in those regions, especially the corners of the image.",
-                f"coverage {cd.label}", f"coverage-{cd.label}")
+                f"coverage {cd.name}", f"coverage-{cd.name}")
 
 
-def _lens(page: _Page, cd: CameraData, anchor: str, data: ReportData) -> None:
+def _lens(page: _Page, cd: CameraData, who: str, data: ReportData) -> None:
     from camcal.report import plots
 
-    if cd.name:
-        page.add(f'<h3 id="{anchor}">Lens - {_e(cd.name)}</h3>')
+    if who:
+        page.add(f'<h3 id="lens-{_e(cd.name)}">Lens - {_e(who)}</h3>')
     df = metrics.distortion_field(cd.camera)
     vr = cd.valid_region
     if vr is not None:
@@ -581,10 +620,11 @@ def _lens(page: _Page, cd: CameraData, anchor: str, data: ReportData) -> None:
                 f"with the same focal length and principal point (arrows: direction). "
                 f"Largest: {np.nanmax(df.magnitude) if np.isfinite(df.magnitude).any() else 0:.1f}"
                 f" px; the image corners are {df.max_angle:.1f} degrees off-axis. "
-                + valid_note, f"distortion {cd.label}", f"distortion-{cd.label}")
+                + valid_note, f"distortion {cd.name}", f"distortion-{cd.name}")
     if cd.projection_uncertainty is None:
-        page.note("Projection-uncertainty maps: not shown - this result has no "
-                  "<code>projection_uncertainty</code> (the uncertainty issue adds it).")
+        page.note("Projection-uncertainty maps: not shown - this result holds no projection "
+                  "model (a camera or rig file does not store one; the JSON of <code>camcal "
+                  "calibrate --json</code> does).")
         return
     dist = metrics.working_distance(cd)
     fields = []
@@ -605,48 +645,59 @@ def _lens(page: _Page, cd: CameraData, anchor: str, data: ReportData) -> None:
                 "One sigma of where a point seen at each pixel would project after a "
                 "recalibration with new noise: at the working distance (the median distance of "
                 "the boards) and at infinity. Low where the boards were; rising where the "
-                "calibration extrapolates.", f"projection uncertainty {cd.label}",
-                f"uncertainty-{cd.label}")
+                "calibration extrapolates.", f"projection uncertainty {cd.name}",
+                f"uncertainty-{cd.name}")
 
 
-def _geometry(page: _Page, data: ReportData) -> None:
+def _frame_outlines(data: ReportData) -> list:
+    """Per frame, the board's bounding rectangle in the rig frame ``(4, 3)`` (None for a
+    frame not used): from the board points of the first camera that saw it, else a square a
+    tenth of the distance wide."""
+    outlines = []
+    for f, p in enumerate(data.rig_from_board or ()):
+        if p is None:
+            outlines.append(None)
+            continue
+        X = next((cd.object_points[f] for cd in data.cameras if cd.object_points is not None
+                  and f < len(cd.object_points) and len(cd.object_points[f])), None)
+        if X is None:
+            s = 0.1 * float(np.linalg.norm(p.t))
+            lo, hi = np.zeros(3), np.array([s, s, 0.0])
+        else:
+            lo, hi = np.min(X, axis=0), np.max(X, axis=0)
+        rect = np.array([[lo[0], lo[1], 0], [hi[0], lo[1], 0], [hi[0], hi[1], 0],
+                         [lo[0], hi[1], 0]], float)
+        outlines.append(rect @ p.R.T + p.t)
+    return outlines
+
+
+def _rig_geometry(page: _Page, data: ReportData) -> None:
+    """The cameras and every board pose in the rig frame (several cameras)."""
     from camcal.report import plots
 
     page.h2("geometry", "Geometry")
-    if data.is_rig:
-        rfb = data.rig_from_board or []
-        ref = data.cameras[0]
-        outlines = []
-        for f, p in enumerate(rfb):
-            if p is None:
-                outlines.append(None)
-                continue
-            X = None
-            for cd in data.cameras:
-                if cd.object_points is not None and f < len(cd.object_points) and \
-                        len(cd.object_points[f]):
-                    X = cd.object_points[f]
-                    break
-            if X is None:
-                s = 0.1 * float(np.linalg.norm(p.t))
-                lo, hi = np.zeros(3), np.array([s, s, 0.0])
-            else:
-                lo, hi = np.min(X, axis=0), np.max(X, axis=0)
-            rect = np.array([[lo[0], lo[1], 0], [hi[0], lo[1], 0], [hi[0], hi[1], 0],
-                             [lo[0], hi[1], 0]], float)
-            outlines.append(rect @ p.R.T + p.t)
-        cams = [(n, data.rig.cam_from_rig[n], data.rig.camera(n)) for n in data.rig.names]
-        if not any(o is not None for o in outlines):
-            page.note("Board poses: not shown - the rig result has no frame poses.")
-            outlines = [None]
-        page.figure(lambda: plots.board_poses(outlines, cams, _unit(data),
-                                              f"Rig and board poses, frame of {ref.name}"),
-                    "The cameras (red frusta) and every board pose in the rig frame (camera "
-                    f"{_e(ref.name)}'s): check the layout against the real rig and that the "
-                    "boards filled the space the rig will work in.", "rig geometry",
-                    "geometry-rig")
-        return
+    ref = data.cameras[0]
+    outlines = _frame_outlines(data)
+    cams = [(n, data.rig.cam_from_rig[n], data.rig.camera(n)) for n in data.rig.names]
+    if not any(o is not None for o in outlines):
+        page.note("Board poses: not shown - the rig result has no frame poses.")
+        outlines = [None]
+    page.figure(lambda: plots.board_poses(outlines, cams, _unit(data),
+                                          f"Rig and board poses, frame of {ref.name}"),
+                "The cameras (red frusta) and every board pose in the rig frame (camera "
+                f"{_e(ref.name)}'s): check the layout against the real rig and that the "
+                "boards filled the space the rig will work in.", "rig geometry",
+                "geometry-rig")
+
+
+def _camera_geometry(page: _Page, data: ReportData) -> None:
+    """Every used view's board in the camera frame (one camera)."""
+    from camcal.report import plots
+
     cd = data.cameras[0]
+    if not cd.n_views:
+        return
+    page.h2("geometry", "Geometry")
     if not cd.used.any():
         page.note("Board poses: not shown - the result has no per-view poses.")
         return
@@ -706,17 +757,10 @@ def _rig(page: _Page, data: ReportData, max_lines: int = 12) -> None:
 
 
 def _rectified(page: _Page, data: ReportData, names) -> None:
-    import camcal
     from camcal.report import plots
+    from camcal.stereo import rectify_images, stereo_rectify
 
-    rectify = getattr(camcal, "stereo_rectify", None)
-    if len(names) < 2:
-        return
     a, b = names[0], names[1]
-    if rectify is None:
-        page.note("Rectified pair: not shown - this camcal has no "
-                  "<code>stereo_rectify</code> yet.")
-        return
     ca, cb = data.cameras[0], data.cameras[1]
     frames = [f for f in range(min(len(ca.images), len(cb.images)))
               if ca.images[f] is not None and cb.images[f] is not None]
@@ -730,8 +774,8 @@ def _rectified(page: _Page, data: ReportData, names) -> None:
         img2, why2 = _read_image(cb.images[f])
         if img1 is None or img2 is None:
             raise ValueError(why1 or why2)
-        rect = rectify(data.rig, a, b, alpha=0.0)
-        r1, r2 = camcal.rectify_images(rect, img1, img2)
+        rect = stereo_rectify(data.rig, a, b, alpha=0.0)
+        r1, r2 = rectify_images(rect, img1, img2)
         P2 = np.asarray(rect.P2, float)
         vertical = abs(P2[1, 3]) > abs(P2[0, 3])
     except Exception as exc:  # noqa: BLE001 - the rest of the page stays useful
@@ -747,13 +791,11 @@ def _rectified(page: _Page, data: ReportData, names) -> None:
 
 
 def _appendix(page: _Page, data: ReportData, sums: list) -> None:
-    from camcal.io import native
-    from camcal.io._common import CameraFile
+    from camcal.io import CameraFile, native
 
     page.h2("appendix", "Appendix: the numbers")
     details = details_from_data(data)
-    details["summary"] = {(cd.name or "camera"): s for cd, s in zip(data.cameras, sums,
-                                                                     strict=True)}
+    details["summary"] = {cd.name: s for cd, s in zip(data.cameras, sums, strict=True)}
     details["warnings"] = list(data.warnings)
     details["camcal_version"] = data.version
     details["command"] = data.command
@@ -771,7 +813,7 @@ def _appendix(page: _Page, data: ReportData, sums: list) -> None:
         cf = CameraFile(camera=cd.camera, std=cd.std or None, rms=cd.rms,
                         n_views=int(cd.used.sum()) or None, target=data.target)
         y = native.dumps(cf).encode("utf-8")
-        fname = f"{cd.name or 'camera'}.yaml"
+        fname = f"{cd.name}.yaml"
         links.append(f'<a class="download" download="{_e(fname)}" '
                      f'href="data:application/x-yaml;base64,{_b64(y)}">Camera file '
                      f"{_e(fname)}</a>")
@@ -792,22 +834,25 @@ def _clean(x):
 
 
 # --- the page -------------------------------------------------------------------------------
-def render(data: ReportData, max_thumbnails: int = MAX_THUMBNAILS) -> tuple[str, list[str]]:
-    """The page's HTML text for ``data``, and the figures that failed (empty when all drew).
-    """
-    page = _Page()
-    cams = data.cameras
-    title = data.title
-    if data.is_rig:
-        sub = f"rig of {len(cams)} cameras: " + ", ".join(
-            f"{_e(c.name)} ({_e(c.camera.model)})" for c in cams)
-    else:
-        c = cams[0].camera
-        sub = (f"{_e(c.model)} camera, {c.image_size[0]} x {c.image_size[1]} px, "
-               f"{int(cams[0].used.sum())} views")
-    page.add(f"<header><h1>{_e(title)}</h1><p class=\"sub\">{sub}</p></header><!--NAV-->")
-    missing = [f"{_e(cd.label)}: {_e(cd.missing_why)}" if data.is_rig else _e(cd.missing_why)
-               for cd in cams if not cd.has_residuals and cd.missing_why]
+def _header(data: ReportData, sub: str) -> str:
+    return f"<header><h1>{_e(data.title)}</h1><p class=\"sub\">{sub}</p></header><!--NAV-->"
+
+
+def _rig_subtitle(data: ReportData) -> str:
+    return f"rig of {len(data.cameras)} cameras: " + ", ".join(
+        f"{_e(c.name)} ({_e(c.camera.model)})" for c in data.cameras)
+
+
+def _camera_subtitle(cd: CameraData) -> str:
+    c = cd.camera
+    return (f"{_e(c.model)} camera, {c.image_size[0]} x {c.image_size[1]} px, "
+            f"{int(cd.used.sum())} views")
+
+
+def _notes(page: _Page, data: ReportData, who: dict) -> None:
+    """What the page leaves out and why, at the top."""
+    missing = [(f"{_e(who[cd.name])}: " if who[cd.name] else "") + _e(cd.missing_why)
+               for cd in data.cameras if not cd.has_residuals and cd.missing_why]
     notes = [_e(n) for n in data.notes]
     if missing and not any("no residual" in n for n in data.notes):
         notes.insert(0, "No residual, per-view, thumbnail or coverage sections: "
@@ -815,33 +860,51 @@ def render(data: ReportData, max_thumbnails: int = MAX_THUMBNAILS) -> tuple[str,
     if notes:
         page.add('<div class="box notes"><b>Not in this report</b><ul>'
                  + "".join(f"<li>{n}</li>" for n in notes) + "</ul></div>")
-    sums = [metrics.summary(cd) for cd in cams]  # shown at the top and in the appendix
-    _summary(page, data, sums)
-    _parameters(page, data)
+
+
+def _camera_sections(page: _Page, data: ReportData, who: dict, max_thumbnails: int) -> None:
+    """Views, residuals, coverage and lens: one part per camera in each."""
+    cams = data.cameras
     if any(cd.n_views for cd in cams):
         page.h2("views", "Views")
         for cd in cams:
-            _views(page, data, cd, f"views-{cd.label}", max_thumbnails)
+            _views(page, cd, who[cd.name], max_thumbnails)
     if any(cd.has_residuals for cd in cams):
         page.h2("residuals", "Residuals")
         for cd in cams:
             if cd.has_residuals and cd.kept.any():
-                _residuals(page, cd, f"res-{cd.label}")
+                _residuals(page, cd, who[cd.name])
         page.h2("coverage", "Coverage")
         for cd in cams:
             if cd.has_residuals:
-                _coverage(page, cd, f"cov-{cd.label}")
+                _coverage(page, cd, who[cd.name])
     page.h2("lens", "Lens")
     for cd in cams:
-        _lens(page, cd, f"lens-{cd.label}", data)
-    if data.is_rig:
+        _lens(page, cd, who[cd.name], data)
+
+
+def render(data: ReportData, max_thumbnails: int = MAX_THUMBNAILS) -> tuple[str, list[str]]:
+    """The page's HTML text for ``data``, and the figures that failed (empty when all drew).
+    """
+    page = _Page()
+    several = data.is_rig  # the one place the page asks: the rig's sections or not
+    who = _names_of(data, several)
+    page.add(_header(data, _rig_subtitle(data) if several else
+                     _camera_subtitle(data.cameras[0])))
+    _notes(page, data, who)
+    sums = [metrics.summary(cd) for cd in data.cameras]  # at the top and in the appendix
+    _summary(page, data, sums, who, _rig_items(data) if several else [])
+    _parameters(page, data, who)
+    _camera_sections(page, data, who, max_thumbnails)
+    if several:
         _rig(page, data)
-    if data.is_rig or cams[0].n_views:
-        _geometry(page, data)
+        _rig_geometry(page, data)
+    else:
+        _camera_geometry(page, data)
     _appendix(page, data, sums)
     page.add(f"<footer>Written by camcal {_e(data.version)}. One self-contained file: it loads "
              "nothing from the network and runs no script.</footer>")
-    return page.html(title), page.failures
+    return page.html(data.title), page.failures
 
 
 def write_report(result, path, *, corners=None, images=None, command: str | None = None,
@@ -879,7 +942,7 @@ def write_report(result, path, *, corners=None, images=None, command: str | None
         The path cannot be written (folder missing or read-only), or corners that do not
         match the result.
     """
-    from camcal.io._atomic import atomic_write_text
+    from camcal.io.atomic import atomic_write_text
 
     t0 = time.perf_counter()
     path = Path(path)
