@@ -1,0 +1,112 @@
+"""The shape of the package: imports (every one, lazy ones inside functions included) read from
+the source with :mod:`ast`, as arrows between modules. The layers, top to bottom: the command
+line (camcal.cli), the package's names (camcal/__init__), the calibration (camcal.calibration:
+driver, stages, results; ``result.report()`` imports the report, a downward arrow), the report
+(camcal.report, which reads results by their attributes), then detection and io."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1] / "camcal"
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in sorted(ROOT.rglob("*.py"))}
+
+
+MODULES = _modules()
+
+
+def _imports(name: str, path: Path) -> set[tuple[str, str]]:
+    """``(module, name)`` of every import of camcal in the file (``name`` empty for
+    ``import x``); relative imports resolved."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {(a.name, "") for a in node.names if a.name.split(".")[0] == "camcal"}
+        elif isinstance(node, ast.ImportFrom):
+            mod = node.module or ""
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                mod = ".".join(base + ([mod] if mod else []))
+            if mod.split(".")[0] == "camcal":
+                out |= {(mod, a.name) for a in node.names}
+    return out
+
+
+def _arrows(name: str) -> set[str]:
+    """The camcal modules ``name`` imports (``from pkg import mod`` is an arrow to the
+    module)."""
+    out = set()
+    for mod, what in _imports(name, MODULES[name]):
+        sub = f"{mod}.{what}"
+        out.add(sub if sub in MODULES else mod)
+    return out
+
+
+def _under(mod: str, package: str) -> bool:
+    return mod == package or mod.startswith(package + ".")
+
+
+@pytest.mark.parametrize("name", [m for m in MODULES if _under(m, "camcal.report")])
+def test_the_report_imports_neither_the_calibration_nor_the_command_line(name):
+    bad = sorted(m for m in _arrows(name)
+                 if _under(m, "camcal.calibration") or _under(m, "camcal.cli"))
+    assert not bad, f"{name} imports {bad}: the report reads results, it sits below them"
+    # the package's names (camcal/__init__) are above the report too: only its version
+    root = {what for mod, what in _imports(name, MODULES[name]) if mod == "camcal"}
+    assert root <= {"__version__"}, f"{name} imports {root} from camcal/__init__"
+
+
+@pytest.mark.parametrize("name", [m for m in MODULES if _under(m, "camcal.calibration")])
+def test_the_calibration_does_not_import_the_command_line(name):
+    bad = sorted(m for m in _arrows(name) if _under(m, "camcal.cli"))
+    assert not bad, f"{name} imports {bad}"
+
+
+def test_no_cycle_between_the_command_line_modules():
+    cli = [m for m in MODULES if _under(m, "camcal.cli")]
+    graph = {m: sorted(a for a in _arrows(m) if a in cli and a != m) for m in cli}
+    state: dict[str, int] = {}
+
+    def visit(m, path):
+        state[m] = 1
+        for n in graph[m]:
+            if state.get(n) == 1:
+                raise AssertionError("import cycle: " + " -> ".join(path + [m, n]))
+            if n not in state:
+                visit(n, path + [m])
+        state[m] = 2
+
+    for m in cli:
+        if m not in state:
+            visit(m, [])
+    # the two calibrate commands share camcal.cli._calibration, one direction only
+    assert "camcal.cli.rig" in graph["camcal.cli.calibrate"]
+    assert "camcal.cli.calibrate" not in graph["camcal.cli.rig"]
+
+
+@pytest.mark.parametrize("name", [m for m in MODULES if not _under(m, "camcal.io")])
+def test_only_io_imports_its_private_modules(name):
+    bad = sorted(m for m in _arrows(name)
+                 if _under(m, "camcal.io") and m.rpartition(".")[2].startswith("_"))
+    assert not bad, f"{name} imports {bad}; use camcal.io.atomic / camcal.io.fields"
+
+
+def test_the_structure_test_sees_the_imports():
+    """It could fail: the lazy, function-level imports are arrows too."""
+    arrows = _arrows("camcal.calibration.result")
+    assert "camcal.report.html" in arrows  # result.report(): a lazy, downward arrow
+    assert "camcal.calibration.files" in MODULES
+    assert "camcal.report.data" in _arrows("camcal.calibration.files")
