@@ -413,3 +413,46 @@ def test_native_file_records_what_the_calibration_found(tmp_path):
     assert cal["covariance"]["names"] == list(res.covariance_names)
     np.testing.assert_allclose(cal["covariance"]["matrix"], res.covariance, rtol=1e-12)
     assert cal["noise_sigma"] == pytest.approx(res.sigma)
+
+
+def test_native_file_of_a_result_records_the_view_poses_exactly(tmp_path):
+    """``camcal calibrate -o camera.yaml``: the file records each view's pose (R by rows, then
+    t), the outliers and the dof, read back to the same bits; the text is camcal's own YAML
+    writer's (PyYAML is not needed to write it) and the one PyYAML writes."""
+    import importlib
+    import warnings
+
+    import yaml
+
+    from camcal.synth import observe, random_poses
+
+    truth = make_cam("opencv5")
+    g = np.stack(np.meshgrid(np.arange(8), np.arange(6)), -1).reshape(-1, 2) * 0.03
+    obj = np.c_[g, np.zeros(len(g))]
+    uvs = observe(truth, obj, random_poses(truth, obj, 10, seed=2), 0.2, seed=3)
+    uvs[3][7] += [5.0, -4.0]  # an outlier, so the file has one to record
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = camcal.calibrate([obj] * 10, uvs, (640, 480), fix=("skew", "k3"))
+    assert res.outliers
+    path = io.save_camera(res, tmp_path / "cam.yaml")
+    cf = io.load_camera_file(path)
+    poses = io.native.board_poses(cf)
+    assert len(poses) == 10
+    for p, q in zip(poses, res.cam_from_board, strict=True):
+        assert (p is None) == (q is None)
+        assert p is None or (np.array_equal(p.R, q.R) and np.array_equal(p.t, q.t))
+    outliers = io.native.calibration_outliers(cf.calibration["outliers"], str(path), "o", "view")
+    assert outliers == [(o.view, o.index, o.reason) for o in res.outliers]
+    assert cf.calibration["dof"] == res.dof
+    common = importlib.import_module("camcal.io._common")
+    mapping = io.native.to_mapping(io._as_camera_file(res, None, None, None, None))
+    own = importlib.import_module("camcal.io._yaml_text").dump(
+        mapping, common.yaml_float, (float, np.float64), (list, common.FlowList))
+    assert own is not None
+    assert own == yaml.dump(mapping, Dumper=common._dumper(), sort_keys=False, width=1 << 30,
+                            allow_unicode=True, default_flow_style=False)
+    # a file without them (a bare camera) is written as before: no calibration block
+    text = io.dumps_camera(res.camera, "native")
+    assert "calibration" not in text and "board_poses" not in text
+    assert io.native.board_poses(io.native.loads(text, "x")) is None

@@ -428,6 +428,8 @@ def _camera_corners(path: Path, cf, corners, d: dict | None, rd: ReadResult) -> 
     """The found detections of the camera's corners file: the one given, the one the JSON
     names, else ``corners.json`` beside the file when it matches the camera."""
     cam = cf.camera
+    if corners is not None and not isinstance(corners, str | os.PathLike):
+        raise InputError(f"{path.name} holds one camera: give one corners file (--corners FILE)")
     if corners is not None:
         cpath = Path(corners)
         if not cpath.exists():

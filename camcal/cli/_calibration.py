@@ -30,13 +30,15 @@ class Plan:
         ``fix``, ``robust``, ``reject``, ``cross_validate``, ``profile``.
     report : Path or None
         The HTML report to write.
-    command : str
-        The command line, as the report and the JSON record it.
     """
 
     options: dict
     report: Path | None
-    command: str
+
+    @property
+    def command(self) -> str:
+        """The command line, as the report and the JSON record it."""
+        return command_line()
 
 
 def command_line() -> str:
@@ -55,7 +57,7 @@ def plan(args) -> Plan:
         "cross_validate": args.cross_validate,
         "profile": args.profile,
     }
-    return Plan(options, _check_output(args.report, "report"), command_line())
+    return Plan(options, _check_output(args.report, "report"))
 
 
 def calibrate_quietly(fn, *args, **kwargs):

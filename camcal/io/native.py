@@ -24,9 +24,11 @@ Layout (``format_version: 1``)::
       warnings: [...]
       model_error: [...]
       validity: {fraction: 1.0, ...}
-      board_poses:                # one per view the calibration was given, in its order
-        - {R: [[...], [...], [...]], t: [...]}   # cam_from_board; null: view dropped
-      outliers: [{view: 3, index: 17, reason: ...}, {view: 5, index: null, reason: ...}]
+      board_poses:                # one per view the calibration was given, in its order:
+        - [r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz]  # cam_from_board, R by rows
+        - null                    # a dropped view
+      outliers:                   # [view, corner index (null: the whole view), reason]
+        - [3, 17, 'residual 5.04 px, ...']
 
 With ``board_poses`` and the corners file of the calibration, a report re-projects every corner
 through the saved camera and pose: the calibration's own residuals, nothing solved again
@@ -178,8 +180,13 @@ def calibration_from_result(res) -> dict | None:
             "fraction", "radius_px", "covers_image", "image_size")}
     poses = getattr(res, "cam_from_board", None)
     if poses is not None:
-        out["board_poses"] = [_pose_mapping(p) for p in poses]
-        out["outliers"] = [_outlier_mapping(o, "view") for o in getattr(res, "outliers", ())]
+        # flat lists, not mappings in a list: the YAML text stays camcal's own writer's
+        # (camcal.io._yaml_text), which PyYAML is not imported for
+        out["board_poses"] = [None if p is None else FlowList(
+            float(v) for v in np.concatenate([np.asarray(p.R).reshape(-1), p.t]))
+            for p in poses]
+        out["outliers"] = [FlowList([int(o.view), None if o.index is None else int(o.index),
+                                     str(o.reason)]) for o in getattr(res, "outliers", ())]
     return out
 
 
@@ -201,7 +208,8 @@ def _pose_back(p, src: str, where: str):
 
 def board_poses(cf: CameraFile) -> list | None:
     """The view poses ``cam_from_board`` a native camera file records
-    (``calibration.board_poses``), one per view (None: dropped); None when it has none.
+    (``calibration.board_poses``: per view ``R`` by rows then ``t``, 12 numbers), one per view
+    (None: dropped); None when it has none.
 
     Raises
     ------
@@ -215,17 +223,26 @@ def board_poses(cf: CameraFile) -> list | None:
         return None
     if not isinstance(poses, list):
         raise FormatError(f"{src}: calibration.board_poses must be a list, one pose per view")
-    return [_pose_back(p, src, f"calibration.board_poses[{k}]") for k, p in enumerate(poses)]
+    out = []
+    for k, p in enumerate(poses):
+        where = f"calibration.board_poses[{k}]"
+        if p is None:
+            out.append(None)
+            continue
+        v = as_float(p, where, src, 12)
+        out.append(pose_or_error(v[:9].reshape(3, 3), v[9:], where, src))
+    return out
 
 
 def calibration_outliers(outliers, src: str, where: str, key: str) -> list[tuple]:
-    """``(view, index or None, reason)`` of each entry of a ``calibration.outliers`` list
-    (``key`` names the view: ``"view"`` in a camera file, ``"frame"`` in a rig file).
+    """``(view, index or None, reason)`` of each entry of a ``calibration.outliers`` list: a
+    triple ``[view, index, reason]`` (camera files) or a mapping (rig files, whose ``key``
+    names the frame: ``"frame"``).
 
     Raises
     ------
     FormatError
-        Not a list of such mappings (the message names the entry).
+        Not a list of such entries (the message names the entry).
     """
     if outliers is None:
         return []
@@ -234,11 +251,14 @@ def calibration_outliers(outliers, src: str, where: str, key: str) -> list[tuple
     out = []
     for k, o in enumerate(outliers):
         try:
-            idx = o.get("index")
-            out.append((int(o[key]), None if idx is None else int(idx), str(o.get("reason", ""))))
+            v, idx, why = (o if isinstance(o, list) and len(o) == 3 else
+                           (o[key], o.get("index"), o.get("reason", "")))
+            if isinstance(v, bool) or isinstance(idx, bool):
+                raise TypeError
+            out.append((int(v), None if idx is None else int(idx), str(why)))
         except (AttributeError, KeyError, TypeError, ValueError):
-            raise FormatError(f"{src}: {where}[{k}] must have {key}, index (or null) and "
-                              "reason") from None
+            raise FormatError(f"{src}: {where}[{k}] must be [{key}, index (or null), reason]"
+                              f" or have {key}, index and reason") from None
     return out
 
 
