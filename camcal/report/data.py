@@ -565,6 +565,8 @@ def _camera_details(cd: CameraData) -> dict:
     }
     if cd.std_views is not None:
         out["std_views"] = dict(cd.std_views)
+    if cd.extrinsic_std:  # a rig's camera after the first: its pose relative to the first
+        out["extrinsics_std"] = dict(cd.extrinsic_std)
     if cd.profile_interval:
         out["profile_interval"] = {n: [float(x) if np.isfinite(x) else None for x in lh]
                                    for n, lh in cd.profile_interval.items()}

@@ -38,6 +38,22 @@ def _ticks(top: float, n: int = 5) -> np.ndarray:
     return np.arange(0.0, top + 0.5 * step, step)
 
 
+class _Frame:
+    """The plot area of a bar chart of ``n`` bars: ``x(i)`` of bar ``i``, ``y(v)`` of value
+    ``v`` in ``[0, ymax]``."""
+
+    def __init__(self, width: int, height: int, n: int, ymax: float):
+        self.L, self.R, self.T, self.B = 70, 14, 34, 50
+        self.pw, self.ph = width - self.L - self.R, height - self.T - self.B
+        self.n, self.ymax = n, ymax
+
+    def x(self, i) -> float:
+        return self.L + (i + 0.5) * self.pw / max(self.n, 1)
+
+    def y(self, v) -> float:
+        return self.T + self.ph * (1.0 - v / self.ymax)
+
+
 def per_view_rms(cd, width: int = 814, height: int = 330) -> tuple[str, int, int]:
     """Bar per view (its RMS over the corners it kept): orange where the view has rejected
     corners, red crosses for dropped views, the median (dashed) and three times the median
@@ -57,78 +73,104 @@ def per_view_rms(cd, width: int = 814, height: int = 330) -> tuple[str, int, int
     top = float(finite.max()) if finite.size else 1.0
     ymax = 1.3 * top if top > 0 else 1.0  # room for the legend above the bars
     ticks = _ticks(ymax)
-    ymax = max(ymax, float(ticks[-1]))
-    L, R, T, B = 70, 14, 34, 50
-    pw, ph = width - L - R, height - T - B
-
-    def X(i):
-        return L + (i + 0.5) * pw / max(V, 1)
-
-    def Y(v):
-        return T + ph * (1.0 - v / ymax)
-
+    fr = _Frame(width, height, V, max(ymax, float(ticks[-1])))
     out = [f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width} {height}" '
            f'width="{width}" height="{height}" role="img" aria-label="per-view RMS" {_FONT} '
            'font-size="12"><rect width="100%" height="100%" fill="#fff"/>']
     for v in ticks:
-        y = Y(v)
-        out.append(f'<line x1="{L}" x2="{L + pw}" y1="{y:.1f}" y2="{y:.1f}" stroke="#e3e6ea"/>'
-                   f'<text x="{L - 6}" y="{y + 4:.1f}" text-anchor="end">{v:g}</text>')
+        y = fr.y(v)
+        out.append(f'<line x1="{fr.L}" x2="{fr.L + fr.pw}" y1="{y:.1f}" y2="{y:.1f}" '
+                   f'stroke="#e3e6ea"/><text x="{fr.L - 6}" y="{y + 4:.1f}" '
+                   f'text-anchor="end">{v:g}</text>')
     rej_views = {v for v, _, _ in cd.rejected}
-    bw = max(pw / max(V, 1) * (0.8 if V < 200 else 1.0), 0.5)
+    out += _bars(cd, vr, rej_views, fr)
+    # a frame a rig's camera did not see is no view of it: no bar, and no cross either
+    dropped = sorted(i for i, why in cd.drop_reasons.items()
+                     if 0 <= i < V and why != metrics.NOT_SEEN)
+    s = 5
+    y0 = fr.y(0.03 * top) if top > 0 else fr.T + fr.ph - 4
+    for i in dropped:
+        x = fr.x(i)
+        out.append(f'<path d="M{x - s:.1f} {y0 - s:.1f}l{2 * s} {2 * s}m0 {-2 * s}l{-2 * s} '
+                   f'{2 * s}" stroke="{_REJECTED}" stroke-width="2"><title>view {i} dropped: '
+                   f"{_e(cd.drop_reasons[i])}</title></path>")
+    legend = _reference_lines(out, finite, top, fr)
+    if dropped:
+        legend.append(("cross", _REJECTED, f"dropped view ({len(dropped)})"))
+    if rej_views:
+        legend.append(("box", _WARN, "view with rejected corners"))
+    out += _axes(fr, width, height)
+    out += _bar_legend(legend, fr)
+    out.append("</svg>")
+    return "".join(out), width, height
+
+
+def _bars(cd, vr: np.ndarray, rej_views: set, fr: _Frame) -> list[str]:
+    """One bar per view with an RMS, its tooltip the view, its image and the value."""
+    V = fr.n
+    bw = max(fr.pw / max(V, 1) * (0.8 if V < 200 else 1.0), 0.5)
+    out = []
     for i in range(V):
         v = vr[i]
         if not np.isfinite(v):
             continue
         c = _WARN if i in rej_views else _KEPT
-        y = Y(v)
+        y = fr.y(v)
         src = cd.sources[i] if i < len(cd.sources) else None
         tip = f"view {i}" + (f" ({src})" if src else "") + f": {v:.4f} px"
-        out.append(f'<rect x="{X(i) - bw / 2:.2f}" y="{y:.2f}" width="{bw:.2f}" '
-                   f'height="{T + ph - y:.2f}" fill="{c}"><title>{_e(tip)}</title></rect>')
-    dropped = sorted(i for i in cd.drop_reasons if 0 <= i < V)
-    s = 5
-    y0 = Y(0.03 * top) if top > 0 else T + ph - 4
-    for i in dropped:
-        x = X(i)
-        out.append(f'<path d="M{x - s:.1f} {y0 - s:.1f}l{2 * s} {2 * s}m0 {-2 * s}l{-2 * s} '
-                   f'{2 * s}" stroke="{_REJECTED}" stroke-width="2"><title>view {i} dropped: '
-                   f"{_e(cd.drop_reasons[i])}</title></path>")
-    legend = []
-    if finite.size:
-        med = float(np.median(finite))
-        out.append(f'<line x1="{L}" x2="{L + pw}" y1="{Y(med):.1f}" y2="{Y(med):.1f}" '
-                   'stroke="#000" stroke-dasharray="6 4"/>')
-        legend.append(("dash", "#000", f"median {med:.3f} px"))
-        if 3 * med < 1.15 * top:
-            out.append(f'<line x1="{L}" x2="{L + pw}" y1="{Y(3 * med):.1f}" '
-                       f'y2="{Y(3 * med):.1f}" stroke="{_REJECTED}" stroke-dasharray="2 3"/>')
-            legend.append(("dot", _REJECTED, "3 x median"))
-    if dropped:
-        legend.append(("cross", _REJECTED, f"dropped view ({len(dropped)})"))
-    if rej_views:
-        legend.append(("box", _WARN, "view with rejected corners"))
-    # axes, labels, title
-    out.append(f'<path d="M{L} {T}V{T + ph}H{L + pw}" fill="none" stroke="#000"/>')
+        out.append(f'<rect x="{fr.x(i) - bw / 2:.2f}" y="{y:.2f}" width="{bw:.2f}" '
+                   f'height="{fr.T + fr.ph - y:.2f}" fill="{c}"><title>{_e(tip)}</title></rect>')
+    return out
+
+
+def _reference_lines(out: list, finite: np.ndarray, top: float, fr: _Frame) -> list:
+    """The median (dashed) and three times it (dotted, when in range) drawn into ``out``;
+    their legend entries."""
+    legend: list = []
+    if not finite.size:
+        return legend
+    L, pw = fr.L, fr.pw
+    med = float(np.median(finite))
+    out.append(f'<line x1="{L}" x2="{L + pw}" y1="{fr.y(med):.1f}" y2="{fr.y(med):.1f}" '
+               'stroke="#000" stroke-dasharray="6 4"/>')
+    legend.append(("dash", "#000", f"median {med:.3f} px"))
+    if 3 * med < 1.15 * top:
+        out.append(f'<line x1="{L}" x2="{L + pw}" y1="{fr.y(3 * med):.1f}" '
+                   f'y2="{fr.y(3 * med):.1f}" stroke="{_REJECTED}" stroke-dasharray="2 3"/>')
+        legend.append(("dot", _REJECTED, "3 x median"))
+    return legend
+
+
+def _axes(fr: _Frame, width: int, height: int) -> list[str]:
+    """The axes, the view numbers (every one up to 40 views, else round steps), the labels
+    and the title."""
+    L, T, pw, ph, V = fr.L, fr.T, fr.pw, fr.ph, fr.n
+    out = [f'<path d="M{L} {T}V{T + ph}H{L + pw}" fill="none" stroke="#000"/>']
     if V <= 40:
         xt = list(range(V))
     else:
         step = int(_ticks(V, 8)[1]) or 1
         xt = list(range(0, V, step))
     for i in xt:
-        out.append(f'<line x1="{X(i):.1f}" x2="{X(i):.1f}" y1="{T + ph}" y2="{T + ph + 4}" '
-                   f'stroke="#000"/><text x="{X(i):.1f}" y="{T + ph + 17}" '
-                   f'text-anchor="middle" font-size="{10 if V > 25 else 11}">{i}</text>')
+        out.append(f'<line x1="{fr.x(i):.1f}" x2="{fr.x(i):.1f}" y1="{T + ph}" '
+                   f'y2="{T + ph + 4}" stroke="#000"/><text x="{fr.x(i):.1f}" '
+                   f'y="{T + ph + 17}" text-anchor="middle" '
+                   f'font-size="{10 if V > 25 else 11}">{i}</text>')
     out.append(f'<text x="{L + pw / 2:.0f}" y="{height - 10}" text-anchor="middle">view</text>')
     out.append(f'<text transform="translate(16 {T + ph / 2:.0f}) rotate(-90)" '
                'text-anchor="middle">RMS reprojection error (px)</text>')
     out.append(f'<text x="{L + pw / 2:.0f}" y="20" text-anchor="middle" font-size="13">'
                "Per-view RMS over the corners each view kept</text>")
-    # the legend, two columns, top right
+    return out
+
+
+def _bar_legend(legend: list, fr: _Frame) -> list[str]:
+    """The legend, two columns, top right."""
+    out = []
     col_w = 200
     for k, (kind, c, label) in enumerate(legend):
-        x = L + pw - col_w * (2 - k % 2) + 10
-        y = T + 12 + 18 * (k // 2)
+        x = fr.L + fr.pw - col_w * (2 - k % 2) + 10
+        y = fr.T + 12 + 18 * (k // 2)
         if kind == "box":
             out.append(f'<rect x="{x}" y="{y - 8}" width="18" height="10" fill="{c}"/>')
         elif kind == "cross":
@@ -139,8 +181,7 @@ def per_view_rms(cd, width: int = 814, height: int = 330) -> tuple[str, int, int
             out.append(f'<line x1="{x}" x2="{x + 22}" y1="{y - 3}" y2="{y - 3}" stroke="{c}" '
                        f'stroke-dasharray="{dash}"/>')
         out.append(f'<text x="{x + 28}" y="{y + 1}" font-size="11">{_e(label)}</text>')
-    out.append("</svg>")
-    return "".join(out), width, height
+    return out
 
 
 def _density(x: np.ndarray, bins: np.ndarray, n: int | None = None) -> np.ndarray:
