@@ -25,7 +25,6 @@ import subprocess
 import sys
 
 
-
 def _child(root: str, case: str, threads, repeat: int) -> float:
     code = f"""
 import json, sys, time, warnings
