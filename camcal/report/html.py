@@ -915,7 +915,8 @@ def write_report(result, path, *, corners=None, images=None, command: str | None
     ----------
     result : CalibrationResult, RigResult or ReportData
         A calibration result (read by duck typing: sections whose data the result lacks are
-        left out, and the page says so), or records from :func:`camcal.calibration.files.load_result`.
+        left out, and the page says so), or records from
+        :func:`camcal.calibration.files.load_result`.
     path : path
         The ``.html`` file to write (atomically: a failed write leaves nothing).
     corners : list of Detection or path of a corners file, optional
