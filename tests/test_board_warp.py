@@ -259,3 +259,17 @@ def test_without_advice_the_next_model_is_proposed_untried():
     res, _ = quiet(camcal.calibrate, [OBJ] * 20, uvs, SIZE,
                    options=CalibrationOptions(advise=False))
     assert res.model_error and all(m.endswith("try model 'opencv8'") for m in res.model_error)
+
+
+def test_the_warp_is_in_the_camera_file_and_on_the_report(tmp_path):
+    import yaml
+
+    _, uvs = bent_views(n=10)
+    res, _ = quiet(camcal.calibrate, [OBJ] * 10, uvs, SIZE, board_warp=True)
+    path = tmp_path / "cam.yaml"
+    camcal.save_camera(res, path)
+    cal = yaml.safe_load(path.read_text())["calibration"]
+    assert cal["board_warp"] == list(res.board_warp)
+    assert set(cal["board_warp_sigma"]) == {"warp_x", "warp_y"}
+    text = res.report(tmp_path / "r.html").read_text()
+    assert "board flex" in text and f"{res.board_warp[0]:.4g}"[:5] in text

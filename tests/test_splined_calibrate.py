@@ -176,3 +176,15 @@ def test_the_same_optimum_as_mrcals_splined_solve(fits, capture, tmp_path):
     tc = np.stack([p.t for p in rich.cam_from_board])
     c_mrcal, c_camcal = cost(pm, Rm, tm), cost(rich.camera.params, Rc, tc)
     assert c_camcal == pytest.approx(c_mrcal, rel=1e-8)
+
+
+def test_the_report_draws_the_correction_field_and_says_why_the_sigma_wiggles(fits, tmp_path):
+    rich, _ = fits[SPLINED]
+    html = rich.report(tmp_path / "r.html").read_text()
+    assert 'id="correction-camera"' in html and "the model's own core" in html
+    assert "uncertainty wiggles" in html
+    assert "regularisation" in html and "% of the cost" in html
+    lean, _ = fits["opencv8"]
+    other = (tmp_path / "o.html")
+    lean.report(other)
+    assert 'id="correction-camera"' not in other.read_text()

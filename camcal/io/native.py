@@ -24,6 +24,9 @@ Layout (``format_version: 1``)::
       warnings: [...]
       model_error: [...]
       validity: {fraction: 1.0, ...}
+      board_warp: [0.0001, -0.0002]  # with board_warp=True: warp_x, warp_y (target units),
+      board_warp_sigma: {warp_x: 1e-5, warp_y: 1e-5}  # and board_warp_sigma_view_robust
+      regularization_share: 0.0025   # a regularised (splined) model: the terms' share of cost
       board_poses:                # one per view the calibration was given, in its order:
         - [r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz]  # cam_from_board, R by rows
         - null                    # a dropped view
@@ -178,6 +181,7 @@ def calibration_from_result(res) -> dict | None:
     if validity:
         out["validity"] = {k: v for k, v in validity.items() if k in (
             "fraction", "radius_px", "covers_image", "image_size")}
+    out.update(_rich_fields(res))
     poses = getattr(res, "cam_from_board", None)
     if poses is not None:
         # flat lists, not mappings in a list: the YAML text stays camcal's own writer's
@@ -187,6 +191,25 @@ def calibration_from_result(res) -> dict | None:
             for p in poses]
         out["outliers"] = [FlowList([int(o.view), None if o.index is None else int(o.index),
                                      str(o.reason)]) for o in getattr(res, "outliers", ())]
+    return out
+
+
+def _rich_fields(res) -> dict:
+    """The board's flex (``board_warp``: ``[warp_x, warp_y]`` in the target's unit, its sigma
+    ``board_warp_sigma`` and ``board_warp_sigma_view_robust``) and a regularised model's
+    ``regularization_share``, where the result has them."""
+    out: dict = {}
+    warp = getattr(res, "board_warp", None)
+    if warp is not None:
+        out["board_warp"] = FlowList(float(v) for v in warp)
+        for key, attr in (("board_warp_sigma", "board_warp_std"),
+                          ("board_warp_sigma_view_robust", "board_warp_std_views")):
+            std = getattr(res, attr, None) or {}
+            if std:
+                out[key] = {n: float(v) for n, v in std.items() if np.isfinite(v)}
+    share = getattr(res, "regularization_share", None)
+    if share is not None and np.isfinite(share):
+        out["regularization_share"] = float(share)
     return out
 
 
@@ -519,6 +542,7 @@ def rig_calibration_from_result(res, views=None, corners=None) -> dict | None:
         if cov.ndim == 2 and len(cov_names) == cov.shape[0] and np.all(np.isfinite(cov)):
             out["covariance"] = {"names": FlowList(cov_names),
                                  "matrix": [FlowList(float(x) for x in row) for row in cov]}
+    out.update(_rich_fields(res))
     w = getattr(res, "warnings", None)
     if w:
         out["warnings"] = [str(x) for x in w]

@@ -404,6 +404,13 @@ class Model:
         initialisation); only a seeded model defines it."""
         raise NotImplementedError(f"model {self.name!r} is not seeded from another")
 
+    def correction(self, params: np.ndarray, rays: np.ndarray) -> np.ndarray | None:
+        """``(..., 2)`` pixels a generic model's correction moves the image of ``rays``
+        ``(..., 3)`` by, against the model's own core (a splined model's B-spline field, as
+        mrcal's ``mrcal-show-splined-model-correction`` draws it); None for a model that is a
+        core and its coefficients only (the default)."""
+        return None
+
     def regularization(self, params, image_size, n_measurements, **options):
         """Regularisation residuals the model asks the solver to add (mrcal's, for a model
         ported from mrcal), or None: the default, no regularisation. See

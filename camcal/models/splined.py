@@ -305,6 +305,15 @@ class Splined(Model):
         dx, dy = self._delta(u[..., 0].reshape(-1), u[..., 1].reshape(-1), dist, False)
         return np.stack([dx.reshape(shape), dy.reshape(shape)], axis=-1)
 
+    def correction(self, params: np.ndarray, rays: np.ndarray) -> np.ndarray:
+        """``delta_u`` at the rays' stereographic coordinates, in pixels (``fx, fy``; the
+        skew's share of the x pixel included)."""
+        p = np.asarray(rays, dtype=np.float64)
+        u = 2.0 * p[..., :2] / (np.linalg.norm(p, axis=-1) + p[..., 2])[..., None]
+        d = self.delta_u(u, np.asarray(params, dtype=np.float64)[5:])
+        fx, fy, skew = float(params[0]), float(params[1]), float(params[4])
+        return np.stack([fx * d[..., 0] + skew * d[..., 1], fy * d[..., 1]], axis=-1)
+
     # --- projection ----------------------------------------------------------------------
 
     def _stereographic(self, X, Y, Z, jacobian: bool):

@@ -180,6 +180,10 @@ class ReportData:
     version: str = ""
     result_version: str | None = None
     status: str | None = None
+    board_warp: tuple | None = None
+    board_warp_std: dict = field(default_factory=dict)
+    board_warp_std_views: dict = field(default_factory=dict)
+    regularization_share: float | None = None
     title: str = "camcal calibration report"
     inputs: list = field(default_factory=list)
     target: str | None = None
@@ -494,6 +498,10 @@ def from_result(result, corners=None, images=None, command: str | None = None) -
             data.notes.append(f"{len(missed)} image(s) without a target were not used: "
                               + "; ".join(missed[:20]) + (" ..." if len(missed) > 20 else ""))
     data.warnings = _warnings(rr, data.cameras)
+    data.board_warp = getattr(rr, "board_warp", None)
+    data.board_warp_std = dict(getattr(rr, "board_warp_std", None) or {})
+    data.board_warp_std_views = dict(getattr(rr, "board_warp_std_views", None) or {})
+    data.regularization_share = getattr(rr, "regularization_share", None)
     F = len(data.rig_from_board)
     if any(cd.has_residuals for cd in data.cameras):
         data.observations = np.array([np.bincount(cd.view, minlength=F) if cd.has_residuals

@@ -256,6 +256,7 @@ def _summary(page: _Page, data: ReportData, sums: list, who: dict, items: list) 
     items = list(items)
     for cd, s in zip(data.cameras, sums, strict=True):
         items += _camera_items(cd, s, who[cd.name])
+    items += _rich_items(data)
     if data.status:
         items.append(("optimiser", _e(data.status)))
     if data.target:
@@ -281,6 +282,29 @@ def _summary(page: _Page, data: ReportData, sums: list, who: dict, items: list) 
         page.add('<p class="sub">none: the calibration raised no warning.</p>')
     _dropped_views(page, data.cameras, who)
     _rejected_corners(page, data.cameras, who)
+
+
+def _rich_items(data: ReportData) -> list:
+    """The board's flex (mrcal's ``calobject_warp``: how far the middle of the board stands
+    out of the plane of its edges) and a regularised model's share of the cost."""
+    out = []
+    if data.board_warp is not None:
+        unit = _unit(data)
+
+        def one(n, v):
+            s, sv = data.board_warp_std.get(n), data.board_warp_std_views.get(n)
+            txt = _fmt(v, 4)
+            if s is not None:
+                txt += f" &plusmn; {_fmt(s, 2)}"
+            if sv is not None:
+                txt += f" (view-robust &plusmn; {_fmt(sv, 2)})"
+            return f"{n} {txt}"
+
+        out.append(("board flex", ", ".join(one(n, v) for n, v in zip(
+            ("warp_x", "warp_y"), data.board_warp, strict=True)) + (f" {unit}" if unit else "")))
+    if data.regularization_share is not None:
+        out.append(("regularisation", f"{100 * data.regularization_share:.2f} % of the cost"))
+    return out
 
 
 def _camera_column(who: dict) -> tuple[list[str], object]:
@@ -621,6 +645,17 @@ def _lens(page: _Page, cd: CameraData, who: str, data: ReportData) -> None:
                 f"Largest: {np.nanmax(df.magnitude) if np.isfinite(df.magnitude).any() else 0:.1f}"
                 f" px; the image corners are {df.max_angle:.1f} degrees off-axis. "
                 + valid_note, f"distortion {cd.name}", f"distortion-{cd.name}")
+    cf = metrics.correction_field(cd.camera)
+    if cf is not None:
+        big = float(np.nanmax(cf.magnitude)) if np.isfinite(cf.magnitude).any() else 0.0
+        page.figure(lambda: plots.distortion_map(
+                        cf, cd.camera.image_size, cd.valid_region,
+                        "The model's correction: pixels moved against its own core"),
+                    "The generic model's correction: how many pixels its B-spline field moves "
+                    "each image point against the model's own core (the stereographic "
+                    f"projection of a splined model); largest {big:.2f} px. Where no board "
+                    "was, the field is held near zero by the regularisation.",
+                    f"correction {cd.name}", f"correction-{cd.name}")
     if cd.projection_uncertainty is None:
         page.note("Projection-uncertainty maps: not shown - this result holds no projection "
                   "model (a camera or rig file does not store one; the JSON of <code>camcal "
@@ -645,7 +680,10 @@ def _lens(page: _Page, cd: CameraData, who: str, data: ReportData) -> None:
                 "One sigma of where a point seen at each pixel would project after a "
                 "recalibration with new noise: at the working distance (the median distance of "
                 "the boards) and at infinity. Low where the boards were; rising where the "
-                "calibration extrapolates.", f"projection uncertainty {cd.name}",
+                "calibration extrapolates."
+                + (" A splined model's uncertainty rises and falls with its knot grid (mrcal's "
+                   "'uncertainty wiggles'): that pattern is the model, not noise."
+                   if cf is not None else ""), f"projection uncertainty {cd.name}",
                 f"uncertainty-{cd.name}")
 
 

@@ -281,6 +281,19 @@ def distortion_field(camera: Camera, n=(60, 40)) -> DistortionField:
                            np.any(np.isfinite(corners)) else float("nan"))
 
 
+def correction_field(camera: Camera, n=(60, 40)) -> DistortionField | None:
+    """Pixels a generic model's correction moves each pixel by against its own core
+    (:meth:`camcal.models.base.Model.correction`: a splined model's B-spline field), as a
+    :class:`DistortionField`; None for a model without one."""
+    gx, gy, uv = _grid(camera.image_size, n)
+    rays, ok = camera.unproject(uv, return_ok=True)
+    shift = camera.lens.correction(camera.params, np.where(ok[..., None], rays, [0, 0, 1.0]))
+    if shift is None:
+        return None
+    shift = np.where(ok[..., None], shift, np.nan)
+    return DistortionField(gx, gy, shift, np.linalg.norm(shift, axis=-1), ok, float("nan"))
+
+
 class UncertaintyField(NamedTuple):
     """Projection uncertainty over a pixel grid: ``sigma`` ``(ny, nx)`` pixels at ``distance``
     (None: at infinity)."""

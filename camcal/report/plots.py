@@ -297,7 +297,9 @@ def _valid_outline(ax, region, image_size) -> bool:
     return False
 
 
-def distortion_map(df: metrics.DistortionField, image_size, valid_region=None) -> Figure:
+def distortion_map(df: metrics.DistortionField, image_size, valid_region=None,
+                   title: str = "Lens distortion: pixels moved against the pinhole model",
+                   ) -> Figure:
     """Pixels moved by the lens against a pinhole camera of the same focal length and principal
     point, with labelled contours and arrows of the displacement; hatched where camcal cannot
     invert the model; the result's valid region (when it has one) as a dashed line."""
@@ -328,7 +330,6 @@ def distortion_map(df: metrics.DistortionField, image_size, valid_region=None) -
         ax.contour(df.x, df.y, df.invertible.astype(float), levels=[0.5], colors=_REJECTED,
                    linewidths=1.2)
     has_valid = valid_region is not None and _valid_outline(ax, valid_region, image_size)
-    title = "Lens distortion: pixels moved against the pinhole model"
     if has_valid:
         title += " (dashed: valid region)"
     _image_axes(ax, image_size, title)
