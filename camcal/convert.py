@@ -312,6 +312,11 @@ def _fit(camera: Camera, lens, rays, uv) -> np.ndarray:
     lo = np.array([lens.bounds.get(n, (-np.inf, np.inf))[0] for n in lens.param_names])
     hi = np.array([lens.bounds.get(n, (-np.inf, np.inf))[1] for n in lens.param_names])
     lo[:2] = np.maximum(lo[:2], 1e-9)  # positive focal lengths
+    if lens.initialisation == "seeded":
+        # a generic model fits another's projection linearly (its seed, a splined model's
+        # knots by least squares): the one start, refined
+        p = _levenberg_marquardt(lens, lens.seed_from(camera), free, lo, hi, rays, uv, 30)
+        return p
     inits = [_start(camera, lens, rays, uv, free, dist0) for dist0 in starts]
     carried = _carried(camera, lens)
     if carried is not None:
