@@ -18,6 +18,7 @@ from camcal.capture.information import (
     log_det,
     worst_sigma,
 )
+from camcal.capture.selection import view_weights
 from camcal.errors import InputError
 from camcal.synth import in_image, observe, random_poses
 
@@ -235,6 +236,21 @@ def test_detections_of_a_video():
                               object_points=T.object_points, ok=True, target=T.spec, frame=0)
     sel = select_views(bad, max_views=5)
     assert 0 not in sel and "off the reference" in sel.left_out[0]
+
+
+def test_noisy_views_count_less():
+    """The same 20 poses seen twice, once with corners five times noisier: the selection takes
+    the clean copies (the weights of :func:`view_weights`)."""
+    cam = _cam()
+    poses = random_poses(cam, T, 20, seed=11)
+    clean = observe(cam, T.object_points, poses, noise_px=0.1, seed=12)
+    noisy = observe(cam, T.object_points, poses, noise_px=0.5, seed=13)
+    # the noisy copies first: without the weights, ties would go to them
+    views = [(T.object_points, u) for u in noisy + clean]
+    sel = select_views(views, SIZE, max_views=10)
+    assert sum(i < 20 for i in sel) <= 1
+    w = view_weights(np.array([[0.1], [0.2], [0.5], [np.nan]]), 0.1)
+    np.testing.assert_allclose(w, [1.0, 1.0, 0.16, 1.0])
 
 
 @pytest.mark.parametrize("kw, match", [

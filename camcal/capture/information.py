@@ -163,7 +163,8 @@ class Linearisation:
     def names(self) -> list[str]:
         return [p.name for p in self.parts]
 
-    def blocks(self, views: Sequence[Sequence], rig_from_board: Sequence[Pose]) -> Blocks:
+    def blocks(self, views: Sequence[Sequence], rig_from_board: Sequence[Pose],
+               weights=None) -> Blocks:
         """The per-frame terms of frames seen by the cameras at the given board poses.
 
         Parameters
@@ -171,6 +172,9 @@ class Linearisation:
         views : per camera, a sequence of F entries: ``(object_points (n, 3), pixels (n, 2))``
             or None where the camera does not see the frame.
         rig_from_board : sequence of F Pose
+        weights : (F,) array, optional
+            Per frame, ``(sigma / sigma_f)^2`` for a frame whose corners are noisier than
+            ``sigma`` (default 1): its rows weigh that much less.
 
         Returns
         -------
@@ -195,6 +199,8 @@ class Linearisation:
         pad[problem.view[use], problem.slot[use]] = J[use]
         A = pad.reshape(F, -1, K)
         G = np.matmul(A.transpose(0, 2, 1), A)
+        if weights is not None:
+            G *= np.asarray(weights, dtype=np.float64).reshape(F, 1, 1)
         n_points = np.bincount(problem.view[use], minlength=F)
         return self._reduce(G, t, n_points)
 

@@ -16,7 +16,12 @@ the calibration's *information* - the calibration's own Jacobians, not a proxy f
    ``I_v = U_v - W_v V_v^-1 W_v^T`` to the normal matrix of the free intrinsics (for a rig: of
    every camera's intrinsics and the extrinsics - a frame seen by two cameras carries the
    cross terms that fix the baseline), and the per-view terms of the projection uncertainty
-   (:mod:`camcal.capture.information`). Information adds over views.
+   (:mod:`camcal.capture.information`). Information adds over views. A view whose corners
+   scatter about the reference by more than twice the noise (their RMS with the view's pose
+   fitted) is noisier than the rest - blurred, compressed, the board bent or held at a
+   grazing angle - and its information is weighted by ``(2 sigma / rms)^2``: the held,
+   compressed stretches of the bench's videos (corners 0.13 px off, five times the others)
+   count a twentieth.
 3. **Greedy selection.** Starting from no view (a weak prior - a thousandth of the mean
    view's diagonal information - makes the first choices well posed), add the view that most
    improves the criterion, evaluating every remaining candidate at once by batched updates of
@@ -28,10 +33,11 @@ the calibration's *information* - the calibration's own Jacobians, not a proxy f
      *Max Expected Reprojection Error* (Richardson, Strom & Olson, "AprilCal: Assisted and
      repeatable camera calibration", IROS 2013), which chooses the next view by the worst
      expected error over the image;
-   * ``"d-optimal"``: the determinant of the information (D-optimal design), as
-     Peng & Sturm ("Calibration wizard: A guidance system for camera calibration based on
-     modelling geometric and corner uncertainty", ICCV 2019) choose the next pose by its
-     effect on the intrinsics' covariance.
+   * ``"d-optimal"``: the determinant of the information (D-optimal design). Peng & Sturm
+     ("Calibration wizard: A guidance system for camera calibration based on modelling
+     geometric and corner uncertainty", ICCV 2019) choose the next pose by the largest
+     reduction of the intrinsics' expected uncertainty (the trace of their covariance); the
+     determinant is its form that does not depend on the parameters' units.
 
    It stops when the best remaining view improves the criterion by less than ``min_gain``
    (1 %) - the criterion is the noise ``sigma`` estimated by the reference calibration times
@@ -72,6 +78,9 @@ REFERENCE_VIEWS = 50
 #: A view whose corners miss the reference by more than this many sigma (RMS) is a blunder.
 _BLUNDER_SIGMA = 10.0
 _BLUNDER_PX = 0.5
+#: A view whose corners scatter about the reference by more than this many sigma (RMS) is
+#: weighted down (:func:`view_weights`).
+NOISY = 2.0
 
 
 @dataclass(eq=False)  # arrays: no field-wise ==
@@ -336,10 +345,23 @@ def _candidates(inp: _Input, model, fix, reference) -> _Candidates:
                 if cv.by_frame.object_points[f] is not None else None for f in frames]
                for cv in cams]
     poses = [posed.rig_from_board[f] for f in frames]
-    blocks = lin.blocks(per_cam, poses)
+    blocks = lin.blocks(per_cam, poses, view_weights(posed.per_frame_rms[frames], sigma))
     distance = _working_distance(lin, per_cam, poses)
     return _Candidates(np.asarray(frames), blocks, lin, ProjectionGrid(lin, distance),
                        left_out, ref, inp.sources)
+
+
+def view_weights(rms: np.ndarray, sigma: float) -> np.ndarray:
+    """``(F,)`` weights of frames whose corners scatter about the calibration by ``rms``
+    ``(F, C)`` (NaN where a camera does not see the frame): ``(NOISY sigma / rms)^2`` for the
+    frame's worst camera, at most 1 - a frame noisier than ``NOISY`` times the noise (blurred,
+    compressed, a bent board) counts as that much less information."""
+    r = np.asarray(rms, dtype=np.float64).reshape(len(rms), -1)
+    worst = np.where(np.isnan(r), -np.inf, r).max(axis=1)
+    ok = np.isfinite(worst) & (worst > 0)
+    w = np.ones(worst.shape)
+    w[ok] = np.minimum(1.0, (NOISY * sigma / worst[ok]) ** 2)
+    return w
 
 
 def _footprint(X: np.ndarray, uv: np.ndarray, size) -> np.ndarray:
