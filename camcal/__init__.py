@@ -22,6 +22,7 @@ _LAZY: dict[str, str] = {
     "Camera": "camcal.camera",
     "compare": "camcal.comparison",
     "convert_model": "camcal.convert",
+    "guide": "camcal.capture.guidance",
     "Detection": "camcal.detection",
     "check_board_size": "camcal.detection",
     "detect": "camcal.detection",
@@ -41,6 +42,7 @@ _LAZY: dict[str, str] = {
     "zhang_distortion": "camcal.linear",
     "zhang_intrinsics": "camcal.linear",
     "Rig": "camcal.rig",
+    "select_views": "camcal.capture.selection",
     "rectify_images": "camcal.stereo",
     "stereo_rectify": "camcal.stereo",
     "undistort_image": "camcal.undistort",
@@ -75,6 +77,8 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from camcal.calibration.options import CalibrationOptions  # noqa: F401
     from camcal.calibration.result import CalibrationResult, RigResult  # noqa: F401
     from camcal.camera import Camera  # noqa: F401
+    from camcal.capture.guidance import guide  # noqa: F401
+    from camcal.capture.selection import select_views  # noqa: F401
     from camcal.comparison import compare  # noqa: F401
     from camcal.convert import convert_model  # noqa: F401
     from camcal.detection import (  # noqa: F401

@@ -53,6 +53,7 @@ COMMANDS: dict[str, str] = {
     "show": "print a camera or rig file",
     "report": "write the calibration report: one self-contained HTML page",
     "diff": "compare two camera files: projection difference after the fitted rotation",
+    "guide": "where to hold the board next: the most informative next poses",
 }
 
 
