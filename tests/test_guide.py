@@ -150,6 +150,7 @@ def test_picture_and_section(start, tmp_path):
     img = g.picture(out)
     back = cv2.imread(str(out))
     assert back.shape == (480, 640, 3) and np.array_equal(back, img)
+    assert out.read_bytes() == g.png()
     # the first suggestion is drawn (in red) along its outline
     o = np.round(g[0].outline).astype(int)
     assert np.mean([tuple(back[v, u]) != (255, 255, 255) for u, v in o]) > 0.8
@@ -247,3 +248,20 @@ def test_cli_guide_bad_input(files, capsys):
     assert main(["guide", str(cam), "--corners", str(corners), "--picture",
                  str(d / "nofolder" / "x.png")]) == 2
     assert not (d / "nofolder").exists()
+
+
+def test_cli_guide_from_images(files, tmp_path, capsys):
+    from camcal.synth import render
+
+    _, cam, _ = files
+    for k, p in enumerate(random_poses(TRUTH, T, 4, seed=21)):
+        cv2.imwrite(str(tmp_path / f"view{k}.png"),
+                    render(TRUTH, T, p, noise=1.0, seed=k, supersample=2).image)
+    pic = tmp_path / "g.png"
+    assert main(["guide", str(cam), str(tmp_path / "view*.png"), "--target", T.spec,
+                 "--picture", str(pic), "--image", str(tmp_path / "view0.png"), "-n", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "4 views so far" in out and "2. board centre at" in out
+    assert cv2.imread(str(pic)).shape == (480, 640, 3)
+    assert main(["guide", str(cam), str(tmp_path / "view*.png")]) == 2
+    assert "--target" in capsys.readouterr().err

@@ -241,11 +241,21 @@ class Guidance:
         if path is not None:
             from camcal.io._atomic import atomic_write_bytes
 
-            ok, buf = cv2.imencode(".png", canvas)
-            if not ok:  # pragma: no cover - PNG encoding of a uint8 image does not fail
-                raise InputError("could not encode the guidance picture as PNG")
-            atomic_write_bytes(path, buf.tobytes())
+            atomic_write_bytes(path, _png(canvas))
         return canvas
+
+    def png(self, camera: str | None = None, image=None) -> bytes:
+        """:meth:`picture` as PNG bytes (for a report: ``data:image/png;base64,...``)."""
+        return _png(self.picture(camera=camera, image=image))
+
+
+def _png(canvas: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", canvas)
+    if not ok:  # pragma: no cover - PNG encoding of a uint8 image does not fail
+        raise InputError("could not encode the guidance picture as PNG")
+    return buf.tobytes()
 
 
 def _int(o: np.ndarray) -> np.ndarray:
@@ -399,6 +409,9 @@ def _from_result(res) -> _State:
             keep[list(bad.get(f, ()))] = False
             col.append((X[keep], views.image_points[f][keep]))
         per_cam.append(col)
+    if not any(v is not None for col in per_cam for v in col):
+        raise InputError("the calibration result holds no views to judge new ones against "
+                         "(a result read back from a file?); give the views and camera=")
     lin = Linearisation(parts, float(rig.sigma))
     poses = [rig.rig_from_board[f] for f in frames]
     w = view_weights(np.asarray(rig.per_frame_rms)[frames], lin.sigma)

@@ -68,7 +68,7 @@ from camcal.capture.information import (
     log_det,
     worst_sigma,
 )
-from camcal.errors import InputError
+from camcal.errors import DegenerateError, InputError
 
 __all__ = ["ViewSelection", "select_views", "CRITERIA", "REFERENCE_VIEWS"]
 
@@ -316,6 +316,8 @@ def _candidates(inp: _Input, model, fix, reference) -> _Candidates:
         ref = reference if reference is not None else _reference(inp, cams, usable, models,
                                                                  fixes)
         rig = getattr(ref, "rig_result", ref)
+        if not hasattr(rig, "cameras") or set(rig.cameras) != set(inp.names):
+            raise InputError(f"reference must be a calibration of the cameras {inp.names}")
         posed = _posed(inp, rig)
     sigma = float(rig.sigma)
     parts = []
@@ -410,7 +412,7 @@ def _reference(inp: _Input, cams, usable, models, fixes):
     sizes = {cv.name: cv.by_frame.image_size for cv in cams}
     try:
         return calibrate_rig(views, sizes, models=models, fix=fixes)
-    except InputError:
+    except (InputError, DegenerateError):
         if len(sub) == len(usable):
             raise
         # the spread subset may leave a camera unconnected: all the views then
