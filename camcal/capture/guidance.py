@@ -27,7 +27,7 @@ twice the noise sigma), the guidance says so; it still lists the poses that woul
 The worst case sits in the image's corners (which no board's corners reach: they are
 extrapolated) and at infinity; when even there the calibration is within twice the noise of a
 single corner, it is within the noise over most of the image, and each further view changes
-the worst case by a few percent (``bench/capture.py --guidance``).
+the worst case by a percent or two (``bench/capture.py --guidance``).
 """
 
 from __future__ import annotations

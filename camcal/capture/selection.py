@@ -46,9 +46,13 @@ the calibration's *information* - the calibration's own Jacobians, not a proxy f
    ``max_views``.
 
 Greedy selection is not optimal for either criterion, but information is additive and each
-step's choice is exact given the ones before; on the bench's videos
-(``bench/capture.py --selection``) it is far better than uniform or random subsets of the same
-size.
+step's choice is exact given the ones before. On the bench's synthetic videos
+(``bench/capture.py --selection``: 3 videos of 600 frames at 640x480 and 3 of 300 at
+1920x1080, every sharp detection a candidate) the selected 15, 25 or 40 views had a median
+true projection error 0.10-0.47 of uniform subsampling's and 0.16-0.47 of random subsets'
+(per video, at worst 1.7 and 1.3); the corners of those renders are biased per view (held,
+compressed stretches; 0.02-0.13 px), so more views stop helping early and any subset can be
+lucky. Choosing 40 of 450 candidates takes 1-4 s on a loaded two-core machine.
 """
 
 from __future__ import annotations
