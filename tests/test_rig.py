@@ -228,3 +228,32 @@ def test_opencv_stereo_samples_agree_with_bouguet():
         for key, (value, band) in ref.items():
             assert np.all(np.abs(np.array(got[key]) - value) <= 1.5 * np.array(band)), (
                 name, key, got[key], value)
+
+
+def test_a_rig_of_one_with_a_frame_it_did_not_see_keeps_the_frames_in_place():
+    """One camera, a None frame: every pose, RMS and residual stays on its own frame (the
+    camera's own fit numbers its views by frame), and the halves, jackknife and advice run."""
+    import warnings
+
+    from camcal.synth import board_points, observe, random_poses
+
+    size = (1280, 960)
+    cam = camcal.Camera("opencv5", K=[[1000, 0, 640], [0, 999, 480], [0, 0, 1]],
+                        dist=[-0.2, 0.08, 8e-4, -4e-4, 0], image_size=size)
+    obj = board_points()
+    poses = random_poses(cam, obj, 10, seed=3)
+    uvs = observe(cam, obj, poses, 0.3, seed=4)
+    views = [(obj, u) for u in uvs]
+    views.insert(4, None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = camcal.calibrate_rig({"c": views}, size, cross_validate=True, jackknife=True)
+        single = camcal.calibrate([obj] * 10, uvs, size)
+    assert res.rig_from_board[4] is None and res.residuals["c"][4] is None
+    assert np.isnan(res.per_frame_rms[4, 0])
+    for k in range(len(poses)):
+        f = k if k < 4 else k + 1
+        np.testing.assert_allclose(res.rig_from_board[f].t, single.cam_from_board[k].t,
+                                   rtol=1e-9)
+    np.testing.assert_array_equal(res.cameras["c"].params, single.camera.params)
+    assert res.camera_results["c"].cross_validation is not None

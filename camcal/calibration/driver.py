@@ -34,7 +34,7 @@ from camcal._threads import blas_threads
 from camcal.calibration.assemble import Messages, rig_result
 from camcal.calibration.extras import add_cross_validation, add_uncertainty_extras
 from camcal.calibration.extrinsics import connect_cameras, frame_poses, spanning_tree
-from camcal.calibration.fit import Fit, fit
+from camcal.calibration.fit import Fit, fit, renumber
 from camcal.calibration.initialise import Initial
 from camcal.calibration.options import CalibrationOptions, CameraSpec
 from camcal.calibration.problem import CameraBlock
@@ -327,8 +327,12 @@ def _choose_models(cams, specs, opts) -> tuple[list[CameraSpec], dict]:
 def _fit_cameras(cams, specs, opts) -> tuple[Fit, list[CameraStart]]:
     """The fitted calibration and each camera's own start."""
     if len(cams) == 1:
-        # a rig of one: its camera's own fit is the joint fit (there is nothing to join)
+        # a rig of one: its camera's own fit is the joint fit (there is nothing to join); its
+        # views are numbered by frame where it did not see every frame
         start = fit_camera(cams[0].compact, specs[0], opts, final=True)
+        seen = cams[0].seen
+        if seen != list(range(len(seen))):
+            start = replace(start, fitted=renumber(start.fitted, seen))
         return start.fitted, [start]
     starts = [fit_camera(cv.compact, spec, opts, final=False)
               for cv, spec in zip(cams, specs, strict=True)]

@@ -48,8 +48,16 @@ def add_cross_validation(result: RigResult, fitted: Fit, cams, later: list) -> N
 
     crs = list(result.camera_results.values())
     try:
-        cvs = (cross_validate(fitted, cams[0].compact) if len(cams) == 1
-               else cross_validate(fitted, cams))
+        if len(cams) == 1:
+            # halves of the camera's views, numbered by frame as the fit is
+            from camcal.calibration.selection import split_views
+
+            cv0 = cams[0]
+            ia, ib = split_views(cv0.compact)
+            cvs = cross_validate(fitted, cv0.compact, ([cv0.seen[k] for k in ia],
+                                                       [cv0.seen[k] for k in ib]))
+        else:
+            cvs = cross_validate(fitted, cams)
     except CalibrationError as exc:
         later.append((f"cross-validation was not possible: {exc}", UserWarning))
         return

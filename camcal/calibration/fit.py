@@ -19,7 +19,7 @@ from camcal.errors import CalibrationError, DegenerateError
 from camcal.optimize import get_loss
 from camcal.optimize.robust import Cauchy, Loss
 
-__all__ = ["Fit", "fit"]
+__all__ = ["Fit", "fit", "renumber"]
 
 # Rounds of re-judging every corner after a refit.
 _OUTLIER_ROUNDS = 3
@@ -47,6 +47,22 @@ class Fit:
     #: The verdict's robust noise per camera when it was judged on exactly the solution's
     #: residuals of the corners used (every corner used, none rejected): the summary reuses it.
     noise_at_solution: np.ndarray | None = None
+
+
+def renumber(fitted: Fit, seen: list[int]) -> Fit:
+    """``fitted`` (a camera's own fit on its compact views, view ``k`` being frame
+    ``seen[k]``) with its views numbered by frame: its solution's and corners' frame numbers,
+    and the outlier stage's dropped views."""
+    def frames(obs):
+        return replace(obs, frames=[seen[f] for f in obs.frames])
+
+    sol = replace(fitted.sol, obs=frames(fitted.sol.obs))
+    all_obs = sol.obs if fitted.all_obs is fitted.sol.obs else frames(fitted.all_obs)
+    verdict = fitted.verdict
+    if verdict is not None:
+        verdict = replace(verdict, bad_views={(c, seen[f]): why for (c, f), why in
+                                              verdict.bad_views.items()})
+    return replace(fitted, sol=sol, all_obs=all_obs, verdict=verdict)
 
 
 def _robust_loss(robust, sol: Solution) -> Loss | None:
