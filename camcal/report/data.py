@@ -184,6 +184,11 @@ class ReportData:
     board_warp_std: dict = field(default_factory=dict)
     board_warp_std_views: dict = field(default_factory=dict)
     regularization_share: float | None = None
+    #: The kept frames' selection (``camcal.select_views(...).to_dict()``) and the capture
+    #: guidance (``camcal.guide(...).section()`` plus ``"png"``: the outlines' picture), where
+    #: the caller computed them (the report itself never calibrates).
+    selection: dict | None = None
+    guidance: dict | None = None
     title: str = "camcal calibration report"
     inputs: list = field(default_factory=list)
     target: str | None = None

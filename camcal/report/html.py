@@ -17,6 +17,7 @@ import datetime as _dt
 import html as _html
 import json
 import os
+import re
 import time
 import traceback
 from pathlib import Path
@@ -939,14 +940,62 @@ def render(data: ReportData, max_thumbnails: int = MAX_THUMBNAILS) -> tuple[str,
         _rig_geometry(page, data)
     else:
         _camera_geometry(page, data)
+    _kept_frames(page, data.selection)
+    _guidance(page, data.guidance)
     _appendix(page, data, sums)
     page.add(f"<footer>Written by camcal {_e(data.version)}. One self-contained file: it loads "
              "nothing from the network and runs no script.</footer>")
     return page.html(data.title), page.failures
 
 
+def _kept_frames(page: _Page, sel: dict | None) -> None:
+    """Which frames of a video (or candidate views) the view selection kept, and why."""
+    if not sel:
+        return
+    page.h2("kept", "Kept frames")
+    pred = sel.get("predicted_px") or []
+    n, total = len(sel.get("indices", [])), sel.get("n_candidates")
+    page.p(f"{n} of {total} candidate views were kept, chosen one by one by what each adds to "
+           f"the calibration's information ({_e(sel.get('criterion', ''))} criterion: the "
+           "worst-case projection uncertainty over the image, AprilCal's MaxERE); "
+           f"{_e(sel.get('stopped', ''))}.")
+    srcs = list(sel.get("sources", []))
+    pred = list(pred) + [None] * (len(srcs) - len(pred))
+    rows = [[str(k + 1), f"<code>{_e(src)}</code>", _px(v, 3)]
+            for k, (src, v) in enumerate(zip(srcs, pred[:len(srcs)], strict=True))]
+    page.add(_table(["order", "frame", "predicted worst-case sigma after it"], rows,
+                    left=2, attrs=' class="kept"'))
+    left = list((sel.get("left_out") or {}).items())
+    if left:
+        page.add("<h3>Left out</h3>")
+        page.add(_table(["view", "reason"], [[_e(k), _e(v)] for k, v in left[:30]], left=2))
+
+
+def _guidance(page: _Page, g: dict | None) -> None:
+    """Where to hold the board next: the capture guidance's suggestions and their outlines."""
+    if not g:
+        return
+    page.h2("next", g.get("title") or "Where to add views next")
+    for line in g.get("lines", []):
+        if not re.match(r"\d+\. ", line):  # the suggestions themselves are the table's rows
+            page.p(_e(line))
+    png = g.get("png")
+    if png:
+        page.add(f'<figure id="guidance" class="plot"><img src="data:image/png;base64,'
+                 f'{_b64(png)}" alt="suggested board outlines"><figcaption>The views so far in '
+                 "grey and the suggested next board poses numbered in colour, best first."
+                 "</figcaption></figure>")
+    rows = [[str(k + 1), _e(s.get("description", "")), _px(s.get("predicted_px"), 3),
+             f"{s['gain']:.1%}" if s.get("gain") is not None else "-"]
+            for k, s in enumerate(g.get("suggestions", []))]
+    if rows:
+        page.add(_table(["#", "board pose", "predicted worst-case sigma", "gain"], rows,
+                        left=2, attrs=' class="guidance"'))
+
+
 def write_report(result, path, *, corners=None, images=None, command: str | None = None,
-                 title: str | None = None, max_thumbnails: int = MAX_THUMBNAILS) -> Path:
+                 title: str | None = None, max_thumbnails: int = MAX_THUMBNAILS,
+                 selection=None, guidance=None) -> Path:
     """Write the calibration report: one self-contained HTML page.
 
     Parameters
@@ -969,6 +1018,12 @@ def write_report(result, path, *, corners=None, images=None, command: str | None
     title : str, optional
     max_thumbnails : int
         Per camera; above it the worst views (and the dropped ones) are shown.
+    selection : ViewSelection or dict, optional
+        The view selection the calibration was made from (``camcal.select_views``; its
+        ``to_dict()``): the "kept frames" section.
+    guidance : Guidance or dict, optional
+        ``camcal.guide(...)`` (or its ``section()`` with a ``"png"`` entry): the "where to add
+        views next" section.
 
     Returns
     -------
@@ -990,6 +1045,11 @@ def write_report(result, path, *, corners=None, images=None, command: str | None
         result, corners=corners, images=images, command=command)
     if title:
         data.title = title
+    if selection is not None:
+        data.selection = selection if isinstance(selection, dict) else selection.to_dict()
+    if guidance is not None:
+        data.guidance = guidance if isinstance(guidance, dict) else dict(
+            guidance.section(), png=guidance.png())
     text, _ = render(data, max_thumbnails)
     atomic_write_text(path, text)
     write_report.last_seconds = time.perf_counter() - t0
