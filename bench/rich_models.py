@@ -12,7 +12,22 @@ dense pixel Jacobians (``Camera.project_jacobians``); the knot block of the norm
 runs; ratios against the sparse path. The sparse path is also timed as the first calls of a
 fresh process, before glibc's mmap threshold has risen (see the comment in the code).
 
-Usage: ``python bench/rich_models.py [--repeat 21] [--views 50]``
+Section ``fit`` (:func:`lens_no_model_fits`): ``camcal.synth.lenses.bumped_lens`` (a barrel, a
+decentred element and a local bump), 50 views of a 10 x 7 board at 2 cm, 0.2 px noise, fitted with
+``opencv8`` and with the splined model: residual noise estimate, model-error warnings, the
+projection error against the truth (``camcal.compare``, at infinity, after the fitted rotation)
+over the image, the time, peak memory growth and the regularisation's share of the cost.
+
+Section ``uncertainty`` (:func:`splined_uncertainty`, ``--seeds``): fixed poses, a new noise draw
+per seed, the splined calibration each time; the spread over the seeds of where the point seen
+at each of 9 pixels of the boards' region projects (tied to the mean of the true boards, as
+:mod:`camcal.calibration.projection` defines it) at the boards' median distance and at infinity,
+against the reported 1-sigma of seed 0 (1.0 = honest; the issue's goal: within 25 %).
+
+Section ``conversion``: see ``bench/conversion.py`` (the fit of one model to another).
+
+Usage: ``python bench/rich_models.py [--repeat 21] [--views 50] [--seeds 100]
+[--only projection fit uncertainty]``
 """
 
 from __future__ import annotations
@@ -136,12 +151,106 @@ def _mrcal_time(lens, params, Xc, repeat: int):
     return float(res.stdout.strip())
 
 
+SPLINED = "splined:order=3:nx=16:ny=12:fov=120"
+
+
+def _bumped(views: int = 50, seed: int = 1):
+    from camcal.synth import board_points, random_poses
+    from camcal.synth.lenses import bumped_lens
+
+    truth = bumped_lens()
+    obj = board_points(10, 7, 0.02)
+    return truth, obj, random_poses(truth, obj, views, seed=seed, fill=(0.3, 0.6))
+
+
+def lens_no_model_fits(args) -> None:
+    import resource
+    import time
+    import warnings
+
+    from camcal.synth import observe
+
+    truth, obj, poses = _bumped(args.views)
+    uvs = observe(truth, obj, poses, 0.2, seed=2)
+    print(f"bumped_lens, {args.views} views, 0.2 px noise:")
+    print(f"{'model':>38} {'sigma px':>9} {'error vs truth px':>18} {'seconds':>8} "
+          f"{'peak MB':>8}  model-error warnings")
+    for model in ("opencv8", SPLINED):
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = camcal.calibrate([obj] * len(uvs), uvs, truth.image_size, model=model)
+        dt = time.perf_counter() - t0
+        grow = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+        err = camcal.compare(res.camera, truth).rms
+        print(f"{model:>38} {res.sigma:9.4f} {err:18.4f} {dt:8.2f} {grow:8.0f}  "
+              f"{len(res.model_error)}" + (f" (regularisation {res.regularization_share:.2%} "
+                                           "of the cost)" if res.regularization_share else ""))
+
+
+def splined_uncertainty(args) -> None:
+    import time
+    import warnings
+
+    from camcal.synth import observe
+
+    truth, obj, poses = _bumped(args.views)
+    w, h = truth.image_size
+    px = np.array([[x, y] for y in (0.25 * h, 0.5 * h, 0.75 * h) for x in (0.2 * w, 0.5 * w,
+                                                                           0.8 * w)])
+    d0 = float(np.median([np.linalg.norm(p.t) for p in poses]))
+    rays = truth.unproject(px)
+    targets = {d: [p.R.T @ ((rays if d is None else d * rays) - (0 if d is None else p.t)).T
+                   for p in poses] for d in (d0, None)}
+    proj = {d0: [], None: []}
+    ref = None
+    t0 = time.perf_counter()
+    for s in range(args.seeds):
+        uvs = observe(truth, obj, poses, 0.2, seed=1000 + s)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = camcal.calibrate([obj] * len(uvs), uvs, truth.image_size, model=SPLINED,
+                                   reject=False)
+        ref = ref or res
+        for d in (d0, None):
+            R = [p.R for p in res.cam_from_board]
+            if d is None:
+                q = np.mean([R[k] @ targets[d][k] for k in range(len(poses))], axis=0).T
+            else:
+                q = np.mean([(R[k] @ targets[d][k]).T + res.cam_from_board[k].t
+                             for k in range(len(poses))], axis=0)
+            proj[d].append(res.camera.project(q))
+        if (s + 1) % 10 == 0:
+            print(f"   {s + 1} seeds, {time.perf_counter() - t0:.0f} s", flush=True)
+    print(f"splined projection uncertainty, {args.seeds} seeds: predicted (classical, seed 0) "
+          f"/ Monte Carlo spread at d = {d0:.3f} and at infinity")
+    worst = 0.0
+    for i, p in enumerate(px):
+        cells = []
+        for d in (d0, None):
+            arr = np.array(proj[d])[:, i]
+            mc = np.sqrt(0.5 * np.sum(np.var(arr, axis=0, ddof=1)))
+            pred = float(ref.projection_uncertainty(p, d)[1])
+            worst = max(worst, abs(pred / mc - 1))
+            cells.append(f"{pred:.4f} / {mc:.4f} = {pred / mc:5.2f}")
+        print(f"   pixel ({p[0]:6.1f}, {p[1]:6.1f}): " + ";  ".join(cells))
+    print(f"   largest |predicted / spread - 1| = {worst:.3f} (goal 0.25)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=21)
     ap.add_argument("--views", type=int, default=50)
+    ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--only", nargs="+", default=["projection", "fit", "uncertainty"])
     args = ap.parse_args()
-    projection_speed(args)
+    if "projection" in args.only:
+        projection_speed(args)
+    if "fit" in args.only:
+        lens_no_model_fits(args)
+    if "uncertainty" in args.only:
+        splined_uncertainty(args)
 
 
 if __name__ == "__main__":

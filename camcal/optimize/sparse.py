@@ -110,35 +110,47 @@ def knot_normal_equations(problem, r: np.ndarray, J: KnotJacobian, w) -> NormalE
     kn, wt, C = J.knots, J.weights, J.C
     nk = J.zx.size
     zq = (J.zx, J.zy)
-    # knot x knot: A (x) C^T C
-    pair = (kn[:, :, None] * nk + kn[:, None, :]).reshape(-1)
-    A = np.bincount(pair, (wt[:, :, None] * wt[:, None, :]).reshape(-1), nk * nk)
-    A = A.reshape(nk, nk)
+    P = np.einsum("cq,mcj->mqj", C, J.dense[:, :, D:])  # (M, 2, 6): C^T d pixel / d pose
+    G = r @ C  # (M, 2): C^T r per observation
+    coef = np.einsum("mcd,cq->mdq", J.dense[:, :, :D], C) if D else None  # (M, D, 2)
+    sums = _knot_sums(kn, wt, P, G, coef, problem.view, (nk, V))
+    A, Wk, gk, dk = sums
     CtC = C.T @ C
     for a in range(2):
         for b in range(2):
             if CtC[a, b] != 0.0:
                 _scatter(U, zq[a], zq[b], CtC[a, b] * A)
-    # dense x knot: per observation d pixel / d dense (2, D) meets w C (2, 2 per knot)
-    flat = kn.reshape(-1)
-    if D:
-        coef = np.einsum("mcd,cq->mdq", J.dense[:, :, :D], C)  # (M, D, 2)
-        for q in range(2):
-            idx = (np.arange(D)[None, :, None] * nk + kn[:, None, :]).reshape(-1)
-            val = (coef[:, :, q, None] * wt[:, None, :]).reshape(-1)
-            block = np.bincount(idx, val, D * nk).reshape(D, nk)
-            _scatter(U, dc, zq[q], block)
-            _scatter(U, zq[q], dc, block.T)
-    # knot x pose, per view; and the gradient
-    P = np.einsum("cq,mcj->mqj", C, J.dense[:, :, D:])  # (M, 2, 6)
-    G = r @ C  # (M, 2): C^T r per observation
-    base = (problem.view[:, None] * nk + kn).reshape(-1)  # (M K,)
     for q in range(2):
-        idx = (base[:, None] * 6 + np.arange(6)).reshape(-1)
-        val = (wt[:, :, None] * P[:, None, q, :]).reshape(-1)
-        Wq = np.bincount(idx, val, V * nk * 6).reshape(V, nk, 6)
         ok = zq[q] >= 0
-        W[:, zq[q][ok], :] += Wq[:, ok, :]
-        gk = np.bincount(flat, (wt * G[:, q, None]).reshape(-1), nk)
-        g[zq[q][ok]] -= gk[ok]
+        W[:, zq[q][ok], :] += Wk[:, q][:, ok, :]
+        g[zq[q][ok]] -= gk[q][ok]
+        if D:
+            _scatter(U, dc, zq[q], dk[q])
+            _scatter(U, zq[q], dc, dk[q].T)
     return NormalEquations(U, W, dn.V, g, dn.g_pose)
+
+
+def _knot_sums(kn, wt, P, G, coef, view, sizes: tuple[int, int]):
+    """On the knot grid: ``A = sum_m w_m w_m^T`` ``(nk, nk)``, the knot-pose blocks
+    ``(V, 2, nk, 6)`` (``sum_m w_mk (C^T J_pose)_m`` per view), the gradients ``(2, nk)`` and the
+    dense-knot blocks ``(2, D, nk)`` (``sizes``: the number of knots and of views).
+
+    The weights are a sparse ``(M, nk)`` matrix ``B`` (16 entries a row), so every sum is a
+    sparse product: ``A = B^T B``, the gradients ``B^T G``, the dense-knot blocks ``B^T coef``;
+    and for the poses the same weights placed at ``view * nk + knot``."""
+    from scipy import sparse
+
+    nk, V = sizes
+    M, K = kn.shape
+    rows = np.repeat(np.arange(M), K)
+    B = sparse.csr_matrix((wt.reshape(-1), (rows, kn.reshape(-1))), shape=(M, nk))
+    Bt = B.T.tocsr()
+    A = (Bt @ B).toarray()
+    gk = np.asarray(Bt @ G).T  # (2, nk)
+    dk = None
+    if coef is not None:
+        dk = np.stack([np.asarray(Bt @ coef[:, :, q]).T for q in range(2)])  # (2, D, nk)
+    Bv = sparse.csr_matrix((wt.reshape(-1), (rows, (view[:, None] * nk + kn).reshape(-1))),
+                           shape=(M, V * nk))
+    Wk = np.asarray(Bv.T @ P.reshape(M, 12)).reshape(V, nk, 2, 6)
+    return A, Wk.transpose(0, 2, 1, 3), gk, dk
