@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING
 
-__version__ = "0.1.0"
+from camcal._version import __version__  # noqa: F401  (listed in __all__)
 
 #: Public name -> the module that defines it (loaded on first access).
 _LAZY: dict[str, str] = {

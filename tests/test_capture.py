@@ -20,11 +20,11 @@ from camcal.capture import (
     read_frame,
     video_info,
 )
-from camcal.capture._stream import ordered_map
 from camcal.capture.blur import blur_beyond, board_edge_width, grid_edges, profile_widths
-from camcal.capture.writer import VideoWriter
 from camcal.detection import Detection
 from camcal.errors import InputError
+from camcal.frames._stream import ordered_map
+from camcal.frames.writer import VideoWriter
 from camcal.synth import motion_kernel
 
 

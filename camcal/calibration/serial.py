@@ -201,11 +201,11 @@ def _camera_result_back(d: dict, cls):
 
 def rig_result_to_dict(res) -> dict:
     """JSON types of a :class:`~camcal.calibration.result.RigResult` (see the module)."""
-    import camcal
+    from camcal._version import __version__
 
     names = res.rig.names
     return {
-        "format": _FORMAT[0], "format_version": _FORMAT[1], "camcal_version": camcal.__version__,
+        "format": _FORMAT[0], "format_version": _FORMAT[1], "camcal_version": __version__,
         "cameras": [_camera_result(res.camera_results[n]) for n in names],
         "cam_from_rig": [_pose(res.rig.cam_from_rig[n]) for n in names],
         "rig_from_board": [_pose(p) for p in res.rig_from_board], "rms": _num(res.rms),

@@ -1,8 +1,9 @@
-"""Captures: frame sources (image lists, folders, videos), rig pairing, and triage.
+"""Captures: rig pairing, triage, view selection and capture guidance, with the frame sources of
+:mod:`camcal.frames` under the names users call.
 
 ``open_source(path)`` gives a :class:`FrameSource` for a video (any container FFmpeg reads),
 a folder, a glob pattern or a list of images, read one frame at a time; a frame of a video is
-addressed ``"capture.mp4#123"`` (:mod:`camcal.capture.address`). ``triage(source, target)``
+addressed ``"capture.mp4#123"`` (:mod:`camcal.frames.address`). ``triage(source, target)``
 judges every frame at video speed (no board, blurred, same pose as a kept frame) and detects
 the target in full in the frames it keeps (:mod:`camcal.capture.triage`);
 ``pair_frames`` pairs the frames of a rig's videos by number or by timestamp.
@@ -15,10 +16,18 @@ first use: the triage does not pay for the calibration modules they need.
 
 import importlib
 
-from camcal.capture.address import VIDEO_EXTENSIONS, frame_address, is_video, parse_address
 from camcal.capture.blur import MAX_BLUR_PX
 from camcal.capture.pairing import detect_rig, pair_frames, pair_sources
-from camcal.capture.sources import (
+from camcal.capture.triage import (
+    TriageOptions,
+    TriageResult,
+    TriageStats,
+    Verdict,
+    triage,
+    triage_stream,
+)
+from camcal.frames.address import VIDEO_EXTENSIONS, frame_address, is_video, parse_address
+from camcal.frames.sources import (
     Frame,
     FrameSource,
     ImageSource,
@@ -28,14 +37,6 @@ from camcal.capture.sources import (
     open_source,
     read_frame,
     video_info,
-)
-from camcal.capture.triage import (
-    TriageOptions,
-    TriageResult,
-    TriageStats,
-    Verdict,
-    triage,
-    triage_stream,
 )
 
 #: Names loaded on first use (PEP 562) -> their module.

@@ -239,7 +239,7 @@ class Guidance:
             cv2.putText(canvas, str(k + 1), (int(c[0]) - 8 * scale, int(c[1]) + 8 * scale),
                         cv2.FONT_HERSHEY_SIMPLEX, 0.8 * scale, col, 2 * scale, cv2.LINE_AA)
         if path is not None:
-            from camcal.io._atomic import atomic_write_bytes
+            from camcal.io.atomic import atomic_write_bytes
 
             atomic_write_bytes(path, _png(canvas))
         return canvas

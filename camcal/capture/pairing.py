@@ -15,10 +15,10 @@ import math
 import os
 from collections.abc import Iterator
 
-from camcal.capture._stream import ordered_map
-from camcal.capture.sources import Frame, FrameSource, open_source
 from camcal.detection.detection import Detection
 from camcal.errors import InputError
+from camcal.frames._stream import ordered_map
+from camcal.frames.sources import Frame, FrameSource, open_source
 
 __all__ = ["pair_sources", "pair_frames", "detect_rig"]
 
@@ -181,7 +181,7 @@ def detect_rig(sources: dict, target, max_offset: float | None = None, *,
     every list is the same moment), ready for :func:`camcal.calibrate_rig`. See
     :func:`pair_sources` for the pairing and its errors.
     """
-    from camcal.capture.detect import _one
+    from camcal.detection.video import _one
     from camcal.targets import parse
 
     t = parse(target)

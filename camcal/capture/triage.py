@@ -42,7 +42,6 @@ import cv2
 import numpy as np
 
 from camcal._dataclass import dataclass
-from camcal.capture._stream import ordered_map
 from camcal.capture.blur import (
     BASE_PX,
     MAX_BLUR_PX,
@@ -52,12 +51,13 @@ from camcal.capture.blur import (
     grid_edges,
     object_edges,
 )
-from camcal.capture.sources import Frame, FrameSource, open_source
 from camcal.detection.detection import Detection
 from camcal.detection.finders import FinderOptions, _to_full, reduce
 from camcal.detection.images import as_detection_image
 from camcal.detection.pipeline import detect_one
 from camcal.errors import InputError
+from camcal.frames._stream import ordered_map
+from camcal.frames.sources import Frame, FrameSource, open_source
 from camcal.targets import Charuco, Chessboard, parse
 
 __all__ = [

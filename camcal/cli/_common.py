@@ -105,7 +105,7 @@ def _expand_images(patterns: Sequence[str]) -> list[Path]:
     """Paths from the command line: images and videos; a folder gives its images and videos
     (natural order: f2.png before f10.png); patterns the shell did not expand are globbed
     here."""
-    from camcal.capture.address import is_video
+    from camcal.frames.address import is_video
 
     out: list[Path] = []
     for p in patterns:
@@ -115,7 +115,7 @@ def _expand_images(patterns: Sequence[str]) -> list[Path]:
                 raise InputError(f"no file matches {p!r}; check the pattern")
             out.extend(Path(h) for h in hits if not Path(h).is_dir())
         elif Path(p).is_dir():
-            from camcal.capture.sources import expand_paths
+            from camcal.frames.sources import expand_paths
 
             out.extend(Path(h) for h in expand_paths(p))
         else:
@@ -137,7 +137,7 @@ def _natural(text: str):
 
 
 def _has_video(images) -> bool:
-    from camcal.capture.address import is_video
+    from camcal.frames.address import is_video
 
     return any(is_video(p) for p in images)
 

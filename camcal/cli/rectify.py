@@ -157,7 +157,7 @@ def _run_videos(args, first, second, rig, names, out_dir: Path, alpha) -> int:
     """One video per camera: frames paired by number (or by time within --max-offset),
     rectified, written as two videos of the inputs' names; nothing is left on failure."""
     from camcal.capture import pair_sources, video_info
-    from camcal.capture.writer import VideoWriter
+    from camcal.frames.writer import VideoWriter
     from camcal.stereo import rectify_images, stereo_rectify
 
     if len(first) != 1 or len(second) != 1 or not (is_video(first[0]) and is_video(second[0])):
@@ -205,7 +205,7 @@ def _colour(path: Path):
 
 
 def _out_name(path: Path) -> str:
-    from camcal.capture.writer import DEFAULT_FOURCC
+    from camcal.frames.writer import DEFAULT_FOURCC
 
     return path.name if path.suffix.lower() in DEFAULT_FOURCC else path.stem + ".mkv"
 
@@ -216,7 +216,7 @@ def _rect_text(r) -> str:
 
 
 def is_video(path) -> bool:
-    from camcal.capture.address import is_video as video  # on use: --help imports no cv2
+    from camcal.frames.address import is_video as video  # on use: --help imports no cv2
 
     return video(path)
 

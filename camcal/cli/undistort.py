@@ -83,7 +83,7 @@ def run(args) -> int:
 def _video_name(path: Path) -> str:
     """The output name of an input: its own, except a video in a container camcal cannot
     write, which becomes .mkv (FFV1)."""
-    from camcal.capture.writer import DEFAULT_FOURCC
+    from camcal.frames.writer import DEFAULT_FOURCC
 
     if is_video(path) and path.suffix.lower() not in DEFAULT_FOURCC:
         return path.stem + ".mkv"
@@ -104,7 +104,7 @@ def write_video(src: Path, dst: Path, transform) -> int:
     """Write ``transform(frame)`` of every frame of video ``src`` (BGR) to ``dst``, at the
     source's frame rate, atomically (a failure leaves nothing). Returns the frames written."""
     from camcal.capture import open_source, video_info
-    from camcal.capture.writer import VideoWriter
+    from camcal.frames.writer import VideoWriter
 
     info = video_info(src)
     writer = None
@@ -126,7 +126,7 @@ def write_video(src: Path, dst: Path, transform) -> int:
 
 
 def is_video(path) -> bool:
-    from camcal.capture.address import is_video as video  # on use: --help imports no cv2
+    from camcal.frames.address import is_video as video  # on use: --help imports no cv2
 
     return video(path)
 

@@ -201,7 +201,7 @@ def _detection(e, k: int, target, path: str) -> Detection:
         lists[key] = tuple(v)
     frame = e.get("frame")
     if frame is None and isinstance(source, str):
-        from camcal.capture.address import parse_address
+        from camcal.frames.address import parse_address
 
         frame = parse_address(source)[1]
     elif frame is not None:

@@ -19,7 +19,7 @@ class Detection:
     ----------
     source : str or int
         The image path, its index when images were given as arrays, or the frame's address
-        ``"capture.mp4#123"`` for a frame of a video (:mod:`camcal.capture.address`).
+        ``"capture.mp4#123"`` for a frame of a video (:mod:`camcal.frames.address`).
     image_size : (width, height) or None
         None when the image could not be read.
     ids : (n,) int array

@@ -129,10 +129,10 @@ def as_detection_image(a, bit_depth: int | None = None) -> tuple[Grey | None, st
 def read_detection_image(path, bit_depth: int | None = None) -> tuple[Grey | None, str]:
     """Read an image file as :class:`Grey` at its full bit depth (16-bit PNG/TIFF stay 16-bit
     until scaled), or ``(None, reason)`` (missing, empty, unreadable). A frame address
-    ``"capture.mp4#123"`` reads frame 123 of the video (:mod:`camcal.capture.address`)."""
+    ``"capture.mp4#123"`` reads frame 123 of the video (:mod:`camcal.frames.address`)."""
     p = os.fspath(path)
     if "#" in p:
-        from camcal.capture.address import parse_address
+        from camcal.frames.address import parse_address
 
         if parse_address(p)[1] is not None:
             return _read_video_frame(p, bit_depth)
@@ -152,8 +152,8 @@ def read_detection_image(path, bit_depth: int | None = None) -> tuple[Grey | Non
 
 
 def _read_video_frame(address: str, bit_depth):
-    from camcal.capture.sources import read_frame
     from camcal.errors import InputError
+    from camcal.frames.sources import read_frame
 
     try:
         img = read_frame(address, grey=True)

@@ -149,7 +149,7 @@ def detect(
         Paths (str / PathLike) or image arrays (grey, BGR or BGRA; uint8, uint16 or any
         integer type, float). A video (``"capture.mp4"``, alone or in the list) gives one
         Detection per frame, with ``source`` ``"capture.mp4#123"`` and ``frame`` 123 (see
-        :mod:`camcal.capture`); a folder or a pattern (``"frames/*.png"``) its images in
+        :mod:`camcal.frames`); a folder or a pattern (``"frames/*.png"``) its images in
         natural order.
     target : Target or spec string
         e.g. ``"chessboard:9x6:0.025"`` (see :mod:`camcal.targets`).
@@ -227,7 +227,7 @@ class _Done:
 
 
 def _frames_input(images, every, max_frames, t, workers, progress, options, bit_depth):
-    """Videos, folders and patterns go through :mod:`camcal.capture` (a video is streamed,
+    """Videos, folders and patterns go through :mod:`camcal.frames` (a video is streamed,
     never held in memory); a list of images comes back as it is (sliced by ``every`` and
     ``max_frames``)."""
     single = isinstance(images, str | os.PathLike)
@@ -235,7 +235,7 @@ def _frames_input(images, every, max_frames, t, workers, progress, options, bit_
     if every == 1 and max_frames is None and not single and not (
             listed and any(isinstance(x, str | os.PathLike) for x in images)):
         return images  # arrays or an iterator: as before
-    from camcal.capture import address, sources
+    from camcal.frames import address, sources
 
     if single:
         p = os.fspath(images)
@@ -250,7 +250,7 @@ def _frames_input(images, every, max_frames, t, workers, progress, options, bit_
             sources.expand_paths(it) if isinstance(it, str | os.PathLike) and os.path.isdir(it)
             else [it])]
     if any(address.is_video(x) for x in items):
-        from camcal.capture.detect import detect_frames
+        from camcal.detection.video import detect_frames
 
         return _Done(detect_frames(items, t, workers, progress, options, bit_depth=bit_depth,
                                    every=every, max_frames=max_frames))

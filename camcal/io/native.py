@@ -102,9 +102,9 @@ FORMAT_VERSION = 1
 
 
 def _version() -> str:
-    import camcal
+    from camcal._version import __version__
 
-    return str(getattr(camcal, "__version__", "unknown"))
+    return __version__
 
 
 def header(fmt_version: int, camcal_version: str | None, date: str | None) -> dict:

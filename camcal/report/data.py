@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from camcal import __version__
 from camcal._dataclass import dataclass
+from camcal._version import __version__
 from camcal.camera import Camera
 from camcal.errors import InputError
 from camcal.report.metrics import NOT_SEEN

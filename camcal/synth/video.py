@@ -172,7 +172,7 @@ def board_video(path, camera: Camera, target="chessboard:9x6:0.03", n_frames: in
     -------
     VideoTruth
     """
-    from camcal.capture.writer import VideoWriter
+    from camcal.frames.writer import VideoWriter
 
     t = parse(target)
     if not isinstance(camera, Camera) or camera.image_size is None:
@@ -283,7 +283,7 @@ def images_to_video(images, path, hold: int = 5, fps: float = 30.0,
     InputError
         No images, an unreadable image, images of different sizes, no encoder.
     """
-    from camcal.capture.writer import VideoWriter
+    from camcal.frames.writer import VideoWriter
 
     items = list(images)
     if not items:

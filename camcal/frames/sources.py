@@ -36,8 +36,8 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from camcal.capture.address import frame_address, is_video, parse_address
 from camcal.errors import InputError
+from camcal.frames.address import frame_address, is_video, parse_address
 
 __all__ = [
     "Frame",
@@ -418,7 +418,7 @@ def open_source(spec, *, grey: bool = True, every: int = 1,
     Parameters
     ----------
     spec : FrameSource, path, folder, glob pattern, or a list of paths / arrays
-        A video file (by its extension, see :data:`camcal.capture.VIDEO_EXTENSIONS`); a folder
+        A video file (see :data:`~camcal.frames.address.VIDEO_EXTENSIONS`); a folder
         (its images and videos in natural order: ``f2.png`` before ``f10.png``); a pattern
         such as ``"frames/*.png"``; one image; or a list of any of these and arrays (videos
         in a list are read one after the other).

@@ -1,7 +1,7 @@
 """``camcal.detect`` of a video: one :class:`~camcal.detection.Detection` per frame, streamed.
 
 A video's frames are decoded one at a time and detected in worker threads (the ordered,
-bounded map of :mod:`camcal.capture._stream`), each with :func:`camcal.detection.detect_one`
+bounded map of :mod:`camcal.frames._stream`), each with :func:`camcal.detection.detect_one`
 on the frame's array: the detections are exactly those of the frames given as arrays, with
 ``source`` the frame's address (``"capture.mp4#123"``) and ``frame`` its number. Only the
 detections are kept, never the frames.
@@ -12,11 +12,11 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 
-from camcal.capture._stream import ordered_map
-from camcal.capture.sources import Frame, open_source
 from camcal.detection.detection import Detection
 from camcal.detection.pipeline import detect_one
 from camcal.errors import InputError
+from camcal.frames._stream import ordered_map
+from camcal.frames.sources import Frame, open_source
 
 __all__ = ["detect_frames"]
 
@@ -39,7 +39,7 @@ def detect_frames(source, t, workers: int | None = None,
                   options=None, *, bit_depth: int | None = None, every: int = 1,
                   max_frames: int | None = None) -> list[Detection]:
     """Detect a parsed target ``t`` in every frame of ``source`` (see
-    :func:`camcal.capture.open_source`), in frame order.
+    :func:`camcal.frames.sources.open_source`), in frame order.
 
     ``progress(done, total, detection)`` as in :func:`camcal.detect` (``total`` is the
     container's frame count, which some containers only estimate).
