@@ -83,9 +83,20 @@ class VideoWriter:
         self.frames += 1
 
     def close(self) -> Path:
-        """Finish the file and move it into place."""
+        """Finish the file and move it into place.
+
+        Raises
+        ------
+        InputError
+            The finished file cannot be moved onto ``path`` (it is then removed).
+        """
         self._w.release()
-        os.replace(self.tmp, self.path)
+        try:
+            os.replace(self.tmp, self.path)
+        except OSError as exc:
+            self._discard()
+            raise InputError(f"cannot write {self.path}: {exc.strerror or exc}; choose a "
+                             "writable output path") from None
         return self.path
 
     def _discard(self) -> None:
