@@ -239,3 +239,35 @@ def test_board_points_are_the_chessboard_targets_corners():
     assert P.shape == (70, 3) and np.all(P[:, 2] == 0)
     np.testing.assert_allclose(P[1] - P[0], [0.03, 0, 0])  # x runs fastest
     np.testing.assert_allclose(P[10] - P[0], [0, 0.03, 0])
+
+
+def test_spectral_bands_magnify_about_the_optical_axis_and_add_up():
+    """One band magnified by 1 % puts every corner 1 % further from the optical axis (the
+    truth stays the main band's); one sharp band, or the same band at another weight, is the
+    default render; bands are checked."""
+    from camcal.synth.render import Band
+
+    K = np.array([[535.0, 0, 342.0], [0, 535.0, 234.0], [0, 0, 1]])
+    cam = camcal.Camera("opencv5", K=K, dist=[-0.28, 0.1, 0, 0, 0], image_size=(640, 480))
+    t = camcal.targets.parse("chessboard:9x6:0.03")
+    pose = random_poses(cam, t, 1, seed=3)[0]
+    plain = camcal.synth.render(cam, t, pose, blur_px=0.8, noise=1.5)
+    for bands in ([Band(1.0)], [Band(3.0)], [(0.5,), (0.5, 0.0, 0.0)]):
+        again = camcal.synth.render(cam, t, pose, blur_px=0.8, noise=1.5, bands=bands)
+        np.testing.assert_array_equal(again.image, plain.image)
+    big = camcal.synth.render(cam, t, pose, blur_px=0.8, bands=[Band(1.0, 0.01)])
+    np.testing.assert_array_equal(big.pixels, plain.pixels)
+    d = camcal.detect([big.image], t, workers=1)[0]
+    axis = np.array([342.0, 234.0])
+    moved = axis + (plain.pixels - axis) * 1.01
+    assert np.abs(d.pixels - moved).max() < 0.1
+    assert np.abs(d.pixels - plain.pixels).max() > 1.5  # the corners did move
+    # a faint defocused band adds a flare: the image changes, the truth does not
+    flare = camcal.synth.render(cam, t, pose, blur_px=0.8, noise=1.5,
+                                bands=[Band(0.8), Band(0.2, 0.008, 1.8)])
+    assert np.abs(flare.image.astype(int) - plain.image).max() > 20
+    np.testing.assert_array_equal(flare.pixels, plain.pixels)
+    for bad in ([], [Band(0.0)], [Band(1.0, 0.0, -1.0)], [Band(-1.0), Band(2.0)],
+                [Band(1.0, -0.6)], ["x"]):
+        with pytest.raises(InputError, match="bands"):
+            camcal.synth.render(cam, t, pose, bands=bad)

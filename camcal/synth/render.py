@@ -11,6 +11,18 @@ object points: the same forward model, so the image and the truth agree to the a
 the supersampled area integral. Optional Gaussian blur (optics) and additive Gaussian noise
 (sensor) follow, then quantisation to the requested bit depth (8 by default; 9-16 bits in a
 uint16 array; or float in ``[0, 1]``), so that one scene can be rendered at several depths.
+
+Optionally the grey image is the sum of spectral bands (:class:`Band`): a grey sensor
+integrates every wavelength its filter passes, and a lens that is sharp and placed right for
+the main band images the others magnified about the optical axis (lateral chromatic
+aberration, which grows linearly with the distance from the axis) and out of focus
+(longitudinal chromatic aberration). The sum has a point-spread function that is not
+point-symmetric off the axis: a sharp core with a faint, broad flare on its outer side (a
+monochrome camera without an infrared-cut filter sees its near infrared that way). The truth
+stays the main band's (magnification 0): the geometric image the lens model describes. Real
+lenses with this flare show it in the edges' line-spread functions (see
+:mod:`camcal.detect.refine`: on OpenCV's sample images, edges facing the axis at 200-300 px
+from it have 9 % of their spread beyond 2 px outwards against 3.5 % inwards).
 """
 
 from __future__ import annotations
@@ -27,7 +39,7 @@ from camcal.geometry.pose import Pose
 from camcal.synth.scene import in_image
 from camcal.targets import AprilGrid, Charuco, Chessboard, CircleGrid, Target, parse
 
-__all__ = ["Rendering", "render", "pattern_labels"]
+__all__ = ["Band", "Rendering", "render", "pattern_labels"]
 
 BLACK, WHITE, BACKGROUND = 0, 1, 2
 
@@ -52,6 +64,26 @@ class Rendering(NamedTuple):
     pixels: np.ndarray
     visible: np.ndarray
     ids: np.ndarray
+
+
+class Band(NamedTuple):
+    """One spectral band of the light a grey sensor integrates (see the module docstring).
+
+    Attributes
+    ----------
+    weight : float
+        Share of the grey level (the weights of a render's bands are normalised to sum 1).
+    magnification : float
+        The band's image is the main band's scaled by ``1 + magnification`` about the optical
+        axis (e.g. 0.008: 2.4 px further out at 300 px from the axis); 0 for the main band.
+    blur_px : float
+        Gaussian blur of the band's defocus, pixels; added in quadrature to the render's
+        ``blur_px``.
+    """
+
+    weight: float
+    magnification: float = 0.0
+    blur_px: float = 0.0
 
 
 # --- the printed patterns: board-frame (x, y) -> BLACK / WHITE / BACKGROUND ----------------
@@ -261,6 +293,74 @@ def _board_box(camera, pose, t, margin, w, h):
     return c0, c1, b0, b1
 
 
+def _bands(bands) -> tuple:
+    """The render's bands, weights normalised to sum 1 (one sharp band by default)."""
+    if bands is None:
+        return (Band(1.0),)
+    try:
+        out = tuple(b if isinstance(b, Band) else Band(*b) for b in bands)
+        vals = np.array([[b.weight, b.magnification, b.blur_px] for b in out], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError("bands must be a sequence of camcal.synth.render.Band "
+                         "(weight, magnification, blur_px)") from None
+    if (not out or not np.all(np.isfinite(vals)) or np.any(vals[:, 0] < 0)
+            or vals[:, 0].sum() <= 0 or np.any(vals[:, 2] < 0) or np.any(vals[:, 1] <= -0.5)):
+        raise InputError("bands need weights >= 0 with a positive sum, blur_px >= 0 and a "
+                         f"magnification above -0.5, got {list(out)}")
+    total = float(vals[:, 0].sum())
+    return tuple(Band(w / total, m, b) for w, m, b in vals.tolist())
+
+
+def _optical_axis(camera: Camera) -> np.ndarray:
+    """The pixel the optical axis meets (any lens model)."""
+    return camera.project(np.array([0.0, 0.0, 1.0]))
+
+
+def _scaled_box(box, axis, scale, w, h):
+    """The pixel box ``box`` scaled by ``scale`` about ``axis`` (plus 2 px), in the image."""
+    c0, c1, b0, b1 = box
+    xs = axis[0] + (np.array([c0, c1]) - axis[0]) * scale
+    ys = axis[1] + (np.array([b0, b1]) - axis[1]) * scale
+    return (int(np.clip(np.floor(xs.min()) - 2, 0, w)), int(np.clip(np.ceil(xs.max()) + 2, 0, w)),
+            int(np.clip(np.floor(ys.min()) - 2, 0, h)), int(np.clip(np.ceil(ys.max()) + 2, 0, h)))
+
+
+def _area_image(camera, pose, t, margin, S, lv, size, box, chunk_rows, warp):
+    """The box-filtered (area-averaged) pattern over every pixel, float32 on the 0-255 scale;
+    ``warp`` = ``(axis, s)`` shows at pixel ``u`` what the camera sees at ``axis + s (u -
+    axis)`` (a band's magnification), None for none."""
+    w, h = size
+    # Overlap of one row between chunks so the edge test sees across chunk borders.
+    offs = ((np.arange(S) + 0.5) / S - 0.5).astype(np.float64)
+    ou, ov = np.meshgrid(offs, offs)
+    sub = np.stack([ou.ravel(), ov.ravel()], axis=-1)  # (S^2, 2)
+    img = np.empty((h, w), dtype=np.float32)
+    img[:] = lv[BACKGROUND]
+    c0, c1, b0, b1 = box
+
+    def labels(uv):
+        if warp is not None:
+            uv = warp[0] + (uv - warp[0]) * warp[1]
+        return _labels_at(camera, pose, t, margin, uv)
+
+    us = np.arange(c0, c1, dtype=np.float64)
+    for r0 in range(b0, b1 if c1 > c0 else b0, chunk_rows):
+        r1 = min(b1, r0 + chunk_rows)
+        a0, a1 = max(0, r0 - 1), min(h, r1 + 1)
+        vv, uu = np.meshgrid(np.arange(a0, a1, dtype=np.float64), us, indexing="ij")
+        uv = np.stack([uu, vv], axis=-1)
+        lab = labels(uv)
+        edge = _dilate_edges(lab)
+        val = lv[lab]
+        if S > 1 and np.any(edge):
+            pe = uv[edge]  # (k, 2)
+            samples = (pe[:, None, :] + sub[None, :, :]).reshape(-1, 2)
+            sl = labels(samples).reshape(-1, S * S)
+            val[edge] = lv[sl].mean(axis=1)
+        img[r0:r1, c0:c1] = val[r0 - a0 : r0 - a0 + (r1 - r0)]
+    return img
+
+
 def render(
     camera: Camera,
     target,
@@ -273,6 +373,7 @@ def render(
     margin: float | None = None,
     chunk_rows: int = 256,
     bit_depth: int | None = 8,
+    bands=None,
 ) -> Rendering:
     """Render a target seen by a camera at ``pose``.
 
@@ -303,15 +404,20 @@ def render(
         ``2**bit_depth - 1`` (``levels`` and ``noise`` stay in 8-bit grey levels and are scaled
         by ``(2**bit_depth - 1) / 255``); None for a float32 image in ``[0, 1]`` (not
         quantised).
+    bands : sequence of Band, optional
+        The spectral bands whose images add up to the grey image (lateral and longitudinal
+        chromatic aberration); by default one band, sharp and in place. ``levels`` and
+        ``noise`` apply to the sum.
 
     Returns
     -------
     Rendering
+        The truth is the main band's geometry (``Camera.project``), whatever the bands.
 
     Raises
     ------
     InputError
-        No image size, bad target, non-positive supersampling.
+        No image size, bad target, non-positive supersampling, bad bands.
     """
     if not isinstance(camera, Camera) or camera.image_size is None:
         raise InputError("render needs a camcal.Camera with an image_size (width, height)")
@@ -324,34 +430,28 @@ def render(
         raise InputError(f"blur_px and noise must be non-negative, got {blur_px}, {noise}")
     if bit_depth is not None and (int(bit_depth) != bit_depth or not 8 <= bit_depth <= 16):
         raise InputError(f"bit_depth must be 8 to 16 or None (float), got {bit_depth!r}")
+    spectrum = _bands(bands)
     S = int(supersample)
     w, h = camera.image_size
     lv = np.asarray(levels, dtype=np.float32)
-    img = np.empty((h, w), dtype=np.float32)
-    # Overlap of one row between chunks so the edge test sees across chunk borders.
-    offs = ((np.arange(S) + 0.5) / S - 0.5).astype(np.float64)
-    ou, ov = np.meshgrid(offs, offs)
-    sub = np.stack([ou.ravel(), ov.ravel()], axis=-1)  # (S^2, 2)
-    img[:] = lv[BACKGROUND]
-    c0, c1, b0, b1 = _board_box(camera, pose, t, margin, w, h)
-    us = np.arange(c0, c1, dtype=np.float64)
-    for r0 in range(b0, b1 if c1 > c0 else b0, chunk_rows):
-        r1 = min(b1, r0 + chunk_rows)
-        a0, a1 = max(0, r0 - 1), min(h, r1 + 1)
-        vv, uu = np.meshgrid(np.arange(a0, a1, dtype=np.float64), us, indexing="ij")
-        uv = np.stack([uu, vv], axis=-1)
-        lab = _labels_at(camera, pose, t, margin, uv)
-        edge = _dilate_edges(lab)
-        val = lv[lab]
-        if S > 1 and np.any(edge):
-            pe = uv[edge]  # (k, 2)
-            samples = (pe[:, None, :] + sub[None, :, :]).reshape(-1, 2)
-            sl = _labels_at(camera, pose, t, margin, samples).reshape(-1, S * S)
-            val[edge] = lv[sl].mean(axis=1)
-        img[r0:r1, c0:c1] = val[r0 - a0 : r0 - a0 + (r1 - r0)]
-    if blur_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), sigmaX=float(blur_px), sigmaY=float(blur_px),
-                               borderType=cv2.BORDER_REPLICATE)
+    box = _board_box(camera, pose, t, margin, w, h)
+    axis = None
+    img = None
+    for band in spectrum:
+        warp = None
+        part_box = box
+        if band.magnification != 0.0:
+            if axis is None:
+                axis = _optical_axis(camera)
+            warp = (axis, 1.0 / (1.0 + band.magnification))
+            part_box = _scaled_box(box, axis, 1.0 + band.magnification, w, h)
+        part = _area_image(camera, pose, t, margin, S, lv, (w, h), part_box, chunk_rows, warp)
+        sigma = float(np.hypot(blur_px, band.blur_px))
+        if sigma > 0:
+            part = cv2.GaussianBlur(part, (0, 0), sigmaX=sigma, sigmaY=sigma,
+                                    borderType=cv2.BORDER_REPLICATE)
+        part *= np.float32(band.weight)
+        img = part if img is None else img + part
     if noise > 0:
         rng = np.random.default_rng(seed)
         img = img + rng.normal(0.0, noise, img.shape).astype(np.float32)
