@@ -327,6 +327,101 @@ def bench_refine(n_views: int = 6):
         print(f"{name:<24} " + " ".join(f"{c:>18}" for c in cells))
 
 
+_RADII = (0, 100, 150, 200, 250, 300, 400)
+_PSF_METHODS = ("symmetry-plain", "symmetry", "saddle", "subpix")
+
+
+def _radial_rows(found, ref, centre):
+    """Per method: the mean radial component (about ``centre``) of its corners minus ``ref``
+    (the truth or another method's) per radius bin of ``_RADII``, and the RMS distance."""
+    out = {}
+    for name, corners in found.items():
+        d = np.concatenate(corners) - np.concatenate(ref)
+        rvec = np.concatenate(ref) - centre
+        r = np.linalg.norm(rvec, axis=1)
+        radial = np.sum(d * rvec, axis=1) / r
+        cells = []
+        for lo, hi in zip(_RADII[:-1], _RADII[1:], strict=True):
+            sel = (r >= lo) & (r < hi)
+            cells.append(float(radial[sel].mean()) if sel.sum() >= 3 else np.nan)
+        out[name] = (cells, float(np.sqrt(np.mean(np.sum(d * d, axis=1)))))
+    return out
+
+
+def _print_radial(title, rows):
+    print(f"\n{title}")
+    print(f"{'method':<22} " + " ".join(f"{f'{a}-{b}':>8}" for a, b in
+                                         zip(_RADII[:-1], _RADII[1:], strict=True))
+          + f" {'RMS':>7}")
+    for name, (cells, rms) in rows.items():
+        print(f"{name:<22} " + " ".join(f"{c:>+8.3f}" for c in cells) + f" {rms:>7.3f}")
+
+
+def _cornersubpix(gray, start, window):
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
+    c = cv2.cornerSubPix(gray, start.astype(np.float32).reshape(-1, 1, 2), (window, window),
+                         (-1, -1), crit)
+    return np.asarray(c, dtype=np.float64).reshape(-1, 2)
+
+
+def _by_method(images, t):
+    """Every refinement's corners through the whole pipeline, and cornerSubPix's 5x5 and 11x11
+    started at the plain symmetry's."""
+    found = {}
+    for m in _PSF_METHODS:
+        dets = camcal.detect(images, t, workers=1, options=FinderOptions(refine=m))
+        assert all(d.ok and d.n == t.n_points for d in dets), m
+        found[m] = [d.pixels for d in dets]
+    for w in (5, 11):
+        found[f"cornerSubPix {w}x{w}"] = [_cornersubpix(g, p, w) for g, p in
+                                          zip(images, found["symmetry-plain"], strict=True)]
+    return found
+
+
+def bench_psf(n_views: int = 12):
+    """Issue 26: the refinements under an off-axis flare (camcal.synth.render's bands), by
+    rendered truth, and their radial trend against cornerSubPix on OpenCV's sample images."""
+    from camcal.synth.render import Band
+
+    K = np.array([[535.0, 0, 342.0], [0, 535.0, 234.0], [0, 0, 1]])
+    cam = camcal.Camera("opencv5", K=K, dist=[-0.28, 0.1, 0, 0, 0], image_size=(640, 480))
+    t = parse("chessboard:9x6:0.03")
+    poses = random_poses(cam, t, n_views, seed=7, tilt_deg=(10, 45), fill=(0.45, 0.75))
+    flare = [Band(0.8), Band(0.2, 0.008, 1.8)]
+    for name, bands in (("clean (blur 0.8 px, noise 1.5)", None),
+                        ("flare: a fifth of the light magnified 0.8 % and defocused 1.8 px",
+                         flare)):
+        rs = [render(cam, t, p, blur_px=0.8, noise=1.5, seed=k, bands=bands)
+              for k, p in enumerate(poses)]
+        found = _by_method([r.image for r in rs], t)
+        _print_radial(f"renders 640x480, {n_views} views, {name}: radial error (method - truth) "
+                      "by distance from the axis (px), and RMS", _radial_rows(
+                          found, [r.pixels for r in rs], K[:2, 2]))
+    paths = _real_images()
+    if len(paths) != 26:
+        print("\nreal images: ../shared/datasets/opencv_stereo_left_right not found, skipped")
+        return
+    t = parse("chessboard:9x6:0.03")
+    for camera in ("left", "right"):
+        gray = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in paths
+                if p.name.startswith(camera)]
+        found = _by_method(gray, t)
+        for ref in ("cornerSubPix 5x5", "cornerSubPix 11x11"):
+            res = camcal.calibrate([t.object_points] * len(gray), found[ref], (640, 480),
+                                   model="opencv5")
+            rows = _radial_rows({k: v for k, v in found.items() if k != ref}, found[ref],
+                                res.camera.K[:2, 2])
+            _print_radial(f"OpenCV samples, {camera} (13 images): radial difference (method - "
+                          f"{ref}) by distance from the principal point (px), and RMS", rows)
+        print(f"\n{camera}: opencv5 with k3 fixed (Bouguet's model) from each method's corners")
+        for name, corners in found.items():
+            r = camcal.calibrate([t.object_points] * len(gray), corners, (640, 480),
+                                 model="opencv5", fix=("skew", "k3"))
+            k = r.camera.K
+            print(f"  {name:<22} fx {k[0, 0]:7.2f}  cx {k[0, 2]:6.2f}  cy {k[1, 2]:6.2f}  "
+                  f"k1 {r.camera.dist[0]:+.4f}  k2 {r.camera.dist[1]:+.4f}  RMS {r.rms:.3f}")
+
+
 def _pool_job(args):
     image, spec = args
     return detect_one(image, spec)
@@ -369,6 +464,8 @@ def main():
                     help="runs per timed call, the fastest kept per image (shared machines)")
     ap.add_argument("--refine", action="store_true", help="compare the refinements only")
     ap.add_argument("--pools", action="store_true", help="compare the parallel executors only")
+    ap.add_argument("--psf", action="store_true",
+                    help="the refinements under an off-axis flare and on the real images only")
     a = ap.parse_args()
     n = 5 if a.quick else a.views
     global REPEAT
@@ -376,11 +473,18 @@ def main():
     print(f"camcal {camcal.__version__}, OpenCV {cv2.__version__}, "
           f"{os.cpu_count()} cores (shared machine: timings are indicative; "
           f"{f'fastest of {REPEAT} runs per image' if REPEAT > 1 else 'one run per image'})")
-    if a.refine or a.pools:
+    if a.refine or a.pools or a.psf:
         if a.refine:
             bench_refine()
         if a.pools:
             bench_pools()
+        if a.psf:
+            import warnings
+
+            from camcal.errors import ModelErrorWarning
+
+            warnings.simplefilter("ignore", ModelErrorWarning)
+            bench_psf()
         return
     bench_size(1280, 960, n, seed=1)
     bench_size(4000, 3000, n, seed=2)

@@ -121,3 +121,31 @@ def test_orientation_is_canonical_in_every_view(detections):
         black = _outer_square_grey(g, P, (0, 0), (1, 1))
         white = _outer_square_grey(g, P, (0, 8), (1, -1))
         assert black + 40 < white, (path.name, black, white)
+
+
+@pytest.mark.parametrize("camera", ["left", "right"])
+def test_no_outward_drift_from_cornersubpix(detections, camera):
+    """Issue 26: camcal's corners minus cornerSubPix's (5x5 half-window, started at camcal's
+    corners) along the radius from the principal point of a calibration. The point symmetry
+    of the image itself drifted outwards with the radius (+0.035 px below 100 px, +0.13-0.14
+    beyond 200 px) under the off-axis flare of this lens; the default, corrected by the
+    symmetry of the high-passed image, stays within 0.03 px below 200 px and 0.06 beyond."""
+    import cv2
+
+    sel = [k for k, p in enumerate(IMAGES) if p.name.startswith(camera)]
+    t = parse("chessboard:9x6:0.03")
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
+    ours = [detections[k].pixels for k in sel]
+    cv = [cv2.cornerSubPix(cv2.imread(str(IMAGES[k]), cv2.IMREAD_GRAYSCALE),
+                           p.astype(np.float32).reshape(-1, 1, 2), (5, 5), (-1, -1),
+                           crit).reshape(-1, 2).astype(np.float64)
+          for k, p in zip(sel, ours, strict=True)]
+    res = camcal.calibrate([t.object_points] * len(sel), cv, (640, 480), model="opencv5")
+    P = np.concatenate(cv)
+    out = P - res.camera.K[:2, 2]
+    r = np.linalg.norm(out, axis=1)
+    radial = np.sum((np.concatenate(ours) - P) * out, axis=1) / r
+    far = r >= 200
+    assert far.sum() >= 40
+    assert abs(radial[~far].mean()) < 0.03, radial[~far].mean()
+    assert abs(radial[far].mean()) < 0.06, radial[far].mean()

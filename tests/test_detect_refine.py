@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import camcal
+from camcal.detect import FinderOptions
 from camcal.detect import refine as rf
 from camcal.detect.finders import _april_window, _charuco_window, _chessboard_window
 from camcal.synth import random_poses, render
@@ -141,3 +142,38 @@ def test_refine_rejects_an_unknown_method():
     with pytest.raises(ValueError, match="symmetry"):
         rf.refine(np.zeros((50, 50), np.uint8), np.zeros((12, 2)), t.object_points,
                   _chessboard_window(t), method="magic")
+
+
+def test_the_default_is_unbiased_under_an_off_axis_flare():
+    """Lateral and longitudinal colour mixed into grey (camcal.synth.render's bands: a fifth
+    of the light magnified by 0.8 % and defocused, a faint flare on the outer side of every
+    edge, growing with the distance from the axis, as OpenCV's sample images show): the
+    point-symmetry of the image itself is pulled outwards by 0.15-0.3 px beyond 200 px from
+    the axis; the default, corrected by the symmetry of the high-passed image, stays within
+    0.05 px there and within 0.05 px RMS overall."""
+    from camcal.synth.render import Band
+
+    K = np.array([[535.0, 0, 342.0], [0, 535.0, 234.0], [0, 0, 1]])
+    cam = camcal.Camera("opencv5", K=K, dist=[-0.28, 0.1, 0, 0, 0], image_size=(640, 480))
+    t = parse("chessboard:9x6:0.03")
+    poses = random_poses(cam, t, 6, seed=7, tilt_deg=(10, 45), fill=(0.45, 0.75))
+    rs = [render(cam, t, p, blur_px=0.8, noise=1.5, seed=k,
+                 bands=[Band(0.8), Band(0.2, 0.008, 1.8)]) for k, p in enumerate(poses)]
+
+    def radial(method):
+        dets = camcal.detect([r.image for r in rs], t, workers=1,
+                             options=FinderOptions(refine=method))
+        assert all(d.ok and d.n == t.n_points for d in dets)
+        err = np.concatenate([d.pixels - r.pixels for d, r in zip(dets, rs, strict=True)])
+        out = np.concatenate([r.pixels for r in rs]) - K[:2, 2]
+        dist = np.linalg.norm(out, axis=1)
+        return np.sum(err * out, axis=1) / dist, dist, np.linalg.norm(err, axis=1)
+
+    plain, dist, _ = radial("symmetry-plain")
+    far = dist > 200
+    assert far.sum() >= 30
+    assert plain[far].mean() > 0.15, plain[far].mean()  # the flare does pull
+    ours, _, err = radial("symmetry")
+    assert abs(ours[far].mean()) < 0.05, ours[far].mean()
+    assert abs(ours[~far].mean()) < 0.05, ours[~far].mean()
+    assert np.sqrt(np.mean(err**2)) < 0.05, np.sqrt(np.mean(err**2))

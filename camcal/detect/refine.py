@@ -7,18 +7,20 @@ into the image by an affine frame fitted to the corner and its detected grid nei
 neighbouring corner, a ChArUco marker, or past the board's outer edge (the outer row of
 squares is a whole square wide); samples outside the image are not used.
 
-Three refinements of the corner inside that window:
+The refinements of the corner inside that window:
 
 * ``"symmetry"`` (the default for every board type): the corner is the centre of point
   symmetry of the image, after Schops, Larsson, Pollefeys and Sattler, "Why having 10,000
   parameters in your camera model is better than twelve", CVPR 2020, sec. 4.1, who minimise
-  ``sum_d (I(c + d) - I(c - d))^2`` over mirrored samples. A blurred image of two straight
-  edges crossing at ``c`` is point-symmetric about ``c`` whatever the perspective and the blur
-  (any symmetric point-spread function), so the minimiser is unbiased where the window holds
-  only the crossing. Here the offsets ``d`` are whole pixels and both samples are interpolated
-  bilinearly at the same sub-pixel phase: the leading interpolation error is then the same at
-  ``c + d`` and ``c - d`` and cancels, which sampling at arbitrary offsets would not do.
-  Gauss-Newton on ``c`` (two unknowns per corner), all corners at once.
+  ``sum_d (I(c + d) - I(c - d))^2`` over mirrored samples, corrected for an off-axis flare
+  (below). A blurred image of two straight edges crossing at ``c`` is point-symmetric about
+  ``c`` whatever the perspective and the blur (any symmetric point-spread function), so the
+  minimiser is unbiased where the window holds only the crossing. Here the offsets ``d`` are
+  whole pixels and both samples are interpolated bilinearly at the same sub-pixel phase: the
+  leading interpolation error is then the same at ``c + d`` and ``c - d`` and cancels, which
+  sampling at arbitrary offsets would not do. Gauss-Newton on ``c`` (two unknowns per
+  corner), all corners at once.
+* ``"symmetry-plain"``: the same without the correction (the default before issue 26).
 * ``"saddle"``: the stationary point of a quadratic fitted (weighted least squares, Gaussian
   weights) to the bilinearly interpolated intensity around ``c``, re-centred until it stops
   moving (the saddle-point detector of Lucchese & Mitra, ICIP 2002, and of ROCHADE, Placht et
@@ -26,16 +28,45 @@ Three refinements of the corner inside that window:
 * ``"subpix"``: OpenCV's ``cornerSubPix`` (Forstner & Gulch 1987) with, per corner, the largest
   axis-aligned square half-window that fits inside the window above.
 
+The flare. Real lenses do not have a point-symmetric point-spread function off the axis. On
+OpenCV's sample images (``left*.jpg``, ``right*.jpg``) the edges facing the axis (their normal
+within 30 degrees of the radius) spread more and lopsidedly with the distance from it: at
+200-300 px their line-spread function has a standard deviation of 1.50 px (1.17 px within
+120 px of the axis) and 9 % of it lies beyond 2 px outwards against 3.5 % inwards, while the
+edges along the radius stay symmetric (1.0-1.1 px). That is a sharp core with a faint broad
+flare on its outer side: lateral chromatic aberration (a band of the spectrum imaged
+magnified) mixed into grey with its defocus (longitudinal colour), as a grey sensor without
+an infrared-cut filter sees it; :func:`camcal.synth.render` models it with ``bands``. The
+point symmetry of such an image is that of its edges' median (the half-way grey level),
+which the flare moves outwards, where cornerSubPix's squared gradients weight the sharp core
+(the geometric image the lens model describes) more: on the sample images the plain symmetry
+corners lay outside cornerSubPix's 5x5 ones by +0.035 px within 100 px of the principal point
+and +0.19 px at 250-300 px; on renders with a fifth of the light magnified by 0.8 % and
+defocused (1.8 px) the plain symmetry was off the truth by +0.07 px near the axis and +0.24 px
+at 250-300 px, cornerSubPix 5x5 by -0.01 to +0.01 px.
+
+The correction: the point symmetry of the image high-passed by ``I - G * I`` (``G`` a
+Gaussian of 0.7 px), which keeps the core's edges and drops the flare's broad ones (on those
+renders +0.02 to +0.03 px off the truth), gives per corner the plain symmetry's flare offset,
+but noisily (2-3 times its spread on clean renders): so the default takes the plain corner
+less that offset averaged over the board (an affine least-squares fit over the corners
+within three squares, at the corner), which keeps most of the plain symmetry's precision
+and follows a flare that grows across the image. On the flare renders it is +0.02 to
++0.035 px off the truth at every radius; on the sample images +0.003 px from cornerSubPix
+5x5 within 100 px and +0.04 px at 250-300 px; on clean renders 0.027 px RMS at 640x480 (plain
+0.022) and 0.019 px at 1280x960 (plain 0.014); ``python bench/detect.py --psf`` prints the
+comparison.
+
 On rendered truth (``python bench/detect.py --refine``) the symmetry refinement is the more
-accurate on chessboards (0.014 px RMS at 1280x960 against 0.015 saddle and 0.038
-cornerSubPix), ChArUco (0.018 / 0.020 / 0.18) and AprilGrid (0.017 / 0.017 / 0.042), and on
-steep, low-contrast, border-cut and fisheye views, where the saddle fit can fail.
+accurate on chessboards, ChArUco and AprilGrid boards than cornerSubPix, and on steep,
+low-contrast, border-cut and fisheye views, where the saddle fit can fail.
 
 :func:`refine` runs one of them, then checks every corner: one that did not move at all from
 its start (a flat or saturated window), moved by more than ``max_move`` of the local square,
 did not converge, or ended more than a quarter square from where its refined neighbours put
 it (a corner that settled on the wrong feature) is refined again from that prediction, and
-dropped (NaN, with a reason) when that fails too.
+dropped (NaN, with a reason) when that fails too; the default's flare correction follows, on
+the corners kept.
 """
 
 from __future__ import annotations
@@ -61,7 +92,7 @@ __all__ = [
     "refine",
 ]
 
-METHODS = ("symmetry", "saddle", "subpix")
+METHODS = ("symmetry", "symmetry-plain", "saddle", "subpix")
 
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
 
@@ -464,8 +495,7 @@ def _samples(img: np.ndarray, c: np.ndarray, R: int, windows: np.ndarray | None 
     samples of a corner share its sub-pixel phase. ``windows``: ``_windows(img, 2R + 2)``, when
     the caller has it."""
     h, w = img.shape
-    m = c.shape[0]
-    n, S = 2 * R + 1, 2 * R + 2
+    S = 2 * R + 2
     base = np.floor(c).astype(np.int64)
     f = (c - base).astype(np.float32)
     corner = base - R  # each patch's top-left pixel
@@ -477,6 +507,17 @@ def _samples(img: np.ndarray, c: np.ndarray, R: int, windows: np.ndarray | None 
         off = np.arange(S)
         ys, xs = corner[:, 1, None] + off, corner[:, 0, None] + off
         P = img[np.clip(ys, 0, h - 1)[:, :, None], np.clip(xs, 0, w - 1)[:, None, :]]
+    value = _interpolate(P, f)
+    if inside:
+        return value, None
+    return value, _inside(ys, xs, h, w)
+
+
+def _interpolate(P: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Bilinear values (float32) at the sub-pixel phases ``f`` (``(m, 2)``, x then y) of the
+    ``(m, S, S)`` pixel patches ``P``: ``(m, S - 1, S - 1)``."""
+    m, S = P.shape[0], P.shape[1]
+    n = S - 1
     P = P.astype(np.float32).reshape(-1)
     # Separable: along x, then along y, each as whole-batch passes over the flat patches
     # (element k + 1 is the right neighbour of k, k + S the one below; the values that mix
@@ -494,20 +535,89 @@ def _samples(img: np.ndarray, c: np.ndarray, R: int, windows: np.ndarray | None 
     vm = v.reshape(m, -1)
     vm *= f[:, 1, None]
     v += q
-    value = v.reshape(m, S, S)[:, :n, :n]
-    if inside:
-        return value, None
+    return v.reshape(m, S, S)[:, :n, :n]
+
+
+def _inside(ys: np.ndarray, xs: np.ndarray, h: int, w: int) -> np.ndarray:
+    """``(m, S - 1, S - 1)``: which bilinear samples of patches on the pixel rows ``ys`` and
+    columns ``xs`` (``(m, S)`` each) use pixels of the image only."""
     iny = (ys >= 0) & (ys < h)
     inx = (xs >= 0) & (xs < w)
     vy = iny[:, :-1] & iny[:, 1:]
     vx = inx[:, :-1] & inx[:, 1:]
-    return value, vy[:, :, None] & vx[:, None, :]
+    return vy[:, :, None] & vx[:, None, :]
+
+
+class _HighPass:
+    """The high-passed image ``I - G * I`` (``G`` a Gaussian of :data:`_HP_SIGMA` px) on patches
+    around ``m`` corners, each reaching ``R + reach`` px from its start: what
+    :func:`_symmetry` samples for :func:`_unbias` (filtering the patches costs a fraction of
+    filtering a large image). Outside the image the patches repeat its border pixels, and the
+    samples that use them are marked invalid as :func:`_samples` does."""
+
+    def __init__(self, img: np.ndarray, centres: np.ndarray, R: int, reach: int = 2):
+        h, w = img.shape
+        k = _HP_RADIUS
+        self.base = np.floor(centres).astype(np.int64)
+        lo = self.base - (R + reach + k)  # each raw patch's top-left pixel
+        Q = 2 * (R + reach + k) + 2
+        off = np.arange(Q)
+        ys = np.clip(lo[:, 1, None] + off, 0, h - 1)
+        xs = np.clip(lo[:, 0, None] + off, 0, w - 1)
+        P = img[ys[:, :, None], xs[:, None, :]].astype(np.float32)
+        g = _hp_taps()
+        F = Q - 2 * k
+        bx = g[0] * P[:, :, :F]
+        for t in range(1, 2 * k + 1):
+            bx += g[t] * P[:, :, t : t + F]
+        b = g[0] * bx[:, :F]
+        for t in range(1, 2 * k + 1):
+            b += g[t] * bx[:, t : t + F]
+        self.patches = np.subtract(P[:, k : k + F, k : k + F], b, out=b)
+        self.origin = lo + k  # the image pixel of each patch's [0, 0]
+        self.reach, self.shape = reach, (h, w)
+
+    def samples(self, c: np.ndarray, ia: np.ndarray, R: int):
+        """As :func:`_samples` for the corners ``ia`` at ``c``; a corner that moved beyond
+        the patch's reach gets no valid sample."""
+        h, w = self.shape
+        S = 2 * R + 2
+        base = np.floor(c).astype(np.int64)
+        f = (c - base).astype(np.float32)
+        moved = np.abs(base - self.base[ia]).max(axis=1) > self.reach
+        corner = base - R - self.origin[ia]
+        F = self.patches.shape[1]
+        corner = np.clip(corner, 0, F - S)
+        off = np.arange(S)
+        P = self.patches[ia[:, None, None], (corner[:, 1, None] + off)[:, :, None],
+                         (corner[:, 0, None] + off)[:, None, :]]
+        value = _interpolate(P, f)
+        top = base - R
+        if not moved.any() and top.min() >= 0 and top[:, 0].max() <= w - S and (
+                top[:, 1].max() <= h - S):
+            return value, None
+        valid = _inside(top[:, 1, None] + off, top[:, 0, None] + off, h, w)
+        valid[moved] = False
+        return value, valid
+
+
+_HP_SIGMA = 0.7  # px: the high-pass of _unbias (see the module docstring)
+_HP_RADIUS = 3  # taps on each side of the Gaussian (4.3 sigma)
+
+
+@lru_cache(maxsize=1)
+def _hp_taps() -> np.ndarray:
+    x = np.arange(-_HP_RADIUS, _HP_RADIUS + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (x / _HP_SIGMA) ** 2)
+    g = (g / g.sum()).astype(np.float32)
+    g.setflags(write=False)
+    return g
 
 
 # --- the three refinements -----------------------------------------------------------------------
 
 
-def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
+def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
     """Gauss-Newton on ``sum_d (I(c + d) - I(c - d))^2`` over the masked offsets.
 
     The Jacobian is taken from the symmetric part ``M(d) = (I(c + d) + I(c - d)) / 2`` of the
@@ -517,7 +627,8 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
     gradient would correlate with the residual in every flat area of the window and pull the
     corner towards the middle of a pixel at low contrast. Gauss-Newton converges in two or
     three steps from a start within the window; ``tol`` (pixels) ends it once a step is that
-    small, the next being smaller by orders of magnitude.
+    small, the next being smaller by orders of magnitude. With ``highpass``, of the image
+    high-passed on patches around the starts (:class:`_HighPass`, for :func:`_unbias`).
     """
     c = c0.astype(np.float64)  # a copy
     m = c.shape[0]
@@ -528,14 +639,18 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
     K = (R + 1) * n
     base_w = _full_weights(m, R) if mask is _full_mask(m, R) else _half_weights(mask, R)
     step = np.full(m, np.inf)
-    windows = _windows(img, n + 1)
+    source = _HighPass(img, c, R) if highpass else None
+    windows = None if highpass else _windows(img, n + 1)
     ia = np.arange(m)  # the corners still iterating, in order
     for _ in range(max_iter):
         k = ia.size
         if k == 0:
             break
         every = k == m
-        v, valid = _samples(img, c if every else c[ia], R, windows)
+        if source is None:
+            v, valid = _samples(img, c if every else c[ia], R, windows)
+        else:
+            v, valid = source.samples(c if every else c[ia], ia, R)
         vf = v[:, ::-1, ::-1]
         # Twice the symmetric part, on the rows the upper half's differences reach; its
         # central differences are 2 grad M. The differences run along the flat rows of M
@@ -667,26 +782,28 @@ def _class_edges(cap: int) -> np.ndarray:
     return edges
 
 
-def _run(method, img, c0, frames, win, cap, margin_px, sel):
-    """One refinement of the corners ``sel`` (indices) from ``c0`` (their starts)."""
+def _run(method, img, c0, frames, win, cap, margin_px, sel, highpass=False):
+    """One refinement of the corners ``sel`` (indices) from ``c0`` (their starts); the
+    symmetry ones of the high-passed image with ``highpass``."""
     if method == "subpix":
         hw = _subpix_half_windows(frames, win, cap, sel)
         return _subpix(img, c0, hw)
+    symmetric = method in ("symmetry", "symmetry-plain")
     radius = _classes(_radius_px(frames, win, cap, sel), cap)
     classes = sorted(set(radius.tolist()))
     if len(classes) == 1:  # the usual case: one batch, no index copies
         R = int(classes[0])
         mask = _window_mask(frames, win, R, margin_px, sel)
-        if method == "symmetry":
-            return _symmetry(img, c0, mask, R)
+        if symmetric:
+            return _symmetry(img, c0, mask, R, highpass=highpass)
         return _saddle(img, c0, mask, R, frames.scale[sel])
     out = c0.astype(np.float64).copy()
     conv = np.zeros(len(sel), bool)
     for R in classes:  # a few size classes, each one vectorised batch
         k = np.flatnonzero(radius == R)
         mask = _window_mask(frames, win, int(R), margin_px, sel[k])
-        if method == "symmetry":
-            out[k], conv[k] = _symmetry(img, c0[k], mask, int(R))
+        if symmetric:
+            out[k], conv[k] = _symmetry(img, c0[k], mask, int(R), highpass=highpass)
         else:
             out[k], conv[k] = _saddle(img, c0[k], mask, int(R), frames.scale[sel[k]])
     return out, conv
@@ -714,7 +831,7 @@ def refine(
     obj : (n, 3) array
         Their board points.
     win : Window
-    method : {"symmetry", "saddle", "subpix"}
+    method : {"symmetry", "symmetry-plain", "saddle", "subpix"}
     max_window : int
         Cap on the window's half-size, pixels.
     max_move : float
@@ -759,6 +876,8 @@ def refine(
     first = _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, img.shape,
                    grid if whole else None, win.radius)
     if not first:
+        if method == "symmetry":
+            out = _unbias(img, out, obj, win, max_window, margin_px, grid if whole else None)
         return out, notes
     if nb is None:
         nb = neighbours(obj, win.radius)
@@ -789,7 +908,60 @@ def refine(
         notes.append((int(i), f"corner {i} dropped: its refinement {first[int(i)]}, and too few "
                               "of its neighbours were refined to restart it from their prediction"))
     notes.sort()
+    if method == "symmetry":
+        out = _unbias(img, out, obj, win, max_window, margin_px,
+                      grid if grid is not None and finite_rows(out).all() else None)
     return out, notes
+
+
+_POOL = 3.0  # squares: the neighbourhood over which _unbias averages its correction
+
+
+def _unbias(img, pixels, obj, win: Window, cap: int, margin_px: float, grid=None):
+    """The symmetry corners less their pooled difference from the symmetry corners of the
+    high-passed image (module docstring); ``grid`` as in :func:`refine` (every corner
+    finite)."""
+    fin = finite_rows(pixels)
+    sel = np.flatnonzero(fin)
+    if sel.size == 0:
+        return pixels
+    whole = grid is not None and grid[0] >= 3 and grid[1] >= 3
+    frames = (_grid_frames(pixels, grid, win.pitch) if whole
+              else local_frames(pixels, obj, neighbours(obj, win.radius)))
+    start = pixels[sel]
+    hp, conv = _run("symmetry", img, start, frames, win, cap, margin_px, sel, highpass=True)
+    d = start - hp
+    square_px = frames.scale[sel] * win.pitch
+    with np.errstate(invalid="ignore"):
+        good = conv & (norms(d) <= np.minimum(2.0, 0.15 * square_px))
+    if not good.any():
+        return pixels
+    out = pixels.copy()
+    out[sel] = start - _pooled(d, good, obj[sel], win.pitch)
+    return out
+
+
+def _pooled(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
+    """``(m, 2)``: per point, the affine least-squares fit of ``d`` over the ``good`` points
+    within :data:`_POOL` squares of it on the board, at the point (the mean where those are
+    too few or collinear, zero where there are none)."""
+    m = d.shape[0]
+    nb = neighbours(obj, _POOL * pitch)
+    idx = np.concatenate([np.arange(m)[:, None], nb], axis=1)
+    safe = np.maximum(idx, 0)
+    valid = (idx >= 0) & good[safe]
+    src = (obj[safe, :2] - obj[:, None, :2]) / pitch
+    dst = np.where(valid[..., None], d[safe], 0.0)
+    cnt = valid.sum(axis=1)
+    out = dst.sum(axis=1) / np.maximum(cnt, 1)[:, None]
+    fit = cnt >= 3
+    if np.any(fit):
+        H = _fit_affine(src[fit], dst[fit], valid[fit])
+        at = H[:, :2, 2]  # the affine map at offset 0
+        ok = np.all(np.isfinite(at), axis=1)
+        rows = np.flatnonzero(fit)[ok]
+        out[rows] = at[ok]
+    return out
 
 
 _MAX_OFF = 0.25  # farthest a corner may lie from its neighbours' prediction (in squares)
