@@ -561,19 +561,22 @@ class _HighPass:
         self.base = np.floor(centres).astype(np.int64)
         lo = self.base - (R + reach + k)  # each raw patch's top-left pixel
         Q = 2 * (R + reach + k) + 2
-        off = np.arange(Q)
-        ys = np.clip(lo[:, 1, None] + off, 0, h - 1)
-        xs = np.clip(lo[:, 0, None] + off, 0, w - 1)
-        P = img[ys[:, :, None], xs[:, None, :]].astype(np.float32)
+        m = lo.shape[0]
+        if lo.min() >= 0 and lo[:, 0].max() <= w - Q and lo[:, 1].max() <= h - Q:
+            P = _windows(img, Q)[lo[:, 1], lo[:, 0]]
+        else:
+            off = np.arange(Q)
+            ys = np.clip(lo[:, 1, None] + off, 0, h - 1)
+            xs = np.clip(lo[:, 0, None] + off, 0, w - 1)
+            P = img[ys[:, :, None], xs[:, None, :]]
+        P = P.astype(np.float32).reshape(m * Q, Q)
+        # The patches stacked into one column: a row of the blur near a patch's top or bottom
+        # mixes in its neighbour's rows, but only in the k rows dropped below.
         g = _hp_taps()
+        blur = cv2.sepFilter2D(P, cv2.CV_32F, g, g, borderType=cv2.BORDER_REPLICATE)
         F = Q - 2 * k
-        bx = g[0] * P[:, :, :F]
-        for t in range(1, 2 * k + 1):
-            bx += g[t] * P[:, :, t : t + F]
-        b = g[0] * bx[:, :F]
-        for t in range(1, 2 * k + 1):
-            b += g[t] * bx[:, t : t + F]
-        self.patches = np.subtract(P[:, k : k + F, k : k + F], b, out=b)
+        hp = np.subtract(P, blur, out=blur).reshape(m, Q, Q)[:, k : k + F, k : k + F]
+        self.patches = np.ascontiguousarray(hp)
         self.origin = lo + k  # the image pixel of each patch's [0, 0]
         self.reach, self.shape = reach, (h, w)
 
@@ -585,17 +588,19 @@ class _HighPass:
         base = np.floor(c).astype(np.int64)
         f = (c - base).astype(np.float32)
         moved = np.abs(base - self.base[ia]).max(axis=1) > self.reach
-        corner = base - R - self.origin[ia]
         F = self.patches.shape[1]
-        corner = np.clip(corner, 0, F - S)
-        off = np.arange(S)
-        P = self.patches[ia[:, None, None], (corner[:, 1, None] + off)[:, :, None],
-                         (corner[:, 0, None] + off)[:, None, :]]
-        value = _interpolate(P, f)
+        corner = np.clip(base - R - self.origin[ia], 0, F - S)
+        # every S x S block of every patch, as a view: one gather of the blocks wanted
+        p = self.patches
+        s0, s1, s2 = p.strides
+        blocks = np.lib.stride_tricks.as_strided(
+            p, (p.shape[0], F - S + 1, F - S + 1, S, S), (s0, s1, s2, s1, s2), writeable=False)
+        value = _interpolate(blocks[ia, corner[:, 1], corner[:, 0]], f)
         top = base - R
         if not moved.any() and top.min() >= 0 and top[:, 0].max() <= w - S and (
                 top[:, 1].max() <= h - S):
             return value, None
+        off = np.arange(S)
         valid = _inside(top[:, 1, None] + off, top[:, 0, None] + off, h, w)
         valid[moved] = False
         return value, valid
@@ -945,6 +950,12 @@ def _pooled(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float) -> n
     """``(m, 2)``: per point, the affine least-squares fit of ``d`` over the ``good`` points
     within :data:`_POOL` squares of it on the board, at the point (the mean where those are
     too few or collinear, zero where there are none)."""
+    if good.all():
+        return _pool_weights(obj, pitch) @ d
+    return _pooled_fits(d, good, obj, pitch)
+
+
+def _pooled_fits(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
     m = d.shape[0]
     nb = neighbours(obj, _POOL * pitch)
     idx = np.concatenate([np.arange(m)[:, None], nb], axis=1)
@@ -962,6 +973,27 @@ def _pooled(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float) -> n
         rows = np.flatnonzero(fit)[ok]
         out[rows] = at[ok]
     return out
+
+
+_POOL_WEIGHTS: dict = {}
+
+
+def _pool_weights(obj: np.ndarray, pitch: float) -> np.ndarray:
+    """``(m, m)``: :func:`_pooled_fits` with every point good as one linear map (it is linear
+    in ``d``), from its value on the unit vectors; cached per board layout."""
+    key = (obj.shape, obj.tobytes(), float(pitch))
+    hit = _POOL_WEIGHTS.get(key)
+    if hit is None:
+        m = obj.shape[0]
+        eye = np.eye(m)
+        hit = np.concatenate([_pooled_fits(np.stack([eye[:, j], np.zeros(m)], -1),
+                                           np.ones(m, bool), obj, pitch)[:, :1]
+                              for j in range(m)], axis=1)
+        if len(_POOL_WEIGHTS) > 16:
+            _POOL_WEIGHTS.clear()
+        hit.setflags(write=False)
+        _POOL_WEIGHTS[key] = hit
+    return hit
 
 
 _MAX_OFF = 0.25  # farthest a corner may lie from its neighbours' prediction (in squares)
