@@ -177,3 +177,19 @@ def test_the_default_is_unbiased_under_an_off_axis_flare():
     assert abs(ours[far].mean()) < 0.05, ours[far].mean()
     assert abs(ours[~far].mean()) < 0.05, ours[~far].mean()
     assert np.sqrt(np.mean(err**2)) < 0.05, np.sqrt(np.mean(err**2))
+
+
+def test_the_flare_correction_ignores_a_corner_that_settled_elsewhere():
+    """The pooled offsets follow a smooth field over the board; one high-passed corner that
+    settled 2 px away (another feature) moves neither its own correction nor its
+    neighbours'."""
+    t = parse("chessboard:9x6:0.025")
+    xy = t.object_points[:, :2] / t.square
+    field = np.stack([0.05 + 0.02 * xy[:, 0], -0.03 + 0.01 * xy[:, 1]], -1)
+    good = np.ones(t.n_points, bool)
+    np.testing.assert_allclose(rf._robust_pool(field, good, t.object_points, t.square), field,
+                               atol=1e-12)
+    bad = field.copy()
+    bad[45] += [-0.2, 2.0]
+    got = rf._robust_pool(bad, good, t.object_points, t.square)
+    assert np.abs(got - field).max() < 1e-9

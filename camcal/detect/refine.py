@@ -555,7 +555,7 @@ class _HighPass:
     filtering a large image). Outside the image the patches repeat its border pixels, and the
     samples that use them are marked invalid as :func:`_samples` does."""
 
-    def __init__(self, img: np.ndarray, centres: np.ndarray, R: int, reach: int = 2):
+    def __init__(self, img: np.ndarray, centres: np.ndarray, R: int, reach: int = 3):
         h, w = img.shape
         k = _HP_RADIUS
         self.base = np.floor(centres).astype(np.int64)
@@ -622,7 +622,7 @@ def _hp_taps() -> np.ndarray:
 # --- the three refinements -----------------------------------------------------------------------
 
 
-def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
+def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, pair=False):
     """Gauss-Newton on ``sum_d (I(c + d) - I(c - d))^2`` over the masked offsets.
 
     The Jacobian is taken from the symmetric part ``M(d) = (I(c + d) + I(c - d)) / 2`` of the
@@ -632,10 +632,20 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
     gradient would correlate with the residual in every flat area of the window and pull the
     corner towards the middle of a pixel at low contrast. Gauss-Newton converges in two or
     three steps from a start within the window; ``tol`` (pixels) ends it once a step is that
-    small, the next being smaller by orders of magnitude. With ``highpass``, of the image
-    high-passed on patches around the starts (:class:`_HighPass`, for :func:`_unbias`).
+    small, the next being smaller by orders of magnitude.
+
+    With ``pair``, the same corners are refined in the image high-passed on patches around
+    their starts too (:class:`_HighPass`, for the flare correction), in the same batch: the
+    ``2m`` results are the ``m`` corners of the image, then the ``m`` of the high-passed one.
     """
-    c = c0.astype(np.float64)  # a copy
+    m0 = c0.shape[0]
+    if pair:
+        source = _HighPass(img, c0, R)
+        c = np.concatenate([c0, c0]).astype(np.float64)
+        full = mask is _full_mask(m0, R)
+        mask = _full_mask(2 * m0, R) if full else np.concatenate([mask, mask])
+    else:
+        c = c0.astype(np.float64)  # a copy
     m = c.shape[0]
     conv = np.zeros(m, bool)
     # r is odd and grad M even in d: the upper half of the grid (the middle row at half weight)
@@ -644,18 +654,20 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
     K = (R + 1) * n
     base_w = _full_weights(m, R) if mask is _full_mask(m, R) else _half_weights(mask, R)
     step = np.full(m, np.inf)
-    source = _HighPass(img, c, R) if highpass else None
-    windows = None if highpass else _windows(img, n + 1)
+    windows = _windows(img, n + 1)
+    if pair:
+        prev = np.zeros((m, 2))
+        damp = np.ones(m)
     ia = np.arange(m)  # the corners still iterating, in order
     for _ in range(max_iter):
         k = ia.size
         if k == 0:
             break
         every = k == m
-        if source is None:
+        if not pair:
             v, valid = _samples(img, c if every else c[ia], R, windows)
         else:
-            v, valid = source.samples(c if every else c[ia], ia, R)
+            v, valid = _pair_samples(img, source, c, ia, m0, R, windows)
         vf = v[:, ::-1, ::-1]
         # Twice the symmetric part, on the rows the upper half's differences reach; its
         # central differences are 2 grad M. The differences run along the flat rows of M
@@ -684,6 +696,8 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
         num = A[:, (1, 0), (1, 0)] * b - axy[:, None] * b[:, ::-1]
         # (dividing by 1 where the system is singular, whose step is zero)
         d = np.where(good[:, None], -2.0 * num / np.where(good, det, 1.0)[:, None], 0.0)
+        if pair:
+            d = _damped(d, ia, m0, prev, damp)
         st = np.hypot(d[:, 0], d[:, 1])
         d *= np.minimum(1.0, 1.0 / np.maximum(st, 1e-300))[:, None]  # at most 1 px per step
         small = st < tol
@@ -701,6 +715,54 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
     if ia.size:
         conv[ia] |= step[ia] < 0.01
     return c, conv
+
+
+def _damped(d, ia, m0, prev, damp):
+    """The Gauss-Newton steps ``d`` of the rows ``ia``, those of the high-passed rows (``ia >=
+    m0``) damped where they oscillate; ``prev`` and ``damp`` (per row) are updated in place.
+
+    The central differences that give the Jacobian underestimate the slopes of the
+    high-passed image, whose edges are narrower than a pixel's spacing can resolve, so its
+    steps overshoot (by about 1.7 on the renders of the module docstring): a step against the
+    previous one with ratio ``rho = -|d| / |d_prev|`` is cut, for it and the next, to ``1 / (1 -
+    rho)`` of itself, which reaches the fixed point of a linear oscillation at once."""
+    hp = ia >= m0
+    if not hp.any():
+        return d
+    rows = ia[hp]
+    step = d[hp] * damp[rows, None]
+    p = prev[rows]
+    back = np.einsum("ij,ij->i", step, p) < 0
+    if back.any():
+        a = np.linalg.norm(p[back], axis=1)
+        b = np.linalg.norm(step[back], axis=1)
+        factor = np.clip(a / np.maximum(a + b, 1e-300), 0.25, 1.0)
+        step[back] *= factor[:, None]
+        damp[rows[back]] *= factor
+    prev[rows] = step
+    out = d.copy()
+    out[hp] = step
+    return out
+
+
+def _pair_samples(img, source, c, ia, m0, R, windows):
+    """:func:`_samples` of the rows ``ia`` of a pair batch (:func:`_symmetry`): those below
+    ``m0`` from the image, the others from the high-passed patches."""
+    j = int(np.searchsorted(ia, m0))  # ia is sorted
+    lo, hi = ia[:j], ia[j:] - m0
+    if hi.size == 0:
+        return _samples(img, c[lo], R, windows)
+    if lo.size == 0:
+        return source.samples(c[m0 + hi], hi, R)
+    v1, ok1 = _samples(img, c[lo], R, windows)
+    v2, ok2 = source.samples(c[m0 + hi], hi, R)
+    v = np.concatenate([v1, v2])
+    if ok1 is None and ok2 is None:
+        return v, None
+    n = 2 * R + 1
+    ok1 = np.ones((lo.size, n, n), bool) if ok1 is None else ok1
+    ok2 = np.ones((hi.size, n, n), bool) if ok2 is None else ok2
+    return v, np.concatenate([ok1, ok2])
 
 
 def _saddle(img, c0, mask, R, scale, max_iter=12, tol=2e-4):
@@ -787,31 +849,38 @@ def _class_edges(cap: int) -> np.ndarray:
     return edges
 
 
-def _run(method, img, c0, frames, win, cap, margin_px, sel, highpass=False):
-    """One refinement of the corners ``sel`` (indices) from ``c0`` (their starts); the
-    symmetry ones of the high-passed image with ``highpass``."""
+def _run(method, img, c0, frames, win, cap, margin_px, sel, pair=False):
+    """One refinement of the corners ``sel`` (indices) from ``c0`` (their starts): ``(pixels,
+    converged)``; with ``pair`` (symmetry only) also those of the high-passed image (see
+    :func:`_symmetry`), ``(pixels, converged, pixels_hp, converged_hp)``."""
     if method == "subpix":
         hw = _subpix_half_windows(frames, win, cap, sel)
         return _subpix(img, c0, hw)
     symmetric = method in ("symmetry", "symmetry-plain")
     radius = _classes(_radius_px(frames, win, cap, sel), cap)
     classes = sorted(set(radius.tolist()))
+    m = len(sel)
     if len(classes) == 1:  # the usual case: one batch, no index copies
         R = int(classes[0])
         mask = _window_mask(frames, win, R, margin_px, sel)
-        if symmetric:
-            return _symmetry(img, c0, mask, R, highpass=highpass)
-        return _saddle(img, c0, mask, R, frames.scale[sel])
+        if not symmetric:
+            return _saddle(img, c0, mask, R, frames.scale[sel])
+        c, conv = _symmetry(img, c0, mask, R, pair=pair)
+        return (c[:m], conv[:m], c[m:], conv[m:]) if pair else (c, conv)
     out = c0.astype(np.float64).copy()
-    conv = np.zeros(len(sel), bool)
+    conv = np.zeros(m, bool)
+    hp, hp_conv = out.copy(), conv.copy()
     for R in classes:  # a few size classes, each one vectorised batch
         k = np.flatnonzero(radius == R)
         mask = _window_mask(frames, win, int(R), margin_px, sel[k])
-        if symmetric:
-            out[k], conv[k] = _symmetry(img, c0[k], mask, int(R), highpass=highpass)
-        else:
+        if not symmetric:
             out[k], conv[k] = _saddle(img, c0[k], mask, int(R), frames.scale[sel[k]])
-    return out, conv
+            continue
+        c, ok = _symmetry(img, c0[k], mask, int(R), pair=pair)
+        out[k], conv[k] = c[: k.size], ok[: k.size]
+        if pair:
+            hp[k], hp_conv[k] = c[k.size :], ok[k.size :]
+    return (out, conv, hp, hp_conv) if pair else (out, conv)
 
 
 def refine(
@@ -871,7 +940,8 @@ def refine(
     frames = _grid_frames(pixels, grid, win.pitch) if whole else local_frames(pixels, obj, nb)
     sel = np.flatnonzero(fin)
     start = pixels if every else pixels[sel]
-    ref, conv = _run(method, img, start, frames, win, max_window, margin_px, sel)
+    pair = method == "symmetry"
+    ref, conv, *hp = _run(method, img, start, frames, win, max_window, margin_px, sel, pair)
     if every:
         out = ref.copy()
     else:
@@ -881,8 +951,8 @@ def refine(
     first = _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, img.shape,
                    grid if whole else None, win.radius)
     if not first:
-        if method == "symmetry":
-            out = _unbias(img, out, obj, win, max_window, margin_px, grid if whole else None)
+        if pair:
+            out = _unbias(out, ref, conv, *hp, sel, first, square_px, obj, win.pitch)
         return out, notes
     if nb is None:
         nb = neighbours(obj, win.radius)
@@ -913,37 +983,66 @@ def refine(
         notes.append((int(i), f"corner {i} dropped: its refinement {first[int(i)]}, and too few "
                               "of its neighbours were refined to restart it from their prediction"))
     notes.sort()
-    if method == "symmetry":
-        out = _unbias(img, out, obj, win, max_window, margin_px,
-                      grid if grid is not None and finite_rows(out).all() else None)
+    if pair:
+        out = _unbias(out, ref, conv, *hp, sel, first, square_px, obj, win.pitch)
     return out, notes
 
 
 _POOL = 3.0  # squares: the neighbourhood over which _unbias averages its correction
 
 
-def _unbias(img, pixels, obj, win: Window, cap: int, margin_px: float, grid=None):
-    """The symmetry corners less their pooled difference from the symmetry corners of the
-    high-passed image (module docstring); ``grid`` as in :func:`refine` (every corner
-    finite)."""
-    fin = finite_rows(pixels)
-    sel = np.flatnonzero(fin)
-    if sel.size == 0:
-        return pixels
-    whole = grid is not None and grid[0] >= 3 and grid[1] >= 3
-    frames = (_grid_frames(pixels, grid, win.pitch) if whole
-              else local_frames(pixels, obj, neighbours(obj, win.radius)))
-    start = pixels[sel]
-    hp, conv = _run("symmetry", img, start, frames, win, cap, margin_px, sel, highpass=True)
-    d = start - hp
-    square_px = frames.scale[sel] * win.pitch
+def _unbias(out, ref, conv, hp, hp_conv, sel, rejected, square_px, obj, pitch):
+    """The refined corners ``out`` less the flare offset of the first pass (module
+    docstring): its symmetry corners ``ref`` of the corners ``sel`` less those of the
+    high-passed image ``hp``, where both converged, the corner was not ``rejected`` and the
+    offset is below 2 px and 0.15 squares, pooled over the board by :func:`_robust_pool`
+    (corners restarted after a rejection get their neighbours')."""
+    n = out.shape[0]
+    every = sel.size == n
+    d = ref - hp if every else np.zeros((n, 2))
+    if not every:
+        d[sel] = ref - hp
     with np.errstate(invalid="ignore"):
-        good = conv & (norms(d) <= np.minimum(2.0, 0.15 * square_px))
-    if not good.any():
-        return pixels
-    out = pixels.copy()
-    out[sel] = start - _pooled(d, good, obj[sel], win.pitch)
-    return out
+        ok = conv & hp_conv & (norms(d[sel]) <= np.minimum(2.0, 0.15 * square_px[sel]))
+    good = ok if every else np.zeros(n, bool)
+    if not every:
+        good[sel] = ok
+    if rejected:
+        good[list(rejected)] = False
+    fin = finite_rows(out)
+    if not good[fin].any():
+        return out
+    if fin.all():
+        return out - _robust_pool(d, good, obj, pitch)
+    res = out.copy()
+    res[fin] -= _robust_pool(d[fin], good[fin], obj[fin], pitch)
+    return res
+
+
+def _robust_pool(d, good, obj, pitch):
+    """:func:`_pooled` without the offsets far from their neighbourhood's median (a high-passed
+    corner that settled on another feature): more than 0.1 px and five times the median such
+    distance."""
+    miss = norms(d - _local_medians(d, good, obj, _POOL * pitch))
+    with np.errstate(invalid="ignore"):
+        astray = good & (miss > max(0.1, 5.0 * median(miss[good])))
+    return _pooled(d, good & ~astray, obj, pitch)
+
+
+def _local_medians(d, good, obj, radius):
+    """``(m, 2)``: per point, the median of each component of ``d`` over the ``good`` points
+    within ``radius`` on the board, itself included (NaN where there are none)."""
+    m = d.shape[0]
+    idx = np.concatenate([np.arange(m)[:, None], neighbours(obj, radius)], axis=1)
+    safe = np.maximum(idx, 0)
+    valid = (idx >= 0) & good[safe]
+    vals = np.where(valid[..., None], d[safe], np.nan)  # (m, k, 2)
+    srt = np.sort(vals, axis=1)  # NaN last
+    cnt = valid.sum(axis=1)
+    lo = np.maximum(cnt - 1, 0) // 2
+    hi = cnt // 2
+    rows = np.arange(m)
+    return 0.5 * (srt[rows, lo] + srt[rows, np.minimum(hi, idx.shape[1] - 1)])
 
 
 def _pooled(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
