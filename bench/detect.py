@@ -422,6 +422,92 @@ def bench_psf(n_views: int = 12):
                   f"k1 {r.camera.dist[0]:+.4f}  k2 {r.camera.dist[1]:+.4f}  RMS {r.rms:.3f}")
 
 
+_FINDER = """
+import pickle, sys, warnings
+import camcal
+warnings.simplefilter("ignore")
+groups = pickle.load(open(sys.argv[1], "rb"))
+out = {}
+for name, spec, items in groups:
+    dets = camcal.detect(items, spec, workers=1)
+    out[name] = [(bool(d.ok), 0 if d.ids is None else len(d.ids), str(d.reason)) for d in dets]
+print(camcal.__file__, file=sys.stderr)
+pickle.dump(out, open(sys.argv[2], "wb"))
+"""
+
+
+def _baseline_groups(n_views: int, seeds=(5, 21), scales=(1, 2)):
+    """``(name, spec, images)`` per hard set, seed and scale (640x480, 1280x960: the ladder
+    differs above 640 px; arrays rendered here, so both versions see the same pixels) and the
+    real images (paths), with a label per image."""
+    groups, labels = [], {}
+    for scale in scales:
+        for kind in KINDS:
+            for seed in seeds:
+                hs = hard_set(kind, n_views, seed=seed, scale=scale)
+                w, h = hs.camera.image_size
+                name = f"{kind} {w}x{h} seed {seed}"
+                groups.append((name, hs.target.spec, [r.image for r in hs.renderings]))
+                labels[name] = [f"view {k}" for k in range(n_views)]
+    paths = _real_images()
+    if paths:
+        groups.append(("OpenCV samples 9x6", "chessboard:9x6:0.03", [str(p) for p in paths]))
+        labels["OpenCV samples 9x6"] = [p.name for p in paths]
+    return groups, labels
+
+
+def against_baseline(baseline: str, n_views: int) -> None:
+    """Every image whose board this checkout finds and the ``baseline`` checkout misses, or the
+    reverse (issue 26 item 6: detection must never lose a board it used to find)."""
+    import pickle
+    import subprocess
+    import sys
+    import tempfile
+
+    here = str(Path(__file__).resolve().parents[1])
+    roots = {"baseline": str(Path(baseline).resolve()), "current": here}
+    for root in roots.values():
+        if not (Path(root) / "camcal" / "__init__.py").is_file():
+            raise SystemExit(f"--baseline: no camcal package in {root}")
+    groups, labels = _baseline_groups(n_views)
+    found = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        jobs = Path(tmp) / "groups.pkl"
+        jobs.write_bytes(pickle.dumps(groups))
+        for name, root in roots.items():
+            out = Path(tmp) / f"{name}.pkl"
+            env = {**os.environ, "PYTHONPATH": root}
+            run = subprocess.run([sys.executable, "-c", _FINDER, str(jobs), str(out)], env=env,
+                                 capture_output=True, text=True, cwd=root)
+            if run.returncode != 0:
+                raise SystemExit(f"--baseline: the {name} checkout failed:\n{run.stderr}")
+            used = run.stderr.strip().splitlines()[-1]
+            if not Path(used).resolve().is_relative_to(Path(root)):
+                raise SystemExit(f"--baseline: the {name} run imported {used}, not {root}")
+            found[name] = pickle.loads(out.read_bytes())
+    print(f"detection, baseline {roots['baseline']} against this checkout ({here}): boards "
+          "found per set, then every image found by one and missed by the other")
+    print(f"{'set':<34} {'images':>6} {'baseline':>8} {'current':>8} {'lost':>5} {'gained':>6}")
+    lost, gained = [], []
+    for name, _, items in groups:
+        b, c = found["baseline"][name], found["current"][name]
+        for label, x, y in zip(labels[name], b, c, strict=True):
+            if x[0] and not y[0]:
+                lost.append((name, label, x, y))
+            elif y[0] and not x[0]:
+                gained.append((name, label, x, y))
+        nl = sum(1 for e in lost if e[0] == name)
+        ng = sum(1 for e in gained if e[0] == name)
+        print(f"{name:<34} {len(items):>6} {sum(x[0] for x in b):>8} "
+              f"{sum(y[0] for y in c):>8} {nl:>5} {ng:>6}")
+    for title, rows in (("found by the baseline, missed by this checkout", lost),
+                        ("found by this checkout, missed by the baseline", gained)):
+        print(f"\n{title}: {len(rows)}")
+        for name, label, x, y in rows:
+            miss = y if not y[0] else x
+            print(f"  {name}, {label}: {max(x[1], y[1])} corners; the other: {miss[2]}")
+
+
 def _pool_job(args):
     image, spec = args
     return detect_one(image, spec)
@@ -464,6 +550,9 @@ def main():
                     help="runs per timed call, the fastest kept per image (shared machines)")
     ap.add_argument("--refine", action="store_true", help="compare the refinements only")
     ap.add_argument("--pools", action="store_true", help="compare the parallel executors only")
+    ap.add_argument("--baseline", metavar="DIR",
+                    help="another checkout (e.g. git archive of an older commit): list every "
+                         "image whose board one version finds and the other misses")
     ap.add_argument("--psf", action="store_true",
                     help="the refinements under an off-axis flare and on the real images only")
     a = ap.parse_args()
@@ -473,6 +562,9 @@ def main():
     print(f"camcal {camcal.__version__}, OpenCV {cv2.__version__}, "
           f"{os.cpu_count()} cores (shared machine: timings are indicative; "
           f"{f'fastest of {REPEAT} runs per image' if REPEAT > 1 else 'one run per image'})")
+    if a.baseline:
+        against_baseline(a.baseline, 10 if a.quick else a.views)
+        return
     if a.refine or a.pools or a.psf:
         if a.refine:
             bench_refine()

@@ -184,7 +184,7 @@ def _perpendicular(d, rng) -> np.ndarray:
 
 
 def hard_set(kind: str, n_views: int = 10, seed: int = 0, blur_px: float = 0.8,
-             bit_depth: int | None = 8) -> HardSet:
+             bit_depth: int | None = 8, scale: int = 1) -> HardSet:
     """Render ``n_views`` hard views of one kind (see the module docstring).
 
     Parameters
@@ -197,6 +197,10 @@ def hard_set(kind: str, n_views: int = 10, seed: int = 0, blur_px: float = 0.8,
         Gaussian blur of the optics, pixels.
     bit_depth : int or None
         Passed to :func:`~camcal.synth.render`.
+    scale : int
+        The same views rendered ``scale`` times larger (1280x960 for 2): the camera's focal
+        lengths and image scaled (pixel centres as ``u' = scale (u + 0.5) - 0.5``), the blur
+        too, the poses those of the 640x480 set; the detectors' ladder differs above 640 px.
 
     Returns
     -------
@@ -211,6 +215,8 @@ def hard_set(kind: str, n_views: int = 10, seed: int = 0, blur_px: float = 0.8,
         raise InputError(f"unknown hard set {kind!r}; choose one of {', '.join(KINDS)}")
     if int(n_views) != n_views or n_views < 1:
         raise InputError(f"n_views must be a positive integer, got {n_views!r}")
+    if isinstance(scale, bool) or int(scale) != scale or scale < 1:
+        raise InputError(f"scale must be a positive integer, got {scale!r}")
     rng = np.random.default_rng(seed)
     w, h = 640, 480
     levels, noise = (25.0, 230.0, 110.0), 2.0
@@ -234,9 +240,21 @@ def hard_set(kind: str, n_views: int = 10, seed: int = 0, blur_px: float = 0.8,
         cam = Camera("fisheye", K=K, dist=[0.0, 0.0, 0.0, 0.0], image_size=(w, h))
         t = parse("chessboard:9x6:0.025")
         poses = _fisheye_poses(cam, t, n_views, rng)
+    if scale != 1:
+        cam = _scaled(cam, int(scale))
     rs: list[Rendering] = [
-        render(cam, t, p, blur_px=blur_px, noise=noise, seed=seed * 1000 + k, levels=levels,
-               bit_depth=bit_depth)
+        render(cam, t, p, blur_px=blur_px * scale, noise=noise, seed=seed * 1000 + k,
+               levels=levels, bit_depth=bit_depth)
         for k, p in enumerate(poses)
     ]
     return HardSet(kind, cam, t, poses, rs)
+
+
+def _scaled(cam: Camera, s: int) -> Camera:
+    """The camera with an image ``s`` times larger: pixel ``u`` becomes ``s (u + 0.5) - 0.5``
+    (the hard sets' models keep their distortion in normalised coordinates)."""
+    K = cam.K.copy()
+    K[:2, :2] *= s
+    K[:2, 2] = s * (K[:2, 2] + 0.5) - 0.5
+    w, h = cam.image_size
+    return Camera(cam.model, K=K, dist=cam.dist, image_size=(w * s, h * s))
