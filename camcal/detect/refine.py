@@ -555,7 +555,7 @@ class _HighPass:
     filtering a large image). Outside the image the patches repeat its border pixels, and the
     samples that use them are marked invalid as :func:`_samples` does."""
 
-    def __init__(self, img: np.ndarray, centres: np.ndarray, R: int, reach: int = 3):
+    def __init__(self, img: np.ndarray, centres: np.ndarray, R: int, reach: int = 2):
         h, w = img.shape
         k = _HP_RADIUS
         self.base = np.floor(centres).astype(np.int64)
@@ -576,26 +576,30 @@ class _HighPass:
         blur = cv2.sepFilter2D(P, cv2.CV_32F, g, g, borderType=cv2.BORDER_REPLICATE)
         F = Q - 2 * k
         hp = np.subtract(P, blur, out=blur).reshape(m, Q, Q)[:, k : k + F, k : k + F]
-        self.patches = np.ascontiguousarray(hp)
+        p = np.ascontiguousarray(hp)
+        # every (2R + 2)^2 block of every patch, as a view: a sample is one gather of blocks
+        S = 2 * R + 2
+        s0, s1, s2 = p.strides
+        self.blocks = np.lib.stride_tricks.as_strided(
+            p, (m, F - S + 1, F - S + 1, S, S), (s0, s1, s2, s1, s2), writeable=False)
         self.origin = lo + k  # the image pixel of each patch's [0, 0]
-        self.reach, self.shape = reach, (h, w)
+        self.lo = self.base - reach  # the lowest whole pixel a corner may reach
+        self.hi = self.base + reach
+        self.R, self.shape = R, (h, w)
 
     def samples(self, c: np.ndarray, ia: np.ndarray, R: int):
-        """As :func:`_samples` for the corners ``ia`` at ``c``; a corner that moved beyond
-        the patch's reach gets no valid sample."""
+        """As :func:`_samples` for the corners ``ia`` at ``c`` (``R`` as built); a corner
+        that moved beyond the patch's reach gets no valid sample."""
         h, w = self.shape
         S = 2 * R + 2
         base = np.floor(c).astype(np.int64)
         f = (c - base).astype(np.float32)
-        moved = np.abs(base - self.base[ia]).max(axis=1) > self.reach
-        F = self.patches.shape[1]
-        corner = np.clip(base - R - self.origin[ia], 0, F - S)
-        # every S x S block of every patch, as a view: one gather of the blocks wanted
-        p = self.patches
-        s0, s1, s2 = p.strides
-        blocks = np.lib.stride_tricks.as_strided(
-            p, (p.shape[0], F - S + 1, F - S + 1, S, S), (s0, s1, s2, s1, s2), writeable=False)
-        value = _interpolate(blocks[ia, corner[:, 1], corner[:, 0]], f)
+        lo, hi = self.lo[ia], self.hi[ia]
+        moved = ((base < lo) | (base > hi)).any(axis=1)
+        if moved.any():
+            base = np.minimum(np.maximum(base, lo), hi)
+        corner = base - lo  # within [0, 2 reach] of each patch's blocks
+        value = _interpolate(self.blocks[ia, corner[:, 1], corner[:, 0]], f)
         top = base - R
         if not moved.any() and top.min() >= 0 and top[:, 0].max() <= w - S and (
                 top[:, 1].max() <= h - S):
@@ -606,6 +610,11 @@ class _HighPass:
         return value, valid
 
 
+# The high-passed refinement starts at the image's corners, a few hundredths of a pixel away:
+# two damped steps reach its fixed point (the first overshoots, the second comes back), and a
+# corner whose second step is below a tenth of a pixel counts as settled.
+_HP_STEPS = 2
+_HP_SETTLE = 0.1
 _HP_SIGMA = 0.7  # px: the high-pass of _unbias (see the module docstring)
 _HP_RADIUS = 3  # taps on each side of the Gaussian (4.3 sigma)
 
@@ -622,7 +631,7 @@ def _hp_taps() -> np.ndarray:
 # --- the three refinements -----------------------------------------------------------------------
 
 
-def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, pair=False):
+def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
     """Gauss-Newton on ``sum_d (I(c + d) - I(c - d))^2`` over the masked offsets.
 
     The Jacobian is taken from the symmetric part ``M(d) = (I(c + d) + I(c - d)) / 2`` of the
@@ -634,18 +643,13 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, pair=False):
     three steps from a start within the window; ``tol`` (pixels) ends it once a step is that
     small, the next being smaller by orders of magnitude.
 
-    With ``pair``, the same corners are refined in the image high-passed on patches around
-    their starts too (:class:`_HighPass`, for the flare correction), in the same batch: the
-    ``2m`` results are the ``m`` corners of the image, then the ``m`` of the high-passed one.
+    With ``highpass``, of the image high-passed on patches around the starts
+    (:class:`_HighPass`, for the flare correction), with damped steps (:func:`_damped`).
     """
-    m0 = c0.shape[0]
-    if pair:
-        source = _HighPass(img, c0, R)
-        c = np.concatenate([c0, c0]).astype(np.float64)
-        full = mask is _full_mask(m0, R)
-        mask = _full_mask(2 * m0, R) if full else np.concatenate([mask, mask])
-    else:
-        c = c0.astype(np.float64)  # a copy
+    source = _HighPass(img, c0, R) if highpass else None
+    if highpass:
+        max_iter = min(max_iter, _HP_STEPS)
+    c = c0.astype(np.float64)  # a copy
     m = c.shape[0]
     conv = np.zeros(m, bool)
     # r is odd and grad M even in d: the upper half of the grid (the middle row at half weight)
@@ -654,8 +658,8 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, pair=False):
     K = (R + 1) * n
     base_w = _full_weights(m, R) if mask is _full_mask(m, R) else _half_weights(mask, R)
     step = np.full(m, np.inf)
-    windows = _windows(img, n + 1)
-    if pair:
+    windows = None if highpass else _windows(img, n + 1)
+    if highpass:
         prev = np.zeros((m, 2))
         damp = np.ones(m)
     ia = np.arange(m)  # the corners still iterating, in order
@@ -664,10 +668,10 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, pair=False):
         if k == 0:
             break
         every = k == m
-        if not pair:
+        if source is None:
             v, valid = _samples(img, c if every else c[ia], R, windows)
         else:
-            v, valid = _pair_samples(img, source, c, ia, m0, R, windows)
+            v, valid = source.samples(c if every else c[ia], ia, R)
         vf = v[:, ::-1, ::-1]
         # Twice the symmetric part, on the rows the upper half's differences reach; its
         # central differences are 2 grad M. The differences run along the flat rows of M
@@ -696,8 +700,8 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, pair=False):
         num = A[:, (1, 0), (1, 0)] * b - axy[:, None] * b[:, ::-1]
         # (dividing by 1 where the system is singular, whose step is zero)
         d = np.where(good[:, None], -2.0 * num / np.where(good, det, 1.0)[:, None], 0.0)
-        if pair:
-            d = _damped(d, ia, m0, prev, damp)
+        if highpass:
+            d = _damped(d, ia, prev, damp)
         st = np.hypot(d[:, 0], d[:, 1])
         d *= np.minimum(1.0, 1.0 / np.maximum(st, 1e-300))[:, None]  # at most 1 px per step
         small = st < tol
@@ -713,56 +717,30 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, pair=False):
     # Bilinear interpolation makes the cost piecewise smooth: a corner still taking steps of
     # a hundredth of a pixel after max_iter has settled as well as the image allows.
     if ia.size:
-        conv[ia] |= step[ia] < 0.01
+        conv[ia] |= step[ia] < (_HP_SETTLE if highpass else 0.01)
     return c, conv
 
 
-def _damped(d, ia, m0, prev, damp):
-    """The Gauss-Newton steps ``d`` of the rows ``ia``, those of the high-passed rows (``ia >=
-    m0``) damped where they oscillate; ``prev`` and ``damp`` (per row) are updated in place.
+def _damped(d, ia, prev, damp):
+    """The Gauss-Newton steps ``d`` of the rows ``ia``, damped where they oscillate; ``prev``
+    and ``damp`` (per row) are updated in place.
 
     The central differences that give the Jacobian underestimate the slopes of the
     high-passed image, whose edges are narrower than a pixel's spacing can resolve, so its
     steps overshoot (by about 1.7 on the renders of the module docstring): a step against the
     previous one with ratio ``rho = -|d| / |d_prev|`` is cut, for it and the next, to ``1 / (1 -
     rho)`` of itself, which reaches the fixed point of a linear oscillation at once."""
-    hp = ia >= m0
-    if not hp.any():
-        return d
-    rows = ia[hp]
-    step = d[hp] * damp[rows, None]
-    p = prev[rows]
-    back = np.einsum("ij,ij->i", step, p) < 0
+    step = d * damp[ia, None]
+    p = prev[ia]
+    back = step[:, 0] * p[:, 0] + step[:, 1] * p[:, 1] < 0
     if back.any():
         a = np.linalg.norm(p[back], axis=1)
         b = np.linalg.norm(step[back], axis=1)
         factor = np.clip(a / np.maximum(a + b, 1e-300), 0.25, 1.0)
         step[back] *= factor[:, None]
-        damp[rows[back]] *= factor
-    prev[rows] = step
-    out = d.copy()
-    out[hp] = step
-    return out
-
-
-def _pair_samples(img, source, c, ia, m0, R, windows):
-    """:func:`_samples` of the rows ``ia`` of a pair batch (:func:`_symmetry`): those below
-    ``m0`` from the image, the others from the high-passed patches."""
-    j = int(np.searchsorted(ia, m0))  # ia is sorted
-    lo, hi = ia[:j], ia[j:] - m0
-    if hi.size == 0:
-        return _samples(img, c[lo], R, windows)
-    if lo.size == 0:
-        return source.samples(c[m0 + hi], hi, R)
-    v1, ok1 = _samples(img, c[lo], R, windows)
-    v2, ok2 = source.samples(c[m0 + hi], hi, R)
-    v = np.concatenate([v1, v2])
-    if ok1 is None and ok2 is None:
-        return v, None
-    n = 2 * R + 1
-    ok1 = np.ones((lo.size, n, n), bool) if ok1 is None else ok1
-    ok2 = np.ones((hi.size, n, n), bool) if ok2 is None else ok2
-    return v, np.concatenate([ok1, ok2])
+        damp[ia[back]] *= factor
+    prev[ia] = step
+    return step
 
 
 def _saddle(img, c0, mask, R, scale, max_iter=12, tol=2e-4):
@@ -851,36 +829,38 @@ def _class_edges(cap: int) -> np.ndarray:
 
 def _run(method, img, c0, frames, win, cap, margin_px, sel, pair=False):
     """One refinement of the corners ``sel`` (indices) from ``c0`` (their starts): ``(pixels,
-    converged)``; with ``pair`` (symmetry only) also those of the high-passed image (see
-    :func:`_symmetry`), ``(pixels, converged, pixels_hp, converged_hp)``."""
+    converged)``; with ``pair`` (symmetry only) also those of the high-passed image, started at
+    the image's, ``(pixels, converged, pixels_hp, converged_hp)``."""
     if method == "subpix":
         hw = _subpix_half_windows(frames, win, cap, sel)
         return _subpix(img, c0, hw)
-    symmetric = method in ("symmetry", "symmetry-plain")
+    fit = _saddle if method == "saddle" else _symmetry
+    out, conv = _batches(fit, img, c0, frames, win, cap, margin_px, sel)
+    if not pair:
+        return out, conv
+    # from the image's corners: the high-passed ones are a few hundredths of a pixel away
+    hp, hp_conv = _batches(_symmetry, img, out, frames, win, cap, margin_px, sel,
+                           highpass=True)
+    return out, conv, hp, hp_conv
+
+
+def _batches(fit, img, c0, frames, win, cap, margin_px, sel, **kw):
+    """``fit`` (:func:`_symmetry` or :func:`_saddle`) of the corners ``sel`` in a few
+    vectorised batches, one per window size class."""
     radius = _classes(_radius_px(frames, win, cap, sel), cap)
     classes = sorted(set(radius.tolist()))
-    m = len(sel)
+    extra = (lambda k: (frames.scale[sel[k]],)) if fit is _saddle else (lambda k: ())
     if len(classes) == 1:  # the usual case: one batch, no index copies
         R = int(classes[0])
         mask = _window_mask(frames, win, R, margin_px, sel)
-        if not symmetric:
-            return _saddle(img, c0, mask, R, frames.scale[sel])
-        c, conv = _symmetry(img, c0, mask, R, pair=pair)
-        return (c[:m], conv[:m], c[m:], conv[m:]) if pair else (c, conv)
+        return fit(img, c0, mask, R, *extra(slice(None)), **kw)
     out = c0.astype(np.float64).copy()
-    conv = np.zeros(m, bool)
-    hp, hp_conv = out.copy(), conv.copy()
-    for R in classes:  # a few size classes, each one vectorised batch
+    conv = np.zeros(len(sel), bool)
+    for R in classes:
         k = np.flatnonzero(radius == R)
         mask = _window_mask(frames, win, int(R), margin_px, sel[k])
-        if not symmetric:
-            out[k], conv[k] = _saddle(img, c0[k], mask, int(R), frames.scale[sel[k]])
-            continue
-        c, ok = _symmetry(img, c0[k], mask, int(R), pair=pair)
-        out[k], conv[k] = c[: k.size], ok[: k.size]
-        if pair:
-            hp[k], hp_conv[k] = c[k.size :], ok[k.size :]
-    return (out, conv, hp, hp_conv) if pair else (out, conv)
+        out[k], conv[k] = fit(img, c0[k], mask, int(R), *extra(k), **kw)
+    return out, conv
 
 
 def refine(
