@@ -223,3 +223,19 @@ def test_a_board_larger_than_the_spec_is_reported(tmp_path):
     camcal.save_corners(dets, tmp_path / "c.json")
     back = camcal.load_corners(tmp_path / "c.json")
     assert [d.continues for d in back] == [d.continues for d in dets]
+
+
+def test_a_board_an_earlier_version_found_is_found():
+    """Issue 26: detection must never lose a board it used to find. A steep view at
+    1280x960 (view 4 of the steep set, seed 5, rendered at scale 2) that the version of
+    0c5d60c found by the SB detector on the image itself, which the ladder later dropped for
+    SB on a 1024 px copy, where it is missed: the last rung searches there again."""
+    from camcal.synth.hard import _scaled, _scene
+
+    cam, t, poses, levels, noise = _scene("steep", 5, 5)
+    r = render(_scaled(cam, 2), t, poses[4], blur_px=1.6, noise=noise, seed=5004, levels=levels)
+    coarse, rung = coarse_chessboard(r.image, t)
+    assert rung == "sb-finer", rung
+    d = detect_one(r.image, t)
+    assert d.ok and d.n == t.n_points, d.reason
+    assert np.linalg.norm(d.pixels - r.pixels[d.ids], axis=1).max() < 0.5

@@ -9,6 +9,12 @@ Chessboards: a ladder of searches, each tried only when the ones before failed, 
 bounded by the size of the copy it runs on (no wall-clock limits: a result must not depend on
 the machine's load):
 
+0. OpenCV's classic quad search (plain flags) on a copy of at most ``coarse_side`` (320)
+   pixels, where it is smaller than the copy of rung 1: the search's cost grows with the
+   quads the background offers as much as with the board, so on OpenCV's 26 sample images
+   (640x480, a room behind the board) it took 2.1 ms of CPU on average with this rung first
+   against 4.0 ms on the image itself (0.7-4.4 ms where it found the board, 24 of 26; 9.6 ms
+   on the image itself where the room is busiest), and a miss costs that small search only;
 1. OpenCV's classic quad search (``findChessboardCorners``, plain flags) on a copy of at most
    ``detect_side`` (640) pixels; it is super-linear in the number of quads and can take
    seconds on board-like clutter at full resolution;
@@ -28,7 +34,15 @@ the machine's load):
    boards whose corners come within a few pixels of the frame (a board cut by the image
    border), which the margin undoes (on rendered boards 2-5 px from the border it found 20
    of 20, OpenCV's two detectors 3); SB there only when a classic search saw a quarter of
-   the board, so that an image without one pays a few milliseconds for this rung.
+   the board, so that an image without one pays a few milliseconds for this rung;
+5. on an image larger than the small copy, SB on the copies earlier versions searched before
+   rung 3 replaced them: the small copy, and the finer one (the medium size's integer
+   reduction where that is finer than the small copy's, else one step finer than it: the
+   image itself at 1280 px), where that is not rung 3's copy. A detection must never lose a
+   board an earlier version found (``python bench/detect.py --baseline DIR`` lists them):
+   on the steep views at 1280x960 SB on the medium copy missed three boards SB found on the
+   image itself, and found one it missed. An image without a board pays for these two SB
+   searches (0.05-0.3 s at 1280x960).
 
 A grid a rung returns is accepted only if its cells alternate black and white (a detector
 asked for fewer corners than the board has can string a grid through every other line) and
@@ -96,6 +110,9 @@ class FinderOptions:
 
     Attributes
     ----------
+    coarse_side : int
+        Long side of the copy the first classic search runs on (rung 0 of the chessboard
+        ladder), pixels; 0 skips that rung.
     detect_side : int
         Long side of the reduced copy the fast detector runs on, pixels (OpenCV's classic
         chessboard search grows steeply with image size on board-like clutter: 0.2 s at 640
@@ -115,7 +132,8 @@ class FinderOptions:
     """
 
     def __init__(self, detect_side=640, fallback_side=1024, max_window=10, min_points=4,
-                 refine="auto", retries=True):
+                 refine="auto", retries=True, coarse_side=320):
+        self.coarse_side = int(coarse_side)
         self.detect_side = int(detect_side)
         self.fallback_side = int(fallback_side)
         self.max_window = int(max_window)
@@ -382,8 +400,16 @@ def _ladder(gray: np.ndarray, t: Chessboard, opt: FinderOptions):
     the caller stops at the first it accepts (a detector can return a grid that is not the
     board: SB asked for a smaller size than the board's sometimes strings every other row)."""
     size = (t.cols, t.rows)
-    small, sx, sy = reduce(gray, opt.detect_side)
     k1 = _factor(gray.shape, opt.detect_side)
+    seen = 0
+    if opt.coarse_side > 0 and _factor(gray.shape, opt.coarse_side) > k1:
+        # 0. The classic search on the coarse copy (module docstring).
+        coarse, cx, cy = reduce(gray, opt.coarse_side)
+        found, corners = _classic(coarse, size)
+        seen = _count(corners)
+        if found:
+            yield _to_full(_pts(corners), cx, cy), "classic-coarse"
+    small, sx, sy = reduce(gray, opt.detect_side)
     # 1-2. The plain classic quad search: cost bounded by the copy's size. No adaptive
     # threshold and no normalisation: they find no more boards on the small copy but can make
     # a hard view cost half a second (the search retries every threshold and dilation). Nor
@@ -391,7 +417,7 @@ def _ladder(gray: np.ndarray, t: Chessboard, opt: FinderOptions):
     # A failed classic search still returns the corners it could order: how many tells
     # whether a board is there at all (used to gate the slowest rung).
     found, corners = _classic(small, size)
-    seen = _count(corners)
+    seen = max(seen, _count(corners))
     if found:
         yield _to_full(_pts(corners), sx, sy), "classic"
     if k1 > 1:
@@ -432,6 +458,31 @@ def _ladder(gray: np.ndarray, t: Chessboard, opt: FinderOptions):
         if found:
             yield _to_full(_from_barrel_copy(_pts(corners), w, h, _BARREL, scale), sx, sy), (
                 "sb-undistorted")
+    if k1 > 1:
+        # 5. The SB searches of earlier versions that rung 3 replaced (module docstring).
+        found, corners = _sb(small, size, cv2.CALIB_CB_NORMALIZE_IMAGE)
+        if found:
+            yield _to_full(_pts(corners), sx, sy), "sb"
+        k = _finer_factor(gray.shape, opt)
+        if k != _medium_factor(gray.shape, opt.fallback_side):
+            finer, fx, fy = reduce(gray, 0, factor=k)
+            found, corners = _sb(finer, size, cv2.CALIB_CB_NORMALIZE_IMAGE)
+            if found:
+                yield _to_full(_pts(corners), fx, fy), "sb-finer"
+
+
+def _finer_factor(shape, opt: FinderOptions) -> int:
+    """The reduction of the finer SB copy of rung 5: the medium size's integer factor where
+    that is finer than the small copy's, else one step finer than the small copy."""
+    k1 = _factor(shape, opt.detect_side)
+    k2 = _factor(shape, opt.fallback_side)
+    return k2 if k2 < k1 else k1 - 1
+
+
+def _medium_factor(shape, max_side: int):
+    """The integer factor :func:`_medium` reduces by, or None where it resamples."""
+    k = _factor(shape, max_side)
+    return k if k > 1 and max(shape) // k >= 0.75 * max_side else None
 
 
 def _count(corners) -> int:

@@ -217,6 +217,20 @@ def hard_set(kind: str, n_views: int = 10, seed: int = 0, blur_px: float = 0.8,
         raise InputError(f"n_views must be a positive integer, got {n_views!r}")
     if isinstance(scale, bool) or int(scale) != scale or scale < 1:
         raise InputError(f"scale must be a positive integer, got {scale!r}")
+    cam, t, poses, levels, noise = _scene(kind, n_views, seed)
+    if scale != 1:
+        cam = _scaled(cam, int(scale))
+    rs: list[Rendering] = [
+        render(cam, t, p, blur_px=blur_px * scale, noise=noise, seed=seed * 1000 + k,
+               levels=levels, bit_depth=bit_depth)
+        for k, p in enumerate(poses)
+    ]
+    return HardSet(kind, cam, t, poses, rs)
+
+
+def _scene(kind: str, n_views: int, seed: int):
+    """The 640x480 camera, target, poses, grey levels and noise of a hard set (not
+    rendered)."""
     rng = np.random.default_rng(seed)
     w, h = 640, 480
     levels, noise = (25.0, 230.0, 110.0), 2.0
@@ -240,14 +254,7 @@ def hard_set(kind: str, n_views: int = 10, seed: int = 0, blur_px: float = 0.8,
         cam = Camera("fisheye", K=K, dist=[0.0, 0.0, 0.0, 0.0], image_size=(w, h))
         t = parse("chessboard:9x6:0.025")
         poses = _fisheye_poses(cam, t, n_views, rng)
-    if scale != 1:
-        cam = _scaled(cam, int(scale))
-    rs: list[Rendering] = [
-        render(cam, t, p, blur_px=blur_px * scale, noise=noise, seed=seed * 1000 + k,
-               levels=levels, bit_depth=bit_depth)
-        for k, p in enumerate(poses)
-    ]
-    return HardSet(kind, cam, t, poses, rs)
+    return cam, t, poses, levels, noise
 
 
 def _scaled(cam: Camera, s: int) -> Camera:
