@@ -18,6 +18,12 @@ Sections (all by default; ``--quick`` runs fewer views and skips 4000x3000 no-bo
   rejection) from OpenCV's corners refined by ``cornerSubPix`` with a 5x5 half-window; every
   detector's corners are compared with its projection of each board point (RMS, max, corners
   more than 1 px off, over the 702 corners per camera);
+* speed on the 13 left sample images (``--speed`` alone): camcal with one and two workers
+  against OpenCV's classic finder + cornerSubPix, wall clock and CPU time;
+* ``--psf``: the refinements under an off-axis flare (issue 26) by rendered truth, and their
+  radial trend against cornerSubPix on the sample images;
+* ``--baseline DIR``: every image whose board another checkout's camcal finds and this one
+  misses, or the reverse (the hard sets at 640x480 and 1280x960, the sample images);
 * ``--refine``: the three sub-pixel refinements of ``camcal.detect.refine`` through the whole
   pipeline, per board type (chessboard, ChArUco, AprilGrid) and hard set;
 * ``--pools``: the parallel executors considered for ``camcal.detect`` (threads, and process
@@ -39,7 +45,8 @@ fastest wall clock): on a shared machine the other users' load only ever adds ti
 minimum is the steadiest estimate of what the code costs (the default, one run, is what the
 figures of issue 12 were taken with).
 
-Run:  python bench/detect.py [--views 20] [--quick] [--repeat N] [--refine] [--pools]
+Run:  python bench/detect.py [--views 20] [--quick] [--repeat N] [--refine] [--pools] [--psf]
+      [--speed [--rounds 7]] [--baseline DIR]
 """
 
 from __future__ import annotations
@@ -293,6 +300,51 @@ def bench_real():
                                 for c, p in zip(cs, pred, strict=True)])
             print(f"{camera:<6} {name:<22} {np.sqrt(np.mean(e**2)):>6.3f} {e.max():>6.2f} "
                   f"{int(np.sum(e > 1.0)):>7}")
+
+
+def bench_real_speed(rounds: int = 7):
+    """Issue 26 item 9: camcal.detect on the 13 left sample images (640x480 JPEGs, decoded
+    once) against OpenCV's classic finder (ADAPTIVE_THRESH | NORMALIZE_IMAGE) + cornerSubPix
+    11x11 per image, and camcal with two workers against one. Rounds alternate the methods;
+    per method the fastest round is kept (the other users of a shared machine only add time),
+    as wall clock and as the process's CPU time (which their load moves less)."""
+    paths = [p for p in _real_images() if p.name.startswith("left")]
+    if len(paths) != 13:
+        print("\nspeed on real images: ../shared/datasets/opencv_stereo_left_right not found, "
+              "skipped")
+        return
+    gray = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in paths]
+    t = parse("chessboard:9x6:0.03")
+    runs = {
+        "cv classic + cornerSubPix": lambda: [cv_classic(g) for g in gray],
+        "camcal x1": lambda: camcal.detect(gray, t, workers=1),
+        "camcal x2": lambda: camcal.detect(gray, t, workers=2),
+        "camcal x1 symmetry-plain": lambda: camcal.detect(
+            gray, t, workers=1, options=FinderOptions(refine="symmetry-plain")),
+        "camcal x2 symmetry-plain": lambda: camcal.detect(
+            gray, t, workers=2, options=FinderOptions(refine="symmetry-plain")),
+    }
+    for fn in runs.values():  # warm-up
+        fn()
+    wall = {k: np.inf for k in runs}
+    cpu = {k: np.inf for k in runs}
+    for _ in range(max(1, rounds)):
+        for k, fn in runs.items():
+            c0, t0 = time.process_time(), time.perf_counter()
+            fn()
+            wall[k] = min(wall[k], time.perf_counter() - t0)
+            cpu[k] = min(cpu[k], time.process_time() - c0)
+    n = len(gray)
+    print(f"\nspeed on the 13 left sample images (640x480, decoded), fastest of {rounds} "
+          "alternating rounds: ms per image")
+    print(f"{'method':<28} {'wall':>7} {'CPU':>7} {'vs cv (wall)':>13} {'vs cv (CPU)':>12}")
+    ref = "cv classic + cornerSubPix"
+    for k in runs:
+        print(f"{k:<28} {1e3 * wall[k] / n:>7.2f} {1e3 * cpu[k] / n:>7.2f} "
+              f"{wall[ref] / wall[k]:>12.2f}x {cpu[ref] / cpu[k]:>11.2f}x")
+    for m in ("", " symmetry-plain"):
+        print(f"two workers / one{m or ' (default)'}: "
+              f"{wall[f'camcal x1{m}'] / wall[f'camcal x2{m}']:.2f}x (wall clock)")
 
 
 def _same_order(c, ref):
@@ -553,6 +605,10 @@ def main():
     ap.add_argument("--baseline", metavar="DIR",
                     help="another checkout (e.g. git archive of an older commit): list every "
                          "image whose board one version finds and the other misses")
+    ap.add_argument("--speed", action="store_true",
+                    help="the speed on the 13 left sample images only (against OpenCV, and two "
+                         "workers against one)")
+    ap.add_argument("--rounds", type=int, default=7, help="rounds of --speed")
     ap.add_argument("--psf", action="store_true",
                     help="the refinements under an off-axis flare and on the real images only")
     a = ap.parse_args()
@@ -564,6 +620,9 @@ def main():
           f"{f'fastest of {REPEAT} runs per image' if REPEAT > 1 else 'one run per image'})")
     if a.baseline:
         against_baseline(a.baseline, 10 if a.quick else a.views)
+        return
+    if a.speed:
+        bench_real_speed(a.rounds)
         return
     if a.refine or a.pools or a.psf:
         if a.refine:
@@ -585,6 +644,7 @@ def main():
         bench_no_board(4000, 3000)
     bench_hard(10 if a.quick else 20)
     bench_real()
+    bench_real_speed(3 if a.quick else a.rounds)
 
 
 if __name__ == "__main__":
