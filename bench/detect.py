@@ -367,10 +367,12 @@ def bench_refine(n_views: int = 6):
         hs = hard_set(kind, n_views, seed=4)
         sets.append((f"chessboard {kind}", hs.target, hs.renderings))
     print(f"\nrefinement by rendered truth ({n_views} views per set): corner RMS / max, px")
-    print(f"{'set':<24} " + " ".join(f"{m:>18}" for m in ("symmetry", "saddle", "subpix")))
+    from camcal.detect.refine import METHODS
+
+    print(f"{'set':<24} " + " ".join(f"{m:>18}" for m in METHODS))
     for name, t, rs in sets:
         cells = []
-        for m in ("symmetry", "saddle", "subpix"):
+        for m in METHODS:
             ds = camcal.detect([r.image for r in rs], t, options=FinderOptions(refine=m))
             e = [np.linalg.norm(d.pixels - r.pixels[d.ids], axis=1)
                  for d, r in zip(ds, rs, strict=True) if d.ok]

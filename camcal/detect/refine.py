@@ -62,9 +62,12 @@ on the left sample images the calibrated k2 (k3 fixed) is 0.108 from the default
 and from the plain ones, 0.100 from cornerSubPix 5x5's: 1.3 of its sigma (0.006), and not
 the radial trend's doing (the default removes the trend and leaves k2 where it was).
 
-On rendered truth (``python bench/detect.py --refine``) the symmetry refinement is the more
-accurate on chessboards, ChArUco and AprilGrid boards than cornerSubPix, and on steep,
-low-contrast, border-cut and fisheye views, where the saddle fit can fail.
+On rendered truth without a flare (``python bench/detect.py --refine``, corner RMS) the
+default is more accurate than cornerSubPix everywhere: 0.018 px against 0.035 on chessboards
+at 1280x960, 0.021 against 0.20 on ChArUco, 0.019 against 0.041 on AprilGrid; the saddle fit
+is a little more precise on those clean views (0.013, 0.020, 0.016) but fails on steep,
+border-cut and low-contrast ones (0.030, 0.032, 0.079 against the default's 0.017, 0.018,
+0.060; fisheye 0.037 against 0.031), and is pulled by a flare more than the plain symmetry.
 
 :func:`refine` runs one of them, then checks every corner: one that did not move at all from
 its start (a flat or saturated window), moved by more than ``max_move`` of the local square,
