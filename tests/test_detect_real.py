@@ -149,3 +149,19 @@ def test_no_outward_drift_from_cornersubpix(detections, camera):
     assert far.sum() >= 40
     assert abs(radial[~far].mean()) < 0.03, radial[~far].mean()
     assert abs(radial[far].mean()) < 0.06, radial[far].mean()
+
+
+def test_the_first_search_runs_on_a_coarse_copy():
+    """Issue 26 item 9 (speed, measured by ``python bench/detect.py --speed``, never timed
+    here): OpenCV's classic search costs 2-10 ms on these 640x480 views of a room and half of
+    that or less on a 320x240 copy, so the ladder's first rung searches that copy; it finds
+    the board in most of the 26 images (24 with OpenCV 5.1), the others go on to the image
+    itself."""
+    import cv2
+
+    from camcal.detect.finders import coarse_chessboard
+
+    t = parse("chessboard:9x6:0.03")
+    rungs = [coarse_chessboard(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), t)[1] for p in IMAGES]
+    assert all(rungs), rungs
+    assert rungs.count("classic-coarse") >= 20, rungs
