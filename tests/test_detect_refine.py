@@ -187,9 +187,30 @@ def test_the_flare_correction_ignores_a_corner_that_settled_elsewhere():
     xy = t.object_points[:, :2] / t.square
     field = np.stack([0.05 + 0.02 * xy[:, 0], -0.03 + 0.01 * xy[:, 1]], -1)
     good = np.ones(t.n_points, bool)
-    np.testing.assert_allclose(rf._robust_pool(field, good, t.object_points, t.square), field,
-                               atol=1e-12)
+    fit, lever, used = rf._robust_pool(field, good, t.object_points, t.square)
+    np.testing.assert_allclose(fit, field, atol=1e-12)
+    assert used.all() and np.all((lever > 0) & (lever < 1))
     bad = field.copy()
     bad[45] += [-0.2, 2.0]
-    got = rf._robust_pool(bad, good, t.object_points, t.square)
-    assert np.abs(got - field).max() < 1e-9
+    fit, lever, used = rf._robust_pool(bad, good, t.object_points, t.square)
+    assert np.abs(fit - field).max() < 1e-9
+    assert np.flatnonzero(~used).tolist() == [45]
+    # the leverages of the fits without point 45 are those of the explicit fits
+    np.testing.assert_allclose(lever[used], rf._pooled_fits_self(used, t.object_points,
+                                                                  t.square)[used])
+
+
+def test_the_flare_correction_shrinks_what_is_noise():
+    """Offsets that are pure noise (no flare) are shrunk to almost nothing; offsets far above
+    their noise are kept."""
+    t = parse("chessboard:9x6:0.025")
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0.0, 0.03, (t.n_points, 2))
+    good = np.ones(t.n_points, bool)
+    fit, lever, used = rf._robust_pool(noise, good, t.object_points, t.square)
+    assert np.abs(rf._shrunk(fit, lever, used, noise)).max() < 0.3 * np.abs(fit).max()
+    xy = t.object_points[:, :2] / t.square
+    flare = np.stack([0.1 + 0.02 * xy[:, 0], 0.05 + 0.02 * xy[:, 1]], -1) + noise
+    fit, lever, used = rf._robust_pool(flare, good, t.object_points, t.square)
+    kept = rf._shrunk(fit, lever, used, flare)
+    np.testing.assert_allclose(kept, fit, rtol=0.05)

@@ -401,15 +401,17 @@ def _ladder(gray: np.ndarray, t: Chessboard, opt: FinderOptions):
     board: SB asked for a smaller size than the board's sometimes strings every other row)."""
     size = (t.cols, t.rows)
     k1 = _factor(gray.shape, opt.detect_side)
+    small, sx, sy = reduce(gray, opt.detect_side)
     seen = 0
-    if opt.coarse_side > 0 and _factor(gray.shape, opt.coarse_side) > k1:
-        # 0. The classic search on the coarse copy (module docstring).
-        coarse, cx, cy = reduce(gray, opt.coarse_side)
+    if opt.coarse_side > 0 and _factor(small.shape, opt.coarse_side) > 1:
+        # 0. The classic search on the coarse copy (module docstring), reduced from the small
+        # one: block means of block means are the block means of the image, and the pixel
+        # mappings compose.
+        coarse, cx, cy = reduce(small, opt.coarse_side)
         found, corners = _classic(coarse, size)
         seen = _count(corners)
         if found:
-            yield _to_full(_pts(corners), cx, cy), "classic-coarse"
-    small, sx, sy = reduce(gray, opt.detect_side)
+            yield _to_full(_to_full(_pts(corners), cx, cy), sx, sy), "classic-coarse"
     # 1-2. The plain classic quad search: cost bounded by the copy's size. No adaptive
     # threshold and no normalisation: they find no more boards on the small copy but can make
     # a hard view cost half a second (the search retries every threshold and dilation). Nor

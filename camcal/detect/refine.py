@@ -1001,20 +1001,43 @@ def _unbias(out, ref, conv, hp, hp_conv, sel, rejected, square_px, obj, pitch):
     if not good[fin].any():
         return out
     if fin.all():
-        return out - _robust_pool(d, good, obj, pitch)
+        return out - _shrunk(*_robust_pool(d, good, obj, pitch), d)
     res = out.copy()
-    res[fin] -= _robust_pool(d[fin], good[fin], obj[fin], pitch)
+    res[fin] -= _shrunk(*_robust_pool(d[fin], good[fin], obj[fin], pitch), d[fin])
     return res
+
+
+def _shrunk(fit, lever, used, d):
+    """The pooled offsets ``fit`` shrunk by the share of their spread that is not their own
+    noise (positive-part James-Stein, one factor per board): each offset's noise is
+    ``sigma^2 lever`` per axis, ``sigma^2`` estimated from the residuals ``d - fit`` of the
+    ``used`` points (whose expected square is ``2 sigma^2 (1 - lever)``).
+
+    Pooled over neighbouring corners the noise of the high-passed corners is smooth over the
+    board, which a calibration cannot tell from a view's geometry: on clean renders of the
+    CLI demo it doubled the error of the focal lengths and principal point when applied in
+    full. Where there is a flare its offsets stand far above that noise and the factor is
+    about 1; where there is none it is about 0."""
+    if not used.any():
+        return fit
+    r = d[used] - fit[used]
+    sigma2 = float(np.sum(r * r)) / max(2.0 * float(np.sum(1.0 - lever[used])), 1e-12)
+    total = float(np.sum(fit[used] ** 2))
+    noise = 2.0 * sigma2 * float(np.sum(lever[used]))
+    factor = max(0.0, 1.0 - noise / total) if total > 0 else 0.0
+    return fit * factor
 
 
 def _robust_pool(d, good, obj, pitch):
     """:func:`_pooled` without the offsets far from their neighbourhood's median (a high-passed
     corner that settled on another feature): more than 0.1 px and five times the median such
-    distance."""
+    distance. Returns the pooled offsets, their leverages and the points used."""
     miss = norms(d - _local_medians(d, good, obj, _POOL * pitch))
     with np.errstate(invalid="ignore"):
         astray = good & (miss > max(0.1, 5.0 * median(miss[good])))
-    return _pooled(d, good & ~astray, obj, pitch)
+    used = good & ~astray
+    fit, lever = _pooled(d, used, obj, pitch)
+    return fit, lever, used
 
 
 def _local_medians(d, good, obj, radius):
@@ -1033,13 +1056,15 @@ def _local_medians(d, good, obj, radius):
     return 0.5 * (srt[rows, lo] + srt[rows, np.minimum(hi, idx.shape[1] - 1)])
 
 
-def _pooled(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
+def _pooled(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float):
     """``(m, 2)``: per point, the affine least-squares fit of ``d`` over the ``good`` points
     within :data:`_POOL` squares of it on the board, at the point (the mean where those are
-    too few or collinear, zero where there are none)."""
+    too few or collinear, zero where there are none); and ``(m,)``, the weight of the point's
+    own ``d`` in it (its leverage)."""
     if good.all():
-        return _pool_weights(obj, pitch) @ d
-    return _pooled_fits(d, good, obj, pitch)
+        W = _pool_weights(obj, pitch)
+        return W @ d, np.diagonal(W)
+    return _pooled_fits(d, good, obj, pitch), _pooled_fits_self(good, obj, pitch)
 
 
 def _pooled_fits(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
@@ -1059,6 +1084,27 @@ def _pooled_fits(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float)
         ok = np.all(np.isfinite(at), axis=1)
         rows = np.flatnonzero(fit)[ok]
         out[rows] = at[ok]
+    return out
+
+
+def _pooled_fits_self(good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
+    """``(m,)``: in :func:`_pooled_fits`, the weight of each point's own offset in its fit."""
+    m = good.shape[0]
+    nb = neighbours(obj, _POOL * pitch)
+    idx = np.concatenate([np.arange(m)[:, None], nb], axis=1)
+    safe = np.maximum(idx, 0)
+    valid = (idx >= 0) & good[safe]
+    src = (obj[safe, :2] - obj[:, None, :2]) / pitch
+    dst = np.zeros(idx.shape + (2,))
+    dst[:, 0, 0] = valid[:, 0]  # 1 at the point itself (column 0), where it is used
+    cnt = valid.sum(axis=1)
+    out = dst[:, :, 0].sum(axis=1) / np.maximum(cnt, 1)
+    fit = cnt >= 3
+    if np.any(fit):
+        H = _fit_affine(src[fit], dst[fit], valid[fit])
+        at = H[:, 0, 2]
+        ok = np.isfinite(at)
+        out[np.flatnonzero(fit)[ok]] = at[ok]
     return out
 
 
