@@ -51,16 +51,18 @@ renders +0.02 to +0.03 px off the truth), gives per corner the plain symmetry's 
 but noisily (2-3 times its spread on clean renders): so the default takes the plain corner
 less that offset averaged over the board (an affine least-squares fit over the corners
 within three squares, at the corner, without offsets far from their neighbourhood's median),
-which keeps most of the plain symmetry's precision and follows a flare that grows across the
-image. The high-passed refinement starts at the plain corner and takes two damped
-Gauss-Newton steps. On the flare renders the default is +0.016 to +0.030 px off the truth at
-every radius; on the sample images +0.002 px from cornerSubPix 5x5 within 100 px and
-+0.04 px at 250-300 px; on clean renders 0.027 px RMS at 640x480 (plain 0.022) and 0.019 px at
-1280x960 (plain 0.014); it costs about 1 ms per 9x6 board. ``python bench/detect.py --psf``
-prints the comparison. A per-view smooth offset is what a calibration absorbs into the poses:
-on the left sample images the calibrated k2 (k3 fixed) is 0.108 from the default's corners
-and from the plain ones, 0.100 from cornerSubPix 5x5's: 1.3 of its sigma (0.006), and not
-the radial trend's doing (the default removes the trend and leaves k2 where it was).
+which follows a flare that grows across the image, shrunk by the share of the averaged
+offsets' spread that their own noise explains (:func:`_shrunk`: about nothing is left of
+them on a clean image, all of a flare's). The high-passed refinement starts at the plain
+corner and takes two damped Gauss-Newton steps. On the flare renders the default is +0.017
+to +0.033 px off the truth at every radius; on the sample images +0.005 px from cornerSubPix
+5x5 within 100 px and +0.046 px at 250-300 px (left), +0.008 and +0.008 (right); on clean
+renders 0.023 px RMS at 640x480 (plain 0.022) and 0.015 px at 1280x960 (plain 0.014); it
+costs about 1 ms per 9x6 board. ``python bench/detect.py --psf`` prints the comparison. A
+calibration absorbs a per-view smooth offset into the poses: on the left sample images the
+calibrated k2 (k3 fixed) is 0.108 from the default's corners and from the plain ones, 0.100
+from cornerSubPix 5x5's: 1.3 of its sigma (0.006), and not the radial trend's doing (the
+default removes the trend and leaves k2 where it was).
 
 On rendered truth without a flare (``python bench/detect.py --refine``, corner RMS) the
 default is more accurate than cornerSubPix everywhere: 0.018 px against 0.035 on chessboards
