@@ -64,12 +64,12 @@ calibrated k2 (k3 fixed) is 0.108 from the default's corners and from the plain 
 from cornerSubPix 5x5's: 1.3 of its sigma (0.006), and not the radial trend's doing (the
 default removes the trend and leaves k2 where it was).
 
-On rendered truth without a flare (``python bench/detect.py --refine``, corner RMS) the
-default is more accurate than cornerSubPix everywhere: 0.018 px against 0.035 on chessboards
-at 1280x960, 0.021 against 0.20 on ChArUco, 0.019 against 0.041 on AprilGrid; the saddle fit
-is a little more precise on those clean views (0.013, 0.020, 0.016) but fails on steep,
-border-cut and low-contrast ones (0.030, 0.032, 0.079 against the default's 0.017, 0.018,
-0.060; fisheye 0.037 against 0.031), and is pulled by a flare more than the plain symmetry.
+On rendered truth without a flare (``python bench/detect.py --refine``, corner RMS, px) the
+default and the plain symmetry are within a few thousandths of each other and ahead of
+cornerSubPix everywhere: chessboards at 1280x960 0.013 (saddle 0.013, cornerSubPix 0.035),
+ChArUco 0.017 (0.020, 0.20), AprilGrid 0.016 (0.016, 0.041), and where the saddle fit fails,
+steep 0.017 (0.030), border-cut 0.014 (0.032), low-contrast 0.049 (0.079) and fisheye views
+0.032 (0.037); the saddle fit is also pulled by a flare more than the plain symmetry.
 
 :func:`refine` runs one of them, then checks every corner: one that did not move at all from
 its start (a flat or saturated window), moved by more than ``max_move`` of the local square,
