@@ -121,3 +121,47 @@ def test_orientation_is_canonical_in_every_view(detections):
         black = _outer_square_grey(g, P, (0, 0), (1, 1))
         white = _outer_square_grey(g, P, (0, 8), (1, -1))
         assert black + 40 < white, (path.name, black, white)
+
+
+@pytest.mark.parametrize("camera", ["left", "right"])
+def test_no_outward_drift_from_cornersubpix(detections, camera):
+    """Issue 26: camcal's corners minus cornerSubPix's (5x5 half-window, started at camcal's
+    corners) along the radius from the principal point of a calibration. The point symmetry
+    of the image itself drifted outwards with the radius (+0.035 px below 100 px, +0.13-0.14
+    beyond 200 px) under the off-axis flare of this lens; the default, corrected by the
+    symmetry of the high-passed image, stays within 0.03 px below 200 px and 0.06 beyond."""
+    import cv2
+
+    sel = [k for k, p in enumerate(IMAGES) if p.name.startswith(camera)]
+    t = parse("chessboard:9x6:0.03")
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
+    ours = [detections[k].pixels for k in sel]
+    cv = [cv2.cornerSubPix(cv2.imread(str(IMAGES[k]), cv2.IMREAD_GRAYSCALE),
+                           p.astype(np.float32).reshape(-1, 1, 2), (5, 5), (-1, -1),
+                           crit).reshape(-1, 2).astype(np.float64)
+          for k, p in zip(sel, ours, strict=True)]
+    res = camcal.calibrate([t.object_points] * len(sel), cv, (640, 480), model="opencv5")
+    P = np.concatenate(cv)
+    out = P - res.camera.K[:2, 2]
+    r = np.linalg.norm(out, axis=1)
+    radial = np.sum((np.concatenate(ours) - P) * out, axis=1) / r
+    far = r >= 200
+    assert far.sum() >= 40
+    assert abs(radial[~far].mean()) < 0.03, radial[~far].mean()
+    assert abs(radial[far].mean()) < 0.06, radial[far].mean()
+
+
+def test_the_first_search_runs_on_a_coarse_copy():
+    """Issue 26 item 9 (speed, measured by ``python bench/detect.py --speed``, never timed
+    here): OpenCV's classic search costs 2-10 ms on these 640x480 views of a room and half of
+    that or less on a 320x240 copy, so the ladder's first rung searches that copy; it finds
+    the board in most of the 26 images (24 with OpenCV 5.1), the others go on to the image
+    itself."""
+    import cv2
+
+    from camcal.detection.finders import coarse_chessboard
+
+    t = parse("chessboard:9x6:0.03")
+    rungs = [coarse_chessboard(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), t)[1] for p in IMAGES]
+    assert all(rungs), rungs
+    assert rungs.count("classic-coarse") >= 20, rungs
