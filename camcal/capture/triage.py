@@ -54,7 +54,7 @@ from camcal.capture.blur import (
 from camcal.detection.detection import Detection
 from camcal.detection.finders import FinderOptions, _to_full, reduce
 from camcal.detection.images import as_detection_image
-from camcal.detection.pipeline import detect_one
+from camcal.detection.single import detect_one
 from camcal.errors import InputError
 from camcal.frames._stream import ordered_map
 from camcal.frames.sources import Frame, FrameSource, open_source

@@ -13,7 +13,7 @@ import os
 from collections.abc import Callable
 
 from camcal.detection.detection import Detection
-from camcal.detection.pipeline import detect_one
+from camcal.detection.single import detect_one
 from camcal.errors import InputError
 from camcal.frames._stream import ordered_map
 from camcal.frames.sources import Frame, open_source
