@@ -342,3 +342,52 @@ def test_the_last_step_by_residuals_alone_ends_where_a_full_evaluation_ends(monk
     np.testing.assert_allclose(fast.residuals, full.residuals, atol=1e-11)
     np.testing.assert_allclose(marginal_covariance(prob, fast).covariance,
                                marginal_covariance(prob, full).covariance, rtol=1e-6)
+
+
+@pytest.mark.parametrize("loss", [None, Cauchy(0.8)])
+def test_a_problem_solved_in_parts_matches_the_whole(monkeypatch, loss):
+    """Above ``_PART_ROWS`` rows the solver linearises the problem view block by view block and
+    never holds the whole Jacobian: every row's residual and Jacobian are those of the whole
+    problem bit for bit; U and the shared gradient are summed part by part (and a part pads
+    its views to its own longest), so the solution agrees to rounding; the view-robust scores
+    come from the parts too."""
+    import camcal.optimize.reprojection as rp
+    from camcal.calibration.uncertainty import _frame_grams, _frame_scores
+
+    _, whole, R, t = _scene(n_views=9, noise=0.3, seed=3, uneven=True)
+    z0 = np.array([30.0, -25.0, 12.0, -9.0])
+    assert whole.view_parts() is None  # small: linearised whole
+    monkeypatch.setattr(rp, "_PART_ROWS", 100)
+    _, parted, _, _ = _scene(n_views=9, noise=0.3, seed=3, uneven=True)
+    parts = parted.view_parts()
+    assert len(parts) > 2 and all(p.n_obs <= 100 for _, _, p in parts)
+    assert [v.start for v, _, _ in parts] == sorted({v.start for v, _, _ in parts})
+    r, valid, J = whole.linearize_local(z0, R, t)
+    for views, rows, part in parts:
+        rk, vk, Jk = part.linearize_local(z0, R[views], t[views], reuse=True)
+        np.testing.assert_array_equal(rk, r[rows])
+        np.testing.assert_array_equal(Jk, J[rows])
+    a, b = solve(whole, z0, R, t, loss=loss), solve(parted, z0, R, t, loss=loss)
+    assert b.jacobian is None  # never held whole
+    assert a.iterations == b.iterations
+    np.testing.assert_allclose(b.z, a.z, rtol=1e-12)
+    np.testing.assert_allclose(b.t, a.t, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(b.weights, a.weights, rtol=1e-12)
+    np.testing.assert_allclose(b.normal_equations.U, a.normal_equations.U, rtol=1e-10)
+    np.testing.assert_allclose(b.normal_equations.V, a.normal_equations.V, rtol=1e-10)
+    np.testing.assert_allclose(marginal_covariance(parted, b).covariance,
+                               marginal_covariance(whole, a).covariance, rtol=1e-8)
+    S = marginal_covariance(whole, a).information
+    np.testing.assert_allclose(_frame_scores(parted, b, S)[0], _frame_scores(whole, a, S)[0],
+                               rtol=1e-5, atol=1e-9)
+    # the per-frame Gram matrices of the parts are those of the whole at the same point
+    r, valid, J = whole.linearize_local(b.z, b.R, b.t)
+    U, gz = _frame_grams(whole, whole.n_shared, r, J, b.used, b.weights)
+    for views, rows, part in parts:
+        rk, vk, Jk = part.linearize_local(b.z, b.R[views], b.t[views])
+        Uk, gk = _frame_grams(part, whole.n_shared, rk, Jk, b.used[rows], b.weights[rows])
+        # (a part pads its views to its own longest: sums of other lengths, to rounding)
+        np.testing.assert_allclose(Uk, U[views], rtol=1e-13, atol=1e-300)
+        np.testing.assert_allclose(gk, gz[views], rtol=1e-13, atol=1e-18)
+    r_whole, _ = whole.residuals(b.z, b.R, b.t)
+    np.testing.assert_array_equal(parted.residuals(b.z, b.R, b.t)[0], r_whole)

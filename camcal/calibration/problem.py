@@ -165,19 +165,26 @@ class RigProblem:
         # normal equations want them.
         order = np.lexsort((obs.cam, obs.frame))
         self.order = order
-        gcam = obs.cam[order]
-        gframe = obs.frame[order]
+        # in that order already (one camera's observations come by frame): no copies
+        ordered = bool(np.array_equal(order, np.arange(order.size)))
+        self.ordered = ordered
+        gcam = obs.cam if ordered else obs.cam[order]
+        gframe = obs.frame if ordered else obs.frame[order]
+        X_sorted = X_all if ordered else X_all[order]
+        uv_sorted = obs.uv if ordered else obs.uv[order]
         self.subs: list[ReprojectionProblem] = []
         self.pos: list[np.ndarray] = []  # global (sorted) rows of each camera's rows
         self.sub_frames: list[np.ndarray] = []  # kept-frame index of each of its views
         for c, cb in enumerate(self.cameras):
             rows = np.nonzero(gcam == c)[0]
-            fr = gframe[rows]
+            every = rows.size == gcam.size
+            fr = gframe if every else gframe[rows]
             frames_c = unique_indices(fr)
             local = np.searchsorted(frames_c, fr)
-            X_c = X_all[order][rows]
+            X_c = X_sorted if every else X_sorted[rows]
             sub = ReprojectionProblem(cb.lens, cb.params, bases[c], X_c,
-                                      obs.uv[order][rows], local, int(frames_c.size),
+                                      uv_sorted if every else uv_sorted[rows], local,
+                                      int(frames_c.size),
                                       None if self.warp is None else
                                       (self.warp.shape(X_c), self.warp.values))
             if C > 1:
@@ -320,6 +327,12 @@ class RigProblem:
         """``0.5 |prior residuals|^2`` at ``z`` (the regularisation's part of the cost)."""
         p = self.prior(z)
         return 0.0 if p is None else 0.5 * float(p[0] @ p[0])
+
+    def view_parts(self):
+        """One camera's problem in parts (:meth:`camcal.optimize.ReprojectionProblem.
+        view_parts`; with one camera its ``z`` is the rig's); None for a rig of several
+        cameras, which is linearised whole."""
+        return self.subs[0].view_parts() if self.n_cameras == 1 else None
 
     def release(self, J: np.ndarray) -> np.ndarray:
         """``J``, with the problem's reusable storage given up if ``J`` lives in it (the

@@ -157,6 +157,8 @@ def final_residuals(sol: Solution) -> np.ndarray:
     """Residuals of the used observations at the solution, in ``sol.obs`` order ``(M, 2)``."""
     prob, res = sol.problem, sol.result
     r = res.residuals if res.residuals is not None else prob.residuals(res.z, res.R, res.t)[0]
+    if prob.ordered:
+        return r  # the problem's order is sol.obs's (one camera): the solver's own array
     out = np.empty_like(r)
     out[prob.order] = r
     return out

@@ -18,7 +18,6 @@ from camcal.calibration.outliers import (
     regional_test,
     robust_sigma,
 )
-from camcal.calibration.problem import RigProblem
 from camcal.calibration.refine import Solution, final_residuals
 from camcal.calibration.uncertainty import Uncertainty, covariances
 from camcal.calibration.views import Outlier
@@ -47,36 +46,51 @@ class Summary:
         self.fit = fitted
         self._block_cov: dict = {}  # (camera, kind) -> camera_block_cov
         self._undetermined: dict = {}  # camera -> undetermined
-        prob: RigProblem = sol.problem
-        res = sol.result
+        self.unc: Uncertainty = covariances(sol.problem, sol.result)
+        live_keys = self._used_figures(n_frames_in)
+        akey = self._all_figures(n_frames_in, counts, live_keys)
+        self.poses = [None] * n_frames_in
+        for f, pose in zip(sol.obs.frames, Pose._trusted_many(sol.R, sol.t), strict=True):
+            self.poses[f] = pose
         C = sol.n_cameras
-        self.unc: Uncertainty = covariances(prob, res)
+        self.outliers: list[list[Outlier]] = [[] for _ in range(C)]
+        self.rejected_regions = ["none"] * C
+        self.evidence = [0] * C
+        self.evidence_regions = ["none"] * C
+        if fitted.verdict is not None:
+            self._verdict_figures(n_frames_in, akey)
+
+    def _used_figures(self, n_frames_in: int) -> np.ndarray:
+        """RMS over the corners used, per camera and per (frame, camera); returns the
+        ``camera * n_frames_in + frame`` keys of the views used."""
+        sol, C = self.sol, self.sol.n_cameras
         r_used = final_residuals(sol)
         self.r_used = r_used
         sq = sq_norms(r_used)
         self.rms = float(np.sqrt(np.mean(sq)))
         obs = sol.obs
-        frames = np.asarray(obs.frames)[obs.frame]
         self.per_camera_rms = [float(np.sqrt(np.mean(sq[obs.cam == c])))
                                if np.any(obs.cam == c) else float("nan") for c in range(C)]
-        self.per_frame_rms = np.full((n_frames_in, C), np.nan)
-        key = obs.cam * n_frames_in + frames
+        key = obs.cam * n_frames_in + np.asarray(obs.frames)[obs.frame]
         n_k = np.bincount(key, minlength=C * n_frames_in)
         ss_k = np.bincount(key, weights=sq, minlength=C * n_frames_in)
         with np.errstate(invalid="ignore", divide="ignore"):
             self.per_frame_rms = np.sqrt(ss_k / n_k).reshape(C, n_frames_in).T
-        # every corner of every kept view, rejected ones included
-        all_obs = fitted.all_obs
+        return unique_indices(key)
+
+    def _all_figures(self, n_frames_in: int, counts, live_keys) -> np.ndarray:
+        """Every corner of every kept view, rejected ones included: the residuals per view and
+        their RMS; returns each corner's ``camera * n_frames_in + frame`` key."""
+        sol, C = self.sol, self.sol.n_cameras
+        all_obs = self.fit.all_obs
         r_all = _residuals_all(all_obs, sol, None)
-        af = np.asarray(all_obs.frames)[all_obs.frame]
-        live_keys = unique_indices(obs.cam * n_frames_in + frames)
         # NaN for a view that was dropped, None where the camera did not see the board: one
         # array holds every view's rows (views of it by np.split), filled in one assignment
         n_view = np.array([[0 if counts[c][f] is None else counts[c][f]
                             for f in range(n_frames_in)] for c in range(C)]).reshape(-1)
         start = np.concatenate([[0], np.cumsum(n_view)])
         flat = np.full((int(start[-1]), 2), np.nan)
-        akey = all_obs.cam * n_frames_in + af
+        akey = all_obs.cam * n_frames_in + np.asarray(all_obs.frames)[all_obs.frame]
         kept_all = isin_indices(akey, live_keys)
         at = start[select_rows(akey, kept_all)] + select_rows(all_obs.corner, kept_all)
         flat[at] = select_rows(r_all, kept_all)
@@ -91,31 +105,28 @@ class Summary:
         self.rms_all = float(np.sqrt(np.mean(sq_norms(ra)))) if ra.size else np.nan
         self.camera_rms_all = [self.rms_all if C == 1 else _rms(select_rows(ra, ca == c))
                                for c in range(C)]
-        self.poses = [None] * n_frames_in
-        for f, pose in zip(obs.frames, Pose._trusted_many(sol.R, sol.t), strict=True):
-            self.poses[f] = pose
-        self.outliers: list[list[Outlier]] = [[] for _ in range(C)]
-        self.rejected_regions = ["none"] * C
-        self.evidence = [0] * C
-        self.evidence_regions = ["none"] * C
-        v = fitted.verdict
-        if v is not None:
-            for (c, f), why in sorted(v.bad_views.items()):
-                self.outliers[c].append(Outlier(int(f), None, why))
-            dropped_rows = isin_indices(akey, [c * n_frames_in + f for c, f in v.bad_views])
-            self.dropped_rows = dropped_rows
-            for j in np.nonzero(v.bad & ~dropped_rows)[0]:
-                c = int(all_obs.cam[j])
-                self.outliers[c].append(Outlier(int(af[j]), int(all_obs.corner[j]),
-                                                str(v.reasons[j])))
-            for c, cb in enumerate(sol.cameras):
-                pp = cb.params[2:4]
-                m = all_obs.cam == c
-                rej = v.bad & ~dropped_rows & m
-                self.rejected_regions[c] = region_summary(all_obs.uv[rej], cb.image_size, pp)
-                ev = v.consistent & m
-                self.evidence[c] = int(np.count_nonzero(ev))
-                self.evidence_regions[c] = region_summary(all_obs.uv[ev], cb.image_size, pp)
+        return akey
+
+    def _verdict_figures(self, n_frames_in: int, akey: np.ndarray) -> None:
+        """The outlier stage's verdict: dropped views and rejected corners, where the rejected
+        corners and the model-error evidence lie."""
+        sol, v, all_obs = self.sol, self.fit.verdict, self.fit.all_obs
+        for (c, f), why in sorted(v.bad_views.items()):
+            self.outliers[c].append(Outlier(int(f), None, why))
+        dropped_rows = isin_indices(akey, [c * n_frames_in + f for c, f in v.bad_views])
+        self.dropped_rows = dropped_rows
+        for j in np.nonzero(v.bad & ~dropped_rows)[0]:
+            c = int(all_obs.cam[j])
+            self.outliers[c].append(Outlier(int(all_obs.frames[all_obs.frame[j]]),
+                                            int(all_obs.corner[j]), str(v.reasons[j])))
+        for c, cb in enumerate(sol.cameras):
+            pp = cb.params[2:4]
+            m = all_obs.cam == c
+            rej = v.bad & ~dropped_rows & m
+            self.rejected_regions[c] = region_summary(all_obs.uv[rej], cb.image_size, pp)
+            ev = v.consistent & m
+            self.evidence[c] = int(np.count_nonzero(ev))
+            self.evidence_regions[c] = region_summary(all_obs.uv[ev], cb.image_size, pp)
 
     def camera_block_cov(self, c: int, which: str = "classical"):
         """``(names, covariance)`` of camera ``c``'s free intrinsics (full-parameter

@@ -77,35 +77,23 @@ def _frame_scores(problem, result: LMResult, S_info: np.ndarray) -> np.ndarray:
     """
     S = problem.n_shared
     J = result.jacobian
-    r = result.residuals
-    used = result.used
-    if J is None or r is None:
-        r, valid, J = problem.linearize_local(result.z, result.R, result.t, reuse=True)
-        used = used & valid
-    if isinstance(J, KnotJacobian):
-        J = J.to_dense()  # once, for the per-frame Gram matrices
-    if np.all(used) and np.all(result.weights == 1.0):
-        rw, Jw = r, J  # least squares on every corner: nothing to mask or weight (no copies)
+    parts = problem.view_parts() if J is None else None
+    if parts is not None:
+        # solved in parts: each part linearised again and its frames' blocks formed from it
+        F = problem.n_views
+        U, gz = np.empty((F, S, S)), np.empty((F, S))
+        for views, rows, part in parts:
+            r, valid, Jk = part.linearize_local(result.z, result.R[views], result.t[views])
+            U[views], gz[views] = _frame_grams(part, S, r, Jk, result.used[rows] & valid,
+                                               result.weights[rows])
     else:
-        sw = np.sqrt(np.where(used, result.weights, 0.0))
-        rw = sw[:, None] * np.where(used[:, None], np.nan_to_num(r), 0.0)
-        Jw = sw[:, None, None] * np.nan_to_num(J)
+        r = result.residuals
+        used = result.used
+        if J is None or r is None:
+            r, valid, J = problem.linearize_local(result.z, result.R, result.t, reuse=True)
+            used = used & valid
+        U, gz = _frame_grams(problem, S, r, J, used, result.weights)
     ne = result.normal_equations
-    F = problem.n_views
-    # Per frame only U_f = J_z,f^T J_z,f and J_z,f^T r_f are new: W_f, V_f and J_p,f^T r_f are
-    # the solver's normal equations at this point (``ne``, built from the same weighted rows).
-    U = np.zeros((F, S, S))
-    gz = np.zeros((F, S))
-    JT = Jw.transpose(2, 1, 0)  # (K, 2, M): the solver's component-major storage
-    for c in range(2):
-        if problem.uniform and JT[:, c, :].strides[-1] == JT.itemsize:
-            # each Jacobian row's pixels are contiguous: the frames' (S, n_max) blocks are views
-            A = JT[:S, c, :].reshape(S, F, -1).transpose(1, 0, 2)  # (F, S, n_max)
-        else:
-            A = problem.pad(np.ascontiguousarray(Jw[:, c, :S])).transpose(0, 2, 1)
-        rc = problem.pad(np.ascontiguousarray(rw[:, c]))  # (F, n_max)
-        U += np.matmul(A, A.transpose(0, 2, 1))
-        gz += np.matmul(A, rc[..., None])[..., 0]
     # Eliminating the frame's pose, [Jt, J_p] = [J_z, J_p] [[I, 0], [-B_f, I]] with
     # B_f = V_f^-1 W_f^T: Jt^T Jt = U_f - W_f B_f (as V_f B_f = W_f^T) and
     # Jt^T r = J_z^T r - B_f^T J_p^T r, where J_p^T r = -g_pose.
@@ -121,6 +109,36 @@ def _frame_scores(problem, result: LMResult, S_info: np.ndarray) -> np.ndarray:
         return bt, False
     return y @ Sfull.T, True
 
+
+
+def _frame_grams(problem, S: int, r, J, used, weights):
+    """Per frame ``U_f = J_z,f^T J_z,f`` ``(F, S, S)`` and ``J_z,f^T r_f`` ``(F, S)`` of the
+    weighted used rows (the rest are zero).
+
+    Only these are new: ``W_f``, ``V_f`` and ``J_p,f^T r_f`` are the solver's normal equations
+    at this point, built from the same weighted rows."""
+    if isinstance(J, KnotJacobian):
+        J = J.to_dense()  # once, for the per-frame Gram matrices
+    if np.all(used) and np.all(weights == 1.0):
+        rw, Jw = r, J  # least squares on every corner: nothing to mask or weight (no copies)
+    else:
+        sw = np.sqrt(np.where(used, weights, 0.0))
+        rw = sw[:, None] * np.where(used[:, None], np.nan_to_num(r), 0.0)
+        Jw = sw[:, None, None] * np.nan_to_num(J)
+    F = problem.n_views
+    U = np.zeros((F, S, S))
+    gz = np.zeros((F, S))
+    JT = Jw.transpose(2, 1, 0)  # (K, 2, M): the solver's component-major storage
+    for c in range(2):
+        if problem.uniform and JT[:, c, :].strides[-1] == JT.itemsize:
+            # each Jacobian row's pixels are contiguous: the frames' (S, n_max) blocks are views
+            A = JT[:S, c, :].reshape(S, F, -1).transpose(1, 0, 2)  # (F, S, n_max)
+        else:
+            A = problem.pad(np.ascontiguousarray(Jw[:, c, :S])).transpose(0, 2, 1)
+        rc = problem.pad(np.ascontiguousarray(rw[:, c]))  # (F, n_max)
+        U += np.matmul(A, A.transpose(0, 2, 1))
+        gz += np.matmul(A, rc[..., None])[..., 0]
+    return U, gz
 
 
 def covariances(problem, result: LMResult) -> Uncertainty:

@@ -84,7 +84,8 @@ class LMResult:
         At the final point, in the problem's (view-sorted) order; zeros for unused rows.
     jacobian : (M, 2, S + 6) array or None
         Where ``normal_equations`` are (zeros for unused rows); the result's own (released by
-        the problem); None when the last evaluation overwrote it.
+        the problem); None when the last evaluation overwrote it or the problem was solved in
+        parts (:meth:`~camcal.optimize.problem.LeastSquaresProblem.view_parts`).
     lstsq_steps : int
         Iterations whose damped reduced system was singular and was solved by least squares
         (:func:`camcal.optimize.linalg.scaled_solve`).
@@ -155,22 +156,54 @@ def _storage(J):
 def _weighted_system(problem, z, r, J, used, all_used: bool, plain: bool, loss):
     """Zero the unused residuals, weight the rest by the IRLS weights of ``loss``, form the
     block normal equations and add the problem's prior terms; returns ``(r, J, w, ne)``."""
+    r, J, w = _weighted_rows(r, J, used, all_used, plain, loss)
+    ne = normal_equations_local(problem, r, J, None if plain else w)
+    _add_prior(problem, z, ne)
+    return r, J, w, ne
+
+
+def _weighted_rows(r, J, used, all_used: bool, plain: bool, loss):
+    """``(r, J, w)``: the unused rows zeroed, and the IRLS weights of ``loss`` (least
+    squares: unit weights, no reweighting pass over the Jacobian)."""
     if not all_used:
         r = np.where(used[:, None], r, 0.0)
         J = _masked(J, used)
     if plain:
-        # least squares: unit weights, no reweighting pass over the Jacobian
-        w = used.astype(np.float64)
-        ne = normal_equations_local(problem, r, J, None)
-    else:
-        w = np.where(used, loss.weight(sq_norms(r)), 0.0)
-        ne = normal_equations_local(problem, r, J, w)
+        return r, J, used.astype(np.float64)
+    return r, J, np.where(used, loss.weight(sq_norms(r)), 0.0)
+
+
+def _add_prior(problem, z, ne: NormalEquations) -> None:
     prior = problem.prior(z)
     if prior is not None:
         rp, Jp = prior
         ne.U += Jp.T @ Jp
         ne.g_shared -= Jp.T @ rp
-    return r, J, w, ne
+
+
+def _linearize_parts(problem, parts, z, R, t, used, plain: bool, loss):
+    """A problem linearised part by part (:meth:`LeastSquaresProblem.view_parts`): each part's
+    Jacobian goes into the normal equations at once and is dropped, so the whole is never held.
+
+    ``used`` None: at the start (an observation is used where valid and finite). Returns
+    ``(r, valid, (w, ne))``, ``r`` as linearised (NaN rows where invalid), ``w`` and ``ne``
+    as :func:`_weighted_system` gives them (without the prior terms): every row's weight and
+    every view's blocks the same, ``U`` and the shared gradient summed part by part.
+    """
+    M, S, V = problem.n_obs, problem.n_shared, problem.n_views
+    r, valid, w = np.empty((M, 2)), np.empty(M, bool), np.empty(M)
+    U, g_s = np.zeros((S, S)), np.zeros(S)
+    W, Vb, g_p = np.empty((V, S, 6)), np.empty((V, 6, 6)), np.empty((V, 6))
+    for views, rows, part in parts:
+        rk, vk, Jk = part.linearize_local(z, R[views], t[views])
+        r[rows], valid[rows] = rk, vk
+        uk = vk & finite_rows(rk) if used is None else used[rows]
+        rk, Jk, w[rows] = _weighted_rows(rk, Jk, uk, bool(uk.all()), plain, loss)
+        ne = normal_equations_local(part, rk, Jk, None if plain else w[rows])
+        U += ne.U
+        g_s += ne.g_shared
+        W[views], Vb[views], g_p[views] = ne.W, ne.V, ne.g_pose
+    return r, valid, (w, NormalEquations(U, W, Vb, g_s, g_p))
 
 
 def _prior_cost(problem, z) -> float:
@@ -258,11 +291,13 @@ class _Solve:
     def __init__(self, problem, loss: Loss, tol: _Tolerances, z, R, t, mu0: float):
         self.problem, self.loss, self.tol = problem, loss, tol
         self.z, self.R, self.t = z, R, t
-        self.r, valid, self.J = problem.linearize_local(z, R, t, reuse=True)
+        self.plain = type(loss) is Loss
+        # a large problem in parts: J is then the weights and normal equations at the point
+        self.parts = problem.view_parts()
+        self.r, valid, self.J = self._linearize(z, R, t, None)
         self.used = valid & finite_rows(self.r)
         self.n_eval = 1
         self.all_used = bool(np.all(self.used))
-        self.plain = type(loss) is Loss
         self.cost = self.initial_cost = (
             _robust_cost(self.r, self.used, loss, self.all_used) + _prior_cost(problem, z)
             if np.any(self.used) else np.inf)
@@ -274,10 +309,24 @@ class _Solve:
         self.w = None
         self.lstsq_steps = 0  # damped systems that were singular, solved by least squares
 
+    def _linearize(self, z, R, t, used):
+        """``(r, valid, J)`` at a point; for a problem in parts, ``(w, ne)`` in place of ``J``
+        (:func:`_linearize_parts`)."""
+        if self.parts is None:
+            return self.problem.linearize_local(z, R, t, reuse=True)
+        return _linearize_parts(self.problem, self.parts, z, R, t, used, self.plain, self.loss)
+
     def _system(self) -> None:
-        self.r, self.J, self.w, self.ne = _weighted_system(
-            self.problem, self.z, self.r, self.J, self.used, self.all_used, self.plain,
-            self.loss)
+        if self.parts is None:
+            self.r, self.J, self.w, self.ne = _weighted_system(
+                self.problem, self.z, self.r, self.J, self.used, self.all_used, self.plain,
+                self.loss)
+            return
+        # formed with the linearisation, part by part: only the residuals' masking is left
+        self.w, self.ne = self.J
+        if not self.all_used:
+            self.r = np.where(self.used[:, None], self.r, 0.0)
+        _add_prior(self.problem, self.z, self.ne)
 
     def _damping(self):
         """``(d_shared, d_pose)`` of the normal equations, or None when the gradient test
@@ -324,8 +373,9 @@ class _Solve:
             # raises the cost, so the damping grows and the step shrinks back inside
             return np.inf, None, None
         # (the previous Jacobian buffer is free: everything needed is in ne)
-        r_new, valid_new, J_new = self.problem.linearize_local(z, R, t, reuse=True)
-        self.stale = self.stale or np.may_share_memory(_storage(J_new), _storage(self.J))
+        r_new, valid_new, J_new = self._linearize(z, R, t, self.used)
+        self.stale = self.stale or (self.parts is None and np.may_share_memory(
+            _storage(J_new), _storage(self.J)))
         self.n_eval += 1
         # NaN anywhere in the used residuals makes the cost NaN: rejected below
         cost = _trial_cost(r_new, valid_new, self.used, self.all_used, self.loss)
@@ -395,7 +445,7 @@ class _Solve:
         # otherwise ne is already at the final point (a gradient stop, or a rejected trial)
         success = status in ("gradient", "cost", "step")
         r = np.where(self.used[:, None], self.r, 0.0) if not self.all_used else self.r
-        J = None if self.stale else self.problem.release(self.J)
+        J = None if self.stale or self.parts is not None else self.problem.release(self.J)
         return LMResult(self.z, self.R, self.t, self.cost, self.initial_cost, self.it,
                         self.n_eval, status, _MESSAGES[status], success, self.used, self.w,
                         self.ne, r, J, self.lstsq_steps)

@@ -68,5 +68,10 @@ class LeastSquaresProblem(Protocol):
         (a splined model's regularisation), added to the cost and the normal equations; None
         where there are none."""
 
+    def view_parts(self) -> list | None:
+        """``[(views slice, rows slice, part problem)]`` for a problem the solver linearises
+        part by part (never holding the whole Jacobian), each part a problem of those views
+        alone with the same ``z``; None: linearised whole."""
+
     def release(self, J: np.ndarray) -> np.ndarray:
         """``J``, no longer referenced by the problem (see the module docstring)."""

@@ -14,6 +14,11 @@ from camcal.models.base import Model
 
 __all__ = ["ReprojectionProblem"]
 
+# Rows above which a problem is linearised in parts (ReprojectionProblem.view_parts): the
+# solver then holds one part's Jacobian at a time, not the whole (S + 6) x 2 x M array (54 MB
+# at 3,200 views of 70 corners).
+_PART_ROWS = 8192
+
 
 class ReprojectionProblem:
     """Reprojection error of 3D target points observed by one camera in several views.
@@ -70,12 +75,18 @@ class ReprojectionProblem:
                 f"every view in [0, {n_views}) needs observations; counts per view: {counts}"
             )
         # Observations sorted by view so that per-view blocks are contiguous; the padded layout
-        # (V, n_max) lets every per-view reduction be one batched matrix product.
-        order = np.argsort(view, kind="stable")
-        self.order = order
-        self.X = X[order]
-        self.uv = uv[order]
-        self.view = view[order]
+        # (V, n_max) lets every per-view reduction be one batched matrix product. Rows already
+        # in that order (a rig's frames, a part of a problem) are used as they are, not copied.
+        if view.size < 2 or bool(np.all(view[1:] >= view[:-1])):
+            order = None
+            self.order = np.arange(view.size)
+            self.X, self.uv, self.view = X, uv, view
+        else:
+            order = np.argsort(view, kind="stable")
+            self.order = order
+            self.X = X[order]
+            self.uv = uv[order]
+            self.view = view[order]
         self.n_views = int(n_views)
         self.counts = counts
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
@@ -87,7 +98,8 @@ class ReprojectionProblem:
         self.warp = None
         if warp is not None:
             shape, w0 = warp
-            self.warp_shape_pad = self.pad(np.asarray(shape, dtype=np.float64)[order])
+            shape = np.asarray(shape, dtype=np.float64)
+            self.warp_shape_pad = self.pad(shape if order is None else shape[order])
             self.warp = np.asarray(w0, dtype=np.float64)
         self._buffers = None
         # When every basis column picks one parameter (the usual case: fixed parameters simply
@@ -98,6 +110,9 @@ class ReprojectionProblem:
         self._knots = None
         if lens.knot_sparse and self._select is not None:
             self._knots = self._knot_layout()
+        self._parts = None  # built on first use (view_parts)
+        # a part's Jacobian storage, shared with the other parts of its problem (see _split)
+        self._storage = None
 
     #: The generic per-view assembly of the normal equations is the whole sparsity here (a
     #: knot-sparse lens sets its own, :func:`camcal.optimize.sparse.knot_normal_equations`).
@@ -121,6 +136,46 @@ class ReprojectionProblem:
         from camcal.optimize.sparse import knot_normal_equations
 
         return knot_normal_equations(self, r, J, w)
+
+    def view_parts(self):
+        """The problem in parts, for a solver that never holds its whole Jacobian: ``[(views,
+        rows, part)]`` with ``views`` and ``rows`` slices of the problem's views and (sorted)
+        rows and ``part`` the problem of those views alone (the same ``z``); None when the
+        problem is small enough to be linearised whole (at most ``_PART_ROWS`` rows) or its
+        Jacobian is knot-sparse.
+
+        Parts hold whole views, at most ``_PART_ROWS`` rows each (a larger view is a part of
+        its own). Every row's residual and Jacobian are the same in a part as in the whole,
+        bit for bit; the sums over views (``U``, the shared gradient) are added part by part,
+        and sums within views run over a part's own padding: the same to rounding.
+        """
+        if self._knots is not None or self.n_obs <= _PART_ROWS:
+            return None
+        if self._parts is None:
+            self._parts = self._split(_PART_ROWS)
+        return self._parts
+
+    def _split(self, max_rows: int) -> list:
+        ends = np.cumsum(self.counts)
+        shape = None if self.warp is None else self.unpad(self.warp_shape_pad)
+        # one Jacobian storage for every part (a solver uses one part's at a time), allocated
+        # once: fresh megabyte arrays per part and call cost a page fault per 4 kB
+        rows_max = max(int(self.counts.max()), max_rows)
+        storage = (np.empty((self.n_shared + 6) * 2 * rows_max),
+                   np.empty(2 * self.p0.size * rows_max) if self._select is None else None)
+        parts, v0, row0 = [], 0, 0
+        while v0 < self.n_views:
+            # as many whole views from v0 as fit in max_rows rows (at least one)
+            v1 = max(v0 + 1, int(np.searchsorted(ends, row0 + max_rows, side="right")))
+            row1 = int(ends[v1 - 1])
+            rows = slice(row0, row1)
+            warp = None if shape is None else (shape[rows], self.warp)
+            part = ReprojectionProblem(self.lens, self.p0, self.basis, self.X[rows],
+                                       self.uv[rows], self.view[rows] - v0, v1 - v0, warp)
+            part._storage = storage
+            parts.append((slice(v0, v1), rows, part))
+            v0, row0 = v1, row1
+        return parts
 
     def use_dense(self) -> None:
         """Give the Jacobian dense, whatever the lens (a rig's camera: the rig assembles its
@@ -190,7 +245,15 @@ class ReprojectionProblem:
         return self.unpad(RX), self.unpad(RX + t[:, None, :])
 
     def residuals(self, z, R, t):
-        """Residuals ``(M, 2)`` (pixels, NaN where invalid) and the valid flags ``(M,)``."""
+        """Residuals ``(M, 2)`` (pixels, NaN where invalid) and the valid flags ``(M,)``
+        (part by part for a large problem: the same rows, fewer temporaries)."""
+        parts = self.view_parts()
+        if parts is not None:
+            r = np.empty((self.n_obs, 2))
+            valid = np.empty(self.n_obs, bool)
+            for views, rows, part in parts:
+                r[rows], valid[rows] = part.residuals(z, R[views], t[views])
+            return r, valid
         _, Xc = self._camera_points(R, t, self._points(z))
         uv, valid = project_camera_frame(self.lens, self.params(z), Xc)
         return uv - self.uv, valid
@@ -250,7 +313,11 @@ class ReprojectionProblem:
         r[:, 1] = fy * my + cy - self.uv[:, 1]
         if not np.all(valid):
             r[~valid] = np.nan
-        if reuse:
+        if self._storage is not None:
+            # a part: the storage all parts share, its constant entries written anew (the
+            # previous part wrote its own rows over them)
+            Jpar, JT = self._new_buffers(M, P, S, self._storage)
+        elif reuse:
             if self._buffers is None:
                 self._buffers = self._new_buffers(M, P, S)
             Jpar, JT = self._buffers
@@ -355,10 +422,19 @@ class ReprojectionProblem:
             np.multiply(g, shape[:, 0], out=JT[k0, c])
             np.multiply(g, shape[:, 1], out=JT[k0 + 1, c])
 
-    def _new_buffers(self, M: int, P: int, S: int):
-        JT = np.empty((S + 6, 2, M))
+    def _new_buffers(self, M: int, P: int, S: int, storage=None):
+        """``(Jpar, JT)`` with their constant entries; in the flat arrays ``storage`` (a part's
+        shared storage) or new."""
+        if storage is None:
+            JT = np.empty((S + 6, 2, M))
+        else:
+            JT = storage[0][:(S + 6) * 2 * M].reshape(S + 6, 2, M)
         if self._select is None:
-            Jpar = np.zeros((2, P, M))
+            if storage is None:
+                Jpar = np.zeros((2, P, M))
+            else:
+                Jpar = storage[1][:2 * P * M].reshape(2, P, M)
+                Jpar[:] = 0.0
             Jpar[0, 2] = 1.0
             Jpar[1, 3] = 1.0
             return Jpar, JT
