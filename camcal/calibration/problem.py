@@ -209,6 +209,9 @@ class RigProblem:
             if self.ext_offsets[c] is not None:
                 cols += list(range(self.ext_offsets[c], self.ext_offsets[c] + 6))
             self.cols.append(np.array(cols, dtype=np.intp))
+        # where each camera's blocks go in U and W (fixed by the layout)
+        self._scatter = [(np.ix_(cols, cols), (fr[:, None], cols[None, :]))
+                         for cols, fr in zip(self.cols, self.sub_frames, strict=True)]
         self.block_normal_equations = (self.subs[0].block_normal_equations if C == 1
                                        else self._normal_equations)
         self._priors = self._regularization()
@@ -371,13 +374,14 @@ class RigProblem:
         steps.append(np.max(norms(dv[:, 3:]) / (scale + 1e-12), initial=0.0))
         return float(max(steps))
 
-    def composed_poses(self, z, R, t, c: int):
-        """``cam_from_board`` of camera ``c`` for each frame it sees: ``(V_c, 3, 3), (V_c, 3)``."""
+    def composed_poses(self, z, R, t, c: int, extrinsics=None):
+        """``cam_from_board`` of camera ``c`` for each frame it sees: ``(V_c, 3, 3), (V_c, 3)``
+        (``extrinsics``: camera ``c``'s at ``z``, when the caller has them)."""
         fr = self.sub_frames[c]
         if self._is_rig_frame[c]:
             # the rig frame itself (camera 0): the frame poses as they are
             return (R, t) if fr.size == R.shape[0] else (R[fr], t[fr])
-        Rc, tc = self.extrinsics(z, c)
+        Rc, tc = self.extrinsics(z, c) if extrinsics is None else extrinsics
         return Rc @ R[fr], t[fr] @ Rc.T + tc
 
     def residuals(self, z, R, t):
@@ -415,7 +419,7 @@ class RigProblem:
         blocks = []
         for c, sub in enumerate(self.subs):
             Rc, tc = self.extrinsics(z, c)
-            Rcf, tcf = self.composed_poses(z, R, t, c)
+            Rcf, tcf = self.composed_poses(z, R, t, c, (Rc, tc))
             rc, vc, Jc = sub.linearize_local(self.camera_z(z, c), Rcf, tcf, reuse)
             pos = self.pos[c]
             r[pos] = rc
@@ -497,9 +501,10 @@ class RigProblem:
                 Jc = JT[rows][:, :, pos].transpose(2, 1, 0)
             ne = normal_equations_local(sub, r[pos], Jc, None if w is None else w[pos])
             fr = self.sub_frames[c]
-            U[np.ix_(cols, cols)] += ne.U
+            at_U, at_W = self._scatter[c]
+            U[at_U] += ne.U
             g_s[cols] += ne.g_shared
-            W[fr[:, None], cols[None, :], :] += ne.W
+            W[at_W] += ne.W
             V[fr] += ne.V
             g_p[fr] += ne.g_pose
         return NormalEquations(U, W, V, g_s, g_p)
@@ -527,6 +532,6 @@ def _extrinsic_rows(out: np.ndarray, Jw: np.ndarray, Jv: np.ndarray, a: np.ndarr
     rot[0] = Jw[0] + a1 * j2 - a2 * j1
     rot[1] = Jw[1] + a2 * j0 - a0 * j2
     rot[2] = Jw[2] + a0 * j1 - a1 * j0
-    if np.any(w):
+    if w.any():
         rot[:] = np.einsum("jcm,jk->kcm", rot, so3.left_jacobian(w))
     out[3:6] = Jv

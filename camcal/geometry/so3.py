@@ -162,12 +162,12 @@ def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
     R = np.asarray(R, dtype=np.float64)
     # sin(theta) * axis from the antisymmetric part, cos(theta) from the trace: atan2 keeps
     # full precision everywhere except near pi, where the axis comes from the symmetric part.
-    w = 0.5 * np.stack(
-        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
-        axis=-1,
-    )
-    s = np.linalg.norm(w, axis=-1)
-    co = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
+    flat = R.reshape(R.shape[:-2] + (9,))
+    # the antisymmetric part's entries (2,1)-(1,2), (0,2)-(2,0), (1,0)-(0,1) at once
+    w = 0.5 * (flat[..., [7, 2, 3]] - flat[..., [5, 6, 1]])
+    s = norms(w)
+    # the trace, its entries added left to right (as np.trace adds them)
+    co = np.clip(0.5 * (flat[..., 0] + flat[..., 4] + flat[..., 8] - 1.0), -1.0, 1.0)
     theta = np.arctan2(s, co)
     a, *_ = _coefficients(theta, 1)
     out = w / a[..., None]

@@ -370,7 +370,7 @@ class Model:
                 f"model {self.name!r} takes {self.n_dist} distortion coefficients "
                 f"({', '.join(self.dist_names) or 'none'}), got {d.size}"
             )
-        if not np.all(np.isfinite(d)):
+        if not np.isfinite(d).all():
             raise InputError(f"distortion coefficients of {self.name!r} hold NaN or inf: {d}")
         return d
 

@@ -171,7 +171,9 @@ class _Terms:
 
     def __init__(self, x, y, d, n: int):
         self.x, self.y, self.d, self.n = x, y, d, n
-        k1, k2, p1, p2, k3, k4, k5, k6 = d[:8]
+        # the coefficients as Python floats: the same double arithmetic, without NumPy's
+        # per-operation cost on its scalars (a dozen scalar products per evaluation)
+        self.k = k1, k2, p1, p2, k3, k4, k5, k6 = d[:8].tolist()
         self.rational, self.prism, self.tilt = n >= 8, n >= 12, n >= 14
         self.x2 = x * x
         self.y2 = y * y
@@ -188,7 +190,7 @@ class _Terms:
 
     def distorted(self):
         x, y, r2, c, two_xy = self.x, self.y, self.r2, self.c, self.two_xy
-        p1, p2 = self.d[2], self.d[3]
+        p1, p2 = self.k[2], self.k[3]
         xd = x * c + p1 * two_xy + p2 * (r2 + 2.0 * self.x2)
         yd = y * c + p1 * (r2 + 2.0 * self.y2) + p2 * two_xy
         if self.prism:
@@ -200,7 +202,7 @@ class _Terms:
 
     def point_jacobian(self):
         """``(j00, j01, j10, j11)``: d (x'', y'') / d (x, y)."""
-        k1, k2, p1, p2, k3, k4, k5, k6 = self.d[:8]
+        k1, k2, p1, p2, k3, k4, k5, k6 = self.k
         x, y, r2, c = self.x, self.y, self.r2, self.c
         dnum = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
         if self.rational:

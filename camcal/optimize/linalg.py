@@ -26,6 +26,11 @@ def _scale(A: np.ndarray) -> np.ndarray:
     return np.sqrt(np.maximum(np.diag(A), 1e-300))
 
 
+def _outer(d: np.ndarray) -> np.ndarray:
+    """``np.outer(d, d)``, the same products without its argument handling."""
+    return d[:, None] * d[None, :]
+
+
 def scaled_inverse(A: np.ndarray, singular: str = "pinv", check_condition: bool = True,
                    factor: float = 1.0) -> tuple[np.ndarray, str]:
     """``A^-1`` of a symmetric positive semi-definite ``(n, n)`` matrix, in unit-diagonal
@@ -52,17 +57,17 @@ def scaled_inverse(A: np.ndarray, singular: str = "pinv", check_condition: bool 
     if A.shape[0] == 0:
         return A.copy(), EXACT
     d = _scale(A)
-    C = A / np.outer(d, d)
+    C = A / _outer(d)
     try:
         inv = np.linalg.inv(C)
         if np.all(np.isfinite(inv)) and (not check_condition or np.linalg.cond(C) < _COND):
-            return (inv if factor == 1.0 else factor * inv) / np.outer(d, d), EXACT
+            return (inv if factor == 1.0 else factor * inv) / _outer(d), EXACT
     except np.linalg.LinAlgError:
         pass
     if singular == "nan":
         return np.full_like(A, np.nan), NAN
     pinv = np.linalg.pinv(C, rcond=1e-12, hermitian=True)
-    return (pinv if factor == 1.0 else factor * pinv) / np.outer(d, d), PINV
+    return (pinv if factor == 1.0 else factor * pinv) / _outer(d), PINV
 
 
 def scaled_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, str]:
@@ -79,6 +84,6 @@ def scaled_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, str]:
         return np.zeros(0), EXACT
     d = _scale(A)
     try:
-        return np.linalg.solve(A / np.outer(d, d), b / d) / d, EXACT
+        return np.linalg.solve(A / _outer(d), b / d) / d, EXACT
     except np.linalg.LinAlgError:
-        return np.linalg.lstsq(A / np.outer(d, d), b / d, rcond=None)[0] / d, LSTSQ
+        return np.linalg.lstsq(A / _outer(d), b / d, rcond=None)[0] / d, LSTSQ

@@ -135,7 +135,7 @@ def _trial_cost(r, valid, used, all_used: bool, loss: Loss) -> float:
 
 def _robust_cost(r, used, loss: Loss, all_used: bool = False) -> float:
     if type(loss) is Loss:
-        return 0.5 * float(np.sum(r * r) if all_used else np.sum(r[used] ** 2))
+        return 0.5 * float((r * r).sum() if all_used else (r[used] ** 2).sum())
     s = sq_norms(r)
     return 0.5 * float(np.sum(loss.rho(s if all_used else s[used])))
 
@@ -332,9 +332,10 @@ class _Solve:
         """``(d_shared, d_pose)`` of the normal equations, or None when the gradient test
         (MINPACK's gtol: the cosine between the residual and each Jacobian column) is met."""
         ne, r, w = self.ne, self.r, self.w
-        d_shared = np.diag(ne.U).copy()
-        d_pose = np.diagonal(ne.V, axis1=1, axis2=2).copy()
-        rnorm = np.sqrt(np.sum(r * r) if self.plain else np.sum(w[:, None] * r * r))
+        # (read-only views of the diagonals: every use below makes a new array)
+        d_shared = np.diag(ne.U)
+        d_pose = np.diagonal(ne.V, axis1=1, axis2=2)
+        rnorm = np.sqrt((r * r).sum() if self.plain else (w[:, None] * r * r).sum())
         cos_s = np.abs(ne.g_shared) / np.maximum(np.sqrt(d_shared) * rnorm, 1e-300)
         cos_p = np.abs(ne.g_pose) / np.maximum(np.sqrt(d_pose) * rnorm, 1e-300)
         if max(cos_s.max(initial=0.0), cos_p.max(initial=0.0)) <= self.tol.gtol:
@@ -395,7 +396,7 @@ class _Solve:
             dz, dv, pred = self._step(*damping)
             z_new = self.z + dz
             R_new, t_new = retract_poses(self.R, self.t, dv)
-            admissible = bool(np.all(np.isfinite(z_new)) and np.all(np.isfinite(dv))) and (
+            admissible = bool(np.isfinite(z_new).all() and np.isfinite(dv).all()) and (
                 self.problem.feasible(z_new))
             last = (admissible and first_trial and self.settled
                     and 0.0 < pred <= ftol * self.cost and self._final_step(z_new, R_new, t_new))

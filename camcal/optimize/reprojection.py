@@ -107,6 +107,7 @@ class ReprojectionProblem:
         B = self.basis
         unit = (np.count_nonzero(B, axis=0) == 1) & np.all((B == 0) | (B == 1), axis=0)
         self._select = [int(np.argmax(B[:, c])) for c in range(B.shape[1])] if unit.all() else None
+        self._core_columns, self._coefficient_runs = _column_runs(self._select)
         self._knots = None
         if lens.knot_sparse and self._select is not None:
             self._knots = self._knot_layout()
@@ -302,8 +303,8 @@ class ReprojectionProblem:
         dist = lens.check_dist(params[5:])
         # The lens model's component kernel (flat (M,) arrays in, component rows out), as in
         # camcal.camera: no (M, 2, k) stacking on the hot path.
-        mx, my, valid, _, a, Jd = lens._project_xyz(Xct[0], Xct[1], Xct[2], dist, True)
-        fx, fy, cx, cy, skew = (float(v) for v in params[:5])
+        mx, my, valid, all_valid, a, Jd = lens._project_xyz(Xct[0], Xct[1], Xct[2], dist, True)
+        fx, fy, cx, cy, skew = params[:5].tolist()
         M, P, S = mx.shape[0], params.size, self.n_shared
         r = np.empty((M, 2))
         u = fx * mx
@@ -311,7 +312,7 @@ class ReprojectionProblem:
             u += skew * my
         r[:, 0] = u + cx - self.uv[:, 0]
         r[:, 1] = fy * my + cy - self.uv[:, 1]
-        if not np.all(valid):
+        if not all_valid:
             r[~valid] = np.nan
         if self._storage is not None:
             # a part: the storage all parts share, its constant entries written anew (the
@@ -327,7 +328,7 @@ class ReprojectionProblem:
         _pose_rows(JT, S, a, params, RXt)
         if self.warp is not None:
             self._warp_columns(JT, R, S, self.n_intr)
-        if not np.all(valid):
+        if not all_valid:
             JT[:, :, ~valid] = np.nan
             if reuse:
                 # the NaN rows overwrote the constant entries a reused buffer keeps from its
@@ -386,18 +387,20 @@ class ReprojectionProblem:
         fx, fy, skew = float(params[0]), float(params[1]), float(params[4])
         P = params.size
         if self._select is not None:
-            for c, k in enumerate(self._select):
+            for c, k in self._core_columns:
                 if k == 0:
                     JT[c, 0] = mx
                 elif k == 1:
                     JT[c, 1] = my
                 elif k == 4:
                     JT[c, 0] = my
-                elif k >= 5:
-                    np.multiply(Jd[0, k - 5], fx, out=JT[c, 0])
-                    if skew != 0.0:
-                        JT[c, 0] += skew * Jd[1, k - 5]
-                    np.multiply(Jd[1, k - 5], fy, out=JT[c, 1])
+            # each run of consecutive coefficients in consecutive columns, in one product
+            for c0, c1, k0 in self._coefficient_runs:
+                cols, rows = JT[c0:c1], Jd[:, k0 - 5:k0 - 5 + c1 - c0]
+                np.multiply(rows[0], fx, out=cols[:, 0])
+                if skew != 0.0:
+                    cols[:, 0] += skew * rows[1]
+                np.multiply(rows[1], fy, out=cols[:, 1])
             return
         Jpar[0, 0] = mx
         Jpar[0, 4] = my
@@ -461,6 +464,24 @@ class ReprojectionProblem:
         return a[self.view, self.slot]
 
 
+def _column_runs(select) -> tuple[list, list]:
+    """``(core, runs)`` of the parameter each ``z`` column picks (``select``, None: a general
+    basis): the ``(column, parameter)`` pairs of the intrinsic core, and the runs ``(c0, c1,
+    k0)`` of columns ``c0 .. c1 - 1`` that pick the consecutive coefficients ``k0 ..``."""
+    if select is None:
+        return [], []
+    core = [(c, k) for c, k in enumerate(select) if k < 5]
+    runs: list = []
+    for c, k in enumerate(select):
+        if k < 5:
+            continue
+        if runs and runs[-1][1] == c and runs[-1][2] + (c - runs[-1][0]) == k:
+            runs[-1] = (runs[-1][0], c + 1, runs[-1][2])
+        else:
+            runs.append((c, c + 1, k))
+    return core, runs
+
+
 def _pose_rows(JT: np.ndarray, S: int, a, params: np.ndarray, RXt) -> None:
     """Write the pose's six Jacobian rows ``JT[S:S + 6]`` from ``a = d m / d Xc`` (six rows):
     ``d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc``, one contiguous row per entry, and the
@@ -474,9 +495,9 @@ def _pose_rows(JT: np.ndarray, S: int, a, params: np.ndarray, RXt) -> None:
         if skew != 0.0:
             bu[j] += skew * av
         np.multiply(av, fy, out=bv[j])
+    # both pixel rows at once: each b (2, M), each w (M,) broadcast over them
     w0, w1, w2 = RXt
-    for c in range(2):
-        b0, b1, b2 = JT[S + 3, c], JT[S + 4, c], JT[S + 5, c]
-        np.subtract(w1 * b2, w2 * b1, out=JT[S, c])
-        np.subtract(w2 * b0, w0 * b2, out=JT[S + 1, c])
-        np.subtract(w0 * b1, w1 * b0, out=JT[S + 2, c])
+    b0, b1, b2 = JT[S + 3], JT[S + 4], JT[S + 5]
+    np.subtract(w1 * b2, w2 * b1, out=JT[S])
+    np.subtract(w2 * b0, w0 * b2, out=JT[S + 1])
+    np.subtract(w0 * b1, w1 * b0, out=JT[S + 2])
