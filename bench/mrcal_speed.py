@@ -8,14 +8,16 @@ near the optimum (the synthetic truth's intrinsics rounded to whole pixels, its 
 outlier rejection or regularisation (the comparable problem: ``LENSMODEL_OPENCV5``), in its own
 interpreter (``CAMCAL_MRCAL_PYTHON``, default ``/work/mrcal-venv/bin/python``), each timed in
 its own process as the median of ``--repeat`` calls after a warm-up. Rows: 1 camera x N views,
-and 2 cameras x N frames. The ratio is mrcal / camcal (> 1: camcal faster).
+and 2 cameras x N frames. The ratio is mrcal / camcal (> 1: camcal faster). With ``--cpu`` both
+are timed by the thread's CPU time (``time.thread_time``) instead of the wall clock: on a loaded
+machine it leaves out the time the process waited for a core.
 
 With ``--splined``: 50 views of ``camcal.synth.lenses.bumped_lens`` through the board at 2 cm,
 camcal's splined solve (``splined:order=3:nx=16:ny=12:fov=120``, knots and core free,
 regularised) against ``mrcal.optimize`` of the same model from the same start (camcal's seed),
 and their final costs.
 
-Usage: ``python bench/mrcal_speed.py [--views 10 25 50 100] [--repeat 7] [--splined]``
+Usage: ``python bench/mrcal_speed.py [--views 10 25 50 100] [--repeat 7] [--cpu] [--splined]``
 """
 
 from __future__ import annotations
@@ -65,15 +67,17 @@ def run():
     stats = mrcal.optimize(**kw)
     return intr, fr, stats
 run()
+clock = time.thread_time if d.get("cpu") else time.perf_counter
 ts = []
 for _ in range(d["repeat"]):
-    t = time.perf_counter(); intr, fr, stats = run(); ts.append(time.perf_counter() - t)
+    t = clock(); intr, fr, stats = run(); ts.append(clock() - t)
 print(json.dumps({"seconds": sorted(ts)[len(ts) // 2], "intr": intr.tolist(),
                   "frames": fr.tolist()}))
 """
 
 
 def _mrcal(job: dict) -> dict:
+    job = {**job, "cpu": _CLOCK["clock"] is time.thread_time}
     with tempfile.TemporaryDirectory() as tmp:
         jp, sp = os.path.join(tmp, "job.json"), os.path.join(tmp, "solve.py")
         with open(jp, "w") as f:
@@ -84,15 +88,19 @@ def _mrcal(job: dict) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+_CLOCK = {"clock": time.perf_counter}
+
+
 def _camcal_seconds(fn, repeat: int) -> float:
+    clock = _CLOCK["clock"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fn()
         ts = []
         for _ in range(repeat):
-            t0 = time.perf_counter()
+            t0 = clock()
             fn()
-            ts.append(time.perf_counter() - t0)
+            ts.append(clock() - t0)
     return float(np.median(ts))
 
 
@@ -179,7 +187,10 @@ def main(argv=None) -> int:
     ap.add_argument("--views", type=int, nargs="+", default=[10, 25, 50, 100])
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--splined", action="store_true")
+    ap.add_argument("--cpu", action="store_true", help="time by thread CPU time")
     args = ap.parse_args(argv)
+    if args.cpu:
+        _CLOCK["clock"] = time.thread_time
     if not os.path.exists(MRCAL):
         print(f"no mrcal interpreter at {MRCAL} (set CAMCAL_MRCAL_PYTHON)")
         return 1
@@ -187,7 +198,7 @@ def main(argv=None) -> int:
         splined(args.repeat)
         return 0
     print(f"camcal.calibrate (everything) vs mrcal.optimize (the final solve alone), median of "
-          f"{args.repeat}, 1 thread each")
+          f"{args.repeat}, 1 thread each, {'CPU' if args.cpu else 'wall'} time")
     print(f"{'problem':>14} {'camcal ms':>10} {'mrcal ms':>9} {'ratio':>6}")
     for n in args.views:
         for label, fn in (("1 x", single), ("2 x", rig)):

@@ -361,17 +361,17 @@ class RigProblem:
             sub = self.subs[c]
             p = sub.params(self.camera_z(z, c))
             dp = sub.basis @ self.camera_z(dz, c)[:sub.n_intr]
-            steps.append(np.max(np.abs(dp) / (np.abs(p) + 1e-6), initial=0.0))
+            steps.append((np.abs(dp) / (np.abs(p) + 1e-6)).max(initial=0.0))
         if self.warp is not None:
             dw = dz[self.warp_offset:self.warp_offset + 2]
-            steps.append(np.max(np.abs(dw) / (np.abs(self.warp_values(z)) + 1e-6)))
+            steps.append((np.abs(dw) / (np.abs(self.warp_values(z)) + 1e-6)).max())
         scale = norms(t)
         for c in range(1, self.n_cameras):
             e = dz[self.ext_offsets[c]:self.ext_offsets[c] + 6]
-            steps.append(np.max(np.abs(e[:3])))
+            steps.append(np.abs(e[:3]).max())
             steps.append(np.linalg.norm(e[3:]) / (median(scale) + 1e-12))
-        steps.append(np.max(np.abs(dv[:, :3]), initial=0.0))
-        steps.append(np.max(norms(dv[:, 3:]) / (scale + 1e-12), initial=0.0))
+        steps.append(np.abs(dv[:, :3]).max(initial=0.0))
+        steps.append((norms(dv[:, 3:]) / (scale + 1e-12)).max(initial=0.0))
         return float(max(steps))
 
     def composed_poses(self, z, R, t, c: int, extrinsics=None):

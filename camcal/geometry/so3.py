@@ -72,7 +72,7 @@ def _coefficients(theta: np.ndarray, need: int = 4):
         lambda: -1 / 12 + t2 / 180 - t2 * t2 / 6720 + t2**3 / 453600,
     )
     if n_small == small.size:
-        return tuple(series[k]() if k < need else None for k in range(4))
+        return tuple([series[k]() for k in range(need)] + [None] * (4 - need))
     ts = np.where(small, 1.0, theta) if n_small else theta  # no 0/0 in a discarded branch
     s, co = np.sin(ts), np.cos(ts)
     closed = (
