@@ -127,8 +127,11 @@ def against_baseline(baseline: str, views, repeat: int, rounds: int) -> None:
         for _ in range(rounds):
             for name, root in roots.items():
                 env = {**os.environ, "PYTHONPATH": root}
+                # run in the temporary folder: ``-c`` puts the working directory first on the
+                # path, and a checkout there would shadow ``root``
                 out = subprocess.run([sys.executable, "-c", _TIMER, str(data)], env=env,
-                                     capture_output=True, text=True, check=True).stdout.split()
+                                     cwd=tmp, capture_output=True, text=True,
+                                     check=True).stdout.split()
                 for n, t in zip(out[::2], out[1::2], strict=True):
                     times[name][int(n)].append(float(t))
     print(f"camcal.calibrate, baseline {roots['baseline']} against this checkout: the same "

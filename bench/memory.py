@@ -9,7 +9,10 @@ peak minus the RSS before it. Both get the defaults a user calls (camcal: closed
 outlier stage, classical and view-robust covariances, model-error tests; OpenCV: k1, k2, p1,
 p2, k3). One thread each.
 
-Usage: ``python bench/memory.py [--views 100 400 1600 3200] [--repeat 3]``
+With ``--root DIR`` the camcal of another checkout (e.g. an earlier commit made by ``git
+worktree add``) is measured instead of this one.
+
+Usage: ``python bench/memory.py [--views 100 400 1600 3200] [--repeat 3] [--root DIR]``
 """
 
 from __future__ import annotations
@@ -56,9 +59,12 @@ print(status("VmHWM") - before)
 """
 
 
-def _growth(n: int, which: str) -> float:
+def _growth(n: int, which: str, root: str) -> float:
     here = os.path.dirname(os.path.abspath(__file__))
+    # camcal from root, run from its bench folder (``-c`` puts the working directory first
+    # on the path: a checkout there would shadow root)
     out = subprocess.run([sys.executable, "-c", _CHILD, str(n), which, here],
+                         env={**os.environ, "PYTHONPATH": root}, cwd=here,
                          capture_output=True, text=True, check=True)
     return int(out.stdout.split()[-1]) / 1024.0  # MB
 
@@ -67,19 +73,22 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--views", type=int, nargs="+", default=[100, 400, 1600, 3200])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--root", default=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                    help="the checkout whose camcal is measured (default: this one)")
     args = ap.parse_args(argv)
     if not os.path.exists("/proc/self/clear_refs"):
         print("needs Linux's /proc/self/clear_refs (peak RSS reset)")
         return 1
-    print(f"peak RSS growth of one calibration, fresh process, median of {args.repeat}")
+    print(f"peak RSS growth of one calibration, fresh process, median of {args.repeat}; "
+          f"camcal from {args.root}")
     head = f"{'N':>5} {'camcal MB':>10} {'OpenCV MB':>10} {'ratio':>6}"
     print(head)
     print("-" * len(head))
     for n in args.views:
         ours, theirs = [], []
         for _ in range(args.repeat):
-            ours.append(_growth(n, "camcal"))
-            theirs.append(_growth(n, "opencv"))
+            ours.append(_growth(n, "camcal", args.root))
+            theirs.append(_growth(n, "opencv", args.root))
         a, b = sorted(ours)[len(ours) // 2], sorted(theirs)[len(theirs) // 2]
         print(f"{n:>5} {a:>10.1f} {b:>10.1f} {a / b:>6.2f}", flush=True)
     return 0
