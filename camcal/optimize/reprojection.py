@@ -42,6 +42,8 @@ class ReprojectionProblem:
         Observed pixels.
     view : (M,) int array
         View index of each observation, in ``[0, n_views)``; every view needs observations.
+        Rows already in view order are kept as they are, not copied (``object_points``,
+        ``pixels`` and ``view`` must then not change while the problem is in use).
     n_views : int
     warp : ((M, 2) array, (2,) array), optional
         A free board warp (:mod:`camcal.calibration.warp`): each point's two shape values and
