@@ -165,19 +165,26 @@ class RigProblem:
         # normal equations want them.
         order = np.lexsort((obs.cam, obs.frame))
         self.order = order
-        gcam = obs.cam[order]
-        gframe = obs.frame[order]
+        # in that order already (one camera's observations come by frame): no copies
+        ordered = bool(np.array_equal(order, np.arange(order.size)))
+        self.ordered = ordered
+        gcam = obs.cam if ordered else obs.cam[order]
+        gframe = obs.frame if ordered else obs.frame[order]
+        X_sorted = X_all if ordered else X_all[order]
+        uv_sorted = obs.uv if ordered else obs.uv[order]
         self.subs: list[ReprojectionProblem] = []
         self.pos: list[np.ndarray] = []  # global (sorted) rows of each camera's rows
         self.sub_frames: list[np.ndarray] = []  # kept-frame index of each of its views
         for c, cb in enumerate(self.cameras):
             rows = np.nonzero(gcam == c)[0]
-            fr = gframe[rows]
+            every = rows.size == gcam.size
+            fr = gframe if every else gframe[rows]
             frames_c = unique_indices(fr)
             local = np.searchsorted(frames_c, fr)
-            X_c = X_all[order][rows]
+            X_c = X_sorted if every else X_sorted[rows]
             sub = ReprojectionProblem(cb.lens, cb.params, bases[c], X_c,
-                                      obs.uv[order][rows], local, int(frames_c.size),
+                                      uv_sorted if every else uv_sorted[rows], local,
+                                      int(frames_c.size),
                                       None if self.warp is None else
                                       (self.warp.shape(X_c), self.warp.values))
             if C > 1:
@@ -202,6 +209,9 @@ class RigProblem:
             if self.ext_offsets[c] is not None:
                 cols += list(range(self.ext_offsets[c], self.ext_offsets[c] + 6))
             self.cols.append(np.array(cols, dtype=np.intp))
+        # where each camera's blocks go in U and W (fixed by the layout)
+        self._scatter = [(np.ix_(cols, cols), (fr[:, None], cols[None, :]))
+                         for cols, fr in zip(self.cols, self.sub_frames, strict=True)]
         self.block_normal_equations = (self.subs[0].block_normal_equations if C == 1
                                        else self._normal_equations)
         self._priors = self._regularization()
@@ -321,6 +331,12 @@ class RigProblem:
         p = self.prior(z)
         return 0.0 if p is None else 0.5 * float(p[0] @ p[0])
 
+    def view_parts(self):
+        """One camera's problem in parts (:meth:`camcal.optimize.ReprojectionProblem.
+        view_parts`; with one camera its ``z`` is the rig's); None for a rig of several
+        cameras, which is linearised whole."""
+        return self.subs[0].view_parts() if self.n_cameras == 1 else None
+
     def release(self, J: np.ndarray) -> np.ndarray:
         """``J``, with the problem's reusable storage given up if ``J`` lives in it (the
         solver keeps it in its result: see :mod:`camcal.optimize.problem`)."""
@@ -345,26 +361,27 @@ class RigProblem:
             sub = self.subs[c]
             p = sub.params(self.camera_z(z, c))
             dp = sub.basis @ self.camera_z(dz, c)[:sub.n_intr]
-            steps.append(np.max(np.abs(dp) / (np.abs(p) + 1e-6), initial=0.0))
+            steps.append((np.abs(dp) / (np.abs(p) + 1e-6)).max(initial=0.0))
         if self.warp is not None:
             dw = dz[self.warp_offset:self.warp_offset + 2]
-            steps.append(np.max(np.abs(dw) / (np.abs(self.warp_values(z)) + 1e-6)))
+            steps.append((np.abs(dw) / (np.abs(self.warp_values(z)) + 1e-6)).max())
         scale = norms(t)
         for c in range(1, self.n_cameras):
             e = dz[self.ext_offsets[c]:self.ext_offsets[c] + 6]
-            steps.append(np.max(np.abs(e[:3])))
+            steps.append(np.abs(e[:3]).max())
             steps.append(np.linalg.norm(e[3:]) / (median(scale) + 1e-12))
-        steps.append(np.max(np.abs(dv[:, :3]), initial=0.0))
-        steps.append(np.max(norms(dv[:, 3:]) / (scale + 1e-12), initial=0.0))
+        steps.append(np.abs(dv[:, :3]).max(initial=0.0))
+        steps.append((norms(dv[:, 3:]) / (scale + 1e-12)).max(initial=0.0))
         return float(max(steps))
 
-    def composed_poses(self, z, R, t, c: int):
-        """``cam_from_board`` of camera ``c`` for each frame it sees: ``(V_c, 3, 3), (V_c, 3)``."""
+    def composed_poses(self, z, R, t, c: int, extrinsics=None):
+        """``cam_from_board`` of camera ``c`` for each frame it sees: ``(V_c, 3, 3), (V_c, 3)``
+        (``extrinsics``: camera ``c``'s at ``z``, when the caller has them)."""
         fr = self.sub_frames[c]
         if self._is_rig_frame[c]:
             # the rig frame itself (camera 0): the frame poses as they are
             return (R, t) if fr.size == R.shape[0] else (R[fr], t[fr])
-        Rc, tc = self.extrinsics(z, c)
+        Rc, tc = self.extrinsics(z, c) if extrinsics is None else extrinsics
         return Rc @ R[fr], t[fr] @ Rc.T + tc
 
     def residuals(self, z, R, t):
@@ -402,7 +419,7 @@ class RigProblem:
         blocks = []
         for c, sub in enumerate(self.subs):
             Rc, tc = self.extrinsics(z, c)
-            Rcf, tcf = self.composed_poses(z, R, t, c)
+            Rcf, tcf = self.composed_poses(z, R, t, c, (Rc, tc))
             rc, vc, Jc = sub.linearize_local(self.camera_z(z, c), Rcf, tcf, reuse)
             pos = self.pos[c]
             r[pos] = rc
@@ -484,9 +501,10 @@ class RigProblem:
                 Jc = JT[rows][:, :, pos].transpose(2, 1, 0)
             ne = normal_equations_local(sub, r[pos], Jc, None if w is None else w[pos])
             fr = self.sub_frames[c]
-            U[np.ix_(cols, cols)] += ne.U
+            at_U, at_W = self._scatter[c]
+            U[at_U] += ne.U
             g_s[cols] += ne.g_shared
-            W[fr[:, None], cols[None, :], :] += ne.W
+            W[at_W] += ne.W
             V[fr] += ne.V
             g_p[fr] += ne.g_pose
         return NormalEquations(U, W, V, g_s, g_p)
@@ -514,6 +532,6 @@ def _extrinsic_rows(out: np.ndarray, Jw: np.ndarray, Jv: np.ndarray, a: np.ndarr
     rot[0] = Jw[0] + a1 * j2 - a2 * j1
     rot[1] = Jw[1] + a2 * j0 - a0 * j2
     rot[2] = Jw[2] + a0 * j1 - a1 * j0
-    if np.any(w):
+    if w.any():
         rot[:] = np.einsum("jcm,jk->kcm", rot, so3.left_jacobian(w))
     out[3:6] = Jv

@@ -14,6 +14,11 @@ from camcal.models.base import Model
 
 __all__ = ["ReprojectionProblem"]
 
+# Rows above which a problem is linearised in parts (ReprojectionProblem.view_parts): the
+# solver then holds one part's Jacobian at a time, not the whole (S + 6) x 2 x M array (54 MB
+# at 3,200 views of 70 corners).
+_PART_ROWS = 8192
+
 
 class ReprojectionProblem:
     """Reprojection error of 3D target points observed by one camera in several views.
@@ -37,6 +42,8 @@ class ReprojectionProblem:
         Observed pixels.
     view : (M,) int array
         View index of each observation, in ``[0, n_views)``; every view needs observations.
+        Rows already in view order are kept as they are, not copied (``object_points``,
+        ``pixels`` and ``view`` must then not change while the problem is in use).
     n_views : int
     warp : ((M, 2) array, (2,) array), optional
         A free board warp (:mod:`camcal.calibration.warp`): each point's two shape values and
@@ -70,12 +77,18 @@ class ReprojectionProblem:
                 f"every view in [0, {n_views}) needs observations; counts per view: {counts}"
             )
         # Observations sorted by view so that per-view blocks are contiguous; the padded layout
-        # (V, n_max) lets every per-view reduction be one batched matrix product.
-        order = np.argsort(view, kind="stable")
-        self.order = order
-        self.X = X[order]
-        self.uv = uv[order]
-        self.view = view[order]
+        # (V, n_max) lets every per-view reduction be one batched matrix product. Rows already
+        # in that order (a rig's frames, a part of a problem) are used as they are, not copied.
+        if view.size < 2 or bool(np.all(view[1:] >= view[:-1])):
+            order = None
+            self.order = np.arange(view.size)
+            self.X, self.uv, self.view = X, uv, view
+        else:
+            order = np.argsort(view, kind="stable")
+            self.order = order
+            self.X = X[order]
+            self.uv = uv[order]
+            self.view = view[order]
         self.n_views = int(n_views)
         self.counts = counts
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
@@ -87,7 +100,8 @@ class ReprojectionProblem:
         self.warp = None
         if warp is not None:
             shape, w0 = warp
-            self.warp_shape_pad = self.pad(np.asarray(shape, dtype=np.float64)[order])
+            shape = np.asarray(shape, dtype=np.float64)
+            self.warp_shape_pad = self.pad(shape if order is None else shape[order])
             self.warp = np.asarray(w0, dtype=np.float64)
         self._buffers = None
         # When every basis column picks one parameter (the usual case: fixed parameters simply
@@ -95,9 +109,13 @@ class ReprojectionProblem:
         B = self.basis
         unit = (np.count_nonzero(B, axis=0) == 1) & np.all((B == 0) | (B == 1), axis=0)
         self._select = [int(np.argmax(B[:, c])) for c in range(B.shape[1])] if unit.all() else None
+        self._core_columns, self._coefficient_runs = _column_runs(self._select)
         self._knots = None
         if lens.knot_sparse and self._select is not None:
             self._knots = self._knot_layout()
+        self._parts = None  # built on first use (view_parts)
+        # a part's Jacobian storage, shared with the other parts of its problem (see _split)
+        self._storage = None
 
     #: The generic per-view assembly of the normal equations is the whole sparsity here (a
     #: knot-sparse lens sets its own, :func:`camcal.optimize.sparse.knot_normal_equations`).
@@ -121,6 +139,46 @@ class ReprojectionProblem:
         from camcal.optimize.sparse import knot_normal_equations
 
         return knot_normal_equations(self, r, J, w)
+
+    def view_parts(self):
+        """The problem in parts, for a solver that never holds its whole Jacobian: ``[(views,
+        rows, part)]`` with ``views`` and ``rows`` slices of the problem's views and (sorted)
+        rows and ``part`` the problem of those views alone (the same ``z``); None when the
+        problem is small enough to be linearised whole (at most ``_PART_ROWS`` rows) or its
+        Jacobian is knot-sparse.
+
+        Parts hold whole views, at most ``_PART_ROWS`` rows each (a larger view is a part of
+        its own). Every row's residual and Jacobian are the same in a part as in the whole,
+        bit for bit; the sums over views (``U``, the shared gradient) are added part by part,
+        and sums within views run over a part's own padding: the same to rounding.
+        """
+        if self._knots is not None or self.n_obs <= _PART_ROWS:
+            return None
+        if self._parts is None:
+            self._parts = self._split(_PART_ROWS)
+        return self._parts
+
+    def _split(self, max_rows: int) -> list:
+        ends = np.cumsum(self.counts)
+        shape = None if self.warp is None else self.unpad(self.warp_shape_pad)
+        # one Jacobian storage for every part (a solver uses one part's at a time), allocated
+        # once: fresh megabyte arrays per part and call cost a page fault per 4 kB
+        rows_max = max(int(self.counts.max()), max_rows)
+        storage = (np.empty((self.n_shared + 6) * 2 * rows_max),
+                   np.empty(2 * self.p0.size * rows_max) if self._select is None else None)
+        parts, v0, row0 = [], 0, 0
+        while v0 < self.n_views:
+            # as many whole views from v0 as fit in max_rows rows (at least one)
+            v1 = max(v0 + 1, int(np.searchsorted(ends, row0 + max_rows, side="right")))
+            row1 = int(ends[v1 - 1])
+            rows = slice(row0, row1)
+            warp = None if shape is None else (shape[rows], self.warp)
+            part = ReprojectionProblem(self.lens, self.p0, self.basis, self.X[rows],
+                                       self.uv[rows], self.view[rows] - v0, v1 - v0, warp)
+            part._storage = storage
+            parts.append((slice(v0, v1), rows, part))
+            v0, row0 = v1, row1
+        return parts
 
     def use_dense(self) -> None:
         """Give the Jacobian dense, whatever the lens (a rig's camera: the rig assembles its
@@ -190,7 +248,15 @@ class ReprojectionProblem:
         return self.unpad(RX), self.unpad(RX + t[:, None, :])
 
     def residuals(self, z, R, t):
-        """Residuals ``(M, 2)`` (pixels, NaN where invalid) and the valid flags ``(M,)``."""
+        """Residuals ``(M, 2)`` (pixels, NaN where invalid) and the valid flags ``(M,)``
+        (part by part for a large problem: the same rows, fewer temporaries)."""
+        parts = self.view_parts()
+        if parts is not None:
+            r = np.empty((self.n_obs, 2))
+            valid = np.empty(self.n_obs, bool)
+            for views, rows, part in parts:
+                r[rows], valid[rows] = part.residuals(z, R[views], t[views])
+            return r, valid
         _, Xc = self._camera_points(R, t, self._points(z))
         uv, valid = project_camera_frame(self.lens, self.params(z), Xc)
         return uv - self.uv, valid
@@ -239,8 +305,8 @@ class ReprojectionProblem:
         dist = lens.check_dist(params[5:])
         # The lens model's component kernel (flat (M,) arrays in, component rows out), as in
         # camcal.camera: no (M, 2, k) stacking on the hot path.
-        mx, my, valid, _, a, Jd = lens._project_xyz(Xct[0], Xct[1], Xct[2], dist, True)
-        fx, fy, cx, cy, skew = (float(v) for v in params[:5])
+        mx, my, valid, all_valid, a, Jd = lens._project_xyz(Xct[0], Xct[1], Xct[2], dist, True)
+        fx, fy, cx, cy, skew = params[:5].tolist()
         M, P, S = mx.shape[0], params.size, self.n_shared
         r = np.empty((M, 2))
         u = fx * mx
@@ -248,9 +314,13 @@ class ReprojectionProblem:
             u += skew * my
         r[:, 0] = u + cx - self.uv[:, 0]
         r[:, 1] = fy * my + cy - self.uv[:, 1]
-        if not np.all(valid):
+        if not all_valid:
             r[~valid] = np.nan
-        if reuse:
+        if self._storage is not None:
+            # a part: the storage all parts share, its constant entries written anew (the
+            # previous part wrote its own rows over them)
+            Jpar, JT = self._new_buffers(M, P, S, self._storage)
+        elif reuse:
             if self._buffers is None:
                 self._buffers = self._new_buffers(M, P, S)
             Jpar, JT = self._buffers
@@ -260,7 +330,7 @@ class ReprojectionProblem:
         _pose_rows(JT, S, a, params, RXt)
         if self.warp is not None:
             self._warp_columns(JT, R, S, self.n_intr)
-        if not np.all(valid):
+        if not all_valid:
             JT[:, :, ~valid] = np.nan
             if reuse:
                 # the NaN rows overwrote the constant entries a reused buffer keeps from its
@@ -319,18 +389,20 @@ class ReprojectionProblem:
         fx, fy, skew = float(params[0]), float(params[1]), float(params[4])
         P = params.size
         if self._select is not None:
-            for c, k in enumerate(self._select):
+            for c, k in self._core_columns:
                 if k == 0:
                     JT[c, 0] = mx
                 elif k == 1:
                     JT[c, 1] = my
                 elif k == 4:
                     JT[c, 0] = my
-                elif k >= 5:
-                    np.multiply(Jd[0, k - 5], fx, out=JT[c, 0])
-                    if skew != 0.0:
-                        JT[c, 0] += skew * Jd[1, k - 5]
-                    np.multiply(Jd[1, k - 5], fy, out=JT[c, 1])
+            # each run of consecutive coefficients in consecutive columns, in one product
+            for c0, c1, k0 in self._coefficient_runs:
+                cols, rows = JT[c0:c1], Jd[:, k0 - 5:k0 - 5 + c1 - c0]
+                np.multiply(rows[0], fx, out=cols[:, 0])
+                if skew != 0.0:
+                    cols[:, 0] += skew * rows[1]
+                np.multiply(rows[1], fy, out=cols[:, 1])
             return
         Jpar[0, 0] = mx
         Jpar[0, 4] = my
@@ -355,10 +427,19 @@ class ReprojectionProblem:
             np.multiply(g, shape[:, 0], out=JT[k0, c])
             np.multiply(g, shape[:, 1], out=JT[k0 + 1, c])
 
-    def _new_buffers(self, M: int, P: int, S: int):
-        JT = np.empty((S + 6, 2, M))
+    def _new_buffers(self, M: int, P: int, S: int, storage=None):
+        """``(Jpar, JT)`` with their constant entries; in the flat arrays ``storage`` (a part's
+        shared storage) or new."""
+        if storage is None:
+            JT = np.empty((S + 6, 2, M))
+        else:
+            JT = storage[0][:(S + 6) * 2 * M].reshape(S + 6, 2, M)
         if self._select is None:
-            Jpar = np.zeros((2, P, M))
+            if storage is None:
+                Jpar = np.zeros((2, P, M))
+            else:
+                Jpar = storage[1][:2 * P * M].reshape(2, P, M)
+                Jpar[:] = 0.0
             Jpar[0, 2] = 1.0
             Jpar[1, 3] = 1.0
             return Jpar, JT
@@ -385,6 +466,24 @@ class ReprojectionProblem:
         return a[self.view, self.slot]
 
 
+def _column_runs(select) -> tuple[list, list]:
+    """``(core, runs)`` of the parameter each ``z`` column picks (``select``, None: a general
+    basis): the ``(column, parameter)`` pairs of the intrinsic core, and the runs ``(c0, c1,
+    k0)`` of columns ``c0 .. c1 - 1`` that pick the consecutive coefficients ``k0 ..``."""
+    if select is None:
+        return [], []
+    core = [(c, k) for c, k in enumerate(select) if k < 5]
+    runs: list = []
+    for c, k in enumerate(select):
+        if k < 5:
+            continue
+        if runs and runs[-1][1] == c and runs[-1][2] + (c - runs[-1][0]) == k:
+            runs[-1] = (runs[-1][0], c + 1, runs[-1][2])
+        else:
+            runs.append((c, c + 1, k))
+    return core, runs
+
+
 def _pose_rows(JT: np.ndarray, S: int, a, params: np.ndarray, RXt) -> None:
     """Write the pose's six Jacobian rows ``JT[S:S + 6]`` from ``a = d m / d Xc`` (six rows):
     ``d uv / d Xc = [[fx, skew], [0, fy]] d m / d Xc``, one contiguous row per entry, and the
@@ -398,9 +497,9 @@ def _pose_rows(JT: np.ndarray, S: int, a, params: np.ndarray, RXt) -> None:
         if skew != 0.0:
             bu[j] += skew * av
         np.multiply(av, fy, out=bv[j])
+    # both pixel rows at once: each b (2, M), each w (M,) broadcast over them
     w0, w1, w2 = RXt
-    for c in range(2):
-        b0, b1, b2 = JT[S + 3, c], JT[S + 4, c], JT[S + 5, c]
-        np.subtract(w1 * b2, w2 * b1, out=JT[S, c])
-        np.subtract(w2 * b0, w0 * b2, out=JT[S + 1, c])
-        np.subtract(w0 * b1, w1 * b0, out=JT[S + 2, c])
+    b0, b1, b2 = JT[S + 3], JT[S + 4], JT[S + 5]
+    np.subtract(w1 * b2, w2 * b1, out=JT[S])
+    np.subtract(w2 * b0, w0 * b2, out=JT[S + 1])
+    np.subtract(w0 * b1, w1 * b0, out=JT[S + 2])
