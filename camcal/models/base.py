@@ -183,12 +183,13 @@ class Model:
             merged["distortion"] = tuple(cls.dist_names)
         merged.update(own)
         merged["intrinsics"] = CORE_NAMES + tuple(cls.dist_names)
+        all_names = CORE_NAMES + tuple(cls.dist_names)
+        known = set(all_names)  # a splined model's groups name hundreds of knots
         for g, members in merged.items():
-            unknown = [p for p in members if p not in CORE_NAMES + tuple(cls.dist_names)]
+            unknown = [p for p in members if p not in known]
             if unknown:
                 raise RuntimeError(f"group {g!r} of {cls.__name__} names unknown {unknown}")
         cls.groups = merged
-        all_names = CORE_NAMES + tuple(cls.dist_names)
         if cls.initialisation not in INITIALISATIONS:
             raise RuntimeError(f"{cls.__name__}.initialisation must be one of {INITIALISATIONS}")
         for attr in ("linear_radial", "bounds"):
