@@ -54,6 +54,7 @@ COMMANDS: dict[str, str] = {
     "report": "write the calibration report: one self-contained HTML page",
     "diff": "compare two camera files: projection difference after the fitted rotation",
     "guide": "where to hold the board next: the most informative next poses",
+    "live": "calibrate live in the browser: picture, coverage, where to hold the board next",
 }
 
 

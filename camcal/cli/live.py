@@ -1,0 +1,141 @@
+"""``camcal live``: calibrate in the browser - the camera's picture, the coverage and where to
+hold the board next, on a local page; "Calibrate" writes the camera file and the report."""
+
+from __future__ import annotations
+
+import ipaddress
+import sys
+from pathlib import Path
+
+from camcal.cli._common import (
+    _TARGET_HELP,
+    EXIT_OK,
+    RAW,
+    _check_output,
+    _parse_target,
+    _workers_option,
+)
+from camcal.errors import InputError
+
+_NO_EXTRA = ("camcal live needs its web server, the 'live' extra: pip install 'camcal[live]' "
+             "(it installs aiohttp)")
+
+
+def _is_loopback(host: str) -> bool:
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def _one(values, what: str) -> str | None:
+    if not values:
+        return None
+    if len(values) > 1 or "=" in values[0].split("://")[0]:
+        raise InputError(f"a rig ({what} name=...) is not supported by camcal live yet; run one "
+                         "camcal live per camera (each its own --port and --save-corners), "
+                         "then calibrate the rig from the corners files with camcal calibrate")
+    return values[0]
+
+
+def _command_line() -> str:
+    import shlex
+
+    return "camcal " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def run(args) -> int:
+    try:
+        import aiohttp  # noqa: F401 - only to say how to install it
+    except ImportError:
+        raise InputError(_NO_EXTRA) from None
+    from camcal.live import open_camera, open_replay
+    from camcal.live.server import serve
+    from camcal.live.session import Session
+
+    device, source = _one(args.device, "--device"), _one(args.source, "--source")
+    if (device is None) == (source is None):
+        raise InputError("give the camera: --device 0 (a number, a /dev/video path or a stream "
+                         "URL), or --source VIDEO to replay a capture")
+    if args.as_fast_as_possible and source is None:
+        raise InputError("--as-fast-as-possible replays a video: it goes with --source")
+    _parse_target(args.target)
+    out = _check_output(args.output, "camera file")
+    report = _check_output(args.report or str(out.with_suffix(".html")), "report")
+    corners = _check_output(args.save_corners or str(out.with_suffix(".corners.json")),
+                            "corners file")
+    if not _is_loopback(args.host):
+        print(f"camcal live: warning: serving on {args.host}, not a loopback address: anyone "
+              "who can reach this machine sees the camera and can calibrate; prefer the "
+              "default 127.0.0.1 and an SSH tunnel (ssh -L 8765:127.0.0.1:8765 host)",
+              file=sys.stderr)
+    src = open_replay(source, realtime=not args.as_fast_as_possible) if source is not None \
+        else open_camera(device)
+    try:
+        session = Session(src, args.target, args.model, output=out, report=report,
+                          save_corners=corners, workers=args.workers, command=_command_line())
+
+        def ready(url: str) -> None:
+            w, h = src.image_size
+            print(f"camcal live: {src.name} ({w}x{h}) on {url} - open it in a browser; Ctrl-C "
+                  "to stop", flush=True)
+
+        serve(session, args.host, args.port, ready=ready)
+    finally:
+        src.close()
+    _goodbye(session, corners)
+    return EXIT_OK
+
+
+def _goodbye(session, corners: Path) -> None:
+    st = session.state()
+    line = (f"camcal live: stopped after {st['frames']} frames; {st['candidates']} views kept")
+    if st["candidates"]:
+        line += f", in {corners} (camcal calibrate --corners {corners} calibrates from them)"
+    if st["summary"]:
+        line += f"; camera file {st['summary']['camera_file']}"
+    print(line, flush=True)
+
+
+def add_parser(sub) -> None:
+    """Declare the ``live`` command."""
+    d = sub.add_parser(
+        "live",
+        formatter_class=RAW,
+        help="calibrate live in the browser: picture, coverage, where to hold the board next",
+        description="Open a camera and serve a page (on 127.0.0.1) with its live picture, the "
+        "corners found, the coverage of the views kept, the worst-case projection uncertainty "
+        "and the next board pose to hold as an outline; its Calibrate button calibrates from "
+        "the views kept (the selection camcal calibrate makes from a video) and writes -o and "
+        "the report. Space on the page keeps the frame shown. The kept detections are written "
+        "to the corners file as they come, so Ctrl-C loses nothing. Needs the 'live' extra "
+        "(pip install 'camcal[live]').",
+        epilog="examples:\n  camcal live --device 0 --target chessboard:9x6:0.025 -o camera.yaml\n"
+        "  camcal live --device rtsp://robot.local/cam --target chessboard:9x6:0.025 -o cam.yaml\n"
+        "  camcal live --source capture.mp4 --target chessboard:9x6:0.025 -o camera.yaml\n"
+        "over SSH: ssh -L 8765:127.0.0.1:8765 robot, then open http://127.0.0.1:8765/ here",
+    )
+    d.add_argument("--device", action="append", metavar="DEV",
+                   help="the camera: a device number (0), a V4L2 path (/dev/video2) or a stream "
+                   "URL (rtsp://..., http://...), as OpenCV's VideoCapture opens them")
+    d.add_argument("--source", action="append", metavar="VIDEO",
+                   help="replay a video as if it were the camera (at its own frame rate)")
+    d.add_argument("--as-fast-as-possible", action="store_true",
+                   help="with --source: replay as fast as triage takes the frames (every frame "
+                   "judged, as camcal calibrate judges the file)")
+    d.add_argument("--target", required=True, help=_TARGET_HELP)
+    d.add_argument("--model", default="opencv5", help="lens model (default opencv5; see camcal "
+                   "calibrate --help)")
+    d.add_argument("-o", "--output", required=True, metavar="FILE",
+                   help="camera file the Calibrate button writes (.yaml, .json)")
+    d.add_argument("--report", metavar="HTML", help="the report it writes (default: -o with "
+                   ".html)")
+    d.add_argument("--save-corners", metavar="FILE", help="corners file kept up to date with the "
+                   "kept detections (default: -o with .corners.json)")
+    d.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1; "
+                   "another one is reachable from other machines)")
+    d.add_argument("--port", type=int, default=8765, help="port (default 8765)")
+    _workers_option(d)
+    d.set_defaults(func=run)

@@ -1,0 +1,245 @@
+"""The live session's calculations on the views kept so far: the selection, a calibration, the
+guidance - and the calibration the "Calibrate" button asks for.
+
+Both run the offline pipeline's library calls with its defaults, so a session replaying a
+video keeps and calibrates exactly what the pipeline does on the file:
+:func:`camcal.select_views` on the detections triage kept (every one a candidate), then
+:func:`camcal.calibrate` on the chosen ones in the order chosen, then
+:func:`camcal.guide` on that result. Views kept by hand (the page's space bar) are candidates
+like the others and are always calibrated from, chosen or not: the user asked for them.
+
+Each call takes the views as a list and returns plain values; nothing here holds a lock or a
+thread, so the session runs them wherever suits it (a worker thread, off the page's event
+loop).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from camcal._dataclass import dataclass
+from camcal.errors import CalibrationError, DegenerateError, InputError
+
+__all__ = ["MIN_VIEWS", "Progress", "Summary", "calibrate_views", "choose", "progress", "summary"]
+
+#: Fewer views than this and no calibration is tried (three poses fix a pinhole's intrinsics).
+MIN_VIEWS = 3
+#: Suggestions the page draws.
+N_SUGGESTIONS = 3
+
+
+def choose(dets: Sequence, forced: Sequence[int] = ()) -> tuple[list[int], object | None]:
+    """The views to calibrate from: :func:`camcal.select_views`'s choice, most informative
+    first, then the ``forced`` ones it did not choose.
+
+    Returns
+    -------
+    (indices, selection)
+        ``selection`` is the :class:`~camcal.capture.ViewSelection` (its ``predicted`` is the
+        worst-case projection uncertainty after each chosen view).
+    """
+    from camcal.capture import select_views
+
+    sel = select_views(list(dets))
+    chosen = [int(i) for i in sel]
+    chosen += [int(i) for i in forced if int(i) not in set(chosen)]
+    return chosen, sel
+
+
+def calibrate_views(dets: Sequence, chosen: Sequence[int], model: str = "opencv5"):
+    """``camcal.calibrate`` on ``dets[chosen]`` with its defaults; returns ``(result, notes)``,
+    every warning's text once."""
+    import camcal
+
+    views = [dets[i] for i in chosen]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = camcal.calibrate([d.object_points for d in views], [d.pixels for d in views],
+                               views[0].image_size, model=model)
+    notes = []
+    for text in [str(w.message) for w in caught] + list(res.warnings or ()):
+        if text not in notes:
+            notes.append(text)
+    return res, notes
+
+
+@dataclass(eq=False)
+class Progress:
+    """Where the views so far stand (what the page shows while frames arrive).
+
+    Attributes
+    ----------
+    n_candidates : int
+        Views offered to the selection.
+    chosen : list of int
+        Indices of the views the selection keeps (with the ones kept by hand).
+    worst : float or None
+        Worst-case 1-sigma projection uncertainty over the image, pixels.
+    enough : float or None
+        The threshold below which the views are enough, pixels.
+    is_enough : bool
+    suggestions : list of dict
+        The next poses: ``outline`` (k, 2) and ``corners`` (n, 2) pixels, ``description``,
+        ``predicted`` (px).
+    rms : float or None
+        Of the calibration on the chosen views, pixels.
+    message : str
+        Why there is no figure yet (too few views, a failed calibration), else empty.
+    seconds : float
+        What the calculation took.
+    result : CalibrationResult or None
+    """
+
+    n_candidates: int
+    chosen: list
+    worst: float | None = None
+    enough: float | None = None
+    is_enough: bool = False
+    suggestions: list = None
+    rms: float | None = None
+    message: str = ""
+    seconds: float = 0.0
+    result: object = None
+
+    def to_dict(self) -> dict:
+        return {"n_candidates": self.n_candidates, "chosen": list(self.chosen),
+                "worst_px": _num(self.worst), "enough_px": _num(self.enough),
+                "is_enough": self.is_enough, "rms_px": _num(self.rms),
+                "message": self.message, "seconds": round(self.seconds, 3),
+                "suggestions": [{"outline": _round(s["outline"]),
+                                 "description": s["description"],
+                                 "predicted_px": _num(s["predicted"])}
+                                for s in self.suggestions or ()]}
+
+
+def _num(v):
+    return None if v is None or not math.isfinite(v) else float(v)
+
+
+def _round(a: np.ndarray) -> list:
+    a = np.asarray(a, dtype=np.float64)
+    return np.round(np.where(np.isfinite(a), a, -1e6), 1).tolist()
+
+
+def progress(dets: Sequence, target, forced: Sequence[int] = (), model: str = "opencv5",
+             n: int = N_SUGGESTIONS) -> Progress:
+    """Select, calibrate and guide on the views so far; never raises for want of views.
+
+    Parameters
+    ----------
+    dets : sequence of Detection
+        The views kept so far (triage's and the ones kept by hand), all successful.
+    target : Target
+    forced : sequence of int
+        Indices into ``dets`` kept by hand.
+    model : str
+    n : int
+        Suggestions.
+    """
+    t0 = time.perf_counter()
+    if len(dets) < MIN_VIEWS:
+        return Progress(len(dets), list(range(len(dets))),
+                        message=f"{len(dets)} of the {MIN_VIEWS} views needed for a first "
+                        "calibration: move the board through the picture",
+                        seconds=time.perf_counter() - t0)
+    try:
+        chosen, _ = choose(dets, forced)
+        res, _ = calibrate_views(dets, chosen, model)
+        g = _guide(res, target, n)
+    except (InputError, DegenerateError, CalibrationError) as exc:
+        return Progress(len(dets), list(range(len(dets))),
+                        message=f"no calibration yet: {_first_line(exc)}",
+                        seconds=time.perf_counter() - t0)
+    cam = res.camera
+    sugg = [{"outline": s.outline, "description": s.description, "predicted": s.predicted,
+             "corners": cam.project(target.object_points, s.pose)} for s in g]
+    return Progress(len(dets), chosen, float(g.current), float(g.enough), g.is_enough, sugg,
+                    float(res.rms), "", time.perf_counter() - t0, res)
+
+
+def _guide(res, target, n):
+    from camcal.capture import guide
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return guide(res, target, n=n)
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = [s.strip() for s in str(exc).splitlines() if s.strip()]
+    return lines[0] if lines else type(exc).__name__
+
+
+@dataclass(eq=False)
+class Summary:
+    """What the "Calibrate" button gives: the result, the files written, the page's summary.
+
+    Attributes
+    ----------
+    result : CalibrationResult
+    chosen : list of int
+        Indices of the views calibrated from, in the order given to the calibration.
+    notes : list of str
+        The calibration's warnings.
+    camera_file, report_file : Path or None
+    seconds : float
+    """
+
+    result: object
+    chosen: list
+    notes: list
+    camera_file: Path | None
+    report_file: Path | None
+    seconds: float
+
+    def to_dict(self) -> dict:
+        res = self.result
+        cam = res.camera
+        std = res.std
+        params = [{"name": name, "value": float(v),
+                   "std": _num(std.get(name)) if name in std else None}
+                  for name, v in zip(cam.param_names, cam.params, strict=True)]
+        return {"rms_px": float(res.rms), "model": str(cam.model),
+                "image_size": list(cam.image_size), "n_views": len(self.chosen),
+                "params": params, "warnings": list(self.notes),
+                "camera_file": None if self.camera_file is None else str(self.camera_file),
+                "report_file": None if self.report_file is None else str(self.report_file),
+                "seconds": round(self.seconds, 2)}
+
+
+def summary(dets: Sequence, target, forced: Sequence[int] = (), model: str = "opencv5",
+            camera_file=None, report_file=None, command: str | None = None) -> Summary:
+    """Calibrate the views kept so far (select, calibrate) and write the camera file and the
+    report.
+
+    Raises
+    ------
+    InputError
+        Fewer than :data:`MIN_VIEWS` views, or a file cannot be written.
+    DegenerateError, CalibrationError
+        The calibration fails (the message says why).
+    """
+    import camcal
+
+    t0 = time.perf_counter()
+    if len(dets) < MIN_VIEWS:
+        raise InputError(f"{len(dets)} view(s) kept; a calibration needs at least {MIN_VIEWS}: "
+                         "move the board through the picture (or press space to keep a frame)")
+    chosen, _ = choose(dets, forced)
+    res, notes = calibrate_views(dets, chosen, model)
+    if not res.success:
+        raise CalibrationError(f"the solver did not converge ({res.status}: {res.message})")
+    cam_path = None
+    if camera_file is not None:
+        cam_path = Path(camcal.save_camera(res, camera_file, target=target.spec))
+    rep_path = None
+    if report_file is not None:
+        rep_path = Path(res.report(report_file, corners=[dets[i] for i in chosen],
+                                   command=command))
+    return Summary(res, chosen, notes, cam_path, rep_path, time.perf_counter() - t0)
