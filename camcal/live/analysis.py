@@ -15,7 +15,9 @@ loop).
 
 from __future__ import annotations
 
+import contextlib
 import math
+import threading
 import time
 import warnings
 from collections.abc import Sequence
@@ -32,6 +34,18 @@ __all__ = ["MIN_VIEWS", "Progress", "Summary", "calibrate_views", "choose", "pro
 MIN_VIEWS = 3
 #: Suggestions the page draws.
 N_SUGGESTIONS = 3
+# warnings.catch_warnings swaps process-wide state: two threads of a session inside it at once
+# would let each other's warnings out (printed under the command's output) or lose them.
+_QUIET = threading.Lock()
+
+
+@contextlib.contextmanager
+def _quiet():
+    """Hold every warning back (the results carry theirs in ``.warnings``), one thread at a
+    time; yields the list the warnings are recorded in."""
+    with _QUIET, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield caught
 
 
 def choose(dets: Sequence, forced: Sequence[int] = ()) -> tuple[list[int], object | None]:
@@ -58,8 +72,7 @@ def calibrate_views(dets: Sequence, chosen: Sequence[int], model: str = "opencv5
     import camcal
 
     views = [dets[i] for i in chosen]
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with _quiet() as caught:
         res = camcal.calibrate([d.object_points for d in views], [d.pixels for d in views],
                                views[0].image_size, model=model)
     notes = []
@@ -149,9 +162,11 @@ def progress(dets: Sequence, target, forced: Sequence[int] = (), model: str = "o
                         "calibration: move the board through the picture",
                         seconds=time.perf_counter() - t0)
     try:
-        chosen, _ = choose(dets, forced)
+        with _quiet():
+            chosen, _ = choose(dets, forced)
         res, _ = calibrate_views(dets, chosen, model)
-        g = _guide(res, target, n)
+        with _quiet():
+            g = _guide(res, target, n)
     except (InputError, DegenerateError, CalibrationError) as exc:
         return Progress(len(dets), list(range(len(dets))),
                         message=f"no calibration yet: {_first_line(exc)}",
@@ -166,9 +181,7 @@ def progress(dets: Sequence, target, forced: Sequence[int] = (), model: str = "o
 def _guide(res, target, n):
     from camcal.capture import guide
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return guide(res, target, n=n)
+    return guide(res, target, n=n)
 
 
 def _first_line(exc: BaseException) -> str:
@@ -231,7 +244,8 @@ def summary(dets: Sequence, target, forced: Sequence[int] = (), model: str = "op
     if len(dets) < MIN_VIEWS:
         raise InputError(f"{len(dets)} view(s) kept; a calibration needs at least {MIN_VIEWS}: "
                          "move the board through the picture (or press space to keep a frame)")
-    chosen, _ = choose(dets, forced)
+    with _quiet():
+        chosen, _ = choose(dets, forced)
     res, notes = calibrate_views(dets, chosen, model)
     if not res.success:
         raise CalibrationError(f"the solver did not converge ({res.status}: {res.message})")
@@ -240,6 +254,7 @@ def summary(dets: Sequence, target, forced: Sequence[int] = (), model: str = "op
         cam_path = Path(camcal.save_camera(res, camera_file, target=target.spec))
     rep_path = None
     if report_file is not None:
-        rep_path = Path(res.report(report_file, corners=[dets[i] for i in chosen],
-                                   command=command))
+        with _quiet():
+            rep_path = Path(res.report(report_file, corners=[dets[i] for i in chosen],
+                                       command=command))
     return Summary(res, chosen, notes, cam_path, rep_path, time.perf_counter() - t0)

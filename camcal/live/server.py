@@ -61,27 +61,35 @@ _IDS = itertools.count(1)
 class _Client:
     """One page: what it was sent, what it acknowledged, its rate and delay."""
 
-    def __init__(self, ws: web.WebSocketResponse):
+    def __init__(self, ws: web.WebSocketResponse, transport=None):
         self.id = next(_IDS)
         self.ws = ws
+        self.transport = transport
         self.wake = asyncio.Event()
         self.state: str | None = None  # the latest state message not yet sent
         self.hulls_sent = 0
         self.sent_seq = 0
-        self.in_flight: tuple[int, float] | None = None  # (seq, capture time) not acknowledged
-        self.acks: collections.deque = collections.deque(maxlen=300)  # (t, delay s)
+        # (seq, capture time, time it was ready) of the frame sent and not acknowledged
+        self.in_flight: tuple[int, float, float] | None = None
+        self.acks: collections.deque = collections.deque(maxlen=300)  # (t, delay, prepare) s
         self.frames = 0
 
     def stats(self, now: float) -> dict:
-        recent = [d for t, d in self.acks if now - t <= 3.0]
+        recent = [d for t, d, _ in self.acks if now - t <= 3.0]
+        prep = [p for t, _, p in self.acks if now - t <= 3.0]
         span = min(3.0, now - self.acks[0][0]) if self.acks else 0.0
-        out = {"id": self.id, "frames": self.frames,
+        try:
+            buffered = self.transport.get_write_buffer_size() if self.transport else 0
+        except (AttributeError, RuntimeError):  # closed meanwhile
+            buffered = 0
+        out = {"id": self.id, "frames": self.frames, "buffered_bytes": buffered,
                "fps": round(len(recent) / span, 1) if span > 0.5 else None,
-               "delay_ms": None, "delay_ms_p90": None}
+               "delay_ms": None, "delay_ms_p90": None, "prepare_ms": None}
         if recent:
             ms = sorted(1000.0 * d for d in recent)
             out["delay_ms"] = round(ms[len(ms) // 2], 1)
             out["delay_ms_p90"] = round(ms[min(len(ms) - 1, int(0.9 * len(ms)))], 1)
+            out["prepare_ms"] = round(1000.0 * sorted(prep)[len(prep) // 2], 1)
         return out
 
 
@@ -144,9 +152,8 @@ class LiveServer:
                                  "live?); stop it or give another --port") from None
             raise InputError(f"cannot serve on {self.host}:{self.port}: {exc.strerror or exc}; "
                              "give another --host or --port") from None
-        server = getattr(site, "_server", None)
-        if self.port == 0 and server is not None and server.sockets:
-            self.port = server.sockets[0].getsockname()[1]
+        if self.port == 0 and self._runner.addresses:
+            self.port = int(self._runner.addresses[0][1])
         self._ticker = asyncio.create_task(self._tick())
         return self.url
 
@@ -277,7 +284,7 @@ class LiveServer:
     async def _ws(self, request: web.Request) -> web.WebSocketResponse:
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=1 << 16)
         await ws.prepare(request)
-        c = _Client(ws)
+        c = _Client(ws, request.transport)
         self.clients.add(c)
         self.session.watchers += 1
         self._on_session("frame")  # the preview wakes for its first watcher
@@ -307,7 +314,8 @@ class LiveServer:
                 and msg["ack"] == c.in_flight[0]:
             now = time.monotonic()
             if not self.session.ended:  # a frame shown after the end is old, not late
-                c.acks.append((now, now - c.in_flight[1]))
+                _, t, ready = c.in_flight
+                c.acks.append((now, now - t, ready - t))
             c.in_flight = None
             c.wake.set()
 
@@ -326,7 +334,7 @@ class LiveServer:
             shown = self.session.shown()
             if shown is not None and c.in_flight is None and shown.seq > c.sent_seq:
                 head = json.dumps({"type": "frame", **shown.header()}).encode()
-                c.sent_seq, c.in_flight = shown.seq, (shown.seq, shown.t)
+                c.sent_seq, c.in_flight = shown.seq, (shown.seq, shown.t, shown.ready)
                 c.frames += 1
                 await ws.send_bytes(struct.pack(">I", len(head)) + head + shown.jpeg)
 

@@ -80,6 +80,8 @@ class Shown:
         The board's corners, full-resolution pixels.
     near : dict or None
         :func:`camcal.live.preview.nearness` to the first suggestion.
+    ready : float
+        ``time.monotonic()`` when it was ready for the page (detected and encoded), seconds.
     """
 
     seq: int
@@ -88,6 +90,7 @@ class Shown:
     jpeg: bytes
     corners: np.ndarray | None
     near: dict | None
+    ready: float = 0.0
 
     def header(self) -> dict:
         corners = None if self.corners is None else np.round(self.corners, 1).tolist()
@@ -340,7 +343,7 @@ class Session:
         with self._lock:
             self._shown_count += 1
             self._shown = Shown(self._shown_count, c.frame.number, c.t, buf.tobytes(), corners,
-                                near)
+                                near, time.monotonic())
         self._notify("frame")
 
     def shown(self) -> Shown | None:

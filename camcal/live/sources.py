@@ -148,7 +148,7 @@ def open_camera(spec) -> CameraSource:
         The device cannot be opened, or gives no frame.
     """
     dev = parse_device(spec) if isinstance(spec, str) else int(spec)
-    cap = cv2.VideoCapture(dev)
+    cap = _quietly(cv2.VideoCapture, dev)
     if not cap.isOpened():
         cap.release()
         hint = ("no such device, or it is busy (another program has it open); list the "
@@ -156,12 +156,24 @@ def open_camera(spec) -> CameraSource:
                 or str(dev).startswith("/dev/") else
                 "check the URL plays in a video player and the host is reachable")
         raise InputError(f"cannot open camera {spec}: {hint}")
-    ok, img = cap.read()
+    ok, img = _quietly(cap.read)
     if not ok or img is None or img.size == 0:
         cap.release()
         raise InputError(f"camera {spec} opened but gave no frame (the stream ended at once, or "
                          "the device needs another pixel format); check it in another viewer")
     return CameraSource(str(spec), cap, img)
+
+
+def _quietly(fn, *args):
+    """``fn(*args)`` with OpenCV's log held back: a device that cannot be opened makes each of
+    its backends print a warning, where the command prints one line."""
+    logging = cv2.utils.logging
+    level = logging.getLogLevel()
+    logging.setLogLevel(logging.LOG_LEVEL_SILENT)
+    try:
+        return fn(*args)
+    finally:
+        logging.setLogLevel(level)
 
 
 class ReplaySource(LiveSource):

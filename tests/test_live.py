@@ -1,0 +1,412 @@
+"""camcal live without a browser: the session keeps and calibrates what the offline pipeline
+does on the same video, frames are dropped (never queued) for triage and for slow pages, one
+calibration at a time, the corners file survives a stop, and every way to fail is one line
+with exit code 2. The page in a real browser is tests/test_live_browser.py."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import io as _io
+import json
+import os
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+
+pytest.importorskip("aiohttp", reason="camcal live's server needs the live extra (aiohttp)")
+
+import camcal  # noqa: E402
+from camcal import cli  # noqa: E402
+from camcal.capture import Frame, select_views, triage  # noqa: E402
+from camcal.detection import load_corners  # noqa: E402
+from camcal.live import open_replay  # noqa: E402
+from camcal.live.server import LiveServer  # noqa: E402
+from camcal.live.session import TRIAGE_QUEUE, Session, _Feed  # noqa: E402
+from camcal.synth import board_video  # noqa: E402
+
+TARGET = "chessboard:9x6:0.03"
+
+
+def _camera(w=320, h=240):
+    f = 0.9 * w
+    return camcal.Camera("opencv5", K=np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2],
+                                                [0, 0, 1.0]]),
+                         dist=np.array([-0.1, 0.02, 0, 0, 0]), image_size=(w, h))
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    """100 frames at 320x240, 15 frames/s (6.7 s), lossless."""
+    path = tmp_path_factory.mktemp("live") / "clip.mkv"
+    return board_video(path, _camera(), TARGET, n_frames=100, seed=2, fps=15.0)
+
+
+@pytest.fixture(scope="module")
+def offline(clip):
+    """The library pipeline on the file: triage, select_views, calibrate (the chosen views in
+    the order chosen)."""
+    r = triage(clip.path, TARGET)
+    sel = select_views(r.detections)
+    d = [r.detections[i] for i in sel]
+    res = camcal.calibrate([x.object_points for x in d], [x.pixels for x in d], r.image_size)
+    return r, res
+
+
+def _wait(pred, timeout=60.0, step=0.05):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if pred():
+            return True
+        time.sleep(step)
+    return False
+
+
+@pytest.fixture(scope="module")
+def replayed(clip, tmp_path_factory):
+    """A session over the clip as fast as triage takes it, run to the end of the stream."""
+    out = tmp_path_factory.mktemp("live-out")
+    s = Session(open_replay(clip.path, realtime=False), TARGET, output=out / "camera.yaml",
+                report=out / "camera.html", save_corners=out / "corners.json",
+                analysis_interval=0.2)
+    s.start()
+    assert _wait(lambda: s.ended and s.state()["judged"] == 100), s.state()
+    yield s, out
+    s.stop()
+
+
+def test_session_keeps_what_triage_keeps(replayed, offline):
+    s, _ = replayed
+    r, _ = offline
+    st = s.state()
+    assert st["frames"] == 100 and st["judged"] == 100 and st["triage_skipped"] == 0
+    assert st["ended"] == "the stream ended after 100 frames"
+    dets = s.detections()
+    assert [d.source for d in dets] == [d.source for d in r.detections]
+    for a, b in zip(dets, r.detections, strict=True):
+        np.testing.assert_array_equal(a.pixels, b.pixels)
+    assert st["boards"] == r.stats.boards and st["candidates"] == r.stats.kept
+
+
+def test_guidance_runs_as_views_arrive(replayed):
+    s, _ = replayed
+    assert _wait(lambda: (s.state()["progress"] or {}).get("n_candidates") == 8 or
+                 (s.state()["progress"] or {}).get("n_candidates") == len(s.detections()))
+    p = s.state()["progress"]
+    assert p["message"] == "" and p["worst_px"] > 0 and p["rms_px"] < 0.2
+    assert len(p["suggestions"]) == 3
+    w, h = s.image_size
+    for sg in p["suggestions"]:
+        o = np.array(sg["outline"])
+        assert o.shape[1] == 2 and (o[:, 0] > 0).all() and (o[:, 0] < w).all()
+        assert (o[:, 1] > 0).all() and (o[:, 1] < h).all() and sg["description"]
+    assert set(p["chosen"]) <= set(range(len(s.detections())))
+
+
+def test_calibrate_equals_the_library_pipeline(replayed, offline):
+    s, out = replayed
+    _, ref = offline
+    summ = s.calibrate()
+    cam = camcal.load_camera(out / "camera.yaml")
+    std = ref.std
+    for name, v, a in zip(cam.param_names, cam.params, ref.camera.params, strict=True):
+        if name in std:
+            assert abs(v - a) <= 0.1 * std[name], (name, v, a, std[name])
+    d = summ.to_dict()
+    assert d["rms_px"] == pytest.approx(ref.rms, rel=1e-6)
+    assert (out / "camera.html").stat().st_size > 10_000
+    assert {p["name"] for p in d["params"]} == set(cam.param_names)
+
+
+def test_corners_file_holds_the_kept_views(replayed):
+    s, out = replayed
+    s._write_corners(force=True)
+    back = load_corners(out / "corners.json")
+    assert [d.source for d in back] == [d.source for d in s.detections()]
+
+
+def test_keep_by_hand(replayed):
+    s, _ = replayed
+    kept = {d.source for d in s.detections()}
+    recent = [c.frame for c in s._recent]
+    a = next(f for f in reversed(recent) if f.source in kept) if any(
+        f.source in kept for f in recent) else None
+    if a is not None:
+        assert s.keep(a.number) == f"frame {a.number} is kept already"
+    n = len(s.detections())
+    for f in reversed(recent):
+        if f.source not in kept:
+            msg = s.keep(f.number)
+            if msg.startswith("kept"):
+                assert msg == f"kept frame {f.number} by hand"
+                assert len(s.detections()) == n + 1 and s.state()["manual"] == 1
+                break
+            assert "not kept" in msg
+    else:
+        pytest.fail("no recent frame with a board to keep by hand")
+
+
+def test_a_paced_source_drops_frames_for_triage():
+    stop = threading.Event()
+    feed = _Feed(TRIAGE_QUEUE, block=False, stop=stop)
+    for k in range(100):
+        feed.put(Frame(k, k / 30, None, k))
+    assert feed.q.qsize() == TRIAGE_QUEUE and feed.dropped == 100 - TRIAGE_QUEUE
+    feed.end()
+    got = [f.number for f in feed]
+    assert got == list(range(100 - TRIAGE_QUEUE + 1, 100))  # the oldest made room for the end
+
+
+# --- the server, in a thread of this process ------------------------------------------------
+class _Running:
+    """A LiveServer on a free port, its loop in a thread."""
+
+    def __init__(self, session: Session):
+        self.session = session
+        self.ready = threading.Event()
+        self.thread = threading.Thread(target=lambda: asyncio.run(self._main()), daemon=True)
+        self.thread.start()
+        assert self.ready.wait(30)
+        self.url = self.server.url
+
+    async def _main(self):
+        self.loop = asyncio.get_running_loop()
+        self.stop_event = asyncio.Event()
+        self.server = LiveServer(self.session, "127.0.0.1", 0)
+        await self.server.start()
+        self.session.start()
+        self.ready.set()
+        await self.stop_event.wait()
+        await self.server.close()
+
+    def close(self):
+        self.loop.call_soon_threadsafe(self.stop_event.set)
+        self.thread.join(20)
+        self.session.stop()
+
+
+def _get(url):
+    with urllib.request.urlopen(url, timeout=10) as r:
+        return r.status, r.read()
+
+
+def _post(url, body=b"{}"):
+    req = urllib.request.Request(url, data=body, method="POST",
+                                 headers={"Content-Type": "application/json"})
+    try:
+        with urllib.request.urlopen(req, timeout=30) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as e:
+        return e.code, json.loads(e.read())
+
+
+@pytest.fixture
+def served(clip, tmp_path):
+    s = Session(open_replay(clip.path, realtime=True), TARGET, output=tmp_path / "camera.yaml",
+                report=tmp_path / "camera.html", analysis_interval=0.5)
+    r = _Running(s)
+    yield r
+    r.close()
+
+
+async def _client(url, pause, seconds, out):
+    import aiohttp
+
+    async with aiohttp.ClientSession() as http, http.ws_connect(url + "ws") as ws:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < seconds:
+            try:
+                msg = await ws.receive(timeout=0.5)
+            except TimeoutError:
+                continue
+            if msg.type == aiohttp.WSMsgType.BINARY:
+                n = struct.unpack(">I", msg.data[:4])[0]
+                head = json.loads(msg.data[4:4 + n])
+                assert msg.data[4 + n:4 + n + 2] == b"\xff\xd8"  # a JPEG
+                out["frames"].append(head["number"])
+                await asyncio.sleep(pause)
+                await ws.send_str(json.dumps({"ack": head["seq"]}))
+            elif msg.type == aiohttp.WSMsgType.TEXT:
+                m = json.loads(msg.data)
+                if m["type"] == "state":
+                    out["states"] += 1
+                    out.setdefault("you", m.get("you"))
+
+
+def test_a_slow_page_gets_fewer_frames_not_late_ones(served):
+    """A page that acknowledges a frame a third of a second late gets three frames a second,
+    each the latest; a socket that never reads gets one frame and holds at most that one on
+    the server; a quick page meanwhile gets every frame the preview prepares."""
+    url = served.url
+    stalled = socket.create_connection(("127.0.0.1", served.server.port))
+    stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    stalled.sendall(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade"
+                    b"\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version:"
+                    b" 13\r\n\r\n")
+    fast, slow = {"frames": [], "states": 0}, {"frames": [], "states": 0}
+
+    async def both():
+        await asyncio.gather(_client(url, 0.0, 3.0, fast), _client(url, 0.33, 3.0, slow))
+
+    asyncio.run(both())
+    st = json.loads(_get(url + "state.json")[1])
+    stalled.close()
+    assert len(slow["frames"]) <= 3.0 / 0.33 + 2
+    assert len(fast["frames"]) >= 2 * len(slow["frames"])
+    # the slow page's frames are the latest ones: the source moved on between two of them
+    gaps = np.diff(slow["frames"])
+    assert (gaps >= 2).all(), slow["frames"]
+    assert fast["states"] >= 3 and slow["states"] >= 3
+    stalled_c = [c for c in st["clients"] if c["frames"] <= 1]
+    assert stalled_c, st["clients"]
+    biggest = max(len(served.session.shown().jpeg), 1)
+    for c in st["clients"]:
+        assert c["buffered_bytes"] <= 64 * 1024 + 2 * biggest, c
+
+
+def test_one_calibration_at_a_time(served):
+    url = served.url
+    s = served.session
+    assert _wait(lambda: s.state()["candidates"] >= 4, 30)
+    results = []
+    ths = [threading.Thread(target=lambda: results.append(_post(url + "calibrate")))
+           for _ in range(2)]
+    for t in ths:
+        t.start()
+    for t in ths:
+        t.join()
+    codes = sorted(code for code, _ in results)
+    assert codes == [202, 409], results
+    assert "already running" in next(b for c, b in results if c == 409)["error"]
+    assert _wait(lambda: s.state()["summary"] is not None or s.state()["calibration_error"], 60)
+    assert s.state()["summary"] is not None, s.state()["calibration_error"]
+    code, body = _get(url + "camera")
+    assert code == 200 and b"fx" in body
+    code, body = _get(url + "report")
+    assert code == 200 and b"<html" in body[:2000].lower()
+
+
+def test_the_stream_ends_and_the_page_stays(served):
+    s = served.session
+    assert _wait(lambda: s.ended, 30)
+    code, body = _get(served.url)
+    assert code == 200 and b"camcal live" in body
+    st = json.loads(_get(served.url + "state.json")[1])
+    assert st["ended"].startswith("the stream ended after") and st["candidates"] >= 3
+    code, body = _post(served.url + "keep", json.dumps({"frame": 99}).encode())
+    assert code == 200 and body["message"]
+
+
+def test_the_page_and_its_files_come_from_the_package(served):
+    for name, kind in (("", b"text/html"), ("static/live.js", b"javascript"),
+                       ("static/live.css", b"text/css")):
+        with urllib.request.urlopen(served.url + name, timeout=10) as r:
+            body = r.read()
+            assert kind in r.headers["Content-Type"].encode() and len(body) > 500
+            assert b"http://" not in body and b"https://" not in body  # nothing from elsewhere
+    with pytest.raises(urllib.error.HTTPError):
+        _get(served.url + "static/../session.py")
+
+
+# --- the command line -----------------------------------------------------------------------
+def run(*args) -> tuple[int, str, str]:
+    out, err = _io.StringIO(), _io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = cli.main([str(a) for a in args])
+    return code, out.getvalue(), err.getvalue()
+
+
+def _one_line(err: str) -> str:
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+@pytest.mark.parametrize("device", ["97", "/dev/video97"])
+def test_a_device_that_cannot_be_opened(device, tmp_path):
+    code, _, err = run("live", "--device", device, "--target", TARGET, "-o", tmp_path / "c.yaml")
+    assert code == 2
+    assert _one_line(err).startswith(f"camcal live: error: cannot open camera {device}")
+
+
+def test_a_stream_that_gives_nothing(tmp_path):
+    bad = tmp_path / "broken.mp4"
+    bad.write_bytes(b"not a video at all" * 10)
+    code, _, err = run("live", "--source", bad, "--target", TARGET, "-o", tmp_path / "c.yaml")
+    assert code == 2 and "cannot read video" in _one_line(err)
+
+
+def test_a_port_in_use(clip, tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        code, _, err = run("live", "--source", clip.path, "--target", TARGET, "-o",
+                           tmp_path / "c.yaml", "--port", port)
+    assert code == 2
+    assert _one_line(err) == (f"camcal live: error: port {port} on 127.0.0.1 is in use "
+                              "(another camcal live?); stop it or give another --port")
+    assert not (tmp_path / "c.corners.json").exists()
+
+
+def test_not_a_loopback_address_is_warned(tmp_path):
+    code, _, err = run("live", "--device", "97", "--host", "0.0.0.0", "--target", TARGET, "-o",
+                       tmp_path / "c.yaml")
+    lines = err.splitlines()
+    assert code == 2 and len(lines) == 2
+    assert lines[0].startswith("camcal live: warning: serving on 0.0.0.0, not a loopback")
+    from camcal.cli.live import _is_loopback
+
+    assert _is_loopback("127.0.0.1") and _is_loopback("::1") and _is_loopback("localhost")
+    assert not _is_loopback("192.168.1.5") and not _is_loopback("robot.local")
+
+
+def test_bad_options(clip, tmp_path):
+    o = tmp_path / "c.yaml"
+    for args, words in (((), "give the camera"),
+                        (("--device", "0", "--source", clip.path), "give the camera"),
+                        (("--device", "0", "--as-fast-as-possible"), "goes with --source"),
+                        (("--device", "left=0", "--device", "right=1"), "a rig"),
+                        (("--source", clip.path, "--model", "nope"), "unknown lens model")):
+        code, _, err = run("live", *args, "--target", TARGET, "-o", o)
+        assert code == 2 and words in _one_line(err), (args, err)
+
+
+def test_without_the_extra(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "aiohttp", None)
+    code, _, err = run("live", "--device", "0", "--target", TARGET, "-o", tmp_path / "c.yaml")
+    assert code == 2 and "pip install 'camcal[live]'" in _one_line(err)
+
+
+def test_ctrl_c_ends_cleanly_and_keeps_the_views(clip, tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    p = subprocess.Popen([sys.executable, "-m", "camcal.cli", "live", "--source", clip.path,
+                          "--target", TARGET, "-o", tmp_path / "cam.yaml", "--port", str(port)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        first = p.stdout.readline()
+        assert f"http://127.0.0.1:{port}/" in first, (first, p.stderr.read())
+        url = f"http://127.0.0.1:{port}/state.json"
+        assert _wait(lambda: json.loads(_get(url)[1])["candidates"] >= 3, 60, 0.2)
+        n = json.loads(_get(url)[1])["candidates"]
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, err
+    assert err == ""
+    assert "views kept, in" in out and str(tmp_path / "cam.corners.json") in out
+    back = load_corners(tmp_path / "cam.corners.json")
+    assert len(back) >= n and all(d.source.startswith(str(clip.path) + "#") for d in back)
