@@ -43,22 +43,29 @@ def _camera(w=320, h=240):
                          dist=np.array([-0.1, 0.02, 0, 0, 0]), image_size=(w, h))
 
 
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory):
+def make_clip(folder):
     """100 frames at 320x240, 15 frames/s (6.7 s), lossless."""
-    path = tmp_path_factory.mktemp("live") / "clip.mkv"
-    return board_video(path, _camera(), TARGET, n_frames=100, seed=2, fps=15.0)
+    return board_video(folder / "clip.mkv", _camera(), TARGET, n_frames=100, seed=2, fps=15.0)
 
 
-@pytest.fixture(scope="module")
-def offline(clip):
+def library_pipeline(path):
     """The library pipeline on the file: triage, select_views, calibrate (the chosen views in
     the order chosen)."""
-    r = triage(clip.path, TARGET)
+    r = triage(path, TARGET)
     sel = select_views(r.detections)
     d = [r.detections[i] for i in sel]
     res = camcal.calibrate([x.object_points for x in d], [x.pixels for x in d], r.image_size)
     return r, res
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    return make_clip(tmp_path_factory.mktemp("live"))
+
+
+@pytest.fixture(scope="module")
+def offline(clip):
+    return library_pipeline(clip.path)
 
 
 def _wait(pred, timeout=60.0, step=0.05):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ipaddress
 import sys
+import warnings
 from pathlib import Path
 
 from camcal.cli._common import (
@@ -71,6 +72,9 @@ def run(args) -> int:
               "who can reach this machine sees the camera and can calibrate; prefer the "
               "default 127.0.0.1 and an SSH tunnel (ssh -L 8765:127.0.0.1:8765 host)",
               file=sys.stderr)
+    # The session's threads calibrate again and again: their warnings go to the page (each
+    # result carries its own), never between the command's lines.
+    warnings.simplefilter("ignore")
     src = open_replay(source, realtime=not args.as_fast_as_possible) if source is not None \
         else open_camera(device)
     try:

@@ -1,0 +1,185 @@
+"""camcal live in a real browser: Debian's headless Chromium driven by playwright.
+
+A synthetic video (``camcal.synth.board_video``) is replayed as the camera. At the video's
+own rate the page must show frames (the picture changes between two moments), the corners,
+counts that rise, the next pose's outline and the coverage, with no console error and no
+request outside the server; at a phone's and a laptop's width nothing overflows. Replayed as
+fast as triage takes it, "Calibrate" must write the camera file that the library pipeline
+(triage, select_views, calibrate) gives on the same video, to a tenth of a sigma, and the
+page must show its RMS. Skips only when ``/usr/bin/chromium`` is absent (``apt-get install
+-y chromium``); playwright's own browser download is not used.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+CHROMIUM = Path(os.environ.get("CAMCAL_CHROMIUM", "/usr/bin/chromium"))
+if not CHROMIUM.exists():
+    pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install -y chromium chromium-driver)",
+                allow_module_level=True)
+pytest.importorskip("aiohttp", reason="camcal live's server needs the live extra (aiohttp)")
+
+from playwright.sync_api import sync_playwright  # noqa: E402 - after the skips above
+from test_live import TARGET, _Running, _wait, library_pipeline, make_clip  # noqa: E402
+
+import camcal  # noqa: E402
+from camcal.live import open_replay  # noqa: E402
+from camcal.live.session import Session  # noqa: E402
+
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    return make_clip(tmp_path_factory.mktemp("live"))
+
+
+@pytest.fixture(scope="module")
+def offline(clip):
+    return library_pipeline(clip.path)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
+        yield b
+        b.close()
+
+
+def _open(browser, url: str, width: int, height: int = 900):
+    page = browser.new_page(viewport={"width": width, "height": height})
+    errors, requests = [], []
+    page.on("console", lambda m: errors.append(f"{m.type}: {m.text}")
+            if m.type in ("error", "warning") else None)
+    page.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
+    page.on("request", lambda r: requests.append(r.url))
+    page.goto(url, wait_until="load")
+    return page, errors, requests
+
+
+def _data(page, sel: str) -> dict:
+    return page.eval_on_selector(sel, "e => Object.assign({}, e.dataset)")
+
+
+def _count(page, name: str) -> int:
+    return int(page.inner_text(f'[data-count="{name}"]'))
+
+
+def _grab(page) -> np.ndarray:
+    png = page.locator("#picture").screenshot()
+    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE).astype(float)
+
+
+def _until(page, js: str, timeout: float = 30.0) -> None:
+    page.wait_for_function(js, timeout=timeout * 1000)
+
+
+@pytest.fixture(scope="module")
+def live(browser, clip, tmp_path_factory):
+    """A session replaying the clip at its own rate (15 frames/s, 6.7 s), served."""
+    out = tmp_path_factory.mktemp("live-browser")
+    s = Session(open_replay(clip.path, realtime=True), TARGET, output=out / "camera.yaml",
+                report=out / "camera.html", analysis_interval=0.3)
+    r = _Running(s)
+    yield r, out
+    r.close()
+
+
+def test_the_page_shows_the_live_picture(browser, live):
+    r, out = live
+    page, errors, requests = _open(browser, r.url, 1280, 800)
+    _until(page, "document.getElementById('picture').dataset.frame !== undefined")
+    a, fa, na = _grab(page), _data(page, "#picture")["frame"], _count(page, "frames")
+    time.sleep(1.0)
+    b, fb, nb = _grab(page), _data(page, "#picture")["frame"], _count(page, "frames")
+    assert r.session.ended == "", "the replay ended before the second look; make it longer"
+    assert int(fb) > int(fa) and nb > na  # frames shown, counts rising
+    assert np.abs(a - b).mean() > 0.5  # the picture itself changed
+    # the corners are drawn on a frame with the board (most of the clip)
+    _until(page, "+document.getElementById('picture').dataset.corners === 54", 10)
+    assert _count(page, "boards") > 0
+    # space keeps the frame shown by hand (or says why not)
+    page.keyboard.press("Space")
+    _until(page, "document.getElementById('message').textContent.includes('frame')", 20)
+    msg = page.inner_text("#message")
+    assert msg.startswith(("kept frame", "frame")), msg
+    # the next pose's outline, once a first calibration is made, and the coverage
+    _until(page, "+document.getElementById('picture').dataset.outline > 0", 60)
+    assert page.inner_text("#next").startswith("Next: board centre at")
+    assert int(_data(page, "#coverage")["hulls"]) >= 3
+    assert page.inner_text("#worst").endswith(" px")
+    page.locator("#picture").screenshot(path=str(out / "picture.png"))
+    origin = r.url.rstrip("/")
+    assert [u for u in requests if not u.startswith((origin, "ws://127.0.0.1"))] == []
+    assert errors == []
+    page.close()
+
+
+@pytest.mark.parametrize("width,height,name", [(390, 844, "phone"), (1280, 800, "laptop")])
+def test_phone_and_laptop_widths(browser, live, width, height, name):
+    r, out = live
+    page, errors, _ = _open(browser, r.url, width, height)
+    _until(page, "document.getElementById('picture').dataset.frame !== undefined")
+    _until(page, "+document.getElementById('picture').dataset.outline > 0", 60)
+    time.sleep(0.3)
+    assert page.evaluate("document.documentElement.scrollWidth") <= width + 1
+    box = page.locator("#picture").bounding_box()
+    assert 0.8 * width <= box["width"] + 40 if name == "phone" else box["width"] >= 0.5 * width
+    assert box["height"] == pytest.approx(box["width"] * 240 / 320, abs=2)
+    button = page.locator("#calibrate").bounding_box()
+    assert button["x"] >= 0 and button["x"] + button["width"] <= width
+    if name == "laptop":  # side by side: the button is in view without scrolling
+        assert button["y"] + button["height"] <= height
+    page.screenshot(path=str(out / f"{name}.png"), full_page=True)
+    assert errors == []
+    page.close()
+
+
+def test_calibrate_in_the_page_equals_the_library(browser, clip, offline, tmp_path):
+    _, ref = offline
+    s = Session(open_replay(clip.path, realtime=False), TARGET, output=tmp_path / "camera.yaml",
+                report=tmp_path / "camera.html", analysis_interval=0.3)
+    r = _Running(s)
+    try:
+        page, errors, _ = _open(browser, r.url, 1280, 800)
+        other, _, _ = _open(browser, r.url, 390, 844)  # a second tab watching
+        assert _wait(lambda: s.ended and s.state()["judged"] == 100, 60), s.state()
+        _until(page, "document.getElementById('status').dataset.status === 'ended'")
+        assert "the stream ended after 100 frames" in page.inner_text("#status")
+        page.click("#calibrate")
+        _until(page, "!document.getElementById('result').hidden", 120)
+        cam = camcal.load_camera(tmp_path / "camera.yaml")
+        for name, v, a in zip(cam.param_names, cam.params, ref.camera.params, strict=True):
+            if name in ref.std:
+                assert abs(v - a) <= 0.1 * ref.std[name], (name, v, a)
+        rms = float(page.get_attribute("#rms", "data-value"))
+        assert rms == pytest.approx(ref.rms, rel=1e-9)
+        assert page.inner_text("#rms") == f"{ref.rms:.4f}"
+        fx = page.inner_text('#params tr[data-param="fx"]').split()
+        assert float(fx[1]) == pytest.approx(cam.params[0], rel=1e-6)
+        assert float(fx[2]) == pytest.approx(ref.std["fx"], rel=0.05)  # 2 digits shown
+        assert page.get_attribute("#report-link", "href") == "/report"
+        # the other tab shows the same summary
+        _until(other, "!document.getElementById('result').hidden", 30)
+        assert other.inner_text("#rms") == f"{ref.rms:.4f}"
+        page.screenshot(path=str(tmp_path / "calibrated.png"), full_page=True)
+        with page.expect_popup() as pop:
+            page.click("#report-link")
+        rep = pop.value
+        rep.wait_for_load_state()
+        assert "camcal calibration report" in rep.inner_text("h1")
+        st = json.loads(page.evaluate("fetch('/state.json').then(r => r.text())"))
+        assert st["summary"]["camera_file"] == str(tmp_path / "camera.yaml")
+        assert errors == []
+    finally:
+        r.close()
