@@ -161,6 +161,46 @@ def test_keep_by_hand(replayed):
         pytest.fail("no recent frame with a board to keep by hand")
 
 
+def test_the_pictures_corners_against_the_truth():
+    from camcal.live import preview
+    from camcal.synth import random_poses, render
+    from camcal.targets import parse
+
+    cam, t = _camera(640, 480), parse(TARGET)
+    for pose in random_poses(cam, t.object_points, 4, seed=5):
+        r = render(cam, t, pose, noise=2.0)
+        found = preview.corners(r.image, t)
+        assert found is not None and found.shape == (54, 2)
+        # the coarse corners, in either of the grid's orders: each within a pixel of the truth
+        d = np.sqrt(((found[:, None] - r.pixels[None]) ** 2).sum(-1)).min(axis=1)
+        assert d.max() < 1.0, d.max()
+    empty = np.full((480, 640), 128, np.uint8)
+    assert preview.corners(empty, t) is None
+
+
+def test_near_the_suggested_pose():
+    from camcal.live import preview
+    from camcal.targets import parse
+
+    cam, t = _camera(640, 480), parse(TARGET)
+    pose = camcal.Pose.from_rvec(np.array([0.2, -0.3, 0.05]), np.array([-0.12, -0.08, 0.5]))
+    at = cam.project(t.object_points, pose)
+    assert preview.distance_to(at, at) == 0.0
+    # the board seen upside down at the same pose: no correspondence needed
+    assert preview.nearness(at[::-1], at, (640, 480)) == {"px": 0.0, "near": True, "score": 1.0}
+    # moved by one square (about 30 px here): the centroids say so, the corners alone would not
+    step = at[1] - at[0]
+    moved = preview.nearness(at + 3 * step, at, (640, 480))
+    assert not moved["near"] and moved["px"] > 0.06 * 800
+    near = preview.nearness(at + 0.5 * step, at, (640, 480))
+    assert near["near"] and 0 < near["score"] < 1
+    assert preview.nearness(None, at, (640, 480)) is None
+    assert preview.nearness(at, None, (640, 480)) is None
+    # part of the board: still measured against the whole suggestion
+    part = preview.nearness(at[:20], at, (640, 480))
+    assert part is not None and part["px"] > 0
+
+
 def test_a_paced_source_drops_frames_for_triage():
     stop = threading.Event()
     feed = _Feed(TRIAGE_QUEUE, block=False, stop=stop)
@@ -407,6 +447,11 @@ def test_ctrl_c_ends_cleanly_and_keeps_the_views(clip, tmp_path):
         url = f"http://127.0.0.1:{port}/state.json"
         assert _wait(lambda: json.loads(_get(url)[1])["candidates"] >= 3, 60, 0.2)
         n = json.loads(_get(url)[1])["candidates"]
+        # a second camcal live on the same port: one line, exit 2, the first one unharmed
+        code, _, err = run("live", "--source", clip.path, "--target", TARGET, "-o",
+                           tmp_path / "other.yaml", "--port", port)
+        assert code == 2 and f"port {port} on 127.0.0.1 is in use" in _one_line(err)
+        assert json.loads(_get(url)[1])["frames"] > 0
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=30)
     finally:

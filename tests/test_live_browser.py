@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from pathlib import Path
 
@@ -28,10 +29,18 @@ if not CHROMIUM.exists():
 pytest.importorskip("aiohttp", reason="camcal live's server needs the live extra (aiohttp)")
 
 from playwright.sync_api import sync_playwright  # noqa: E402 - after the skips above
-from test_live import TARGET, _Running, _wait, library_pipeline, make_clip  # noqa: E402
+from test_live import (  # noqa: E402
+    TARGET,
+    _camera,
+    _Running,
+    _wait,
+    library_pipeline,
+    make_clip,
+)
 
 import camcal  # noqa: E402
-from camcal.live import open_replay  # noqa: E402
+from camcal.capture import Frame  # noqa: E402
+from camcal.live import Captured, LiveSource, open_replay  # noqa: E402
 from camcal.live.session import Session  # noqa: E402
 
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -183,3 +192,62 @@ def test_calibrate_in_the_page_equals_the_library(browser, clip, offline, tmp_pa
         assert errors == []
     finally:
         r.close()
+
+
+class _Still(LiveSource):
+    """A camera looking at a board held still: the same rendered frame, 20 a second."""
+
+    def __init__(self, image, seconds: float = 30.0):
+        self.image, self.seconds = image, seconds
+        self.name = "a still board"
+        self.image_size = (image.shape[1], image.shape[0])
+        self.fps, self.paced = 20.0, True
+        self.closed = threading.Event()
+
+    def __iter__(self):
+        t0 = time.monotonic()
+        for n in range(int(self.seconds * self.fps)):
+            if self.closed.wait(max(0.0, t0 + n / self.fps - time.monotonic())):
+                return
+            yield Captured(Frame(n, n / self.fps, self.image, f"still#{n}"), None,
+                           time.monotonic())
+
+    def close(self):
+        self.closed.set()
+
+
+def test_the_cue_when_the_board_is_at_the_suggestion(browser, tmp_path):
+    """The board held exactly where the suggestion asks: the page says so and the outline
+    turns green; the suggestion moved elsewhere: no cue."""
+    from camcal.live.analysis import Progress
+    from camcal.synth import render
+    from camcal.targets import parse
+
+    cam, t = _camera(), parse(TARGET)
+    pose = camcal.Pose.from_rvec(np.array([0.15, -0.2, 0.0]), np.array([-0.11, -0.07, 0.45]))
+    r = render(cam, t, pose, noise=1.0)
+    s = Session(_Still(r.image), TARGET, analysis_interval=0.1)
+    srv = _Running(s)
+    try:
+        assert _wait(lambda: s._analysed == 1, 30)  # the one view, analysed: nothing more comes
+        outline = cam.project(np.array([[-0.03, -0.03, 0], [0.27, -0.03, 0], [0.27, 0.18, 0],
+                                        [-0.03, 0.18, 0]]), pose)
+        at = {"outline": outline, "corners": r.pixels, "description": "here",
+              "predicted": 0.1}
+        s._progress = Progress(1, [0], 0.3, 0.1, False, [at], 0.05)
+        s._notify("state")
+        page, errors, _ = _open(browser, srv.url, 1280, 800)
+        _until(page, "!document.getElementById('cue').hidden", 20)
+        assert page.inner_text("#cue") == "Hold still: the board is at the suggested pose"
+        assert "near" in page.get_attribute("#near", "class")
+        page.locator("#picture").screenshot(path=str(tmp_path / "cue.png"))
+        img = cv2.imread(str(tmp_path / "cue.png"))
+        green = (img[..., 1] > 150) & (img[..., 0] < 120) & (img[..., 2] < 120)
+        assert green.sum() > 200  # the outline, drawn green
+        away = {**at, "corners": r.pixels + np.array([120.0, 0.0])}
+        s._progress = Progress(1, [0], 0.3, 0.1, False, [away], 0.05)
+        s._notify("state")
+        _until(page, "document.getElementById('cue').hidden", 20)
+        assert errors == []
+    finally:
+        srv.close()
