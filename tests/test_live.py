@@ -18,6 +18,7 @@ import sys
 import threading
 import time
 import urllib.request
+import warnings
 
 import numpy as np
 import pytest
@@ -54,7 +55,10 @@ def library_pipeline(path):
     r = triage(path, TARGET)
     sel = select_views(r.detections)
     d = [r.detections[i] for i in sel]
-    res = camcal.calibrate([x.object_points for x in d], [x.pixels for x in d], r.image_size)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the model-error advice on these renders: not tested
+        res = camcal.calibrate([x.object_points for x in d], [x.pixels for x in d],
+                               r.image_size)
     return r, res
 
 
@@ -201,6 +205,29 @@ def test_near_the_suggested_pose():
     assert part is not None and part["px"] > 0
 
 
+def test_a_camera_through_videocapture(clip):
+    """open_camera takes what VideoCapture opens: here the clip's path, which it reads as it
+    reads a stream (colour frames, no pacing by the session): the session sees the frames in
+    colour, judges those triage can take and ends with the stream."""
+    from camcal.live import open_camera
+
+    src = open_camera(str(clip.path))
+    assert src.name == f"camera {clip.path}" and src.image_size == (320, 240)
+    first = next(iter(src))
+    assert first.colour is not None and first.colour.shape == (240, 320, 3)
+    assert first.frame.image.shape == (240, 320) and first.frame.source == "clip.mkv#0"
+    src.close()
+    s = Session(open_camera(str(clip.path)), TARGET)
+    s.start()
+    try:
+        assert _wait(lambda: s.ended and s.state()["judged"] + s.state()["triage_skipped"]
+                     == 100, 60), s.state()
+        st = s.state()
+        assert st["ended"] == "the stream ended after 100 frames" and st["candidates"] >= 3
+    finally:
+        s.stop()
+
+
 def test_a_paced_source_drops_frames_for_triage():
     stop = threading.Event()
     feed = _Feed(TRIAGE_QUEUE, block=False, stop=stop)
@@ -210,6 +237,7 @@ def test_a_paced_source_drops_frames_for_triage():
     feed.end()
     got = [f.number for f in feed]
     assert got == list(range(100 - TRIAGE_QUEUE + 1, 100))  # the oldest made room for the end
+    assert feed.dropped == 100 - TRIAGE_QUEUE + 1
 
 
 # --- the server, in a thread of this process ------------------------------------------------

@@ -28,7 +28,8 @@ import numpy as np
 from camcal._dataclass import dataclass
 from camcal.errors import CalibrationError, DegenerateError, InputError
 
-__all__ = ["MIN_VIEWS", "Progress", "Summary", "calibrate_views", "choose", "progress", "summary"]
+__all__ = ["MIN_VIEWS", "Progress", "Summary", "calibrate_views", "choose", "progress",
+           "progress_of", "summary"]
 
 #: Fewer views than this and no calibration is tried (three poses fix a pinhole's intrinsics).
 MIN_VIEWS = 3
@@ -165,17 +166,30 @@ def progress(dets: Sequence, target, forced: Sequence[int] = (), model: str = "o
         with _quiet():
             chosen, _ = choose(dets, forced)
         res, _ = calibrate_views(dets, chosen, model)
-        with _quiet():
-            g = _guide(res, target, n)
+        return progress_of(res, len(dets), chosen, target, n, t0)
     except (InputError, DegenerateError, CalibrationError) as exc:
         return Progress(len(dets), list(range(len(dets))),
                         message=f"no calibration yet: {_first_line(exc)}",
                         seconds=time.perf_counter() - t0)
+
+
+def progress_of(res, n_candidates: int, chosen: Sequence[int], target, n: int = N_SUGGESTIONS,
+                t0: float | None = None) -> Progress:
+    """:class:`Progress` from a calibration already made (the guidance on its result).
+
+    Raises
+    ------
+    InputError
+        No pose of the guidance's dictionary keeps the board in view.
+    """
+    t0 = time.perf_counter() if t0 is None else t0
+    with _quiet():
+        g = _guide(res, target, n)
     cam = res.camera
     sugg = [{"outline": s.outline, "description": s.description, "predicted": s.predicted,
              "corners": cam.project(target.object_points, s.pose)} for s in g]
-    return Progress(len(dets), chosen, float(g.current), float(g.enough), g.is_enough, sugg,
-                    float(res.rms), "", time.perf_counter() - t0, res)
+    return Progress(n_candidates, list(chosen), float(g.current), float(g.enough),
+                    g.is_enough, sugg, float(res.rms), "", time.perf_counter() - t0, res)
 
 
 def _guide(res, target, n):

@@ -125,9 +125,8 @@ class _Feed(FrameSource):
                 return
             except queue.Full:
                 try:
-                    self.q.get_nowait()
-                    if item is not _END:
-                        self.dropped += 1
+                    self.q.get_nowait()  # always a frame: the end marker is put once, last
+                    self.dropped += 1
                 except queue.Empty:
                     pass
 
@@ -453,10 +452,20 @@ class Session:
                 self._calibration_error = analysis._first_line(exc)
                 raise
             self._summary = s
+            self._guide_from(s, len(dets))
             return s
         finally:
             self._calibrating.release()
             self._notify("state")
+
+    def _guide_from(self, s: analysis.Summary, n: int) -> None:
+        """The guidance from the calibration just made (the views it was made from)."""
+        try:
+            prog = analysis.progress_of(s.result, n, s.chosen, self.target)
+        except InputError:
+            return
+        if n >= self._analysed:  # not older than what the analysis thread has shown
+            self._progress, self._analysed = prog, n
 
     @property
     def calibrating(self) -> bool:
