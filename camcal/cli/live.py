@@ -103,6 +103,18 @@ def _goodbye(session, corners: Path) -> None:
     print(line, flush=True)
 
 
+def _port(text: str) -> int:
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port number 0-65535, got {text!r}")
+    return n
+
+
 def add_parser(sub) -> None:
     """Declare the ``live`` command."""
     d = sub.add_parser(
@@ -140,6 +152,7 @@ def add_parser(sub) -> None:
                    "kept detections (default: -o with .corners.json)")
     d.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1; "
                    "another one is reachable from other machines)")
-    d.add_argument("--port", type=int, default=8765, help="port (default 8765)")
+    d.add_argument("--port", type=_port, default=8765, help="port (default 8765; 0: any free "
+                   "one)")
     _workers_option(d)
     d.set_defaults(func=run)

@@ -12,13 +12,13 @@ handlers and exits the process when the port is taken.
 (big-endian) giving the length of a JSON header (``seq``, frame ``number``, the board's
 ``corners``, how ``near`` it is to the suggestion), the header, then the JPEG. The page
 draws it and answers ``{"ack": seq}``; the server sends a page its next frame - always the
-latest one - only once the previous one is acknowledged. So a slow page, or a slow network,
-gets fewer frames, never older ones: frames are dropped, not queued, and each page's memory
-on the server is one frame and one state message. The acknowledgements also give the
-delivered frame rate and the delay from a frame's capture to its display on each page
-(``clients`` in the state; the ack leaves the page once the frame is drawn, so the delay
-includes the page's decoding and drawing, and the ack's own trip, under a millisecond on
-one machine).
+latest one - only once the previous one is acknowledged (:data:`WINDOW`). So a slow page,
+or a slow network, gets fewer frames, never older ones: frames are dropped, not queued, and
+each page's memory on the server is one frame and one state message. The acknowledgements
+also give the delivered frame rate and the delay from a frame's capture to its display on
+each page (``clients`` in the state; the ack leaves the page once the frame is drawn, so the
+delay includes the page's decoding and drawing, and the ack's own trip, under a millisecond
+on one machine).
 
 *State.* Counts, guidance, coverage polygons and the calibration's summary go to every page
 as JSON text messages when they change, at most :data:`STATE_HZ` times a second (the
@@ -54,6 +54,8 @@ __all__ = ["LiveServer", "STATE_HZ", "serve"]
 
 #: State messages per second at most (and at least one a second: the rates change).
 STATE_HZ = 5.0
+#: Frames sent to a page and not yet acknowledged, at most.
+WINDOW = 1
 _STATIC = {"live.js": "text/javascript", "live.css": "text/css"}
 _IDS = itertools.count(1)
 
@@ -70,7 +72,7 @@ class _Client:
         self.hulls_sent = 0
         self.sent_seq = 0
         # (seq, capture time, time it was ready) of the frame sent and not acknowledged
-        self.in_flight: tuple[int, float, float] | None = None
+        self.in_flight: dict[int, tuple[float, float]] = {}  # seq -> (capture, ready) times
         self.acks: collections.deque = collections.deque(maxlen=300)  # (t, delay, prepare) s
         self.frames = 0
 
@@ -310,16 +312,23 @@ class LiveServer:
             msg = json.loads(text)
         except json.JSONDecodeError:
             return
-        if isinstance(msg, dict) and "ack" in msg and c.in_flight is not None \
-                and msg["ack"] == c.in_flight[0]:
+        seq = msg.get("ack") if isinstance(msg, dict) else None
+        if isinstance(seq, int) and seq in c.in_flight:
             now = time.monotonic()
+            t, ready = c.in_flight.pop(seq)
             if not self.session.ended:  # a frame shown after the end is old, not late
-                _, t, ready = c.in_flight
                 c.acks.append((now, now - t, ready - t))
-            c.in_flight = None
             c.wake.set()
 
     async def _send_loop(self, c: _Client) -> None:
+        try:
+            await self._send(c)
+        except (ConnectionError, RuntimeError):  # the page went away mid-message
+            pass
+        with contextlib.suppress(Exception):
+            await c.ws.close()
+
+    async def _send(self, c: _Client) -> None:
         ws = c.ws
         while not ws.closed:
             await c.wake.wait()
@@ -332,9 +341,10 @@ class LiveServer:
                 if hulls:
                     await ws.send_str(json.dumps({"type": "hulls", "hulls": hulls}))
             shown = self.session.shown()
-            if shown is not None and c.in_flight is None and shown.seq > c.sent_seq:
+            if shown is not None and len(c.in_flight) < WINDOW and shown.seq > c.sent_seq:
                 head = json.dumps({"type": "frame", **shown.header()}).encode()
-                c.sent_seq, c.in_flight = shown.seq, (shown.seq, shown.t, shown.ready)
+                c.sent_seq = shown.seq
+                c.in_flight[shown.seq] = (shown.t, shown.ready)
                 c.frames += 1
                 await ws.send_bytes(struct.pack(">I", len(head)) + head + shown.jpeg)
 

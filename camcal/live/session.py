@@ -16,9 +16,10 @@ of them is the web server's event loop, which only reads what they publish:
   encodes the JPEG once for every page watching. A slow search lowers the picture's rate,
   never its delay; nothing is done while no page watches.
 * **analysis** reruns the selection, a calibration on the chosen views and the guidance
-  (:func:`camcal.live.analysis.progress`) when views were added, at most every
-  ``analysis_interval`` seconds: about a second for tens of views on a loaded two-core
-  machine, while the picture goes on.
+  (:func:`camcal.live.analysis.progress`) when views were added, and then rests at least
+  ``analysis_interval`` seconds and at least as long as it worked, so it takes at most half
+  a core whatever the number of views: 1-7 s for 15-50 views on a loaded two-core machine
+  (``bench/live.py``), while the picture goes on.
 
 "Calibrate" (:meth:`Session.calibrate`) and a frame kept by hand (:meth:`Session.keep`) run
 in the caller's thread (the server's executor); one calibration at a time. The kept
@@ -163,7 +164,8 @@ class Session:
     workers : int, optional
         Triage's threads (default one per core).
     analysis_interval : float
-        Seconds between two reruns of the selection and guidance.
+        Seconds at least between the end of an analysis (selection, calibration, guidance)
+        and the start of the next.
     jpeg_quality : int
     command : str, optional
         Recorded in the report.
@@ -351,7 +353,7 @@ class Session:
 
     # --- analysis -----------------------------------------------------------------------------
     def _analysis_loop(self) -> None:
-        last = -math.inf
+        last = -math.inf  # when the next analysis may start
         while not self._stop.is_set():
             self._wake_analysis.wait(0.5)
             if self._stop.is_set():
@@ -362,16 +364,20 @@ class Session:
             if n == self._analysed:
                 self._wake_analysis.clear()
                 continue
-            wait = last + self.analysis_interval - time.monotonic()
+            wait = last - time.monotonic()
             if wait > 0:
                 self._stop.wait(wait)
                 continue
             self._wake_analysis.clear()
             with self._lock:
                 dets, manual = list(self._dets), list(self._manual)
-            last = time.monotonic()
-            self._progress = analysis.progress(dets, self.target, manual, self.model)
-            self._analysed = len(dets)
+            t0 = time.monotonic()
+            prog = analysis.progress(dets, self.target, manual, self.model)
+            if len(dets) >= self._analysed:  # the button's calibration may be newer
+                self._progress, self._analysed = prog, len(dets)
+            # idle at least as long as it worked: at most half a core, whatever the views
+            end = time.monotonic()
+            last = end + max(self.analysis_interval, end - t0)
             self._notify("state")
 
     def _write_corners(self, force: bool = False) -> None:

@@ -252,7 +252,8 @@ async function post(path, body) {
   return [r.status, await r.json()];
 }
 
-$("calibrate").addEventListener("click", async () => {
+$("calibrate").addEventListener("click", async (ev) => {
+  ev.currentTarget.blur();  // the space bar keeps a frame; it must not press this again
   const msg = $("message");
   msg.className = "message";
   msg.textContent = "Calibrating from the views kept\u2026";
@@ -266,7 +267,7 @@ async function keep() {
   msg.className = "message";
   msg.textContent = r.message;
 }
-$("keep").addEventListener("click", keep);
+$("keep").addEventListener("click", (ev) => { ev.currentTarget.blur(); keep(); });
 document.addEventListener("keydown", (ev) => {
   if (ev.code === "Space" && !ev.repeat && ev.target.tagName !== "INPUT") {
     ev.preventDefault();
