@@ -18,6 +18,12 @@ Sections (all by default; ``--quick`` runs fewer views and skips 4000x3000 no-bo
   rejection) from OpenCV's corners refined by ``cornerSubPix`` with a 5x5 half-window; every
   detector's corners are compared with its projection of each board point (RMS, max, corners
   more than 1 px off, over the 702 corners per camera);
+* speed on the 13 left sample images (``--speed`` alone): camcal with one and two workers
+  against OpenCV's classic finder + cornerSubPix, wall clock and CPU time;
+* ``--psf``: the refinements under an off-axis flare (issue 26) by rendered truth, and their
+  radial trend against cornerSubPix on the sample images;
+* ``--baseline DIR``: every image whose board another checkout's camcal finds and this one
+  misses, or the reverse (the hard sets at 640x480 and 1280x960, the sample images);
 * ``--refine``: the three sub-pixel refinements of ``camcal.detection.refine`` through the whole
   pipeline, per board type (chessboard, ChArUco, AprilGrid) and hard set;
 * ``--pools``: the parallel executors considered for ``camcal.detect`` (threads, and process
@@ -39,7 +45,8 @@ fastest wall clock): on a shared machine the other users' load only ever adds ti
 minimum is the steadiest estimate of what the code costs (the default, one run, is what the
 figures of issue 12 were taken with).
 
-Run:  python bench/detect.py [--views 20] [--quick] [--repeat N] [--refine] [--pools]
+Run:  python bench/detect.py [--views 20] [--quick] [--repeat N] [--refine] [--pools] [--psf]
+      [--speed [--rounds 7]] [--baseline DIR]
 """
 
 from __future__ import annotations
@@ -295,6 +302,51 @@ def bench_real():
                   f"{int(np.sum(e > 1.0)):>7}")
 
 
+def bench_real_speed(rounds: int = 7):
+    """Issue 26 item 9: camcal.detect on the 13 left sample images (640x480 JPEGs, decoded
+    once) against OpenCV's classic finder (ADAPTIVE_THRESH | NORMALIZE_IMAGE) + cornerSubPix
+    11x11 per image, and camcal with two workers against one. Rounds alternate the methods;
+    per method the fastest round is kept (the other users of a shared machine only add time),
+    as wall clock and as the process's CPU time (which their load moves less)."""
+    paths = [p for p in _real_images() if p.name.startswith("left")]
+    if len(paths) != 13:
+        print("\nspeed on real images: ../shared/datasets/opencv_stereo_left_right not found, "
+              "skipped")
+        return
+    gray = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in paths]
+    t = parse("chessboard:9x6:0.03")
+    runs = {
+        "cv classic + cornerSubPix": lambda: [cv_classic(g) for g in gray],
+        "camcal x1": lambda: camcal.detect(gray, t, workers=1),
+        "camcal x2": lambda: camcal.detect(gray, t, workers=2),
+        "camcal x1 symmetry-plain": lambda: camcal.detect(
+            gray, t, workers=1, options=FinderOptions(refine="symmetry-plain")),
+        "camcal x2 symmetry-plain": lambda: camcal.detect(
+            gray, t, workers=2, options=FinderOptions(refine="symmetry-plain")),
+    }
+    for fn in runs.values():  # warm-up
+        fn()
+    wall = {k: np.inf for k in runs}
+    cpu = {k: np.inf for k in runs}
+    for _ in range(max(1, rounds)):
+        for k, fn in runs.items():
+            c0, t0 = time.process_time(), time.perf_counter()
+            fn()
+            wall[k] = min(wall[k], time.perf_counter() - t0)
+            cpu[k] = min(cpu[k], time.process_time() - c0)
+    n = len(gray)
+    print(f"\nspeed on the 13 left sample images (640x480, decoded), fastest of {rounds} "
+          "alternating rounds: ms per image")
+    print(f"{'method':<28} {'wall':>7} {'CPU':>7} {'vs cv (wall)':>13} {'vs cv (CPU)':>12}")
+    ref = "cv classic + cornerSubPix"
+    for k in runs:
+        print(f"{k:<28} {1e3 * wall[k] / n:>7.2f} {1e3 * cpu[k] / n:>7.2f} "
+              f"{wall[ref] / wall[k]:>12.2f}x {cpu[ref] / cpu[k]:>11.2f}x")
+    for m in ("", " symmetry-plain"):
+        print(f"two workers / one{m or ' (default)'}: "
+              f"{wall[f'camcal x1{m}'] / wall[f'camcal x2{m}']:.2f}x (wall clock)")
+
+
 def _same_order(c, ref):
     if np.linalg.norm(c[::-1] - ref, axis=1).mean() < np.linalg.norm(c - ref, axis=1).mean():
         return c[::-1]
@@ -315,16 +367,199 @@ def bench_refine(n_views: int = 6):
         hs = hard_set(kind, n_views, seed=4)
         sets.append((f"chessboard {kind}", hs.target, hs.renderings))
     print(f"\nrefinement by rendered truth ({n_views} views per set): corner RMS / max, px")
-    print(f"{'set':<24} " + " ".join(f"{m:>18}" for m in ("symmetry", "saddle", "subpix")))
+    from camcal.detection.refine import METHODS
+
+    print(f"{'set':<24} " + " ".join(f"{m:>18}" for m in METHODS))
     for name, t, rs in sets:
         cells = []
-        for m in ("symmetry", "saddle", "subpix"):
+        for m in METHODS:
             ds = camcal.detect([r.image for r in rs], t, options=FinderOptions(refine=m))
             e = [np.linalg.norm(d.pixels - r.pixels[d.ids], axis=1)
                  for d, r in zip(ds, rs, strict=True) if d.ok]
             e = np.concatenate(e) if e else np.array([np.nan])
             cells.append(f"{np.sqrt(np.nanmean(e**2)):>8.4f} / {np.nanmax(e):>7.3f}")
         print(f"{name:<24} " + " ".join(f"{c:>18}" for c in cells))
+
+
+_RADII = (0, 100, 150, 200, 250, 300, 400)
+_PSF_METHODS = ("symmetry-plain", "symmetry", "saddle", "subpix")
+
+
+def _radial_rows(found, ref, centre):
+    """Per method: the mean radial component (about ``centre``) of its corners minus ``ref``
+    (the truth or another method's) per radius bin of ``_RADII``, and the RMS distance."""
+    out = {}
+    for name, corners in found.items():
+        d = np.concatenate(corners) - np.concatenate(ref)
+        rvec = np.concatenate(ref) - centre
+        r = np.linalg.norm(rvec, axis=1)
+        radial = np.sum(d * rvec, axis=1) / r
+        cells = []
+        for lo, hi in zip(_RADII[:-1], _RADII[1:], strict=True):
+            sel = (r >= lo) & (r < hi)
+            cells.append(float(radial[sel].mean()) if sel.sum() >= 3 else np.nan)
+        out[name] = (cells, float(np.sqrt(np.mean(np.sum(d * d, axis=1)))))
+    return out
+
+
+def _print_radial(title, rows):
+    print(f"\n{title}")
+    print(f"{'method':<22} " + " ".join(f"{f'{a}-{b}':>8}" for a, b in
+                                         zip(_RADII[:-1], _RADII[1:], strict=True))
+          + f" {'RMS':>7}")
+    for name, (cells, rms) in rows.items():
+        print(f"{name:<22} " + " ".join(f"{c:>+8.3f}" for c in cells) + f" {rms:>7.3f}")
+
+
+def _cornersubpix(gray, start, window):
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
+    c = cv2.cornerSubPix(gray, start.astype(np.float32).reshape(-1, 1, 2), (window, window),
+                         (-1, -1), crit)
+    return np.asarray(c, dtype=np.float64).reshape(-1, 2)
+
+
+def _by_method(images, t):
+    """Every refinement's corners through the whole pipeline, and cornerSubPix's 5x5 and 11x11
+    started at the plain symmetry's."""
+    found = {}
+    for m in _PSF_METHODS:
+        dets = camcal.detect(images, t, workers=1, options=FinderOptions(refine=m))
+        assert all(d.ok and d.n == t.n_points for d in dets), m
+        found[m] = [d.pixels for d in dets]
+    for w in (5, 11):
+        found[f"cornerSubPix {w}x{w}"] = [_cornersubpix(g, p, w) for g, p in
+                                          zip(images, found["symmetry-plain"], strict=True)]
+    return found
+
+
+def bench_psf(n_views: int = 12):
+    """Issue 26: the refinements under an off-axis flare (camcal.synth.render's bands), by
+    rendered truth, and their radial trend against cornerSubPix on OpenCV's sample images."""
+    from camcal.synth.render import Band
+
+    K = np.array([[535.0, 0, 342.0], [0, 535.0, 234.0], [0, 0, 1]])
+    cam = camcal.Camera("opencv5", K=K, dist=[-0.28, 0.1, 0, 0, 0], image_size=(640, 480))
+    t = parse("chessboard:9x6:0.03")
+    poses = random_poses(cam, t, n_views, seed=7, tilt_deg=(10, 45), fill=(0.45, 0.75))
+    flare = [Band(0.8), Band(0.2, 0.008, 1.8)]
+    for name, bands in (("clean (blur 0.8 px, noise 1.5)", None),
+                        ("flare: a fifth of the light magnified 0.8 % and defocused 1.8 px",
+                         flare)):
+        rs = [render(cam, t, p, blur_px=0.8, noise=1.5, seed=k, bands=bands)
+              for k, p in enumerate(poses)]
+        found = _by_method([r.image for r in rs], t)
+        _print_radial(f"renders 640x480, {n_views} views, {name}: radial error (method - truth) "
+                      "by distance from the axis (px), and RMS", _radial_rows(
+                          found, [r.pixels for r in rs], K[:2, 2]))
+    paths = _real_images()
+    if len(paths) != 26:
+        print("\nreal images: ../shared/datasets/opencv_stereo_left_right not found, skipped")
+        return
+    t = parse("chessboard:9x6:0.03")
+    for camera in ("left", "right"):
+        gray = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in paths
+                if p.name.startswith(camera)]
+        found = _by_method(gray, t)
+        for ref in ("cornerSubPix 5x5", "cornerSubPix 11x11"):
+            res = camcal.calibrate([t.object_points] * len(gray), found[ref], (640, 480),
+                                   model="opencv5")
+            rows = _radial_rows({k: v for k, v in found.items() if k != ref}, found[ref],
+                                res.camera.K[:2, 2])
+            _print_radial(f"OpenCV samples, {camera} (13 images): radial difference (method - "
+                          f"{ref}) by distance from the principal point (px), and RMS", rows)
+        print(f"\n{camera}: opencv5 with k3 fixed (Bouguet's model) from each method's corners")
+        for name, corners in found.items():
+            r = camcal.calibrate([t.object_points] * len(gray), corners, (640, 480),
+                                 model="opencv5", fix=("skew", "k3"))
+            k = r.camera.K
+            print(f"  {name:<22} fx {k[0, 0]:7.2f}  cx {k[0, 2]:6.2f}  cy {k[1, 2]:6.2f}  "
+                  f"k1 {r.camera.dist[0]:+.4f}  k2 {r.camera.dist[1]:+.4f}  RMS {r.rms:.3f}")
+
+
+_FINDER = """
+import pickle, sys, warnings
+import camcal
+warnings.simplefilter("ignore")
+groups = pickle.load(open(sys.argv[1], "rb"))
+out = {}
+for name, spec, items in groups:
+    dets = camcal.detect(items, spec, workers=1)
+    out[name] = [(bool(d.ok), 0 if d.ids is None else len(d.ids), str(d.reason)) for d in dets]
+print(camcal.__file__, file=sys.stderr)
+pickle.dump(out, open(sys.argv[2], "wb"))
+"""
+
+
+def _baseline_groups(n_views: int, seeds=(5, 21), scales=(1, 2)):
+    """``(name, spec, images)`` per hard set, seed and scale (640x480, 1280x960: the ladder
+    differs above 640 px; arrays rendered here, so both versions see the same pixels) and the
+    real images (paths), with a label per image."""
+    groups, labels = [], {}
+    for scale in scales:
+        for kind in KINDS:
+            for seed in seeds:
+                hs = hard_set(kind, n_views, seed=seed, scale=scale)
+                w, h = hs.camera.image_size
+                name = f"{kind} {w}x{h} seed {seed}"
+                groups.append((name, hs.target.spec, [r.image for r in hs.renderings]))
+                labels[name] = [f"view {k}" for k in range(n_views)]
+    paths = _real_images()
+    if paths:
+        groups.append(("OpenCV samples 9x6", "chessboard:9x6:0.03", [str(p) for p in paths]))
+        labels["OpenCV samples 9x6"] = [p.name for p in paths]
+    return groups, labels
+
+
+def against_baseline(baseline: str, n_views: int) -> None:
+    """Every image whose board this checkout finds and the ``baseline`` checkout misses, or the
+    reverse (issue 26 item 6: detection must never lose a board it used to find)."""
+    import pickle
+    import subprocess
+    import sys
+    import tempfile
+
+    here = str(Path(__file__).resolve().parents[1])
+    roots = {"baseline": str(Path(baseline).resolve()), "current": here}
+    for root in roots.values():
+        if not (Path(root) / "camcal" / "__init__.py").is_file():
+            raise SystemExit(f"--baseline: no camcal package in {root}")
+    groups, labels = _baseline_groups(n_views)
+    found = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        jobs = Path(tmp) / "groups.pkl"
+        jobs.write_bytes(pickle.dumps(groups))
+        for name, root in roots.items():
+            out = Path(tmp) / f"{name}.pkl"
+            env = {**os.environ, "PYTHONPATH": root}
+            run = subprocess.run([sys.executable, "-c", _FINDER, str(jobs), str(out)], env=env,
+                                 capture_output=True, text=True, cwd=root)
+            if run.returncode != 0:
+                raise SystemExit(f"--baseline: the {name} checkout failed:\n{run.stderr}")
+            used = run.stderr.strip().splitlines()[-1]
+            if not Path(used).resolve().is_relative_to(Path(root)):
+                raise SystemExit(f"--baseline: the {name} run imported {used}, not {root}")
+            found[name] = pickle.loads(out.read_bytes())
+    print(f"detection, baseline {roots['baseline']} against this checkout ({here}): boards "
+          "found per set, then every image found by one and missed by the other")
+    print(f"{'set':<34} {'images':>6} {'baseline':>8} {'current':>8} {'lost':>5} {'gained':>6}")
+    lost, gained = [], []
+    for name, _, items in groups:
+        b, c = found["baseline"][name], found["current"][name]
+        for label, x, y in zip(labels[name], b, c, strict=True):
+            if x[0] and not y[0]:
+                lost.append((name, label, x, y))
+            elif y[0] and not x[0]:
+                gained.append((name, label, x, y))
+        nl = sum(1 for e in lost if e[0] == name)
+        ng = sum(1 for e in gained if e[0] == name)
+        print(f"{name:<34} {len(items):>6} {sum(x[0] for x in b):>8} "
+              f"{sum(y[0] for y in c):>8} {nl:>5} {ng:>6}")
+    for title, rows in (("found by the baseline, missed by this checkout", lost),
+                        ("found by this checkout, missed by the baseline", gained)):
+        print(f"\n{title}: {len(rows)}")
+        for name, label, x, y in rows:
+            miss = y if not y[0] else x
+            print(f"  {name}, {label}: {max(x[1], y[1])} corners; the other: {miss[2]}")
 
 
 def _pool_job(args):
@@ -369,6 +604,15 @@ def main():
                     help="runs per timed call, the fastest kept per image (shared machines)")
     ap.add_argument("--refine", action="store_true", help="compare the refinements only")
     ap.add_argument("--pools", action="store_true", help="compare the parallel executors only")
+    ap.add_argument("--baseline", metavar="DIR",
+                    help="another checkout (e.g. git archive of an older commit): list every "
+                         "image whose board one version finds and the other misses")
+    ap.add_argument("--speed", action="store_true",
+                    help="the speed on the 13 left sample images only (against OpenCV, and two "
+                         "workers against one)")
+    ap.add_argument("--rounds", type=int, default=7, help="rounds of --speed")
+    ap.add_argument("--psf", action="store_true",
+                    help="the refinements under an off-axis flare and on the real images only")
     a = ap.parse_args()
     n = 5 if a.quick else a.views
     global REPEAT
@@ -376,11 +620,24 @@ def main():
     print(f"camcal {camcal.__version__}, OpenCV {cv2.__version__}, "
           f"{os.cpu_count()} cores (shared machine: timings are indicative; "
           f"{f'fastest of {REPEAT} runs per image' if REPEAT > 1 else 'one run per image'})")
-    if a.refine or a.pools:
+    if a.baseline:
+        against_baseline(a.baseline, 10 if a.quick else a.views)
+        return
+    if a.speed:
+        bench_real_speed(a.rounds)
+        return
+    if a.refine or a.pools or a.psf:
         if a.refine:
             bench_refine()
         if a.pools:
             bench_pools()
+        if a.psf:
+            import warnings
+
+            from camcal.errors import ModelErrorWarning
+
+            warnings.simplefilter("ignore", ModelErrorWarning)
+            bench_psf()
         return
     bench_size(1280, 960, n, seed=1)
     bench_size(4000, 3000, n, seed=2)
@@ -389,6 +646,7 @@ def main():
         bench_no_board(4000, 3000)
     bench_hard(10 if a.quick else 20)
     bench_real()
+    bench_real_speed(3 if a.quick else a.rounds)
 
 
 if __name__ == "__main__":

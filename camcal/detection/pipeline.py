@@ -23,94 +23,18 @@ from __future__ import annotations
 
 import os
 import threading
-import time
 from collections import deque
 from collections.abc import Callable, Iterable
 
-import cv2
 import numpy as np
 
-from camcal._stats import median
-from camcal.detection._serial import hold, scope
 from camcal.detection.detection import Detection
-from camcal.detection.finders import FinderOptions, find, sharpness
-from camcal.detection.images import as_detection_image, read_detection_image
+from camcal.detection.finders import FinderOptions
+from camcal.detection.single import detect_one
 from camcal.errors import InputError
-from camcal.targets import CircleGrid, parse
+from camcal.targets import parse
 
 __all__ = ["detect", "detect_one"]
-
-
-def detect_one(image, target, source=0, options: FinderOptions | None = None, *,
-               bit_depth: int | None = None) -> Detection:
-    """Detect ``target`` in one image (path or array); never raises for a bad image.
-
-    Parameters
-    ----------
-    image : str, os.PathLike or array
-    target : Target or spec string
-    source : str or int
-        Recorded as ``Detection.source`` for arrays (a path records itself).
-    options : FinderOptions, optional
-    bit_depth : int, optional
-        Bits per sample of the image (e.g. 12); by default read from the values (see
-        :mod:`camcal.detection.images`).
-
-    Returns
-    -------
-    Detection
-    """
-    t = parse(target)
-    t0 = time.perf_counter()
-    if isinstance(image, (str, os.PathLike)):
-        source = os.fspath(image)
-        img, reason = read_detection_image(image, bit_depth)
-    else:
-        img, reason = as_detection_image(image, bit_depth)
-    if img is None:
-        return Detection(source, None, ok=False, reason=reason, target=t.spec,
-                         seconds=time.perf_counter() - t0)
-    with scope():  # see camcal.detection._serial: one image's numpy part at a time
-        return _detect_grey(img, t, source, options, t0)
-
-
-def _detect_grey(img, t, source, options, t0) -> Detection:
-    size = (int(img.u8.shape[1]), int(img.u8.shape[0]))
-    try:
-        r = find(img, t, options)
-    except cv2.error as exc:  # a detector rejecting an odd image is a per-image failure
-        reason = f"OpenCV error while detecting: {str(exc).strip().splitlines()[-1]}"
-        return Detection(source, size, ok=False, reason=reason, target=t.spec,
-                         seconds=time.perf_counter() - t0)
-    if r.ids is None:
-        return Detection(source, size, ok=False, reason=r.reason, target=t.spec,
-                         seconds=time.perf_counter() - t0)
-    hold()  # held since the finder's numpy part began, in the usual case
-    return Detection(
-        source,
-        size,
-        ids=r.ids,
-        pixels=r.pixels,
-        object_points=t.object_points[r.ids],  # a new array (fancy indexing)
-        ok=True,
-        target=t.spec,
-        sharpness=_sharpness(img.u8, r.pixels, t),
-        ambiguous=bool(r.ambiguous),
-        seconds=time.perf_counter() - t0,
-        warnings=tuple(r.warnings),
-        continues=tuple(r.continues),
-    )
-
-
-def _sharpness(gray, pixels, t) -> float:
-    if isinstance(t, CircleGrid) and pixels.shape[0] > 1:
-        # A circle's centre is flat; the patch must reach its rim (radius ~ 0.25-0.35 of the
-        # distance to the nearest circle).
-        d = np.linalg.norm(pixels[:, None] - pixels[None], axis=-1)
-        np.fill_diagonal(d, np.inf)
-        r = int(np.clip(round(0.45 * median(d.min(axis=1))), 3, 40))
-        return sharpness(gray, pixels, r)
-    return sharpness(gray, pixels)
 
 
 def _job(k, image, t, options, bit_depth):
@@ -149,7 +73,7 @@ def detect(
         Paths (str / PathLike) or image arrays (grey, BGR or BGRA; uint8, uint16 or any
         integer type, float). A video (``"capture.mp4"``, alone or in the list) gives one
         Detection per frame, with ``source`` ``"capture.mp4#123"`` and ``frame`` 123 (see
-        :mod:`camcal.capture`); a folder or a pattern (``"frames/*.png"``) its images in
+        :mod:`camcal.frames`); a folder or a pattern (``"frames/*.png"``) its images in
         natural order.
     target : Target or spec string
         e.g. ``"chessboard:9x6:0.025"`` (see :mod:`camcal.targets`).
@@ -227,7 +151,7 @@ class _Done:
 
 
 def _frames_input(images, every, max_frames, t, workers, progress, options, bit_depth):
-    """Videos, folders and patterns go through :mod:`camcal.capture` (a video is streamed,
+    """Videos, folders and patterns go through :mod:`camcal.frames` (a video is streamed,
     never held in memory); a list of images comes back as it is (sliced by ``every`` and
     ``max_frames``)."""
     single = isinstance(images, str | os.PathLike)
@@ -235,7 +159,7 @@ def _frames_input(images, every, max_frames, t, workers, progress, options, bit_
     if every == 1 and max_frames is None and not single and not (
             listed and any(isinstance(x, str | os.PathLike) for x in images)):
         return images  # arrays or an iterator: as before
-    from camcal.capture import address, sources
+    from camcal.frames import address, sources
 
     if single:
         p = os.fspath(images)
@@ -250,7 +174,7 @@ def _frames_input(images, every, max_frames, t, workers, progress, options, bit_
             sources.expand_paths(it) if isinstance(it, str | os.PathLike) and os.path.isdir(it)
             else [it])]
     if any(address.is_video(x) for x in items):
-        from camcal.capture.detect import detect_frames
+        from camcal.detection.video import detect_frames
 
         return _Done(detect_frames(items, t, workers, progress, options, bit_depth=bit_depth,
                                    every=every, max_frames=max_frames))

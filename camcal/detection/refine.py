@@ -7,18 +7,20 @@ into the image by an affine frame fitted to the corner and its detected grid nei
 neighbouring corner, a ChArUco marker, or past the board's outer edge (the outer row of
 squares is a whole square wide); samples outside the image are not used.
 
-Three refinements of the corner inside that window:
+The refinements of the corner inside that window:
 
 * ``"symmetry"`` (the default for every board type): the corner is the centre of point
   symmetry of the image, after Schops, Larsson, Pollefeys and Sattler, "Why having 10,000
   parameters in your camera model is better than twelve", CVPR 2020, sec. 4.1, who minimise
-  ``sum_d (I(c + d) - I(c - d))^2`` over mirrored samples. A blurred image of two straight
-  edges crossing at ``c`` is point-symmetric about ``c`` whatever the perspective and the blur
-  (any symmetric point-spread function), so the minimiser is unbiased where the window holds
-  only the crossing. Here the offsets ``d`` are whole pixels and both samples are interpolated
-  bilinearly at the same sub-pixel phase: the leading interpolation error is then the same at
-  ``c + d`` and ``c - d`` and cancels, which sampling at arbitrary offsets would not do.
-  Gauss-Newton on ``c`` (two unknowns per corner), all corners at once.
+  ``sum_d (I(c + d) - I(c - d))^2`` over mirrored samples, corrected for an off-axis flare
+  (below). A blurred image of two straight edges crossing at ``c`` is point-symmetric about
+  ``c`` whatever the perspective and the blur (any symmetric point-spread function), so the
+  minimiser is unbiased where the window holds only the crossing. Here the offsets ``d`` are
+  whole pixels and both samples are interpolated bilinearly at the same sub-pixel phase: the
+  leading interpolation error is then the same at ``c + d`` and ``c - d`` and cancels, which
+  sampling at arbitrary offsets would not do. Gauss-Newton on ``c`` (two unknowns per
+  corner), all corners at once.
+* ``"symmetry-plain"``: the same without the correction (the default before issue 26).
 * ``"saddle"``: the stationary point of a quadratic fitted (weighted least squares, Gaussian
   weights) to the bilinearly interpolated intensity around ``c``, re-centred until it stops
   moving (the saddle-point detector of Lucchese & Mitra, ICIP 2002, and of ROCHADE, Placht et
@@ -26,16 +28,55 @@ Three refinements of the corner inside that window:
 * ``"subpix"``: OpenCV's ``cornerSubPix`` (Forstner & Gulch 1987) with, per corner, the largest
   axis-aligned square half-window that fits inside the window above.
 
-On rendered truth (``python bench/detect.py --refine``) the symmetry refinement is the more
-accurate on chessboards (0.014 px RMS at 1280x960 against 0.015 saddle and 0.038
-cornerSubPix), ChArUco (0.018 / 0.020 / 0.18) and AprilGrid (0.017 / 0.017 / 0.042), and on
-steep, low-contrast, border-cut and fisheye views, where the saddle fit can fail.
+The flare. Real lenses do not have a point-symmetric point-spread function off the axis. On
+OpenCV's sample images (``left*.jpg``, ``right*.jpg``) the edges facing the axis (their normal
+within 30 degrees of the radius) spread more and lopsidedly with the distance from it: at
+200-300 px their line-spread function has a standard deviation of 1.50 px (1.17 px within
+120 px of the axis) and 9 % of it lies beyond 2 px outwards against 3.5 % inwards, while the
+edges along the radius stay symmetric (1.0-1.1 px). That is a sharp core with a faint broad
+flare on its outer side: lateral chromatic aberration (a band of the spectrum imaged
+magnified) mixed into grey with its defocus (longitudinal colour), as a grey sensor without
+an infrared-cut filter sees it; :func:`camcal.synth.render` models it with ``bands``. The
+point symmetry of such an image is that of its edges' median (the half-way grey level),
+which the flare moves outwards, where cornerSubPix's squared gradients weight the sharp core
+(the geometric image the lens model describes) more: on the sample images the plain symmetry
+corners lay outside cornerSubPix's 5x5 ones by +0.035 px within 100 px of the principal point
+and +0.19 px at 250-300 px; on renders with a fifth of the light magnified by 0.8 % and
+defocused (1.8 px) the plain symmetry was off the truth by +0.07 px near the axis and +0.24 px
+at 250-300 px, cornerSubPix 5x5 by -0.01 to +0.01 px.
+
+The correction: the point symmetry of the image high-passed by ``I - G * I`` (``G`` a
+Gaussian of 0.7 px), which keeps the core's edges and drops the flare's broad ones (on those
+renders +0.02 to +0.03 px off the truth), gives per corner the plain symmetry's flare offset,
+but noisily (2-3 times its spread on clean renders): so the default takes the plain corner
+less that offset averaged over the board (an affine least-squares fit over the corners
+within three squares, at the corner, without offsets far from their neighbourhood's median),
+which follows a flare that grows across the image, shrunk by the share of the averaged
+offsets' spread that their own noise explains (:func:`_shrunk`: about nothing is left of
+them on a clean image, all of a flare's). The high-passed refinement starts at the plain
+corner and takes two damped Gauss-Newton steps. On the flare renders the default is +0.017
+to +0.033 px off the truth at every radius; on the sample images +0.005 px from cornerSubPix
+5x5 within 100 px and +0.046 px at 250-300 px (left), +0.008 and +0.008 (right); on clean
+renders 0.023 px RMS at 640x480 (plain 0.022) and 0.015 px at 1280x960 (plain 0.014); it
+costs about 1 ms per 9x6 board. ``python bench/detect.py --psf`` prints the comparison. A
+calibration absorbs a per-view smooth offset into the poses: on the left sample images the
+calibrated k2 (k3 fixed) is 0.108 from the default's corners and from the plain ones, 0.100
+from cornerSubPix 5x5's: 1.3 of its sigma (0.006), and not the radial trend's doing (the
+default removes the trend and leaves k2 where it was).
+
+On rendered truth without a flare (``python bench/detect.py --refine``, corner RMS, px) the
+default and the plain symmetry are within a few thousandths of each other and ahead of
+cornerSubPix everywhere: chessboards at 1280x960 0.013 (saddle 0.013, cornerSubPix 0.035),
+ChArUco 0.017 (0.020, 0.20), AprilGrid 0.016 (0.016, 0.041), and where the saddle fit fails,
+steep 0.017 (0.030), border-cut 0.014 (0.032), low-contrast 0.049 (0.079) and fisheye views
+0.032 (0.037); the saddle fit is also pulled by a flare more than the plain symmetry.
 
 :func:`refine` runs one of them, then checks every corner: one that did not move at all from
 its start (a flat or saturated window), moved by more than ``max_move`` of the local square,
 did not converge, or ended more than a quarter square from where its refined neighbours put
 it (a corner that settled on the wrong feature) is refined again from that prediction, and
-dropped (NaN, with a reason) when that fails too.
+dropped (NaN, with a reason) when that fails too; the default's flare correction follows, on
+the corners kept.
 """
 
 from __future__ import annotations
@@ -61,7 +102,7 @@ __all__ = [
     "refine",
 ]
 
-METHODS = ("symmetry", "saddle", "subpix")
+METHODS = ("symmetry", "symmetry-plain", "saddle", "subpix")
 
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-4)
 
@@ -464,8 +505,7 @@ def _samples(img: np.ndarray, c: np.ndarray, R: int, windows: np.ndarray | None 
     samples of a corner share its sub-pixel phase. ``windows``: ``_windows(img, 2R + 2)``, when
     the caller has it."""
     h, w = img.shape
-    m = c.shape[0]
-    n, S = 2 * R + 1, 2 * R + 2
+    S = 2 * R + 2
     base = np.floor(c).astype(np.int64)
     f = (c - base).astype(np.float32)
     corner = base - R  # each patch's top-left pixel
@@ -477,6 +517,17 @@ def _samples(img: np.ndarray, c: np.ndarray, R: int, windows: np.ndarray | None 
         off = np.arange(S)
         ys, xs = corner[:, 1, None] + off, corner[:, 0, None] + off
         P = img[np.clip(ys, 0, h - 1)[:, :, None], np.clip(xs, 0, w - 1)[:, None, :]]
+    value = _interpolate(P, f)
+    if inside:
+        return value, None
+    return value, _inside(ys, xs, h, w)
+
+
+def _interpolate(P: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Bilinear values (float32) at the sub-pixel phases ``f`` (``(m, 2)``, x then y) of the
+    ``(m, S, S)`` pixel patches ``P``: ``(m, S - 1, S - 1)``."""
+    m, S = P.shape[0], P.shape[1]
+    n = S - 1
     P = P.astype(np.float32).reshape(-1)
     # Separable: along x, then along y, each as whole-batch passes over the flat patches
     # (element k + 1 is the right neighbour of k, k + S the one below; the values that mix
@@ -494,20 +545,103 @@ def _samples(img: np.ndarray, c: np.ndarray, R: int, windows: np.ndarray | None 
     vm = v.reshape(m, -1)
     vm *= f[:, 1, None]
     v += q
-    value = v.reshape(m, S, S)[:, :n, :n]
-    if inside:
-        return value, None
+    return v.reshape(m, S, S)[:, :n, :n]
+
+
+def _inside(ys: np.ndarray, xs: np.ndarray, h: int, w: int) -> np.ndarray:
+    """``(m, S - 1, S - 1)``: which bilinear samples of patches on the pixel rows ``ys`` and
+    columns ``xs`` (``(m, S)`` each) use pixels of the image only."""
     iny = (ys >= 0) & (ys < h)
     inx = (xs >= 0) & (xs < w)
     vy = iny[:, :-1] & iny[:, 1:]
     vx = inx[:, :-1] & inx[:, 1:]
-    return value, vy[:, :, None] & vx[:, None, :]
+    return vy[:, :, None] & vx[:, None, :]
+
+
+class _HighPass:
+    """The high-passed image ``I - G * I`` (``G`` a Gaussian of :data:`_HP_SIGMA` px) on patches
+    around ``m`` corners, each reaching ``R + reach`` px from its start: what
+    :func:`_symmetry` samples for :func:`_unbias` (filtering the patches costs a fraction of
+    filtering a large image). Outside the image the patches repeat its border pixels, and the
+    samples that use them are marked invalid as :func:`_samples` does."""
+
+    def __init__(self, img: np.ndarray, centres: np.ndarray, R: int, reach: int = 2):
+        h, w = img.shape
+        k = _HP_RADIUS
+        self.base = np.floor(centres).astype(np.int64)
+        lo = self.base - (R + reach + k)  # each raw patch's top-left pixel
+        Q = 2 * (R + reach + k) + 2
+        m = lo.shape[0]
+        if lo.min() >= 0 and lo[:, 0].max() <= w - Q and lo[:, 1].max() <= h - Q:
+            P = _windows(img, Q)[lo[:, 1], lo[:, 0]]
+        else:
+            off = np.arange(Q)
+            ys = np.clip(lo[:, 1, None] + off, 0, h - 1)
+            xs = np.clip(lo[:, 0, None] + off, 0, w - 1)
+            P = img[ys[:, :, None], xs[:, None, :]]
+        P = P.astype(np.float32).reshape(m * Q, Q)
+        # The patches stacked into one column: a row of the blur near a patch's top or bottom
+        # mixes in its neighbour's rows, but only in the k rows dropped below.
+        g = _hp_taps()
+        blur = cv2.sepFilter2D(P, cv2.CV_32F, g, g, borderType=cv2.BORDER_REPLICATE)
+        F = Q - 2 * k
+        hp = np.subtract(P, blur, out=blur).reshape(m, Q, Q)[:, k : k + F, k : k + F]
+        p = np.ascontiguousarray(hp)
+        # every (2R + 2)^2 block of every patch, as a view: a sample is one gather of blocks
+        S = 2 * R + 2
+        s0, s1, s2 = p.strides
+        self.blocks = np.lib.stride_tricks.as_strided(
+            p, (m, F - S + 1, F - S + 1, S, S), (s0, s1, s2, s1, s2), writeable=False)
+        self.origin = lo + k  # the image pixel of each patch's [0, 0]
+        self.lo = self.base - reach  # the lowest whole pixel a corner may reach
+        self.hi = self.base + reach
+        self.R, self.shape = R, (h, w)
+
+    def samples(self, c: np.ndarray, ia: np.ndarray, R: int):
+        """As :func:`_samples` for the corners ``ia`` at ``c`` (``R`` as built); a corner
+        that moved beyond the patch's reach gets no valid sample."""
+        h, w = self.shape
+        S = 2 * R + 2
+        base = np.floor(c).astype(np.int64)
+        f = (c - base).astype(np.float32)
+        lo, hi = self.lo[ia], self.hi[ia]
+        moved = ((base < lo) | (base > hi)).any(axis=1)
+        if moved.any():
+            base = np.minimum(np.maximum(base, lo), hi)
+        corner = base - lo  # within [0, 2 reach] of each patch's blocks
+        value = _interpolate(self.blocks[ia, corner[:, 1], corner[:, 0]], f)
+        top = base - R
+        if not moved.any() and top.min() >= 0 and top[:, 0].max() <= w - S and (
+                top[:, 1].max() <= h - S):
+            return value, None
+        off = np.arange(S)
+        valid = _inside(top[:, 1, None] + off, top[:, 0, None] + off, h, w)
+        valid[moved] = False
+        return value, valid
+
+
+# The high-passed refinement starts at the image's corners, a few hundredths of a pixel away:
+# two damped steps reach its fixed point (the first overshoots, the second comes back), and a
+# corner whose second step is below a tenth of a pixel counts as settled.
+_HP_STEPS = 2
+_HP_SETTLE = 0.1
+_HP_SIGMA = 0.7  # px: the high-pass of _unbias (see the module docstring)
+_HP_RADIUS = 3  # taps on each side of the Gaussian (4.3 sigma)
+
+
+@lru_cache(maxsize=1)
+def _hp_taps() -> np.ndarray:
+    x = np.arange(-_HP_RADIUS, _HP_RADIUS + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (x / _HP_SIGMA) ** 2)
+    g = (g / g.sum()).astype(np.float32)
+    g.setflags(write=False)
+    return g
 
 
 # --- the three refinements -----------------------------------------------------------------------
 
 
-def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
+def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
     """Gauss-Newton on ``sum_d (I(c + d) - I(c - d))^2`` over the masked offsets.
 
     The Jacobian is taken from the symmetric part ``M(d) = (I(c + d) + I(c - d)) / 2`` of the
@@ -518,7 +652,13 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
     corner towards the middle of a pixel at low contrast. Gauss-Newton converges in two or
     three steps from a start within the window; ``tol`` (pixels) ends it once a step is that
     small, the next being smaller by orders of magnitude.
+
+    With ``highpass``, of the image high-passed on patches around the starts
+    (:class:`_HighPass`, for the flare correction), with damped steps (:func:`_damped`).
     """
+    source = _HighPass(img, c0, R) if highpass else None
+    if highpass:
+        max_iter = min(max_iter, _HP_STEPS)
     c = c0.astype(np.float64)  # a copy
     m = c.shape[0]
     conv = np.zeros(m, bool)
@@ -528,14 +668,20 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
     K = (R + 1) * n
     base_w = _full_weights(m, R) if mask is _full_mask(m, R) else _half_weights(mask, R)
     step = np.full(m, np.inf)
-    windows = _windows(img, n + 1)
+    windows = None if highpass else _windows(img, n + 1)
+    if highpass:
+        prev = np.zeros((m, 2))
+        damp = np.ones(m)
     ia = np.arange(m)  # the corners still iterating, in order
     for _ in range(max_iter):
         k = ia.size
         if k == 0:
             break
         every = k == m
-        v, valid = _samples(img, c if every else c[ia], R, windows)
+        if source is None:
+            v, valid = _samples(img, c if every else c[ia], R, windows)
+        else:
+            v, valid = source.samples(c if every else c[ia], ia, R)
         vf = v[:, ::-1, ::-1]
         # Twice the symmetric part, on the rows the upper half's differences reach; its
         # central differences are 2 grad M. The differences run along the flat rows of M
@@ -564,6 +710,8 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
         num = A[:, (1, 0), (1, 0)] * b - axy[:, None] * b[:, ::-1]
         # (dividing by 1 where the system is singular, whose step is zero)
         d = np.where(good[:, None], -2.0 * num / np.where(good, det, 1.0)[:, None], 0.0)
+        if highpass:
+            d = _damped(d, ia, prev, damp)
         st = np.hypot(d[:, 0], d[:, 1])
         d *= np.minimum(1.0, 1.0 / np.maximum(st, 1e-300))[:, None]  # at most 1 px per step
         small = st < tol
@@ -579,8 +727,30 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2):
     # Bilinear interpolation makes the cost piecewise smooth: a corner still taking steps of
     # a hundredth of a pixel after max_iter has settled as well as the image allows.
     if ia.size:
-        conv[ia] |= step[ia] < 0.01
+        conv[ia] |= step[ia] < (_HP_SETTLE if highpass else 0.01)
     return c, conv
+
+
+def _damped(d, ia, prev, damp):
+    """The Gauss-Newton steps ``d`` of the rows ``ia``, damped where they oscillate; ``prev``
+    and ``damp`` (per row) are updated in place.
+
+    The central differences that give the Jacobian underestimate the slopes of the
+    high-passed image, whose edges are narrower than a pixel's spacing can resolve, so its
+    steps overshoot (by about 1.7 on the renders of the module docstring): a step against the
+    previous one with ratio ``rho = -|d| / |d_prev|`` is cut, for it and the next, to ``1 / (1 -
+    rho)`` of itself, which reaches the fixed point of a linear oscillation at once."""
+    step = d * damp[ia, None]
+    p = prev[ia]
+    back = step[:, 0] * p[:, 0] + step[:, 1] * p[:, 1] < 0
+    if back.any():
+        a = np.linalg.norm(p[back], axis=1)
+        b = np.linalg.norm(step[back], axis=1)
+        factor = np.clip(a / np.maximum(a + b, 1e-300), 0.25, 1.0)
+        step[back] *= factor[:, None]
+        damp[ia[back]] *= factor
+    prev[ia] = step
+    return step
 
 
 def _saddle(img, c0, mask, R, scale, max_iter=12, tol=2e-4):
@@ -667,28 +837,39 @@ def _class_edges(cap: int) -> np.ndarray:
     return edges
 
 
-def _run(method, img, c0, frames, win, cap, margin_px, sel):
-    """One refinement of the corners ``sel`` (indices) from ``c0`` (their starts)."""
+def _run(method, img, c0, frames, win, cap, margin_px, sel, pair=False):
+    """One refinement of the corners ``sel`` (indices) from ``c0`` (their starts): ``(pixels,
+    converged)``; with ``pair`` (symmetry only) also those of the high-passed image, started at
+    the image's, ``(pixels, converged, pixels_hp, converged_hp)``."""
     if method == "subpix":
         hw = _subpix_half_windows(frames, win, cap, sel)
         return _subpix(img, c0, hw)
+    fit = _saddle if method == "saddle" else _symmetry
+    out, conv = _batches(fit, img, c0, frames, win, cap, margin_px, sel)
+    if not pair:
+        return out, conv
+    # from the image's corners: the high-passed ones are a few hundredths of a pixel away
+    hp, hp_conv = _batches(_symmetry, img, out, frames, win, cap, margin_px, sel,
+                           highpass=True)
+    return out, conv, hp, hp_conv
+
+
+def _batches(fit, img, c0, frames, win, cap, margin_px, sel, **kw):
+    """``fit`` (:func:`_symmetry` or :func:`_saddle`) of the corners ``sel`` in a few
+    vectorised batches, one per window size class."""
     radius = _classes(_radius_px(frames, win, cap, sel), cap)
     classes = sorted(set(radius.tolist()))
+    extra = (lambda k: (frames.scale[sel[k]],)) if fit is _saddle else (lambda k: ())
     if len(classes) == 1:  # the usual case: one batch, no index copies
         R = int(classes[0])
         mask = _window_mask(frames, win, R, margin_px, sel)
-        if method == "symmetry":
-            return _symmetry(img, c0, mask, R)
-        return _saddle(img, c0, mask, R, frames.scale[sel])
+        return fit(img, c0, mask, R, *extra(slice(None)), **kw)
     out = c0.astype(np.float64).copy()
     conv = np.zeros(len(sel), bool)
-    for R in classes:  # a few size classes, each one vectorised batch
+    for R in classes:
         k = np.flatnonzero(radius == R)
         mask = _window_mask(frames, win, int(R), margin_px, sel[k])
-        if method == "symmetry":
-            out[k], conv[k] = _symmetry(img, c0[k], mask, int(R))
-        else:
-            out[k], conv[k] = _saddle(img, c0[k], mask, int(R), frames.scale[sel[k]])
+        out[k], conv[k] = fit(img, c0[k], mask, int(R), *extra(k), **kw)
     return out, conv
 
 
@@ -714,7 +895,7 @@ def refine(
     obj : (n, 3) array
         Their board points.
     win : Window
-    method : {"symmetry", "saddle", "subpix"}
+    method : {"symmetry", "symmetry-plain", "saddle", "subpix"}
     max_window : int
         Cap on the window's half-size, pixels.
     max_move : float
@@ -749,7 +930,8 @@ def refine(
     frames = _grid_frames(pixels, grid, win.pitch) if whole else local_frames(pixels, obj, nb)
     sel = np.flatnonzero(fin)
     start = pixels if every else pixels[sel]
-    ref, conv = _run(method, img, start, frames, win, max_window, margin_px, sel)
+    pair = method == "symmetry"
+    ref, conv, *hp = _run(method, img, start, frames, win, max_window, margin_px, sel, pair)
     if every:
         out = ref.copy()
     else:
@@ -759,6 +941,8 @@ def refine(
     first = _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, img.shape,
                    grid if whole else None, win.radius)
     if not first:
+        if pair:
+            out = _unbias(out, ref, conv, *hp, sel, first, square_px, obj, win.pitch)
         return out, notes
     if nb is None:
         nb = neighbours(obj, win.radius)
@@ -789,7 +973,162 @@ def refine(
         notes.append((int(i), f"corner {i} dropped: its refinement {first[int(i)]}, and too few "
                               "of its neighbours were refined to restart it from their prediction"))
     notes.sort()
+    if pair:
+        out = _unbias(out, ref, conv, *hp, sel, first, square_px, obj, win.pitch)
     return out, notes
+
+
+_POOL = 3.0  # squares: the neighbourhood over which _unbias averages its correction
+
+
+def _unbias(out, ref, conv, hp, hp_conv, sel, rejected, square_px, obj, pitch):
+    """The refined corners ``out`` less the flare offset of the first pass (module
+    docstring): its symmetry corners ``ref`` of the corners ``sel`` less those of the
+    high-passed image ``hp``, where both converged, the corner was not ``rejected`` and the
+    offset is below 2 px and 0.15 squares, pooled over the board by :func:`_robust_pool`
+    (corners restarted after a rejection get their neighbours')."""
+    n = out.shape[0]
+    every = sel.size == n
+    d = ref - hp if every else np.zeros((n, 2))
+    if not every:
+        d[sel] = ref - hp
+    with np.errstate(invalid="ignore"):
+        ok = conv & hp_conv & (norms(d[sel]) <= np.minimum(2.0, 0.15 * square_px[sel]))
+    good = ok if every else np.zeros(n, bool)
+    if not every:
+        good[sel] = ok
+    if rejected:
+        good[list(rejected)] = False
+    fin = finite_rows(out)
+    if not good[fin].any():
+        return out
+    if fin.all():
+        return out - _shrunk(*_robust_pool(d, good, obj, pitch), d)
+    res = out.copy()
+    res[fin] -= _shrunk(*_robust_pool(d[fin], good[fin], obj[fin], pitch), d[fin])
+    return res
+
+
+def _shrunk(fit, lever, used, d):
+    """The pooled offsets ``fit`` shrunk by the share of their spread that is not their own
+    noise (positive-part James-Stein, one factor per board): each offset's noise is
+    ``sigma^2 lever`` per axis, ``sigma^2`` estimated from the residuals ``d - fit`` of the
+    ``used`` points (whose expected square is ``2 sigma^2 (1 - lever)``).
+
+    Pooled over neighbouring corners the noise of the high-passed corners is smooth over the
+    board, which a calibration cannot tell from a view's geometry: on clean renders of the
+    CLI demo it doubled the error of the focal lengths and principal point when applied in
+    full. Where there is a flare its offsets stand far above that noise and the factor is
+    about 1; where there is none it is about 0."""
+    if not used.any():
+        return fit
+    r = d[used] - fit[used]
+    sigma2 = float(np.sum(r * r)) / max(2.0 * float(np.sum(1.0 - lever[used])), 1e-12)
+    total = float(np.sum(fit[used] ** 2))
+    noise = 2.0 * sigma2 * float(np.sum(lever[used]))
+    factor = max(0.0, 1.0 - noise / total) if total > 0 else 0.0
+    return fit * factor
+
+
+def _robust_pool(d, good, obj, pitch):
+    """:func:`_pooled` without the offsets far from their neighbourhood's median (a high-passed
+    corner that settled on another feature): more than 0.1 px and five times the median such
+    distance. Returns the pooled offsets, their leverages and the points used."""
+    miss = norms(d - _local_medians(d, good, obj, _POOL * pitch))
+    with np.errstate(invalid="ignore"):
+        astray = good & (miss > max(0.1, 5.0 * median(miss[good])))
+    used = good & ~astray
+    fit, lever = _pooled(d, used, obj, pitch)
+    return fit, lever, used
+
+
+def _local_medians(d, good, obj, radius):
+    """``(m, 2)``: per point, the median of each component of ``d`` over the ``good`` points
+    within ``radius`` on the board, itself included (NaN where there are none)."""
+    m = d.shape[0]
+    idx = np.concatenate([np.arange(m)[:, None], neighbours(obj, radius)], axis=1)
+    safe = np.maximum(idx, 0)
+    valid = (idx >= 0) & good[safe]
+    vals = np.where(valid[..., None], d[safe], np.nan)  # (m, k, 2)
+    srt = np.sort(vals, axis=1)  # NaN last
+    cnt = valid.sum(axis=1)
+    lo = np.maximum(cnt - 1, 0) // 2
+    hi = cnt // 2
+    rows = np.arange(m)
+    return 0.5 * (srt[rows, lo] + srt[rows, np.minimum(hi, idx.shape[1] - 1)])
+
+
+def _pooled(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float):
+    """``(m, 2)``: per point, the affine least-squares fit of ``d`` over the ``good`` points
+    within :data:`_POOL` squares of it on the board, at the point (the mean where those are
+    too few or collinear, zero where there are none); and ``(m,)``, the weight of the point's
+    own ``d`` in it (its leverage)."""
+    if good.all():
+        W = _pool_weights(obj, pitch)
+        return W @ d, np.diagonal(W)
+    return _pooled_fits(d, good, obj, pitch), _pooled_fits_self(good, obj, pitch)
+
+
+def _pooled_fits(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
+    m = d.shape[0]
+    nb = neighbours(obj, _POOL * pitch)
+    idx = np.concatenate([np.arange(m)[:, None], nb], axis=1)
+    safe = np.maximum(idx, 0)
+    valid = (idx >= 0) & good[safe]
+    src = (obj[safe, :2] - obj[:, None, :2]) / pitch
+    dst = np.where(valid[..., None], d[safe], 0.0)
+    cnt = valid.sum(axis=1)
+    out = dst.sum(axis=1) / np.maximum(cnt, 1)[:, None]
+    fit = cnt >= 3
+    if np.any(fit):
+        H = _fit_affine(src[fit], dst[fit], valid[fit])
+        at = H[:, :2, 2]  # the affine map at offset 0
+        ok = np.all(np.isfinite(at), axis=1)
+        rows = np.flatnonzero(fit)[ok]
+        out[rows] = at[ok]
+    return out
+
+
+def _pooled_fits_self(good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
+    """``(m,)``: in :func:`_pooled_fits`, the weight of each point's own offset in its fit."""
+    m = good.shape[0]
+    nb = neighbours(obj, _POOL * pitch)
+    idx = np.concatenate([np.arange(m)[:, None], nb], axis=1)
+    safe = np.maximum(idx, 0)
+    valid = (idx >= 0) & good[safe]
+    src = (obj[safe, :2] - obj[:, None, :2]) / pitch
+    dst = np.zeros(idx.shape + (2,))
+    dst[:, 0, 0] = valid[:, 0]  # 1 at the point itself (column 0), where it is used
+    cnt = valid.sum(axis=1)
+    out = dst[:, :, 0].sum(axis=1) / np.maximum(cnt, 1)
+    fit = cnt >= 3
+    if np.any(fit):
+        H = _fit_affine(src[fit], dst[fit], valid[fit])
+        at = H[:, 0, 2]
+        ok = np.isfinite(at)
+        out[np.flatnonzero(fit)[ok]] = at[ok]
+    return out
+
+
+_POOL_WEIGHTS: dict = {}
+
+
+def _pool_weights(obj: np.ndarray, pitch: float) -> np.ndarray:
+    """``(m, m)``: :func:`_pooled_fits` with every point good as one linear map (it is linear
+    in ``d``), from its value on the unit vectors; cached per board layout."""
+    key = (obj.shape, obj.tobytes(), float(pitch))
+    hit = _POOL_WEIGHTS.get(key)
+    if hit is None:
+        m = obj.shape[0]
+        eye = np.eye(m)
+        hit = np.concatenate([_pooled_fits(np.stack([eye[:, j], np.zeros(m)], -1),
+                                           np.ones(m, bool), obj, pitch)[:, :1]
+                              for j in range(m)], axis=1)
+        if len(_POOL_WEIGHTS) > 16:
+            _POOL_WEIGHTS.clear()
+        hit.setflags(write=False)
+        _POOL_WEIGHTS[key] = hit
+    return hit
 
 
 _MAX_OFF = 0.25  # farthest a corner may lie from its neighbours' prediction (in squares)

@@ -1,11 +1,12 @@
 """Synthetic scenes and rendered images with exact ground truth."""
 
 from camcal.synth.hard import HardSet, hard_set
-from camcal.synth.render import Rendering, pattern_labels, render
+from camcal.synth.render import Band, Rendering, pattern_labels, render
 from camcal.synth.scene import board_points, in_image, observe, random_poses, wide_angle_views
 from camcal.synth.video import VideoTruth, board_video, images_to_video, motion_kernel
 
 __all__ = [
+    "Band",
     "HardSet",
     "Rendering",
     "VideoTruth",
