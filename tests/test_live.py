@@ -20,6 +20,7 @@ import time
 import urllib.request
 import warnings
 
+import cv2
 import numpy as np
 import pytest
 
@@ -228,6 +229,70 @@ def test_a_camera_through_videocapture(clip):
         s.stop()
 
 
+class _MjpegCamera:
+    """An HTTP camera on this machine: ``n`` JPEG frames as multipart/x-mixed-replace (what
+    IP cameras and mjpg-streamer serve), then the stream ends."""
+
+    def __init__(self, n: int = 30):
+        from aiohttp import web
+
+        async def stream(request):
+            resp = web.StreamResponse(headers={
+                "Content-Type": "multipart/x-mixed-replace; boundary=frame"})
+            await resp.prepare(request)
+            for k in range(n):
+                img = np.full((240, 320, 3), 40 + 5 * k, np.uint8)
+                img[100:140, 10 + 5 * k:50 + 5 * k] = (0, 0, 255)
+                jpeg = cv2.imencode(".jpg", img)[1].tobytes()
+                await resp.write(b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: "
+                                 + str(len(jpeg)).encode() + b"\r\n\r\n" + jpeg + b"\r\n")
+                await asyncio.sleep(0.02)
+            return resp
+
+        async def main():
+            app = web.Application()
+            app.router.add_get("/stream.mjpg", stream)
+            runner = web.AppRunner(app)
+            await runner.setup()
+            await web.TCPSite(runner, "127.0.0.1", 0).start()
+            self.url = f"http://127.0.0.1:{runner.addresses[0][1]}/stream.mjpg"
+            self.stop = asyncio.Event()
+            self.loop = asyncio.get_running_loop()
+            ready.set()
+            await self.stop.wait()
+            await runner.cleanup()
+
+        ready = threading.Event()
+        self.thread = threading.Thread(target=lambda: asyncio.run(main()), daemon=True)
+        self.thread.start()
+        assert ready.wait(20)
+
+    def close(self):
+        self.loop.call_soon_threadsafe(self.stop.set)
+        self.thread.join(10)
+
+
+def test_a_stream_url(tmp_path):
+    """A camera streaming over HTTP, opened by its URL; it ends after 30 frames: the session
+    keeps the page's state and says so."""
+    from camcal.live import open_camera
+
+    cam = _MjpegCamera(30)
+    try:
+        src = open_camera(cam.url)
+        assert src.image_size == (320, 240) and src.name == f"camera {cam.url}"
+        s = Session(src, TARGET)
+        s.start()
+        assert _wait(lambda: s.ended, 30)
+        st = s.state()
+        assert st["ended"] == "the stream ended after 30 frames" and st["frames"] == 30
+        assert st["boards"] == 0 and st["judged"] + st["triage_skipped"] == 30
+        assert s._latest.colour is not None and s._latest.colour[120, 175, 2] > 200  # red
+        s.stop()
+    finally:
+        cam.close()
+
+
 def test_a_paced_source_drops_frames_for_triage():
     stop = threading.Event()
     feed = _Feed(TRIAGE_QUEUE, block=False, stop=stop)
@@ -405,11 +470,16 @@ def _one_line(err: str) -> str:
     return lines[0]
 
 
-@pytest.mark.parametrize("device", ["97", "/dev/video97"])
+@pytest.mark.parametrize("device", ["97", "/dev/video97", "http://127.0.0.1:{port}/stream.mjpg"])
 def test_a_device_that_cannot_be_opened(device, tmp_path):
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        device = device.format(port=s.getsockname()[1])
     code, _, err = run("live", "--device", device, "--target", TARGET, "-o", tmp_path / "c.yaml")
     assert code == 2
-    assert _one_line(err).startswith(f"camcal live: error: cannot open camera {device}")
+    line = _one_line(err)
+    assert line.startswith(f"camcal live: error: cannot open camera {device}: ")
+    assert ("check the URL" if device.startswith("http") else "no such device") in line
 
 
 def test_a_stream_that_gives_nothing(tmp_path):
