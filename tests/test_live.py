@@ -148,7 +148,7 @@ def test_corners_file_holds_the_kept_views(replayed):
 def test_keep_by_hand(replayed):
     s, _ = replayed
     kept = {d.source for d in s.detections()}
-    recent = [c.frame for c in s._recent]
+    recent = [c.frame for c in s.cameras["camera"].recent]
     a = next(f for f in reversed(recent) if f.source in kept) if any(
         f.source in kept for f in recent) else None
     if a is not None:
@@ -287,7 +287,7 @@ def test_a_stream_url(tmp_path):
         st = s.state()
         assert st["ended"] == "the stream ended after 30 frames" and st["frames"] == 30
         assert st["boards"] == 0 and st["judged"] + st["triage_skipped"] == 30
-        assert s._latest.colour is not None and s._latest.colour[120, 175, 2] > 200  # red
+        assert s.cameras["camera"].latest.colour[120, 175, 2] > 200  # red
         s.stop()
     finally:
         cam.close()

@@ -232,7 +232,7 @@ def test_the_cue_when_the_board_is_at_the_suggestion(browser, tmp_path):
         assert _wait(lambda: s._analysed == 1, 30)  # the one view, analysed: nothing more comes
         outline = cam.project(np.array([[-0.03, -0.03, 0], [0.27, -0.03, 0], [0.27, 0.18, 0],
                                         [-0.03, 0.18, 0]]), pose)
-        at = {"outline": outline, "corners": r.pixels, "description": "here",
+        at = {"outline": outline, "corners": {"camera": r.pixels}, "description": "here",
               "predicted": 0.1}
         s._progress = Progress(1, [0], 0.3, 0.1, False, [at], 0.05)
         s._notify("state")
@@ -244,7 +244,7 @@ def test_the_cue_when_the_board_is_at_the_suggestion(browser, tmp_path):
         img = cv2.imread(str(tmp_path / "cue.png"))
         green = (img[..., 1] > 150) & (img[..., 0] < 120) & (img[..., 2] < 120)
         assert green.sum() > 200  # the outline, drawn green
-        away = {**at, "corners": r.pixels + np.array([120.0, 0.0])}
+        away = {**at, "corners": {"camera": r.pixels + np.array([120.0, 0.0])}}
         s._progress = Progress(1, [0], 0.3, 0.1, False, [away], 0.05)
         s._notify("state")
         _until(page, "document.getElementById('cue').hidden", 20)

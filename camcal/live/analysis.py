@@ -1,6 +1,10 @@
 """The live session's calculations on the views kept so far: the selection, a calibration, the
 guidance - and the calibration the "Calibrate" button asks for.
 
+The views are a list of :class:`~camcal.Detection` for one camera, or for a rig a dict camera
+name -> list with one entry per view (None where that camera did not see the board), as
+:func:`camcal.select_views` and :func:`camcal.calibrate_rig` take them.
+
 Both run the offline pipeline's library calls with its defaults, so a session replaying a
 video keeps and calibrates exactly what the pipeline does on the file:
 :func:`camcal.select_views` on the detections triage kept (every one a candidate), then
@@ -20,7 +24,7 @@ import math
 import threading
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +53,19 @@ def _quiet():
         yield caught
 
 
-def choose(dets: Sequence, forced: Sequence[int] = ()) -> tuple[list[int], object | None]:
+def n_views(dets) -> int:
+    """Views in ``dets`` (a list, or a rig's dict of lists per view)."""
+    if isinstance(dets, Mapping):
+        return len(next(iter(dets.values()), []))
+    return len(dets)
+
+
+def _cameras(res) -> dict:
+    """name -> Camera of a result (one camera: ``{"camera": res.camera}``)."""
+    return dict(res.cameras) if hasattr(res, "cam_from_rig") else {"camera": res.camera}
+
+
+def choose(dets, forced: Sequence[int] = ()) -> tuple[list[int], object | None]:
     """The views to calibrate from: :func:`camcal.select_views`'s choice, most informative
     first, then the ``forced`` ones it did not choose.
 
@@ -61,21 +77,26 @@ def choose(dets: Sequence, forced: Sequence[int] = ()) -> tuple[list[int], objec
     """
     from camcal.capture import select_views
 
-    sel = select_views(list(dets))
+    sel = select_views({n: list(v) for n, v in dets.items()} if isinstance(dets, Mapping)
+                       else list(dets))
     chosen = [int(i) for i in sel]
     chosen += [int(i) for i in forced if int(i) not in set(chosen)]
     return chosen, sel
 
 
-def calibrate_views(dets: Sequence, chosen: Sequence[int], model: str = "opencv5"):
-    """``camcal.calibrate`` on ``dets[chosen]`` with its defaults; returns ``(result, notes)``,
-    every warning's text once."""
+def calibrate_views(dets, chosen: Sequence[int], model: str = "opencv5"):
+    """``camcal.calibrate`` on ``dets[chosen]`` with its defaults (a rig: ``calibrate_rig``);
+    returns ``(result, notes)``, every warning's text once."""
     import camcal
 
-    views = [dets[i] for i in chosen]
     with _quiet() as caught:
-        res = camcal.calibrate([d.object_points for d in views], [d.pixels for d in views],
-                               views[0].image_size, model=model)
+        if isinstance(dets, Mapping):
+            res = camcal.calibrate_rig({n: [v[i] for i in chosen] for n, v in dets.items()},
+                                       models=model)
+        else:
+            views = [dets[i] for i in chosen]
+            res = camcal.calibrate([d.object_points for d in views],
+                                   [d.pixels for d in views], views[0].image_size, model=model)
     notes = []
     for text in [str(w.message) for w in caught] + list(res.warnings or ()):
         if text not in notes:
@@ -127,6 +148,8 @@ class Progress:
                 "is_enough": self.is_enough, "rms_px": _num(self.rms),
                 "message": self.message, "seconds": round(self.seconds, 3),
                 "suggestions": [{"outline": _round(s["outline"]),
+                                 "outlines": {n: _round(o) for n, o in
+                                              s.get("outlines", {}).items()},
                                  "description": s["description"],
                                  "predicted_px": _num(s["predicted"])}
                                 for s in self.suggestions or ()]}
@@ -141,14 +164,15 @@ def _round(a: np.ndarray) -> list:
     return np.round(np.where(np.isfinite(a), a, -1e6), 1).tolist()
 
 
-def progress(dets: Sequence, target, forced: Sequence[int] = (), model: str = "opencv5",
+def progress(dets, target, forced: Sequence[int] = (), model: str = "opencv5",
              n: int = N_SUGGESTIONS) -> Progress:
     """Select, calibrate and guide on the views so far; never raises for want of views.
 
     Parameters
     ----------
-    dets : sequence of Detection
-        The views kept so far (triage's and the ones kept by hand), all successful.
+    dets : list of Detection, or dict name -> list
+        The views kept so far (triage's and the ones kept by hand): one camera's, or a rig's
+        per camera (module docstring).
     target : Target
     forced : sequence of int
         Indices into ``dets`` kept by hand.
@@ -157,18 +181,19 @@ def progress(dets: Sequence, target, forced: Sequence[int] = (), model: str = "o
         Suggestions.
     """
     t0 = time.perf_counter()
-    if len(dets) < MIN_VIEWS:
-        return Progress(len(dets), list(range(len(dets))),
-                        message=f"{len(dets)} of the {MIN_VIEWS} views needed for a first "
+    k = n_views(dets)
+    if k < MIN_VIEWS:
+        return Progress(k, list(range(k)),
+                        message=f"{k} of the {MIN_VIEWS} views needed for a first "
                         "calibration: move the board through the picture",
                         seconds=time.perf_counter() - t0)
     try:
         with _quiet():
             chosen, _ = choose(dets, forced)
         res, _ = calibrate_views(dets, chosen, model)
-        return progress_of(res, len(dets), chosen, target, n, t0)
+        return progress_of(res, k, chosen, target, n, t0)
     except (InputError, DegenerateError, CalibrationError) as exc:
-        return Progress(len(dets), list(range(len(dets))),
+        return Progress(k, list(range(k)),
                         message=f"no calibration yet: {_first_line(exc)}",
                         seconds=time.perf_counter() - t0)
 
@@ -185,11 +210,26 @@ def progress_of(res, n_candidates: int, chosen: Sequence[int], target, n: int = 
     t0 = time.perf_counter() if t0 is None else t0
     with _quiet():
         g = _guide(res, target, n)
-    cam = res.camera
-    sugg = [{"outline": s.outline, "description": s.description, "predicted": s.predicted,
-             "corners": cam.project(target.object_points, s.pose)} for s in g]
+    sugg = [_suggestion(res, target, s) for s in g]
     return Progress(n_candidates, list(chosen), float(g.current), float(g.enough),
                     g.is_enough, sugg, float(res.rms), "", time.perf_counter() - t0, res)
+
+
+def _suggestion(res, target, s) -> dict:
+    """A suggestion as the page draws it: per camera that sees the pose, the board's outline
+    and its corners (:func:`camcal.live.preview.nearness` compares the live corners with
+    them)."""
+    cams = _cameras(res)
+    if hasattr(res, "cam_from_rig"):  # s.pose is the first camera's cam_from_board
+        first = next(iter(cams))
+        rig_from_board = res.cam_from_rig[first].inverse() @ s.pose
+        poses = {n: res.cam_from_rig[n] @ rig_from_board for n in cams}
+        outlines = dict(s.outlines)
+    else:
+        poses, outlines = {"camera": s.pose}, {"camera": s.outline}
+    corners = {n: cams[n].project(target.object_points, poses[n]) for n in outlines}
+    return {"outline": s.outline, "outlines": outlines, "description": s.description,
+            "predicted": s.predicted, "corners": corners}
 
 
 def _guide(res, target, n):
@@ -227,20 +267,29 @@ class Summary:
 
     def to_dict(self) -> dict:
         res = self.result
-        cam = res.camera
-        std = res.std
-        params = [{"name": name, "value": float(v),
-                   "std": _num(std.get(name)) if name in std else None}
-                  for name, v in zip(cam.param_names, cam.params, strict=True)]
-        return {"rms_px": float(res.rms), "model": str(cam.model),
-                "image_size": list(cam.image_size), "n_views": len(self.chosen),
-                "params": params, "warnings": list(self.notes),
+        std = res.std if hasattr(res, "cam_from_rig") else {"camera": res.std}
+        cams = []
+        for name, cam in _cameras(res).items():
+            sd = std.get(name, {})
+            params = [{"name": p, "value": float(v), "std": _num(sd.get(p)) if p in sd else None}
+                      for p, v in zip(cam.param_names, cam.params, strict=True)]
+            if hasattr(res, "cam_from_rig") and name != next(iter(std)):
+                pose = res.cam_from_rig[name]
+                values = [*np.degrees(pose.rvec), *pose.t]
+                params += [{"name": p, "value": float(v), "std": _num(sd.get(p))}
+                           for p, v in zip(("rx", "ry", "rz", "tx", "ty", "tz"), values,
+                                           strict=True)]
+            cams.append({"name": name, "model": str(cam.model),
+                         "image_size": list(cam.image_size), "params": params})
+        return {"rms_px": float(res.rms), "model": cams[0]["model"],
+                "image_size": cams[0]["image_size"], "n_views": len(self.chosen),
+                "params": cams[0]["params"], "cameras": cams, "warnings": list(self.notes),
                 "camera_file": None if self.camera_file is None else str(self.camera_file),
                 "report_file": None if self.report_file is None else str(self.report_file),
                 "seconds": round(self.seconds, 2)}
 
 
-def summary(dets: Sequence, target, forced: Sequence[int] = (), model: str = "opencv5",
+def summary(dets, target, forced: Sequence[int] = (), model: str = "opencv5",
             camera_file=None, report_file=None, command: str | None = None) -> Summary:
     """Calibrate the views kept so far (select, calibrate) and write the camera file and the
     report.
@@ -255,20 +304,26 @@ def summary(dets: Sequence, target, forced: Sequence[int] = (), model: str = "op
     import camcal
 
     t0 = time.perf_counter()
-    if len(dets) < MIN_VIEWS:
-        raise InputError(f"{len(dets)} view(s) kept; a calibration needs at least {MIN_VIEWS}: "
+    k = n_views(dets)
+    if k < MIN_VIEWS:
+        raise InputError(f"{k} view(s) kept; a calibration needs at least {MIN_VIEWS}: "
                          "move the board through the picture (or press space to keep a frame)")
     with _quiet():
         chosen, _ = choose(dets, forced)
     res, notes = calibrate_views(dets, chosen, model)
     if not res.success:
         raise CalibrationError(f"the solver did not converge ({res.status}: {res.message})")
+    rig = isinstance(dets, Mapping)
+    used = {n: [v[i] for i in chosen] for n, v in dets.items()} if rig else \
+        [dets[i] for i in chosen]
     cam_path = None
     if camera_file is not None:
-        cam_path = Path(camcal.save_camera(res, camera_file, target=target.spec))
+        if rig:
+            cam_path = Path(camcal.save_rig(res, camera_file, target=target.spec)[0])
+        else:
+            cam_path = Path(camcal.save_camera(res, camera_file, target=target.spec))
     rep_path = None
     if report_file is not None:
         with _quiet():
-            rep_path = Path(res.report(report_file, corners=[dets[i] for i in chosen],
-                                       command=command))
+            rep_path = Path(res.report(report_file, corners=used, command=command))
     return Summary(res, chosen, notes, cam_path, rep_path, time.perf_counter() - t0)

@@ -25,7 +25,8 @@ as JSON text messages when they change, at most :data:`STATE_HZ` times a second 
 coverage polygons incrementally: each page is sent the ones it has not had).
 
 *Routes.* ``/`` the page, ``/static/*`` its script and style (package data; the page loads
-nothing from elsewhere), ``/ws``, ``/state.json``, ``/frame.jpg`` (the latest picture),
+nothing from elsewhere), ``/ws``, ``/state.json``, ``/frame.jpg`` (the latest picture;
+``?camera=NAME`` for a rig's),
 ``POST /calibrate`` (202, or 409 while one runs), ``POST /keep`` (``{"frame": n}``),
 ``/report`` and ``/camera`` (the files written).
 """
@@ -54,7 +55,7 @@ __all__ = ["LiveServer", "STATE_HZ", "serve"]
 
 #: State messages per second at most (and at least one a second: the rates change).
 STATE_HZ = 5.0
-#: Frames sent to a page and not yet acknowledged, at most.
+#: Frames of one camera sent to a page and not yet acknowledged, at most.
 WINDOW = 1
 _STATIC = {"live.js": "text/javascript", "live.css": "text/css"}
 _IDS = itertools.count(1)
@@ -70,9 +71,10 @@ class _Client:
         self.wake = asyncio.Event()
         self.state: str | None = None  # the latest state message not yet sent
         self.hulls_sent = 0
-        self.sent_seq = 0
+        self.sent_seq: dict[str, int] = {}  # camera -> the last frame sent
         # (seq, capture time, time it was ready) of the frame sent and not acknowledged
-        self.in_flight: dict[int, tuple[float, float]] = {}  # seq -> (capture, ready) times
+        # seq -> (camera, capture time, ready time) of the frames not yet acknowledged
+        self.in_flight: dict[int, tuple[str, float, float]] = {}
         self.acks: collections.deque = collections.deque(maxlen=300)  # (t, delay, prepare) s
         self.frames = 0
 
@@ -231,7 +233,10 @@ class LiveServer:
         return web.json_response(self.state())
 
     async def _frame(self, request: web.Request) -> web.Response:
-        shown = self.session.shown()
+        camera = request.query.get("camera")
+        if camera is not None and camera not in self.session.cameras:
+            raise web.HTTPNotFound(text=f"no camera {camera!r}")
+        shown = self.session.shown(camera)
         if shown is None:
             raise web.HTTPServiceUnavailable(text="no frame yet (no page is watching)")
         return web.Response(body=shown.jpeg, content_type="image/jpeg",
@@ -315,7 +320,7 @@ class LiveServer:
         seq = msg.get("ack") if isinstance(msg, dict) else None
         if isinstance(seq, int) and seq in c.in_flight:
             now = time.monotonic()
-            t, ready = c.in_flight.pop(seq)
+            _, t, ready = c.in_flight.pop(seq)
             if not self.session.ended:  # a frame shown after the end is old, not late
                 c.acks.append((now, now - t, ready - t))
             c.wake.set()
@@ -340,11 +345,14 @@ class LiveServer:
                 await ws.send_str(text)
                 if hulls:
                     await ws.send_str(json.dumps({"type": "hulls", "hulls": hulls}))
-            shown = self.session.shown()
-            if shown is not None and len(c.in_flight) < WINDOW and shown.seq > c.sent_seq:
+            for name in self.session.names:  # each camera's picture flows on its own
+                shown = self.session.shown(name)
+                busy = sum(1 for cam, _, _ in c.in_flight.values() if cam == name)
+                if shown is None or busy >= WINDOW or shown.seq <= c.sent_seq.get(name, 0):
+                    continue
                 head = json.dumps({"type": "frame", **shown.header()}).encode()
-                c.sent_seq = shown.seq
-                c.in_flight[shown.seq] = (shown.t, shown.ready)
+                c.sent_seq[name] = shown.seq
+                c.in_flight[shown.seq] = (name, shown.t, shown.ready)
                 c.frames += 1
                 await ws.send_bytes(struct.pack(">I", len(head)) + head + shown.jpeg)
 

@@ -1,20 +1,27 @@
 """A live calibration session: frames in, views kept, guidance and calibration out.
 
-A :class:`Session` runs four threads over one :class:`~camcal.live.sources.LiveSource`; none
-of them is the web server's event loop, which only reads what they publish:
+A :class:`Session` runs its threads over one :class:`~camcal.live.sources.LiveSource`, or a
+rig's (a dict camera name -> source); none of them is the web server's event loop, which
+only reads what they publish:
 
-* **capture** reads the frames as the source gives them, keeps the latest for the picture and
-  hands each to triage through a queue of :data:`TRIAGE_QUEUE` frames. A paced source (a
+* **capture** reads the frames as the source gives them (a rig's sources in turn, one frame
+  of each per moment: a rig's replays are paired by frame number, as
+  :func:`camcal.capture.pair_sources` pairs them), keeps the latest for the picture and hands
+  each to triage through a queue of :data:`TRIAGE_QUEUE` frames. A paced source (a
   camera, a replay in real time) never waits for triage: when the queue is full its oldest
   frame is dropped and counted (``triage_skipped``), so neither memory nor the delay grows
   when triage falls behind. A replay ``--as-fast-as-possible`` waits instead, so every frame
   is judged.
-* **triage** is :func:`camcal.capture.triage_stream` over that queue - the offline pipeline's
-  triage, its verdicts and its kept detections, unchanged.
-* **preview** takes the latest frame only, finds the board's corners for the picture
-  (:mod:`camcal.live.preview`), measures how near the board is to the next suggested pose and
-  encodes the JPEG once for every page watching. A slow search lowers the picture's rate,
-  never its delay; nothing is done while no page watches.
+* **triage** is :func:`camcal.capture.triage_stream` over that queue (one per camera) - the
+  offline pipeline's triage, its verdicts and its kept detections, unchanged. For a rig, a
+  moment any camera's triage kept is a view of the rig: the other cameras' detections at that
+  moment are the ones their triage kept, or else a full detection of their frame (still among
+  the :data:`RECENT` frames kept), so that the frame carries the cameras' common view of the
+  board that fixes the extrinsics.
+* **preview** (one per camera) takes the latest frame only, finds the board's corners for
+  the picture (:mod:`camcal.live.preview`), measures how near the board is to the next
+  suggested pose and encodes the JPEG once for every page watching. A slow search lowers
+  the picture's rate, never its delay; nothing is done while no page watches.
 * **analysis** reruns the selection, a calibration on the chosen views and the guidance
   (:func:`camcal.live.analysis.progress`) when views were added, and then rests at least
   ``analysis_interval`` seconds and at least as long as it worked, so it takes at most half
@@ -34,7 +41,7 @@ import math
 import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import cv2
@@ -83,6 +90,8 @@ class Shown:
         :func:`camcal.live.preview.nearness` to the first suggestion.
     ready : float
         ``time.monotonic()`` when it was ready for the page (detected and encoded), seconds.
+    camera : str
+        The rig's camera it comes from (the one camera's name otherwise).
     """
 
     seq: int
@@ -92,10 +101,12 @@ class Shown:
     corners: np.ndarray | None
     near: dict | None
     ready: float = 0.0
+    camera: str = "camera"
 
     def header(self) -> dict:
         corners = None if self.corners is None else np.round(self.corners, 1).tolist()
-        return {"seq": self.seq, "number": self.number, "corners": corners, "near": self.near}
+        return {"seq": self.seq, "camera": self.camera, "number": self.number,
+                "corners": corners, "near": self.near}
 
 
 _END = object()
@@ -144,25 +155,43 @@ class _Feed(FrameSource):
             yield item
 
 
+class _Camera:
+    """One camera of a session: its source, its triage's queue and counts, its pictures."""
+
+    def __init__(self, name: str, source: LiveSource, stop: threading.Event):
+        self.name, self.source = name, source
+        self.image_size = tuple(source.image_size)
+        self.feed = _Feed(TRIAGE_QUEUE, block=not source.paced, stop=stop)
+        self.tstats = TriageStats()
+        self.latest: Captured | None = None
+        self.recent: collections.deque = collections.deque(maxlen=RECENT)
+        self.shown: Shown | None = None
+        self.judged = -1  # the last frame number its triage judged (inf once it ended)
+        self.kept: dict = {}  # a rig's: frame number -> triage's detection, until assembled
+
+
 class Session:
-    """A live calibration session over one source.
+    """A live calibration session over one camera or a rig.
 
     Parameters
     ----------
-    source : LiveSource
-        See :func:`camcal.live.open_camera`, :func:`camcal.live.open_replay`.
+    source : LiveSource or dict name -> LiveSource
+        See :func:`camcal.live.open_camera`, :func:`camcal.live.open_replay`; a dict is a rig
+        (the first camera defines the rig's frame), calibrated by :func:`camcal.calibrate_rig`.
     target : Target or spec str
     model : str
-        Lens model of the calibration (as :func:`camcal.calibrate` takes it).
+        Lens model of the calibration (as :func:`camcal.calibrate` takes it; every camera of a
+        rig).
     output : path, optional
-        Camera file the "Calibrate" button writes.
+        Camera file (a rig file for a rig) the "Calibrate" button writes.
     report : path, optional
         HTML report it writes.
     save_corners : path, optional
-        Corners file kept up to date with the kept detections.
+        Corners file kept up to date with the kept detections (a rig: one per camera, the
+        camera's name before the suffix).
     triage_options : TriageOptions, optional
     workers : int, optional
-        Triage's threads (default one per core).
+        Each triage's threads (default one per core).
     analysis_interval : float
         Seconds at least between the end of an analysis (selection, calibration, guidance)
         and the start of the next.
@@ -173,17 +202,20 @@ class Session:
     Raises
     ------
     InputError
-        A bad target or option.
+        A bad target, model or option.
     """
 
-    def __init__(self, source: LiveSource, target, model: str = "opencv5", *, output=None,
+    def __init__(self, source, target, model: str = "opencv5", *, output=None,
                  report=None, save_corners=None, triage_options: TriageOptions | None = None,
                  workers: int | None = None, analysis_interval: float = 1.0,
                  jpeg_quality: int = 80, command: str | None = None):
         from camcal import models
 
         models.get(model)  # an unknown name: InputError naming the known ones
-        self.source = source
+        self.rig = isinstance(source, Mapping)
+        sources = dict(source) if self.rig else {"camera": source}
+        if not sources or not all(isinstance(v, LiveSource) for v in sources.values()):
+            raise InputError("source must be a LiveSource or a dict camera name -> LiveSource")
         self.target = parse(target) if isinstance(target, str) else target
         self.model = model
         self.output = None if output is None else Path(output)
@@ -194,30 +226,31 @@ class Session:
         self.analysis_interval = float(analysis_interval)
         self.jpeg_quality = int(jpeg_quality)
         self.command = command
-        self.image_size = tuple(source.image_size)
         self.watchers = 0
         self._stop = threading.Event()
         self._lock = threading.Lock()
+        self._assembling = threading.Lock()
         self._wake_preview = threading.Condition()
         self._wake_analysis = threading.Event()
         self._calibrating = threading.Lock()
-        self._feed = _Feed(TRIAGE_QUEUE, block=not source.paced, stop=self._stop)
-        self._tstats = TriageStats()
-        self._latest: Captured | None = None
+        self.cameras = {str(n): _Camera(str(n), s, self._stop) for n, s in sources.items()}
+        self.names = list(self.cameras)
+        first = self.cameras[self.names[0]]
+        self.source = first.source
+        self.image_size = first.image_size
         self._captured = 0
-        self._recent: collections.deque = collections.deque(maxlen=RECENT)
-        self._shown: Shown | None = None
         self._shown_count = 0
-        self._dets: list = []  # kept detections: triage's, then by hand, in arrival order
-        self._hulls: list = []  # per kept detection, its convex hull (k, 2), for the map
+        self._views: list[dict] = []  # per view: camera name -> Detection or None
+        self._hulls: list = []  # per view and camera that saw it: [camera, (k, 2) hull]
+        self._pending: set[int] = set()  # a rig's frames kept by a camera, not yet assembled
         self._manual: list[int] = []
         self._progress: analysis.Progress | None = None
-        self._analysed = 0  # len(self._dets) at the last analysis
+        self._analysed = 0  # len(self._views) at the last analysis
         self._summary: analysis.Summary | None = None
         self._calibration_error = ""
         self._ended = ""  # why the stream ended
         self._errors: list[str] = []
-        self._saved = 0  # len(self._dets) in the corners file
+        self._saved = 0  # len(self._views) in the corners file
         self._saved_at = -math.inf
         self._listeners: list[Callable[[str], None]] = []
         self._threads: list[threading.Thread] = []
@@ -226,8 +259,13 @@ class Session:
     # --- life cycle ---------------------------------------------------------------------------
     def start(self) -> Session:
         """Start the threads (returns at once)."""
-        for name, fn in (("capture", self._capture_loop), ("triage", self._triage_loop),
-                         ("preview", self._preview_loop), ("analysis", self._analysis_loop)):
+        jobs = [("capture", self._capture_loop)]
+        jobs += [(f"triage-{n}", lambda c=c: self._triage_loop(c)) for n, c in
+                 self.cameras.items()]
+        jobs += [(f"preview-{n}", lambda c=c: self._preview_loop(c)) for n, c in
+                 self.cameras.items()]
+        jobs.append(("analysis", self._analysis_loop))
+        for name, fn in jobs:
             th = threading.Thread(target=self._guard(fn, name), name=f"camcal-live-{name}",
                                   daemon=True)
             th.start()
@@ -243,7 +281,8 @@ class Session:
         deadline = time.monotonic() + timeout
         for th in self._threads:
             th.join(max(0.0, deadline - time.monotonic()))
-        self.source.close()
+        for c in self.cameras.values():
+            c.source.close()
         self._write_corners(force=True)
 
     @property
@@ -273,41 +312,100 @@ class Session:
 
     # --- capture ------------------------------------------------------------------------------
     def _capture_loop(self) -> None:
+        its = {n: iter(c.source) for n, c in self.cameras.items()}
         try:
-            for c in self.source:
-                if self._stop.is_set():
+            while not self._stop.is_set():
+                group = {}
+                for n, it in its.items():
+                    c = next(it, None)
+                    if c is None:
+                        break
+                    group[n] = c
+                if len(group) < len(its):
+                    gone = next(n for n in its if n not in group)
+                    who = f"camera {gone}'s stream" if self.rig else "the stream"
+                    self._ended = f"{who} ended after {self._captured} frames"
                     break
                 with self._wake_preview:
-                    self._latest = c
+                    for n, c in group.items():
+                        cam = self.cameras[n]
+                        cam.latest = c
+                        cam.recent.append(c)
                     self._captured += 1
-                    self._recent.append(c)
                     self._wake_preview.notify_all()
-                self._feed.put(c.frame)
-            else:
-                self._ended = f"the stream ended after {self._captured} frames"
+                for n, c in group.items():
+                    self.cameras[n].feed.put(c.frame)
         except InputError as exc:
             self._ended = f"the stream ended after {self._captured} frames: " \
                           f"{analysis._first_line(exc)}"
         finally:
-            self._feed.end()
+            for c in self.cameras.values():
+                c.feed.end()
             self._notify("state")
 
     # --- triage -------------------------------------------------------------------------------
-    def _triage_loop(self) -> None:
-        for v in triage_stream(self._feed, self.target, self.triage_options,
-                               workers=self.workers, stats=self._tstats):
-            if v.detection is not None:
-                self._add(v.detection)
-            if self._tstats.frames % 5 == 0:
-                self._notify("state")
-        self._notify("state")
+    def _triage_loop(self, cam: _Camera) -> None:
+        try:
+            for v in triage_stream(cam.feed, self.target, self.triage_options,
+                                   workers=self.workers, stats=cam.tstats):
+                if not self.rig:
+                    if v.detection is not None:
+                        self._add({cam.name: v.detection})
+                else:
+                    with self._lock:
+                        cam.judged = v.number
+                        if v.detection is not None:
+                            cam.kept[v.number] = v.detection
+                            self._pending.add(v.number)
+                    self._assemble()
+                if cam.tstats.frames % 5 == 0:
+                    self._notify("state")
+        finally:
+            with self._lock:
+                cam.judged = math.inf
+            if self.rig:
+                self._assemble()
+            self._notify("state")
 
-    def _add(self, d, manual: bool = False) -> int:
-        hull = cv2.convexHull(np.asarray(d.pixels, dtype=np.float32)).reshape(-1, 2)
+    def _assemble(self) -> None:
+        """A rig's views: each frame some camera kept, once every camera's triage is past it
+        (the frame's detection in each camera: its triage's, or a full one of the frame)."""
+        with self._assembling:
+            while True:
+                with self._lock:
+                    ready = sorted(n for n in self._pending
+                                   if all(c.judged >= n for c in self.cameras.values()))
+                    if not ready:
+                        return
+                    n = ready[0]
+                    self._pending.discard(n)
+                    view = {name: c.kept.pop(n, None) for name, c in self.cameras.items()}
+                for name, d in view.items():
+                    if d is None:
+                        view[name] = self._detect_at(self.cameras[name], n)
+                self._add(view)
+
+    def _detect_at(self, cam: _Camera, number: int):
+        from camcal.detection import detect_one
+
+        with self._wake_preview:
+            c = next((r for r in cam.recent if r.frame.number == number), None)
+        if c is None:
+            return None
+        d = detect_one(c.frame.image, self.target, c.frame.source)
+        d.frame = c.frame.frame
+        return d if d.ok else None
+
+    def _add(self, view: dict, manual: bool = False) -> int:
+        hulls = []
+        for name, d in view.items():
+            if d is not None:
+                h = cv2.convexHull(np.asarray(d.pixels, dtype=np.float32)).reshape(-1, 2)
+                hulls.append([name, np.round(h.astype(np.float64), 1).tolist()])
         with self._lock:
-            self._dets.append(d)
-            self._hulls.append(np.round(hull.astype(np.float64), 1).tolist())
-            k = len(self._dets) - 1
+            self._views.append(view)
+            k = len(self._views) - 1
+            self._hulls.append(hulls)
             if manual:
                 self._manual.append(k)
         self._wake_analysis.set()
@@ -315,24 +413,25 @@ class Session:
         return k
 
     # --- preview ------------------------------------------------------------------------------
-    def _preview_loop(self) -> None:
+    def _preview_loop(self, cam: _Camera) -> None:
         done = None
         while not self._stop.is_set():
             with self._wake_preview:
                 while not self._stop.is_set() and (
-                        self.watchers <= 0 or self._latest is None or self._latest is done):
+                        self.watchers <= 0 or cam.latest is None or cam.latest is done):
                     self._wake_preview.wait(0.25)
-                c = self._latest
+                c = cam.latest
             if self._stop.is_set():
                 return
             done = c
-            self._show(c)
+            self._show(cam, c)
 
-    def _show(self, c: Captured) -> None:
+    def _show(self, cam: _Camera, c: Captured) -> None:
         corners = preview.corners(c.frame.image, self.target)
         prog = self._progress
-        sugg = prog.suggestions[0]["corners"] if prog and prog.suggestions else None
-        near = preview.nearness(corners, sugg, self.image_size)
+        sugg = (prog.suggestions[0]["corners"].get(cam.name)
+                if prog and prog.suggestions else None)
+        near = preview.nearness(corners, sugg, cam.image_size)
         pic = c.picture
         h, w = pic.shape[:2]
         if max(w, h) > PICTURE_SIDE:
@@ -343,13 +442,13 @@ class Session:
             return
         with self._lock:
             self._shown_count += 1
-            self._shown = Shown(self._shown_count, c.frame.number, c.t, buf.tobytes(), corners,
-                                near, time.monotonic())
+            cam.shown = Shown(self._shown_count, c.frame.number, c.t, buf.tobytes(), corners,
+                              near, time.monotonic(), cam.name)
         self._notify("frame")
 
-    def shown(self) -> Shown | None:
-        """The latest frame ready for the page."""
-        return self._shown
+    def shown(self, camera: str | None = None) -> Shown | None:
+        """The latest frame ready for the page (of the first camera, or of ``camera``)."""
+        return self.cameras[camera or self.names[0]].shown
 
     # --- analysis -----------------------------------------------------------------------------
     def _analysis_loop(self) -> None:
@@ -360,7 +459,7 @@ class Session:
                 return
             self._write_corners()
             with self._lock:
-                n = len(self._dets)
+                n = len(self._views)
             if n == self._analysed:
                 self._wake_analysis.clear()
                 continue
@@ -369,16 +468,23 @@ class Session:
                 self._stop.wait(wait)
                 continue
             self._wake_analysis.clear()
-            with self._lock:
-                dets, manual = list(self._dets), list(self._manual)
+            dets, manual = self._snapshot()
             t0 = time.monotonic()
             prog = analysis.progress(dets, self.target, manual, self.model)
-            if len(dets) >= self._analysed:  # the button's calibration may be newer
-                self._progress, self._analysed = prog, len(dets)
+            if n >= self._analysed:  # the button's calibration may be newer
+                self._progress, self._analysed = prog, analysis.n_views(dets)
             # idle at least as long as it worked: at most half a core, whatever the views
             end = time.monotonic()
             last = end + max(self.analysis_interval, end - t0)
             self._notify("state")
+
+    def _snapshot(self):
+        """The views so far as the calibration takes them, and those kept by hand."""
+        with self._lock:
+            views, manual = list(self._views), list(self._manual)
+        if not self.rig:
+            return [v[self.names[0]] for v in views], manual
+        return {n: [v[n] for v in views] for n in self.names}, manual
 
     def _write_corners(self, force: bool = False) -> None:
         if self.save_corners is None:
@@ -386,27 +492,41 @@ class Session:
         now = time.monotonic()
         if not force and now - self._saved_at < SAVE_EVERY:
             return
-        with self._lock:
-            dets = list(self._dets)
-        if not dets or len(dets) == self._saved:
+        dets, _ = self._snapshot()
+        n = analysis.n_views(dets)
+        if not n or n == self._saved:
             return
         from camcal.detection import save_corners
 
+        files = {self.save_corners: dets} if not self.rig else {
+            self.corners_file(name): [d for d in ds if d is not None]
+            for name, ds in dets.items()}
         try:
-            save_corners(dets, self.save_corners)
+            for path, ds in files.items():
+                if ds:
+                    save_corners(ds, path)
         except InputError as exc:
             with self._lock:
                 msg = f"corners file not written: {analysis._first_line(exc)}"
                 if msg not in self._errors:
                     self._errors.append(msg)
             return
-        self._saved, self._saved_at = len(dets), now
+        self._saved, self._saved_at = n, now
+
+    def corners_file(self, camera: str | None = None) -> Path | None:
+        """Where the kept detections are written (a rig: ``corners.left.json`` for camera
+        ``left`` of ``corners.json``)."""
+        p = self.save_corners
+        if p is None or not self.rig or camera is None:
+            return p
+        return p.with_name(f"{p.stem}.{camera}{p.suffix}")
 
     # --- what the page asks for ---------------------------------------------------------------
-    def detections(self) -> list:
-        """The kept detections so far (triage's and the ones kept by hand), in arrival order."""
-        with self._lock:
-            return list(self._dets)
+    def detections(self):
+        """The kept detections so far (triage's and the ones kept by hand), in arrival order:
+        a list, or for a rig a dict camera name -> list per view (None where a camera did not
+        see the board)."""
+        return self._snapshot()[0]
 
     def keep(self, number: int | None = None) -> str:
         """Keep a recent frame by hand (detected in full); returns what happened, in words.
@@ -419,23 +539,34 @@ class Session:
         from camcal.detection import detect_one
 
         with self._wake_preview:
-            recent = list(self._recent)
-        if not recent:
+            recent = {n: list(c.recent) for n, c in self.cameras.items()}
+        first = recent[self.names[0]]
+        if not first:
             return "no frame yet"
-        c = next((r for r in reversed(recent) if r.frame.number == number), recent[-1])
-        f = c.frame
+        c0 = next((r for r in reversed(first) if r.frame.number == number), first[-1])
+        k = c0.frame.number
         with self._lock:
-            if any(d.source == f.source for d in self._dets):
-                return f"frame {f.number} is kept already"
-        d = detect_one(f.image, self.target, f.source)
-        d.frame = f.frame
-        if not d.ok:
-            return f"frame {f.number} not kept: {d.reason}"
-        self._add(d, manual=True)
-        return f"kept frame {f.number} by hand"
+            if any(d is not None and d.frame == c0.frame.frame and d.source == c0.frame.source
+                   for v in self._views for d in v.values()):
+                return f"frame {k} is kept already"
+        view, why = {}, ""
+        for name, frames in recent.items():
+            c = next((r for r in frames if r.frame.number == k), None)
+            if c is None:
+                view[name] = None
+                continue
+            d = detect_one(c.frame.image, self.target, c.frame.source)
+            d.frame = c.frame.frame
+            view[name] = d if d.ok else None
+            why = why or ("" if d.ok else d.reason)
+        if all(d is None for d in view.values()):
+            return f"frame {k} not kept: {why or 'no board found'}"
+        self._add(view, manual=True)
+        return f"kept frame {k} by hand"
 
     def calibrate(self) -> analysis.Summary:
-        """Calibrate from the views kept so far; write the camera file and the report.
+        """Calibrate from the views kept so far; write the camera (or rig) file and the
+        report.
 
         Raises
         ------
@@ -449,8 +580,7 @@ class Session:
         try:
             self._calibration_error = ""
             self._notify("state")
-            with self._lock:
-                dets, manual = list(self._dets), list(self._manual)
+            dets, manual = self._snapshot()
             try:
                 s = analysis.summary(dets, self.target, manual, self.model, self.output,
                                      self.report, self.command)
@@ -458,7 +588,7 @@ class Session:
                 self._calibration_error = analysis._first_line(exc)
                 raise
             self._summary = s
-            self._guide_from(s, len(dets))
+            self._guide_from(s, analysis.n_views(dets))
             return s
         finally:
             self._calibrating.release()
@@ -478,25 +608,35 @@ class Session:
         return self._calibrating.locked()
 
     def hulls(self, start: int = 0) -> list:
-        """The kept views' convex hulls from ``start`` on (the coverage map's new polygons)."""
+        """Per view from ``start`` on, ``[camera, (k, 2) hull]`` of each camera that saw it
+        (the coverage map's new polygons)."""
         with self._lock:
             return list(self._hulls[start:])
 
     def state(self) -> dict:
         """Counts, guidance and calibration, as the page shows them (JSON types)."""
-        st = self._tstats
+        cams = list(self.cameras.values())
         prog = self._progress
         with self._lock:
-            n_dets, n_manual, errors = len(self._dets), len(self._manual), list(self._errors)
+            n_views, n_manual, errors = len(self._views), len(self._manual), list(self._errors)
+        rejected: dict = {}
+        for c in cams:
+            for k, v in c.tstats.rejected.items():
+                rejected[k] = rejected.get(k, 0) + v
         return {
-            "source": self.source.name, "target": self.target.spec, "model": self.model,
-            "image_size": list(self.image_size), "seconds": round(time.monotonic()
-                                                                   - self.started, 2),
-            "frames": self._captured, "judged": st.frames, "boards": st.boards,
-            "candidates": n_dets, "manual": n_manual,
-            "views": len(prog.chosen) if prog else n_dets,
-            "triage_skipped": self._feed.dropped, "shown": self._shown_count,
-            "rejected": dict(st.rejected),
+            "source": ", ".join(c.source.name for c in cams), "target": self.target.spec,
+            "model": self.model, "rig": self.rig,
+            "cameras": [{"name": c.name, "image_size": list(c.image_size),
+                         "boards": c.tstats.boards, "judged": c.tstats.frames}
+                        for c in cams],
+            "image_size": list(self.image_size),
+            "seconds": round(time.monotonic() - self.started, 2),
+            "frames": self._captured, "judged": min(c.tstats.frames for c in cams),
+            "boards": sum(c.tstats.boards for c in cams),
+            "candidates": n_views, "manual": n_manual,
+            "views": len(prog.chosen) if prog else n_views,
+            "triage_skipped": sum(c.feed.dropped for c in cams), "shown": self._shown_count,
+            "rejected": rejected,
             "ended": self._ended, "errors": errors,
             "progress": None if prog is None else prog.to_dict(),
             "calibrating": self.calibrating,
