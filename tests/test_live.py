@@ -293,6 +293,76 @@ def test_a_stream_url(tmp_path):
         cam.close()
 
 
+#: The rig of the tests: right = 5 cm to the right of left, turned by 2 degrees.
+RIGHT_FROM_LEFT = camcal.Pose.from_rvec(np.radians([0.0, 2.0, 0.0]), np.array([-0.05, 0, 0]))
+
+
+def make_rig_clips(folder, n_poses: int = 14, hold: int = 5):
+    """Two lossless videos of one board seen by a rig (left and right), in step: each pose
+    held ``hold`` frames, 15 frames/s."""
+    from camcal.synth import images_to_video, random_poses, render
+    from camcal.targets import parse
+
+    cam, t = _camera(), parse(TARGET)
+    poses = random_poses(cam, t.object_points, n_poses, seed=11, fill=(0.35, 0.5))
+    left = [render(cam, t, p, noise=1.0, seed=k).image for k, p in enumerate(poses)]
+    right = [render(cam, t, RIGHT_FROM_LEFT @ p, noise=1.0, seed=50 + k).image
+             for k, p in enumerate(poses)]
+    paths = {"left": folder / "left.mkv", "right": folder / "right.mkv"}
+    for name, imgs in (("left", left), ("right", right)):
+        images_to_video(imgs, paths[name], hold=hold, fps=15.0, fourcc="FFV1")
+    return paths, cam
+
+
+@pytest.fixture(scope="module")
+def rig_clips(tmp_path_factory):
+    return make_rig_clips(tmp_path_factory.mktemp("live-rig"))
+
+
+def test_a_rig(rig_clips, tmp_path):
+    """Two cameras replayed in step: a view of the rig per pose, each camera's detection of
+    that moment (both cameras' frames of one moment), calibrate_rig's extrinsics near the
+    truth, a rig file and one corners file per camera."""
+    paths, cam = rig_clips
+    srcs = {n: open_replay(p, realtime=False) for n, p in paths.items()}
+    s = Session(srcs, TARGET, output=tmp_path / "rig.yaml", report=tmp_path / "rig.html",
+                save_corners=tmp_path / "corners.json", analysis_interval=0.2)
+    s.start()
+    try:
+        assert _wait(lambda: s.ended and s.state()["judged"] == 70, 60), s.state()
+        dets = s.detections()
+        assert set(dets) == {"left", "right"} and len(dets["left"]) == len(dets["right"])
+        n = len(dets["left"])
+        assert 12 <= n <= 14  # one view per pose held still
+        for a, b in zip(dets["left"], dets["right"], strict=True):
+            assert a is not None or b is not None
+            if a is not None and b is not None:
+                assert a.frame == b.frame and a.source.startswith(str(paths["left"]))
+                assert b.source == f"{paths['right']}#{b.frame}"
+        both = sum(a is not None and b is not None for a, b in zip(*dets.values(),
+                                                                    strict=True))
+        assert both >= 10
+        st = s.state()
+        assert [c["name"] for c in st["cameras"]] == ["left", "right"] and st["rig"]
+        summ = s.calibrate().to_dict()
+        assert [c["name"] for c in summ["cameras"]] == ["left", "right"]
+        rig = camcal.load_rig(tmp_path / "rig.yaml")
+        pose = rig.pose("left", "right")  # right_from_left
+        assert np.allclose(pose.t, RIGHT_FROM_LEFT.t, atol=2e-3), pose.t
+        assert np.allclose(pose.R, RIGHT_FROM_LEFT.R, atol=2e-3)
+        tx = next(p for p in summ["cameras"][1]["params"] if p["name"] == "tx")
+        assert tx["value"] == pytest.approx(-0.05, abs=2e-3) and tx["std"] > 0
+        assert (tmp_path / "rig.html").stat().st_size > 10_000
+        s._write_corners(force=True)
+        for name in ("left", "right"):
+            back = load_corners(tmp_path / f"corners.{name}.json")
+            assert len(back) == sum(d is not None for d in dets[name])
+        p = s.state()["progress"]
+        assert p["suggestions"] and set(p["suggestions"][0]["outlines"]) <= {"left", "right"}
+    finally:
+        s.stop()
+
+
 def test_a_paced_source_drops_frames_for_triage():
     stop = threading.Event()
     feed = _Feed(TRIAGE_QUEUE, block=False, stop=stop)
@@ -519,7 +589,9 @@ def test_bad_options(clip, tmp_path):
     for args, words in (((), "give the camera"),
                         (("--device", "0", "--source", clip.path), "give the camera"),
                         (("--device", "0", "--as-fast-as-possible"), "goes with --source"),
-                        (("--device", "left=0", "--device", "right=1"), "a rig"),
+                        (("--device", "0", "--device", "1"), "a rig's cameras need names"),
+                        (("--device", "a=0", "--device", "a=1"), "the same name"),
+                        (("--device", "a=0", "--source", clip.path), "give the camera"),
                         (("--source", clip.path, "--model", "nope"), "unknown lens model")):
         code, _, err = run("live", *args, "--target", TARGET, "-o", o)
         assert code == 2 and words in _one_line(err), (args, err)

@@ -36,6 +36,7 @@ from test_live import (  # noqa: E402
     _wait,
     library_pipeline,
     make_clip,
+    make_rig_clips,
 )
 
 import camcal  # noqa: E402
@@ -251,3 +252,35 @@ def test_the_cue_when_the_board_is_at_the_suggestion(browser, tmp_path):
         assert errors == []
     finally:
         srv.close()
+
+
+def test_a_rig_in_the_page(browser, tmp_path):
+    """Two cameras: two pictures with their corners, a coverage map each, and after
+    "Calibrate" a table per camera (the right one with its pose)."""
+    paths, _ = make_rig_clips(tmp_path)
+    s = Session({n: open_replay(p, realtime=True) for n, p in paths.items()}, TARGET,
+                output=tmp_path / "rig.yaml", report=tmp_path / "rig.html",
+                analysis_interval=0.3)
+    r = _Running(s)
+    try:
+        page, errors, _ = _open(browser, r.url, 1280, 800)
+        _until(page, "document.querySelectorAll('#pictures canvas').length === 2")
+        for sel in ("#picture", "#picture-1"):
+            _until(page, f"+document.querySelector('{sel}').dataset.corners === 54", 20)
+        assert _data(page, "#picture-1")["camera"] == "right"
+        assert [e.inner_text() for e in page.query_selector_all(".stage .name")] == [
+            "left", "right"]
+        _until(page, "+document.getElementById('picture').dataset.outline > 0", 60)
+        page.screenshot(path=str(tmp_path / "rig-live.png"), full_page=True)
+        assert _wait(lambda: s.ended, 30)
+        page.click("#calibrate")
+        _until(page, "!document.getElementById('result').hidden", 120)
+        cams = page.eval_on_selector_all("#tables table", "ts => ts.map(t => t.dataset.camera)")
+        assert cams == ["left", "right"]
+        tx = page.inner_text('#tables table[data-camera="right"] tr[data-param="tx"]').split()
+        assert float(tx[1]) == pytest.approx(-0.05, abs=2e-3)
+        assert int(_data(page, "#coverage-1")["hulls"]) >= 10
+        page.screenshot(path=str(tmp_path / "rig-calibrated.png"), full_page=True)
+        assert errors == []
+    finally:
+        r.close()

@@ -4,9 +4,9 @@ hold the board next, on a local page; "Calibrate" writes the camera file and the
 from __future__ import annotations
 
 import ipaddress
+import re
 import sys
 import warnings
-from pathlib import Path
 
 from camcal.cli._common import (
     _TARGET_HELP,
@@ -31,14 +31,28 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
-def _one(values, what: str) -> str | None:
+_NAME = re.compile(r"^([A-Za-z_][A-Za-z0-9_-]*)=(.+)$")
+
+
+def _cameras(values, what: str) -> dict[str, str] | None:
+    """``--device``/``--source`` values -> {name: spec}: one camera (named ``camera`` unless
+    ``NAME=`` names it), or a rig's, each named (``left=0``)."""
     if not values:
         return None
-    if len(values) > 1 or "=" in values[0].split("://")[0]:
-        raise InputError(f"a rig ({what} name=...) is not supported by camcal live yet; run one "
-                         "camcal live per camera (each its own --port and --save-corners), "
-                         "then calibrate the rig from the corners files with camcal calibrate")
-    return values[0]
+    named = {}
+    for v in values:
+        m = _NAME.match(v)
+        if m and "://" not in m.group(1):
+            named[m.group(1)] = m.group(2)
+        elif len(values) > 1:
+            raise InputError(f"a rig's cameras need names: {what} left=... {what} right=... "
+                             f"(got {what} {v})")
+        else:
+            named["camera"] = v
+    if len(named) < len(values):
+        raise InputError(f"two cameras of the rig have the same name; give each {what} its "
+                         "own NAME=")
+    return named
 
 
 def _command_line() -> str:
@@ -56,10 +70,11 @@ def run(args) -> int:
     from camcal.live.server import serve
     from camcal.live.session import Session
 
-    device, source = _one(args.device, "--device"), _one(args.source, "--source")
+    device, source = _cameras(args.device, "--device"), _cameras(args.source, "--source")
     if (device is None) == (source is None):
         raise InputError("give the camera: --device 0 (a number, a /dev/video path or a stream "
-                         "URL), or --source VIDEO to replay a capture")
+                         "URL), or --source VIDEO to replay a capture (a rig: --device left=0 "
+                         "--device right=1)")
     if args.as_fast_as_possible and source is None:
         raise InputError("--as-fast-as-possible replays a video: it goes with --source")
     _parse_target(args.target)
@@ -75,31 +90,41 @@ def run(args) -> int:
     # The session's threads calibrate again and again: their warnings go to the page (each
     # result carries its own), never between the command's lines.
     warnings.simplefilter("ignore")
-    src = open_replay(source, realtime=not args.as_fast_as_possible) if source is not None \
-        else open_camera(device)
+    srcs = {}
     try:
-        session = Session(src, args.target, args.model, output=out, report=report,
-                          save_corners=corners, workers=args.workers, command=_command_line())
+        for name, spec in (source or device).items():
+            srcs[name] = open_replay(spec, realtime=not args.as_fast_as_possible) \
+                if source is not None else open_camera(spec)
+        one = len(srcs) == 1
+        session = Session(next(iter(srcs.values())) if one else srcs, args.target, args.model,
+                          output=out, report=report, save_corners=corners,
+                          workers=args.workers, command=_command_line())
 
         def ready(url: str) -> None:
-            w, h = src.image_size
-            print(f"camcal live: {src.name} ({w}x{h}) on {url} - open it in a browser; Ctrl-C "
-                  "to stop", flush=True)
+            what = ", ".join(f"{s.name} ({s.image_size[0]}x{s.image_size[1]})"
+                             for s in srcs.values())
+            print(f"camcal live: {what} on {url} - open it in a browser; Ctrl-C to stop",
+                  flush=True)
 
         serve(session, args.host, args.port, ready=ready)
     finally:
-        src.close()
-    _goodbye(session, corners)
+        for s in srcs.values():
+            s.close()
+    _goodbye(session)
     return EXIT_OK
 
 
-def _goodbye(session, corners: Path) -> None:
+def _goodbye(session) -> None:
     st = session.state()
     line = (f"camcal live: stopped after {st['frames']} frames; {st['candidates']} views kept")
     if st["candidates"]:
-        line += f", in {corners} (camcal calibrate --corners {corners} calibrates from them)"
+        files = [session.corners_file(n) for n in session.names] if session.rig else \
+            [session.corners_file()]
+        line += f", in {', '.join(map(str, files))}"
+        if not session.rig:
+            line += f" (camcal calibrate --corners {files[0]} calibrates from them)"
     if st["summary"]:
-        line += f"; camera file {st['summary']['camera_file']}"
+        line += f"; {'rig' if session.rig else 'camera'} file {st['summary']['camera_file']}"
     print(line, flush=True)
 
 
@@ -135,9 +160,11 @@ def add_parser(sub) -> None:
     )
     d.add_argument("--device", action="append", metavar="DEV",
                    help="the camera: a device number (0), a V4L2 path (/dev/video2) or a stream "
-                   "URL (rtsp://..., http://...), as OpenCV's VideoCapture opens them")
+                   "URL (rtsp://..., http://...), as OpenCV's VideoCapture opens them; a rig: "
+                   "--device left=0 --device right=1 (read in turn, one frame each a moment)")
     d.add_argument("--source", action="append", metavar="VIDEO",
-                   help="replay a video as if it were the camera (at its own frame rate)")
+                   help="replay a video as if it were the camera (at its own frame rate); a "
+                   "rig: --source left=l.mp4 --source right=r.mp4 (paired by frame number)")
     d.add_argument("--as-fast-as-possible", action="store_true",
                    help="with --source: replay as fast as triage takes the frames (every frame "
                    "judged, as camcal calibrate judges the file)")
@@ -145,11 +172,13 @@ def add_parser(sub) -> None:
     d.add_argument("--model", default="opencv5", help="lens model (default opencv5; see camcal "
                    "calibrate --help)")
     d.add_argument("-o", "--output", required=True, metavar="FILE",
-                   help="camera file the Calibrate button writes (.yaml, .json)")
+                   help="camera file the Calibrate button writes (.yaml, .json); a rig file "
+                   "for a rig")
     d.add_argument("--report", metavar="HTML", help="the report it writes (default: -o with "
                    ".html)")
     d.add_argument("--save-corners", metavar="FILE", help="corners file kept up to date with the "
-                   "kept detections (default: -o with .corners.json)")
+                   "kept detections (default: -o with .corners.json; a rig: one per camera, "
+                   "its name before .json)")
     d.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1; "
                    "another one is reachable from other machines)")
     d.add_argument("--port", type=_port, default=8765, help="port (default 8765; 0: any free "

@@ -1,19 +1,15 @@
 // camcal live: the page. One WebSocket brings the frames (binary: a JSON header, then the
-// JPEG) and the state (JSON text); every frame drawn is acknowledged, and the server sends the
-// next one only then, so a slow page gets fewer frames, never late ones.
+// JPEG) and the state (JSON text); every frame drawn is acknowledged, and the server sends a
+// camera's next frame only then, so a slow page gets fewer frames, never late ones.
 "use strict";
 
 const $ = (id) => document.getElementById(id);
-const picture = $("picture");
-const pctx = picture.getContext("2d");
-const coverage = $("coverage");
-const cctx = coverage.getContext("2d");
-const hulls = [];          // every kept view's convex hull, pixels
+const views = [];          // per kept view: [[camera, hull], ...], pixels
 let state = null;          // the latest state message
-let lastNumber = null;     // the frame number shown
-let lastFrame = null;      // {bmp, head} of the frame shown, to redraw on new guidance
-let size = [640, 480];
-const drawTimes = [];      // when frames were drawn (this page's own frame rate)
+let names = [];            // the cameras, in the rig's order
+const cams = {};           // camera -> {canvas, ctx, cover, cctx, cue, size, frame}
+let lastNumber = null;     // the first camera's frame number shown
+const drawTimes = [];      // when the first camera's frames were drawn (this page's rate)
 let ws = null;
 
 function connect() {
@@ -23,7 +19,7 @@ function connect() {
     if (typeof ev.data === "string") {
       const m = JSON.parse(ev.data);
       if (m.type === "state") onState(m);
-      else if (m.type === "hulls") { hulls.push(...m.hulls); drawCoverage(); }
+      else if (m.type === "hulls") { views.push(...m.hulls); drawCoverages(); }
     } else {
       onFrame(ev.data);
     }
@@ -31,10 +27,61 @@ function connect() {
   ws.onclose = () => setStatus("disconnected", "disconnected: camcal live stopped");
 }
 
+// --- the cameras' pictures and coverage maps: the first uses the page's own elements ------
+function setCameras(list) {
+  const key = list.map((c) => `${c.name}:${c.image_size}`).join(",");
+  if (key === setCameras.key) return;
+  setCameras.key = key;
+  names = list.map((c) => c.name);
+  const several = list.length > 1;
+  list.forEach((c, i) => {
+    let cam = cams[c.name];
+    if (!cam) {
+      let stage, canvas, cover;
+      if (i === 0) {
+        stage = document.querySelector("#pictures .stage");
+        canvas = $("picture");
+        cover = $("coverage");
+      } else {
+        stage = document.createElement("div");
+        stage.className = "stage";
+        canvas = document.createElement("canvas");
+        canvas.id = `picture-${i}`;
+        const cue = document.createElement("div");
+        cue.className = "cue"; cue.hidden = true; cue.textContent = $("cue").textContent;
+        stage.append(canvas, cue);
+        $("pictures").append(stage);
+        cover = document.createElement("canvas");
+        cover.id = `coverage-${i}`;
+        $("coverages").append(cover);
+      }
+      stage.dataset.camera = c.name;
+      canvas.dataset.camera = c.name;
+      cover.dataset.camera = c.name;
+      if (several && !stage.querySelector(".name")) {
+        const label = document.createElement("span");
+        label.className = "name"; label.textContent = c.name;
+        stage.append(label);
+      }
+      cam = cams[c.name] = { canvas, ctx: canvas.getContext("2d"), cover,
+                             cctx: cover.getContext("2d"), cue: stage.querySelector(".cue"),
+                             size: null, frame: null };
+    }
+    const [w, h] = c.image_size;
+    if (!cam.size || cam.size[0] !== w || cam.size[1] !== h) {
+      cam.size = [w, h];
+      cam.canvas.width = w; cam.canvas.height = h;
+      cam.cover.width = 320; cam.cover.height = Math.round((h * 320) / w);
+    }
+  });
+  drawCoverages();
+}
+
 async function onFrame(buf) {
   const n = new DataView(buf).getUint32(0);
   const head = JSON.parse(new TextDecoder().decode(new Uint8Array(buf, 4, n)));
   const blob = new Blob([new Uint8Array(buf, 4 + n)], { type: "image/jpeg" });
+  const cam = cams[head.camera];
   let bmp;
   try {
     bmp = await createImageBitmap(blob);
@@ -42,27 +89,26 @@ async function onFrame(buf) {
     ws.send(JSON.stringify({ ack: head.seq }));
     return;
   }
-  if (lastFrame) lastFrame.bmp.close();
-  lastFrame = { bmp, head };
-  drawPicture();
-  lastNumber = head.number;
+  if (!cam) { bmp.close(); ws.send(JSON.stringify({ ack: head.seq })); return; }
+  if (cam.frame) cam.frame.bmp.close();
+  cam.frame = { bmp, head };
+  drawPicture(head.camera);
   ws.send(JSON.stringify({ ack: head.seq }));
-  const now = performance.now();
-  drawTimes.push(now);
-  while (drawTimes.length && now - drawTimes[0] > 3000) drawTimes.shift();
-}
-
-function setSize(w, h) {
-  if (size[0] === w && size[1] === h && picture.width === w) return;
-  size = [w, h];
-  picture.width = w; picture.height = h;
-  const k = 320 / w;
-  coverage.width = 320; coverage.height = Math.round(h * k);
-  drawCoverage();
+  if (head.camera === names[0]) {
+    lastNumber = head.number;
+    const now = performance.now();
+    drawTimes.push(now);
+    while (drawTimes.length && now - drawTimes[0] > 3000) drawTimes.shift();
+  }
 }
 
 function suggestions() {
   return state && state.progress && state.progress.suggestions ? state.progress.suggestions : [];
+}
+
+function outlineOf(s, name) {
+  if (s.outlines && Object.keys(s.outlines).length) return s.outlines[name] || null;
+  return name === names[0] ? s.outline : null;
 }
 
 function polygon(ctx, pts, k) {
@@ -74,77 +120,94 @@ function polygon(ctx, pts, k) {
   ctx.closePath();
 }
 
-function drawPicture() {
-  if (!lastFrame) return;
-  const { bmp, head } = lastFrame;
-  const [w, h] = size;
+function drawPicture(name) {
+  const cam = cams[name];
+  if (!cam || !cam.frame) return;
+  const { bmp, head } = cam.frame;
+  const ctx = cam.ctx;
+  const [w, h] = cam.size;
   const lw = Math.max(1.5, w / 400);
-  pctx.drawImage(bmp, 0, 0, w, h);
+  ctx.drawImage(bmp, 0, 0, w, h);
   // the suggested poses: the next one bold (green when the board is near it), then the others
-  const sugg = suggestions();
+  const sugg = suggestions().slice(0, 3);
   const near = head.near && head.near.near;
-  sugg.slice(0, 3).reverse().forEach((s, j) => {
-    const first = j === Math.min(sugg.length, 3) - 1;
-    pctx.save();
-    pctx.setLineDash(first ? [6 * lw, 4 * lw] : [3 * lw, 5 * lw]);
-    pctx.lineWidth = first ? 2.5 * lw : lw;
-    pctx.strokeStyle = first ? (near ? "#40c057" : "#ff922b") : "rgba(255,146,43,0.55)";
-    polygon(pctx, s.outline, 1);
-    pctx.stroke();
-    pctx.restore();
-  });
-  // the corners found, joined row by row as OpenCV draws them
-  if (head.corners && head.corners.length) {
-    pctx.save();
-    pctx.lineWidth = lw;
-    pctx.strokeStyle = "rgba(0,200,255,0.9)";
-    pctx.beginPath();
-    head.corners.forEach(([u, v], i) => {
-      if (i === 0) pctx.moveTo(u + 0.5, v + 0.5); else pctx.lineTo(u + 0.5, v + 0.5);
-    });
-    pctx.stroke();
-    pctx.fillStyle = "#ff3b7f";
-    for (const [u, v] of head.corners) {
-      pctx.beginPath();
-      pctx.arc(u + 0.5, v + 0.5, 2 * lw, 0, 2 * Math.PI);
-      pctx.fill();
-    }
-    pctx.restore();
+  for (let j = sugg.length - 1; j >= 0; j--) {
+    const o = outlineOf(sugg[j], name);
+    if (!o) continue;
+    ctx.save();
+    ctx.setLineDash(j === 0 ? [6 * lw, 4 * lw] : [3 * lw, 5 * lw]);
+    ctx.lineWidth = j === 0 ? 2.5 * lw : lw;
+    ctx.strokeStyle = j === 0 ? (near ? "#40c057" : "#ff922b") : "rgba(255,146,43,0.55)";
+    polygon(ctx, o, 1);
+    ctx.stroke();
+    ctx.restore();
   }
-  picture.dataset.corners = head.corners ? head.corners.length : 0;
-  picture.dataset.frame = head.number;
-  picture.dataset.outline = sugg.length ? sugg[0].outline.length : 0;
-  const cue = $("cue");
-  cue.hidden = !near;
-  const bar = $("near");
-  bar.style.width = head.near ? `${Math.round(100 * head.near.score)}%` : "0";
-  bar.classList.toggle("near", !!near);
+  // the corners found, joined in their order as OpenCV draws them
+  if (head.corners && head.corners.length) {
+    ctx.save();
+    ctx.lineWidth = lw;
+    ctx.strokeStyle = "rgba(0,200,255,0.9)";
+    ctx.beginPath();
+    head.corners.forEach(([u, v], i) => {
+      if (i === 0) ctx.moveTo(u + 0.5, v + 0.5); else ctx.lineTo(u + 0.5, v + 0.5);
+    });
+    ctx.stroke();
+    ctx.fillStyle = "#ff3b7f";
+    for (const [u, v] of head.corners) {
+      ctx.beginPath();
+      ctx.arc(u + 0.5, v + 0.5, 2 * lw, 0, 2 * Math.PI);
+      ctx.fill();
+    }
+    ctx.restore();
+  }
+  const first = sugg.length ? outlineOf(sugg[0], name) : null;
+  cam.canvas.dataset.corners = head.corners ? head.corners.length : 0;
+  cam.canvas.dataset.frame = head.number;
+  cam.canvas.dataset.outline = first ? first.length : 0;
+  if (cam.cue) cam.cue.hidden = !near;
+  if (name === names[0]) {
+    const bar = $("near");
+    bar.style.width = head.near ? `${Math.round(100 * head.near.score)}%` : "0";
+    bar.classList.toggle("near", !!near);
+  }
 }
 
-function drawCoverage() {
-  const k = coverage.width / size[0];
-  cctx.clearRect(0, 0, coverage.width, coverage.height);
-  cctx.strokeStyle = "#e3e6ea";
-  cctx.lineWidth = 1;
+function drawCoverage(name) {
+  const cam = cams[name];
+  const ctx = cam.cctx, cv = cam.cover;
+  const k = cv.width / cam.size[0];
+  ctx.clearRect(0, 0, cv.width, cv.height);
+  ctx.strokeStyle = "#e3e6ea";
+  ctx.lineWidth = 1;
   for (let i = 1; i < 8; i++) {
-    const x = Math.round((i * coverage.width) / 8) + 0.5;
-    const y = Math.round((i * coverage.height) / 8) + 0.5;
-    cctx.beginPath(); cctx.moveTo(x, 0); cctx.lineTo(x, coverage.height); cctx.stroke();
-    cctx.beginPath(); cctx.moveTo(0, y); cctx.lineTo(coverage.width, y); cctx.stroke();
+    const x = Math.round((i * cv.width) / 8) + 0.5;
+    const y = Math.round((i * cv.height) / 8) + 0.5;
+    ctx.beginPath(); ctx.moveTo(x, 0); ctx.lineTo(x, cv.height); ctx.stroke();
+    ctx.beginPath(); ctx.moveTo(0, y); ctx.lineTo(cv.width, y); ctx.stroke();
   }
-  cctx.fillStyle = "rgba(34,139,230,0.16)";
-  for (const hl of hulls) { polygon(cctx, hl, k); cctx.fill(); }
+  const mine = (v) => v.filter(([c]) => c === name).map(([, hl]) => hl);
+  ctx.fillStyle = "rgba(34,139,230,0.16)";
+  let count = 0;
+  for (const v of views) for (const hl of mine(v)) { polygon(ctx, hl, k); ctx.fill(); count++; }
   const chosen = state && state.progress ? state.progress.chosen : [];
-  cctx.strokeStyle = "rgba(24,100,171,0.9)";
-  cctx.lineWidth = 1;
-  for (const i of chosen) if (hulls[i]) { polygon(cctx, hulls[i], k); cctx.stroke(); }
-  cctx.save();
-  cctx.setLineDash([4, 3]);
-  cctx.strokeStyle = "#e8590c";
-  cctx.lineWidth = 1.5;
-  for (const s of suggestions().slice(0, 3)) { polygon(cctx, s.outline, k); cctx.stroke(); }
-  cctx.restore();
-  coverage.dataset.hulls = hulls.length;
+  ctx.strokeStyle = "rgba(24,100,171,0.9)";
+  for (const i of chosen) {
+    for (const hl of views[i] ? mine(views[i]) : []) { polygon(ctx, hl, k); ctx.stroke(); }
+  }
+  ctx.save();
+  ctx.setLineDash([4, 3]);
+  ctx.strokeStyle = "#e8590c";
+  ctx.lineWidth = 1.5;
+  for (const s of suggestions().slice(0, 3)) {
+    const o = outlineOf(s, name);
+    if (o) { polygon(ctx, o, k); ctx.stroke(); }
+  }
+  ctx.restore();
+  cv.dataset.hulls = count;
+}
+
+function drawCoverages() {
+  for (const name of names) if (cams[name] && cams[name].size) drawCoverage(name);
 }
 
 function setStatus(kind, text) {
@@ -165,7 +228,7 @@ function onState(m) {
     return;
   }
   state = m;
-  setSize(m.image_size[0], m.image_size[1]);
+  setCameras(m.cameras);
   $("source").textContent = `${m.source} \u00b7 ${m.target} \u00b7 ${m.model}`;
   if (m.ended) setStatus("ended", `${m.ended}; the views are kept`);
   else if (m.calibrating) setStatus("calibrating", "calibrating\u2026");
@@ -194,22 +257,52 @@ function onState(m) {
   btn.disabled = !!m.calibrating;
   btn.textContent = m.calibrating ? "Calibrating\u2026" : "Calibrate";
   const msg = $("message");
-  if (m.calibration_error) { msg.textContent = `Calibration failed: ${m.calibration_error}`; msg.className = "message error"; }
-  else if (m.errors && m.errors.length) { msg.textContent = m.errors.join("; "); msg.className = "message error"; }
+  if (m.calibration_error) {
+    msg.textContent = `Calibration failed: ${m.calibration_error}`;
+    msg.className = "message error";
+  } else if (m.errors && m.errors.length) {
+    msg.textContent = m.errors.join("; ");
+    msg.className = "message error";
+  }
   if (m.summary) {
     showSummary(m.summary);
     if (!m.calibrating && msg.textContent.startsWith("Calibrating")) {
       msg.textContent = `Calibrated from ${m.summary.n_views} views in ${m.summary.seconds} s.`;
     }
   }
-  const me = (m.clients || []).find((c) => c.id === (window.camcalClient || m.you));
   if (m.you) window.camcalClient = m.you;
+  const me = (m.clients || []).find((c) => c.id === window.camcalClient);
   if (me) {
     $("fps").textContent = me.fps === null ? "\u2013" : me.fps;
     $("delay").textContent = me.delay_ms === null ? "\u2013" : Math.round(me.delay_ms);
   }
-  drawCoverage();
-  drawPicture();
+  drawCoverages();
+  for (const name of names) drawPicture(name);
+}
+
+function paramTable(c, first, several) {
+  const table = document.createElement("table");
+  if (first) table.id = "params";
+  table.dataset.camera = c.name;
+  if (several) {
+    const cap = document.createElement("caption");
+    cap.textContent = `${c.name} (${c.model}, ${c.image_size[0]}x${c.image_size[1]})`;
+    table.append(cap);
+  }
+  const head = document.createElement("thead");
+  head.innerHTML = "<tr><th>parameter</th><th>value</th><th>\u00b1 1\u03c3</th></tr>";
+  const body = document.createElement("tbody");
+  for (const q of c.params) {
+    const tr = document.createElement("tr");
+    tr.dataset.param = q.name;
+    for (const t of [q.name, Number(q.value).toPrecision(7),
+                     q.std === null ? "fixed" : Number(q.std).toPrecision(2)]) {
+      const td = document.createElement("td"); td.textContent = t; tr.appendChild(td);
+    }
+    body.append(tr);
+  }
+  table.append(head, body);
+  return table;
 }
 
 function showSummary(s) {
@@ -219,16 +312,8 @@ function showSummary(s) {
   rms.dataset.value = s.rms_px;
   $("result-views").textContent = s.n_views;
   $("result-model").textContent = s.model;
-  const body = $("params").querySelector("tbody");
-  body.replaceChildren(...s.params.map((q) => {
-    const tr = document.createElement("tr");
-    tr.dataset.param = q.name;
-    for (const t of [q.name, Number(q.value).toPrecision(7),
-                     q.std === null ? "fixed" : Number(q.std).toPrecision(2)]) {
-      const td = document.createElement("td"); td.textContent = t; tr.appendChild(td);
-    }
-    return tr;
-  }));
+  const several = s.cameras.length > 1;
+  $("tables").replaceChildren(...s.cameras.map((c, i) => paramTable(c, i === 0, several)));
   $("warnings").replaceChildren(...s.warnings.map((w) => {
     const li = document.createElement("li"); li.textContent = w; return li;
   }));
@@ -237,7 +322,7 @@ function showSummary(s) {
   if (s.camera_file) {
     const a = document.createElement("a");
     a.href = "/camera"; a.textContent = s.camera_file; a.download = "";
-    files.append("Camera file: ", a, ". ");
+    files.append(several ? "Rig file: " : "Camera file: ", a, ". ");
   }
   if (s.report_file) {
     const a = document.createElement("a");
