@@ -1,7 +1,8 @@
 """camcal live: the frame rate delivered to a page, the delay from a frame's capture to its
 display, and what a slow page and a page that never reads cost the others.
 
-Run as ``python bench/live.py`` (``--seconds``, ``--cache``). A synthetic video of a hand-held
+Run as ``python bench/live.py`` (``--seconds``, ``--cache``; ``--rig`` replays the video as
+both cameras of a rig). A synthetic video of a hand-held
 board (``camcal.synth.board_video``, 640x480 at 30 frames/s, MPEG-4 part 2, rendered once
 into ``--cache``) is replayed by ``camcal live --source`` in its own process at the video's
 own rate, as a camera would give it, while
@@ -20,6 +21,15 @@ stalled client.
 
 Each row is the median over the polls of the run's live part (the replay's first two seconds
 left out). The machine is shared (two cores, several other jobs): its load is printed.
+
+Measured (20 s replays, 640x480 at 30 frames/s; one page): at a load of 2.7-3.7, three runs
+delivered 29.7 frames/s to the page (every frame the preview prepared) with a median delay
+from capture to display of 13-17 ms (90th percentile 24-38 ms; 5-7 ms of it before the frame
+was ready to send); at a load of 5-7, 13.5-29 frames/s and 27-123 ms (p90 58-198 ms). The
+slow client got 2.0 frames/s (each the latest, its delay its own half second), the stalled
+one a single frame, and the server's resident memory stayed within 108-125 MB throughout;
+triage judged every frame. A rig of two cameras (``--rig``, load 2.8): 22.3 frames/s per
+camera, 62 ms median delay (p90 124 ms), 2 of 573 frames not judged, 248 MB at most.
 """
 
 from __future__ import annotations
@@ -121,14 +131,18 @@ def run(args) -> None:
     port = free_port()
     out_dir = Path(tempfile.mkdtemp(prefix="camcal-live-bench-"))
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    proc = subprocess.Popen([sys.executable, "-m", "camcal.cli", "live", "--source", str(path),
+    sources = ["--source", str(path)] if not args.rig else [
+        "--source", f"left={path}", "--source", f"right={path}"]
+    proc = subprocess.Popen([sys.executable, "-m", "camcal.cli", "live", *sources,
                              "--target", TARGET, "-o", str(out_dir / "camera.yaml"),
                              "--port", str(port)], env=env, stdout=subprocess.PIPE, text=True)
     url = f"http://127.0.0.1:{port}/"
     try:
         proc.stdout.readline()  # "camcal live: ... on URL"
         print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; replaying "
-              f"{path.name} ({args.seconds:g} s at 30 frames/s, 640x480)\n", flush=True)
+              f"{path.name} ({args.seconds:g} s at 30 frames/s, 640x480)"
+              f"{' as both cameras of a rig (frames/s: per camera)' if args.rig else ''}\n",
+              flush=True)
         stop = threading.Event()
         slow: dict = {}
         th = threading.Thread(target=slow_client, args=(url, args.slow, stop, slow), daemon=True)
@@ -153,7 +167,7 @@ def run(args) -> None:
         stop.set()
         stalled.close()
         th.join(5)
-        report(polls, slow)
+        report(polls, slow, 2 if args.rig else 1)
     finally:
         proc.send_signal(2)
         proc.wait(20)
@@ -163,7 +177,7 @@ def med(v: list) -> str:
     return f"{statistics.median(v):.1f}" if v else "-"
 
 
-def report(polls: list, slow: dict) -> None:
+def report(polls: list, slow: dict, n_cameras: int = 1) -> None:
     live = [p for p in polls if p["t"] > 2.0] or polls
     by_id: dict = {}
     for p in live:
@@ -178,7 +192,7 @@ def report(polls: list, slow: dict) -> None:
           "of which capture to ready, median ms |")
     print("|---|---|---|---|---|---|")
     for cid, rows in sorted(by_id.items()):
-        fps = [r["fps"] for r in rows if r["fps"] is not None]
+        fps = [r["fps"] / n_cameras for r in rows if r["fps"] is not None]
         dm = [r["delay_ms"] for r in rows if r["delay_ms"] is not None]
         d9 = [r["delay_ms_p90"] for r in rows if r["delay_ms_p90"] is not None]
         pm = [r["prepare_ms"] for r in rows if r.get("prepare_ms") is not None]
@@ -187,7 +201,8 @@ def report(polls: list, slow: dict) -> None:
     first, last = live[0], live[-1]
     span = last["t"] - first["t"]
     print(f"\nsource frames read: {(last['frames'] - first['frames']) / max(span, 1e-9):.1f}/s; "
-          f"pictures prepared: {(last['shown'] - first['shown']) / max(span, 1e-9):.1f}/s; "
+          f"pictures prepared: "
+          f"{(last['shown'] - first['shown']) / max(span, 1e-9) / n_cameras:.1f}/s; "
           f"triage judged {last['judged']} of {last['frames']} frames "
           f"({last['triage_skipped']} skipped while busy); {last['candidates']} views kept, "
           f"{last['views']} chosen")
@@ -203,6 +218,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="length of the replay")
     ap.add_argument("--slow", type=float, default=0.5, help="the slow client's pause per frame")
+    ap.add_argument("--rig", action="store_true", help="the video as both cameras of a rig")
     ap.add_argument("--cache", type=Path,
                     default=Path(tempfile.gettempdir()) / "camcal_bench_live",
                     help="where the synthetic video is kept between runs")
