@@ -1,5 +1,6 @@
 """``camcal live``: calibrate in the browser - the camera's picture, the coverage and where to
-hold the board next, on a local page; "Calibrate" writes the camera file and the report."""
+hold the board next, on a local page; "Calibrate" writes the camera file and the report. A rig:
+``--device left=0 --device right=1`` (or ``--source left=l.mp4 ...``), a rig file."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from camcal.cli._common import (
     EXIT_OK,
     RAW,
     _check_output,
+    _grammar,
     _parse_target,
     _workers_option,
 )
@@ -146,17 +148,19 @@ def add_parser(sub) -> None:
         "live",
         formatter_class=RAW,
         help="calibrate live in the browser: picture, coverage, where to hold the board next",
-        description="Open a camera and serve a page (on 127.0.0.1) with its live picture, the "
-        "corners found, the coverage of the views kept, the worst-case projection uncertainty "
-        "and the next board pose to hold as an outline; its Calibrate button calibrates from "
-        "the views kept (the selection camcal calibrate makes from a video) and writes -o and "
-        "the report. Space on the page keeps the frame shown. The kept detections are written "
-        "to the corners file as they come, so Ctrl-C loses nothing. Needs the 'live' extra "
-        "(pip install 'camcal[live]').",
+        description="Open a camera (or a rig's) and serve a page on 127.0.0.1: the live picture\n"
+        "with the corners found, the coverage of the views kept, the worst-case projection\n"
+        "uncertainty and the next board pose to hold, drawn as an outline. Its Calibrate button\n"
+        "calibrates from the views kept (triage and view selection, as for a video) and writes\n"
+        "-o and the report; space keeps the frame shown. The kept detections are written to\n"
+        "the corners file as they come, so Ctrl-C loses nothing. Needs the 'live' extra:\n"
+        "pip install 'camcal[live]'.",
         epilog="examples:\n  camcal live --device 0 --target chessboard:9x6:0.025 -o camera.yaml\n"
         "  camcal live --device rtsp://robot.local/cam --target chessboard:9x6:0.025 -o cam.yaml\n"
         "  camcal live --source capture.mp4 --target chessboard:9x6:0.025 -o camera.yaml\n"
-        "over SSH: ssh -L 8765:127.0.0.1:8765 robot, then open http://127.0.0.1:8765/ here",
+        "  camcal live --device left=0 --device right=1 --target chessboard:9x6:0.025 -o rig.yaml\n"
+        "over SSH: ssh -L 8765:127.0.0.1:8765 robot, then open http://127.0.0.1:8765/ here\n\n"
+        + _grammar(),
     )
     d.add_argument("--device", action="append", metavar="DEV",
                    help="the camera: a device number (0), a V4L2 path (/dev/video2) or a stream "

@@ -2,7 +2,8 @@
 board next, on a local web page (``camcal live``).
 
 A :class:`Session` (:mod:`camcal.live.session`) reads a camera or a replayed video
-(:mod:`camcal.live.sources`), judges every frame it can with the offline pipeline's triage,
+(:mod:`camcal.live.sources`) - or a rig's, one frame of each a moment - judges every frame it
+can with the offline pipeline's triage,
 keeps the views that pipeline keeps, reruns the view selection, a calibration and the
 guidance as views arrive (:mod:`camcal.live.analysis`), and calibrates when asked. The
 server (:mod:`camcal.live.server`, aiohttp) serves the page from the package
