@@ -52,8 +52,9 @@ from camcal.capture.blur import (
     object_edges,
 )
 from camcal.detection.detection import Detection
-from camcal.detection.finders import FinderOptions, _to_full, reduce
+from camcal.detection.finders import FinderOptions
 from camcal.detection.images import as_detection_image
+from camcal.detection.quick import quick_chessboard
 from camcal.detection.single import detect_one
 from camcal.errors import InputError
 from camcal.frames._stream import ordered_map
@@ -248,17 +249,9 @@ def _quick(frame: Frame, t, opt: TriageOptions, bit_depth) -> _Quick:
 
 
 def _quick_chessboard(frame, img, t: Chessboard, opt: TriageOptions) -> _Quick:
-    if opt.presence_side:
-        tiny, _, _ = reduce(img.u8, opt.presence_side)
-        if not cv2.checkChessboard(tiny, (t.cols, t.rows)):
-            return _Quick(frame, NO_BOARD, f"no {t.cols}x{t.rows} chessboard (presence test on "
-                          f"a {tiny.shape[1]}x{tiny.shape[0]} copy)")
-    small, sx, sy = reduce(img.u8, opt.quick_side)
-    found, corners = cv2.findChessboardCorners(small, (t.cols, t.rows), flags=0)
-    if not found:
-        return _Quick(frame, NO_BOARD, f"no {t.cols}x{t.rows} chessboard found (quick search "
-                      f"on a {small.shape[1]}x{small.shape[0]} copy)")
-    coarse = _to_full(np.asarray(corners, dtype=np.float64).reshape(-1, 2), sx, sy)
+    coarse, reason = quick_chessboard(img.u8, t, opt.quick_side, opt.presence_side)
+    if coarse is None:
+        return _Quick(frame, NO_BOARD, reason)
     width, _ = board_edge_width(img.u8, coarse, grid_edges(t.rows, t.cols))
     return _Quick(frame, KEPT, corners=coarse, width=width)
 

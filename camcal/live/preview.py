@@ -25,11 +25,10 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 
 from camcal.detection import detect_one
-from camcal.detection.finders import reduce
+from camcal.detection.quick import quick_chessboard
 from camcal.targets import Chessboard, Target
 
 __all__ = ["NEAR", "corners", "distance_to", "nearness"]
@@ -55,17 +54,7 @@ def corners(grey: np.ndarray, target: Target) -> np.ndarray | None:
 
 
 def _chessboard(grey: np.ndarray, t: Chessboard) -> np.ndarray | None:
-    size = (t.cols, t.rows)
-    tiny, _, _ = reduce(grey, PRESENCE_SIDE)
-    if not cv2.checkChessboard(tiny, size):
-        return None
-    small, sx, sy = reduce(grey, QUICK_SIDE)
-    found, pts = cv2.findChessboardCorners(small, size, flags=0)
-    if not found:
-        return None
-    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
-    # a pixel centre of the copy maps to the centre of the block it averages
-    return np.column_stack([(pts[:, 0] + 0.5) / sx - 0.5, (pts[:, 1] + 0.5) / sy - 0.5])
+    return quick_chessboard(grey, t, QUICK_SIDE, PRESENCE_SIDE)[0]
 
 
 def distance_to(live: np.ndarray, suggested: np.ndarray) -> float:
