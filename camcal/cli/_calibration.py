@@ -1,5 +1,7 @@
 """What ``camcal calibrate`` does alike for one camera and for a rig (``--camera``): the
-options, the calibration with its warnings, the checks of the result, the report, the JSON.
+options, read into the library's :class:`camcal.workflow.Request` and :class:`camcal.workflow.
+Outputs`, and the detection with its progress bar. The work itself (detections, calibration,
+checks, files, JSON) is :mod:`camcal.workflow`'s, which a batch's jobs run too.
 
 :mod:`camcal.cli.calibrate` (the command, one camera) and :mod:`camcal.cli.rig` (``--camera``)
 both use it; neither imports the other's internals (``calibrate`` hands a rig to
@@ -8,15 +10,14 @@ both use it; neither imports the other's internals (``calibrate`` hands a rig to
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 from camcal._dataclass import dataclass
-from camcal.cli._common import _check_output, _parse_fix
-from camcal.errors import CalibrationError
+from camcal.cli._common import _check_output, _console, _detect, _parse_fix, _triage
+from camcal.workflow import Outputs, Request, calibrate_quietly, check_result
 
-__all__ = ["Plan", "calibrate_quietly", "check_result", "command_line", "plan", "result_json",
-           "write_report"]
+__all__ = ["Plan", "calibrate_quietly", "check_result", "command_line", "hooks", "outputs",
+           "plan", "request"]
 
 
 @dataclass(frozen=True)
@@ -60,44 +61,31 @@ def plan(args) -> Plan:
     return Plan(options, _check_output(args.report, "report"))
 
 
-def calibrate_quietly(fn, *args, **kwargs):
-    """``fn(*args, **kwargs)`` (``camcal.calibrate`` or ``camcal.calibrate_rig``) with its
-    warnings caught: ``(result, every warning's text once)``."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        res = fn(*args, **kwargs)
-    notes = [str(w.message) for w in caught]
-    for w in getattr(res, "warnings", None) or ():
-        if w not in notes:
-            notes.append(w)
-    return res, notes
+def request(args, p: Plan, **sources) -> Request:
+    """The library's request for ``args``: ``sources`` are ``images=``, ``corners=`` or
+    ``cameras=``."""
+    return Request(**sources, target=args.target, model=args.model, **p.options,
+                   allow_unpaired=args.allow_unpaired, every=args.every,
+                   max_frames=args.max_frames, all_frames=args.all_frames,
+                   max_offset=args.max_offset, workers=args.workers)
 
 
-def check_result(res) -> None:
-    """Exit 1 (CalibrationError) when the solver did not converge, or when a camera's result
-    cannot be right (:func:`camcal.calibration.summary.implausible`): nothing is written then,
-    as a camera file that cannot be right is worse than none."""
-    from camcal.calibration.summary import implausible
-
-    rr = getattr(res, "rig_result", res)
-    if not rr.success:
-        raise CalibrationError(f"the solver did not converge ({rr.status}: {rr.message})")
-    several = len(rr.camera_results) > 1
-    problems = [(f"camera {n}: " if several else "") + p
-                for n, cr in rr.camera_results.items() for p in implausible(cr)]
-    if problems:
-        raise CalibrationError("the result is implausible: " + "; ".join(problems))
+def outputs(p: Plan, camera, fmt) -> Outputs:
+    """The files ``args`` asks for: ``camera`` (``-o``, checked) in format ``fmt``, the
+    report, and the command line they record."""
+    return Outputs(camera=None if camera is None else str(camera), format=fmt,
+                   report=None if p.report is None else str(p.report), command=p.command)
 
 
-def write_report(res, p: Plan, corners) -> None:
-    """The HTML report, when asked for (``--report``)."""
-    if p.report is not None:
-        from camcal.report import write_report as write
+def hooks(args, console=None) -> dict:
+    """The detection and triage of the workflow with the command line's progress bar (on
+    standard error; none with ``--json``)."""
 
-        write(res, p.report, corners=corners, command=p.command)
+    def detect(images, target, **kw):
+        return _detect(images, target, console, quiet=args.json, **kw)
 
+    def triage(images, target, **kw):
+        return _triage(images, target, None if args.json else _console(stderr=True), None,
+                       **kw)
 
-def result_json(res, p: Plan) -> dict:
-    """The keys the JSON of one camera and of a rig share: the whole result
-    (``RigResult.to_dict``, which ``camcal report result.json`` reads back) and the command."""
-    return {"result": res.to_dict(), "command": p.command}
+    return {"detect": detect, "triage": triage}

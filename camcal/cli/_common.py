@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import argparse
 import functools
-import glob
 import os
-import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from camcal.errors import DetectionError, InputError
+from camcal.errors import InputError
 
 if TYPE_CHECKING:  # the helpers import NumPy, camcal.io and rich when they run: the command
     from camcal.camera import Camera  # line's start needs none of them
@@ -102,44 +100,16 @@ def _raise_broken_pipe() -> None:
 
 
 def _expand_images(patterns: Sequence[str]) -> list[Path]:
-    """Paths from the command line: images and videos; a folder gives its images and videos
-    (natural order: f2.png before f10.png); patterns the shell did not expand are globbed
-    here."""
-    from camcal.capture.address import is_video
+    """Paths from the command line (:func:`camcal.workflow.sources.expand_images`)."""
+    from camcal.workflow.sources import expand_images
 
-    out: list[Path] = []
-    for p in patterns:
-        if not Path(p).exists() and any(c in p for c in "*?["):
-            hits = sorted(glob.glob(p), key=_natural)
-            if not hits:
-                raise InputError(f"no file matches {p!r}; check the pattern")
-            out.extend(Path(h) for h in hits if not Path(h).is_dir())
-        elif Path(p).is_dir():
-            from camcal.capture.sources import expand_paths
-
-            out.extend(Path(h) for h in expand_paths(p))
-        else:
-            out.append(Path(p))
-    for p in out:
-        if not p.exists():
-            what = "video" if is_video(p) else "image"
-            raise InputError(f"{what} {p} does not exist; check the path")
-    if not out:
-        raise InputError("no images given")
-    return out
-
-
-_DIGIT_RUNS = re.compile(r"(\d+)")
-
-
-def _natural(text: str):
-    return [int(s) if s.isdigit() else s for s in _DIGIT_RUNS.split(text)]
+    return expand_images(patterns)
 
 
 def _has_video(images) -> bool:
-    from camcal.capture.address import is_video
+    from camcal.workflow.sources import has_video
 
-    return any(is_video(p) for p in images)
+    return has_video(images)
 
 
 def _check_output(path: str | None, what: str = "output") -> Path | None:
@@ -333,34 +303,11 @@ def _print_failures(console, fails) -> None:
 
 
 def _views(dets):
-    dets = list(dets)
-    if not dets:
-        raise InputError(
-            "there is nothing to calibrate from: no images were given and the corners file "
-            "lists no detections; detect the target in the camera's images first"
-        )
-    ok = [d for d in dets if d.ok]
-    if not ok:
-        reasons = {d.reason for d in dets if d.reason}
-        raise DetectionError(
-            f"no target found in any of the {len(dets)} image(s)"
-            + (f" ({'; '.join(sorted(reasons))[:200]})" if reasons else "")
-            + "; check the --target spec (inner corners for a chessboard) and the images"
-        )
-    by_size: dict[tuple[int, int], list[str]] = {}
-    for d in ok:
-        by_size.setdefault(tuple(d.image_size), []).append(_source_name(d.source))
-    if len(by_size) > 1:
-        groups = "; ".join(
-            f"{w}x{h}: {', '.join(names[:4])}" + (f" and {len(names) - 4} more" if len(names) > 4
-                                                 else "")
-            for (w, h), names in sorted(by_size.items(), key=lambda kv: -len(kv[1]))
-        )
-        raise InputError(
-            f"the images have {len(by_size)} different sizes ({groups}); they cannot come from "
-            "one camera - calibrate one camera's images at a time"
-        )
-    return ok, next(iter(by_size))
+    """The found detections and their image size
+    (:func:`camcal.workflow.sources.found_views`)."""
+    from camcal.workflow.sources import found_views
+
+    return found_views(dets)
 
 
 def _interval_text(lh) -> str:
@@ -424,24 +371,11 @@ def _save_corners(dets, path: Path) -> None:
 
 
 def _load_corners(path: str, target: str | None = None):
-    """The detections of a corners file; with ``target`` (``--target``), an error when it is
-    not the file's target (the file's object points follow from its own target)."""
-    from camcal.detection import load_corners
+    """The detections of a corners file, checked against ``--target``
+    (:func:`camcal.workflow.sources.load_corners`)."""
+    from camcal.workflow.sources import load_corners
 
-    p = Path(path)
-    if not p.exists():
-        raise InputError(f"corners file {p} does not exist; check the path")
-    dets = load_corners(p)
-    if target is not None:
-        given = _parse_target(target).spec
-        in_file = {d.target for d in dets if d.target}
-        if in_file and in_file != {given}:
-            raise InputError(
-                f"--target {target} disagrees with the corners file {p}, which was detected "
-                f"with {', '.join(sorted(in_file))}; drop --target (the file's target is used) "
-                "or detect again with the new target"
-            )
-    return dets
+    return load_corners(path, target)
 
 
 def _parse_fix(values: Sequence[str] | None, estimate_skew: bool = False) -> tuple[str, ...]:
@@ -500,15 +434,11 @@ def _encode_image(path: Path, img) -> bytes:
 
 
 
-_NUMBER = re.compile(r"(\d+)(?!.*\d)")  # the last run of digits
-
-
 def frame_number(path) -> int | None:
-    """The frame number of an image: the last run of digits in its file name without the
-    extension (``left07.jpg`` -> 7), None when it has none. Rig commands pair cameras' images
-    by it."""
-    m = _NUMBER.search(Path(str(path)).stem)
-    return int(m.group(1)) if m else None
+    """The frame number in an image's name (:func:`camcal.workflow.sources.frame_number`)."""
+    from camcal.workflow.sources import frame_number as number
+
+    return number(path)
 
 
 def _make_folder(folder: Path) -> None:

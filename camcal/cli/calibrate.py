@@ -1,6 +1,7 @@
-"""``camcal calibrate``: one camera from images or a corners file; a rig with ``--camera``
-(:mod:`camcal.cli.rig`). What both do alike (options, warnings, checks, report, JSON) is
-:mod:`camcal.cli._calibration`.
+"""``camcal calibrate``: one camera from images, a video or a corners file; a rig with
+``--camera`` (:mod:`camcal.cli.rig`). The work (detections, calibration, checks, files, the
+JSON) is :func:`camcal.workflow.run`'s, which each job of ``camcal batch`` runs too; this module
+reads the options and prints. What one camera and a rig share is :mod:`camcal.cli._calibration`.
 """
 
 from __future__ import annotations
@@ -8,31 +9,20 @@ from __future__ import annotations
 import numpy as np
 
 from camcal import io, models
-from camcal.cli._calibration import (
-    Plan,
-    calibrate_quietly,
-    check_result,
-    plan,
-    result_json,
-    write_report,
-)
+from camcal.cli._calibration import calibrate_quietly, hooks, outputs, plan, request
 from camcal.cli._common import (
     _TARGET_HELP,
     EXIT_OK,
     RAW,
     _check_format_holds,
     _check_output,
-    _detect,
-    _expand_images,
     _failures,
     _grammar,
     _info_console,
-    _load_corners,
     _param_table,
-    _parse_target,
+    _positive_int,
     _print_failures,
     _source_name,
-    _views,
     _workers_option,
 )
 from camcal.errors import InputError
@@ -67,58 +57,17 @@ def _worst(res, ok, n_views: int = 3, n_corners: int = 5):
 
 
 def _rms_all(res) -> float:
-    """RMS over every detected corner of the views used, rejected corners included."""
-    r = np.concatenate([np.asarray(x, dtype=float).reshape(-1, 2) for x in res.residuals])
-    r = r[np.all(np.isfinite(r), axis=1)]
-    return float(np.sqrt(np.mean(np.sum(r**2, axis=1)))) if r.size else float("nan")
+    from camcal.workflow.records import rms_all
+
+    return rms_all(res)
 
 
 def _result_json(res, ok, notes, out, fmt, target) -> dict:
-    cf = io.CameraFile(
-        camera=res.camera,
-        std=dict(res.std),
-        rms=float(res.rms),
-        n_views=int(sum(p is not None for p in res.cam_from_board)),
-        target=target,
-    )
-    d = {
-        "camera": io.native.to_mapping(cf),
-        "rms": float(res.rms),
-        "rms_all_corners": _rms_all(res),
-        "status": res.status,
-        "std": {k: float(v) for k, v in res.std.items()},
-        "std_views": {k: float(v) for k, v in res.std_views.items()},
-        "noise_sigma": float(res.sigma),
-        "model_error": list(res.model_error),
-        "rejected_regions": res.rejected_regions,
-        "validity": res.validity,
-        "cross_validation": res.cross_validation,
-        "profile_interval": _intervals(res.profile_interval),
-        "profile_interval_views": _intervals(res.profile_interval_views),
-        "model_ranking": res.model_ranking,
-        "views": [
-            {
-                "source": str(ok[i].source),
-                "rms": None if not np.isfinite(v) else float(v),
-                "corners": int(ok[i].n),
-            }
-            for i, v in enumerate(np.asarray(res.per_view_rms, dtype=float))
-        ],
-        "outliers": [
-            {"source": str(ok[o.view].source), "index": o.index, "reason": o.reason}
-            for o in res.outliers
-        ],
-        "warnings": notes,
-        "output": None if out is None else {"path": str(out), "format": fmt},
-    }
-    return d
+    """The part of one camera's JSON that ``camcal demo --json`` shares
+    (:func:`camcal.workflow.records.result_record`)."""
+    from camcal.workflow.records import result_record
 
-
-def _intervals(d: dict) -> dict | None:
-    """``name -> [low, high]`` with None for an unbounded side; None when not computed."""
-    if not d:
-        return None
-    return {n: [float(x) if np.isfinite(x) else None for x in lh] for n, lh in d.items()}
+    return result_record(res, ok, notes, out, fmt, target)
 
 
 def _print_result(con, res, ok, notes, fails) -> None:
@@ -176,6 +125,9 @@ def run(args) -> int:
         raise InputError("give IMAGES... or --corners FILE (see camcal calibrate --help)")
     if args.images and args.corners:
         raise InputError("give either IMAGES... or --corners FILE, not both")
+    if args.max_offset is not None:
+        raise InputError("--max-offset pairs the videos of a rig by time; give the cameras "
+                         "with --camera NAME VIDEO")
     auto = args.model.lower() == "auto"
     lens = None if auto else models.get(args.model)
     out = _check_output(args.output)
@@ -184,86 +136,46 @@ def run(args) -> int:
         fmt = args.format or io.format_from_path(out)
         if lens is not None:
             _check_format_holds(lens.name, fmt)
-    dets, target = _sources(args)
-    ok, size = _views(dets)
-    _stop_if_board_larger(dets, args.workers)
-    res, notes = _run_calibration(ok, size, "auto" if auto else lens.name, **p.options)
-    check_result(res)
-    notes_out = []
-    if out is not None:
-        # a format that cannot hold the result gets the native file beside it, not nothing
-        out, fmt, why = io.save_camera_or_native(res, out, fmt, target=target)
-        if why:
-            notes_out.append(why)
-        notes_out += io.format_notes(res.camera, fmt)
-    write_report(res, p, ok)
+    from camcal import workflow
+
+    req = request(args, p, images=args.images, corners=args.corners)
+    oc = workflow.run(req, outputs(p, out, fmt), **hooks(args))
     if args.json:
-        _print_json(res, ok, notes, (out, fmt, target, notes_out), args, p, dets)
+        import json
+
+        print(json.dumps(workflow.to_json(oc), indent=2))
     else:
-        _print_text(res, ok, notes, (out, fmt, notes_out), p, dets)
+        _print_text(oc)
     return EXIT_OK
 
 
-def _sources(args) -> tuple[list, str | None]:
-    """The detections of IMAGES (detected here) or of --corners, and the target."""
-    if args.corners:
-        dets = _load_corners(args.corners, args.target)
-        return dets, args.target or next((d.target for d in dets if d.target), None)
-    if not args.target:
-        raise InputError("--target SPEC is needed with images, e.g. --target chessboard:9x6:0.025")
-    _parse_target(args.target)
-    images = _expand_images(args.images)
-    dets = _detect([str(p) for p in images], args.target, None, quiet=args.json,
-                   workers=args.workers)
-    return dets, args.target
+def _print_text(oc) -> None:
+    from camcal.workflow.records import detection_warnings
 
-
-def _print_json(res, ok, notes, written, args, p: Plan, dets) -> None:
-    import json
-
-    out, fmt, target, notes_out = written
-    d = _result_json(res, ok, notes, out, fmt, target)
-    from camcal.report import json_details
-
-    d["details"] = json_details(res, ok)
-    d["corners_file"] = args.corners
-    d["output_notes"] = notes_out
-    d["detection_warnings"] = _detection_warnings(dets)
-    d.update(result_json(res, p))
-    print(json.dumps(d, indent=2))
-
-
-def _print_text(res, ok, notes, written, p: Plan, dets) -> None:
-    out, fmt, notes_out = written
-    con = _info_console(out)
-    _print_result(con, res, ok, notes, _failures(dets))
-    for w in _detection_warnings(dets)[:10]:
+    out, dets = oc.output, oc.gathered.detections
+    con = _info_console(oc.outputs.path(oc.outputs.camera))
+    if oc.gathered.triage is not None:
+        _print_triage(con, oc.gathered.triage)
+    _print_result(con, oc.result, oc.views, oc.notes, _failures(dets))
+    for w in detection_warnings(dets)[:10]:
         for text in w["warnings"]:
             con.print(f"[yellow]warning:[/] {_source_name(w['source'])}: {text}")
-    for n in notes_out:
+    for n in oc.output_notes:
         con.print(f"[yellow]note:[/] {n}")
     if out is not None:
-        con.print(f"wrote {out} ({fmt})")
+        con.print(f"wrote {out} ({oc.format})")
     else:
         con.print("no camera file written (give -o FILE to write one)")
-    if p.report is not None:
-        con.print(f"wrote the report {p.report}")
+    if oc.outputs.report is not None:
+        con.print(f"wrote the report {oc.outputs.report}")
 
 
-def _stop_if_board_larger(dets, workers) -> None:
-    """Exit 2 (bad input) when most images show a chessboard larger than --target."""
-    from camcal.detection import check_board_size
-
-    check = check_board_size(dets, workers=workers)
-    if check.larger:
-        raise InputError(check.message)
-
-
-def _detection_warnings(dets) -> list[dict]:
-    """Per image, what the detector warned about (dropped corners, a board larger than the
-    spec)."""
-    return [{"source": d.source if isinstance(d.source, int) else str(d.source),
-             "warnings": list(d.warnings)} for d in dets if d.warnings]
+def _print_triage(con, res) -> None:
+    """What triage of a video judged: frames, boards, kept, and why the others went."""
+    s = res.stats
+    why = ", ".join(f"{n} {k}" for k, n in sorted(s.rejected.items(), key=lambda kv: -kv[1]))
+    con.print(f"judged {s.frames} frame(s) in {s.seconds:.1f} s: {s.boards} with the board, "
+              f"{s.kept} kept" + (f"; rejected: {why}" if why else ""))
 
 
 def add_parser(sub) -> None:
@@ -275,10 +187,16 @@ def add_parser(sub) -> None:
         formatter_class=raw,
         help="calibrate a camera from images or a corners file",
         description="Detect the target (or read a corners file), calibrate, print parameters "
-        "+- one sigma, RMS and the worst views and corners, and write the camera file.",
+        "+- one sigma, RMS and the worst views and corners, and write the camera file. A video "
+        "is triaged as by camcal detect (frames without the board, blurred ones and near "
+        "repeats of a kept pose are rejected; --all-frames detects every frame); a rig's "
+        "videos are paired frame by frame, or by timestamp with --max-offset.",
         epilog="examples:\n"
         "  camcal calibrate left*.jpg --target chessboard:9x6:0.03 --model opencv5 --fix k3 "
         "-o left.yaml\n"
+        "  camcal calibrate capture.mp4 --target chessboard:9x6:0.03 -o cam.yaml\n"
+        "  camcal calibrate --camera left left.mp4 --camera right right.mp4 "
+        "--target chessboard:9x6:0.03 --max-offset 0.005 -o rig.yaml\n"
         "  camcal calibrate --corners corners.json --model fisheye -o cam.yaml --format kalibr\n"
         "  camcal calibrate --camera left left*.jpg --camera right right*.jpg "
         "--target chessboard:9x6:0.03 --fix k3 -o rig.yaml\n"
@@ -294,15 +212,25 @@ def add_parser(sub) -> None:
         action="append",
         metavar=("NAME", "SOURCE"),
         help="a camera of a rig: its name, then its images (the files that follow, as the "
-        "shell expands left*.jpg, or a quoted pattern 'left*.jpg') or its corners file (.json); "
-        "repeat for each camera, the first defines the rig frame; frames are matched by the "
-        "number in the file names",
+        "shell expands left*.jpg, or a quoted pattern 'left*.jpg'), its video, or its corners "
+        "file (.json); "
+        "repeat for each camera, the first defines the rig frame; images are matched by the "
+        "number in the file names, videos by frame index (or timestamp, --max-offset)",
     )
     d.add_argument(
         "--allow-unpaired",
         action="store_true",
         help="with --camera: skip frames that not every camera has instead of failing",
     )
+    d.add_argument("--every", type=_positive_int, default=1, metavar="N",
+                   help="look at every N-th image or frame only (default: all)")
+    d.add_argument("--max-frames", type=_positive_int, default=None, metavar="N",
+                   help="look at the first N images or frames (after --every)")
+    d.add_argument("--all-frames", action="store_true",
+                   help="videos: detect in every frame, without triage")
+    d.add_argument("--max-offset", type=_seconds, default=None, metavar="SECONDS",
+                   help="with --camera and videos: pair frames by timestamp, at most SECONDS "
+                   "apart (free-running cameras; default: by frame index)")
     d.add_argument("--target", help=_TARGET_HELP)
     d.add_argument(
         "--model",
@@ -321,6 +249,20 @@ def add_parser(sub) -> None:
     d.add_argument("--json", action="store_true", help="print a machine-readable result")
     _workers_option(d)
     d.set_defaults(func=run)
+
+
+def _seconds(text: str) -> float:
+    import argparse
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a non-negative number of seconds, got "
+                                         f"{text!r}")
+    return v
 
 
 def _add_calibration_options(d) -> None:
