@@ -67,6 +67,7 @@ def request(args, p: Plan, **sources) -> Request:
     return Request(**sources, target=args.target, model=args.model, **p.options,
                    allow_unpaired=args.allow_unpaired, every=args.every,
                    max_frames=args.max_frames, all_frames=args.all_frames,
+                   max_blur=args.max_blur, min_move=args.min_move,
                    max_offset=args.max_offset, workers=args.workers)
 
 
@@ -84,8 +85,8 @@ def hooks(args, console=None) -> dict:
     def detect(images, target, **kw):
         return _detect(images, target, console, quiet=args.json, **kw)
 
-    def triage(images, target, **kw):
-        return _triage(images, target, None if args.json else _console(stderr=True), None,
+    def triage(images, target, options=None, **kw):
+        return _triage(images, target, None if args.json else _console(stderr=True), options,
                        **kw)
 
     return {"detect": detect, "triage": triage}

@@ -25,6 +25,7 @@ from camcal.cli._common import (
     _source_name,
     _workers_option,
 )
+from camcal.cli.detect import _pixels
 from camcal.errors import InputError
 
 
@@ -228,6 +229,11 @@ def add_parser(sub) -> None:
                    help="look at the first N images or frames (after --every)")
     d.add_argument("--all-frames", action="store_true",
                    help="videos: detect in every frame, without triage")
+    d.add_argument("--max-blur", type=_pixels, default=None, metavar="PX",
+                   help="videos: largest motion blur of a kept frame, pixels (default 3)")
+    d.add_argument("--min-move", type=_pixels, default=None, metavar="PX",
+                   help="videos: how far the corners must move from every kept frame for a "
+                   "new one to be kept, pixels (default 5%% of the image diagonal)")
     d.add_argument("--max-offset", type=_seconds, default=None, metavar="SECONDS",
                    help="with --camera and videos: pair frames by timestamp, at most SECONDS "
                    "apart (free-running cameras; default: by frame index)")

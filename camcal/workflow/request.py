@@ -49,6 +49,10 @@ class Request:
         Look at every N-th image or frame, at most ``max_frames`` of them.
     all_frames : bool
         A video: detect in every frame instead of triaging.
+    max_blur, min_move : float or None
+        A video's triage (:class:`camcal.capture.TriageOptions`): the largest motion blur of
+        a kept frame, and how far the corners must move from every kept frame for a new one
+        to be kept, pixels (None: triage's defaults).
     max_offset : float or None
         A rig of videos: pair frames by timestamp, at most this many seconds apart (else by
         index).
@@ -70,6 +74,8 @@ class Request:
     every: int = 1
     max_frames: int | None = None
     all_frames: bool = False
+    max_blur: float | None = None
+    min_move: float | None = None
     max_offset: float | None = None
     workers: int | None = None
 
@@ -144,6 +150,9 @@ class Request:
             words += ["--every", str(self.every)]
         if self.max_frames is not None:
             words += ["--max-frames", str(self.max_frames)]
+        for option, v in (("--max-blur", self.max_blur), ("--min-move", self.min_move)):
+            if v is not None:
+                words += [option, repr(float(v))]
         if self.max_offset is not None:
             words += ["--max-offset", repr(float(self.max_offset))]
         if output:

@@ -255,8 +255,8 @@ class Gathered:
 #: ``detect(images, target, workers=, every=, max_frames=)``: :func:`camcal.detect`, or a
 #: caller's wrapper of it (the command line's progress bar).
 Detect = Callable[..., list]
-#: ``triage(images, target, workers=, every=, max_frames=)``: :func:`camcal.capture.triage` or a
-#: wrapper of it.
+#: ``triage(images, target, options=, workers=, every=, max_frames=)``:
+#: :func:`camcal.capture.triage` or a wrapper of it.
 Triage = Callable[..., object]
 
 
@@ -266,10 +266,19 @@ def _default_detect(images, target, workers=None, every=1, max_frames=None):
     return detect(images, target, workers=workers, every=every, max_frames=max_frames)
 
 
-def _default_triage(images, target, workers=None, every=1, max_frames=None):
+def _default_triage(images, target, options=None, workers=None, every=1, max_frames=None):
     from camcal.capture import triage
 
-    return triage(images, target, workers=workers, every=every, max_frames=max_frames)
+    return triage(images, target, options, workers=workers, every=every,
+                  max_frames=max_frames)
+
+
+def triage_options(req):
+    """The :class:`camcal.capture.TriageOptions` of a request."""
+    from camcal.capture import MAX_BLUR_PX, TriageOptions
+
+    return TriageOptions(max_blur=MAX_BLUR_PX if req.max_blur is None else req.max_blur,
+                         min_move=req.min_move)
 
 
 def _video_names(images) -> str:
@@ -301,6 +310,7 @@ def gather_camera(req, detect: Detect | None = None, triage: Triage | None = Non
     video = has_video(images)
     if video and not req.all_frames and detected is None:
         res = (triage or _default_triage)([str(p) for p in images], req.target,
+                                          options=triage_options(req),
                                           workers=req.workers, every=req.every,
                                           max_frames=req.max_frames)
         if not res.detections:
