@@ -23,6 +23,7 @@ _LAZY: dict[str, str] = {
     "compare": "camcal.comparison",
     "convert_model": "camcal.convert",
     "Detection": "camcal.detection",
+    "batch": "camcal.fleet",
     "check_board_size": "camcal.detection",
     "detect": "camcal.detection",
     "load_corners": "camcal.detection",
@@ -84,6 +85,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
         load_corners,
         save_corners,
     )
+    from camcal.fleet import batch  # noqa: F401
     from camcal.geometry import Pose, so3  # noqa: F401
     from camcal.io import load_camera, load_rig, save_camera, save_rig  # noqa: F401
     from camcal.linear import (  # noqa: F401

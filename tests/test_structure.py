@@ -110,3 +110,40 @@ def test_the_structure_test_sees_the_imports():
     assert "camcal.report.html" in arrows  # result.report(): a lazy, downward arrow
     assert "camcal.calibration.files" in MODULES
     assert "camcal.report.data" in _arrows("camcal.calibration.files")
+
+
+# --- the workflow and the batch ---------------------------------------------------------------
+_ABOVE_THE_LIBRARY = ("camcal.cli", "camcal.fleet", "camcal.workflow")
+
+
+@pytest.mark.parametrize("name", [m for m in MODULES if _under(m, "camcal.workflow")])
+def test_the_workflow_imports_neither_the_command_line_nor_the_batch(name):
+    bad = sorted(m for m in _arrows(name) if _under(m, "camcal.cli") or _under(m, "camcal.fleet"))
+    assert not bad, f"{name} imports {bad}: the workflow sits below both"
+    assert not {w for mod, w in _imports(name, MODULES[name]) if mod == "camcal"} - {
+        "__version__", "io", "models"}, name
+
+
+@pytest.mark.parametrize("name", [m for m in MODULES if _under(m, "camcal.fleet")])
+def test_the_batch_does_not_import_the_command_line(name):
+    bad = sorted(m for m in _arrows(name) if _under(m, "camcal.cli"))
+    assert not bad, f"{name} imports {bad}"
+
+
+@pytest.mark.parametrize("name", [m for m in MODULES if m != "camcal" and not any(
+    _under(m, p) for p in _ABOVE_THE_LIBRARY)])
+def test_the_library_imports_neither_the_workflow_nor_the_batch(name):
+    bad = sorted(m for m in _arrows(name) if _under(m, "camcal.workflow")
+                 or _under(m, "camcal.fleet"))
+    assert not bad, f"{name} imports {bad}: the workflow and the batch sit above the library"
+
+
+def test_the_batch_and_the_command_run_the_same_workflow():
+    """One code path: ``camcal calibrate`` (one camera and a rig) and a batch's job call
+    camcal.workflow.run; neither calibrates on its own."""
+    for name in ("camcal.cli.calibrate", "camcal.cli.rig", "camcal.fleet.job"):
+        imports = _imports(name, MODULES[name])
+        assert {("camcal.workflow", "run"), ("camcal", "workflow")} & imports, name
+        bad = sorted(m for m in _arrows(name) if _under(m, "camcal.calibration"))
+        assert not bad, f"{name} imports {bad}: it calibrates through camcal.workflow"
+    assert "camcal.cli.batch" in MODULES and "camcal.fleet.driver" in MODULES

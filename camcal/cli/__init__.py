@@ -1,15 +1,14 @@
 """The ``camcal`` command line: a thin layer over the library, one module per command.
 
-Commands: ``demo``, ``detect``, ``calibrate``, ``rectify``, ``undistort``, ``convert``, ``show``,
-``report``, ``diff``. Exit codes: 0 success, 2 bad input (the message names the file, view or
-option and the fix), 1 calibration failed (with the reason), 141 standard output was closed by
-its reader (``camcal ... | head``: the command ends quietly, as a Unix tool killed by SIGPIPE
-does). Every output file goes
-through one atomic writer (temporary name, then renamed onto the file or a symlink's target; a
-device or FIFO is written directly; ``-o -`` is standard output), so a failed command leaves no
-partial file. Errors are one line on stderr, never a traceback (set ``CAMCAL_DEBUG=1`` to see
-one). Start-up imports only what parsing needs: SciPy, OpenCV, rich and matplotlib load when a
-command uses them.
+Commands: ``demo``, ``detect``, ``calibrate``, ``rectify``, ``undistort``, ``convert``,
+``show``, ``report``, ``diff``, ``batch``. Exit codes: 0 success, 2 bad input (the message
+names the file, view or option and the fix), 1 calibration failed (with the reason), 141
+standard output was closed by its reader (``camcal ... | head``: the command ends quietly, as a
+Unix tool killed by SIGPIPE does). Every output file goes through one atomic writer (temporary
+name, then renamed onto the file or a symlink's target; a device or FIFO is written directly;
+``-o -`` is standard output), so a failed command leaves no partial file. Errors are one line
+on stderr, never a traceback (set ``CAMCAL_DEBUG=1`` to see one). Start-up imports only what
+parsing needs: SciPy, OpenCV, rich and matplotlib load when a command uses them.
 """
 
 from __future__ import annotations
@@ -53,6 +52,7 @@ COMMANDS: dict[str, str] = {
     "show": "print a camera or rig file",
     "report": "write the calibration report: one self-contained HTML page",
     "diff": "compare two camera files: projection difference after the fitted rotation",
+    "batch": "calibrate every camera and rig of a manifest, resumably",
 }
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from camcal import io, models
-from camcal.cli._calibration import calibrate_quietly, hooks, outputs, plan, request
+from camcal.cli._calibration import hooks, outputs, plan, request
 from camcal.cli._common import (
     _TARGET_HELP,
     EXIT_OK,
@@ -31,11 +31,10 @@ from camcal.errors import InputError
 
 def _run_calibration(ok, image_size, model, fix, robust, **options):
     """``camcal.calibrate`` on the found detections ``ok``, its warnings caught
-    (:func:`~camcal.cli._calibration.calibrate_quietly`): ``(result, warnings)``."""
-    from camcal.calibration import calibrate
+    (:func:`camcal.workflow.run.calibrate_views`): ``(result, warnings)``."""
+    from camcal.workflow.run import calibrate_views
 
-    return calibrate_quietly(calibrate, [d.object_points for d in ok], [d.pixels for d in ok],
-                             image_size, model=model, fix=fix, robust=robust, **options)
+    return calibrate_views(ok, image_size, model, fix=fix, robust=robust, **options)
 
 
 def _worst(res, ok, n_views: int = 3, n_corners: int = 5):

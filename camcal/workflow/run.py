@@ -32,7 +32,8 @@ from camcal.workflow.sources import (
     views_to_calibrate,
 )
 
-__all__ = ["Outcome", "calibrate_quietly", "check_result", "rig_models", "run"]
+__all__ = ["Outcome", "calibrate_quietly", "calibrate_views", "check_result", "rig_models",
+           "run"]
 
 
 @dataclass
@@ -160,17 +161,23 @@ def _model_name(model) -> str:
     return "auto" if model.lower() == "auto" else models.get(model).name
 
 
-def _run_camera(req: Request, out: Outputs, detect, triage, detected) -> Outcome:
+def calibrate_views(ok: list, image_size, model: str, **options):
+    """:func:`camcal.calibrate` on the found detections ``ok``, its warnings caught
+    (:func:`calibrate_quietly`): ``(result, warnings)``."""
     from camcal.calibration import calibrate
 
+    return calibrate_quietly(calibrate, [d.object_points for d in ok], [d.pixels for d in ok],
+                             image_size, model=model, **options)
+
+
+def _run_camera(req: Request, out: Outputs, detect, triage, detected) -> Outcome:
     model = _model_name(req.model)
     g = gather_camera(req, detect, triage, detected)
     ok, size = found_views(g.detections)
     stop_if_board_larger(g.detections, req.workers)
     if g.video:
         ok = views_to_calibrate(ok, size, model)
-    res, notes = calibrate_quietly(calibrate, [d.object_points for d in ok],
-                                   [d.pixels for d in ok], size, model=model, **req.options)
+    res, notes = calibrate_views(ok, size, model, **req.options)
     check_result(res)
     oc = Outcome(req, out, g, res, notes, ok, size)
     _write_camera(oc)

@@ -61,6 +61,8 @@ def expand_images(patterns: Sequence[str]) -> list[Path]:
             from camcal.capture.sources import expand_paths
 
             out.extend(Path(h) for h in expand_paths(p))
+        elif _folder_given(p):
+            raise InputError(f"folder {p} does not exist; check the path")
         else:
             out.append(Path(p))
     for p in out:
@@ -70,6 +72,10 @@ def expand_images(patterns: Sequence[str]) -> list[Path]:
     if not out:
         raise InputError("no images given")
     return out
+
+
+def _folder_given(p: str) -> bool:
+    return p.endswith(("/", os.sep))
 
 
 def has_video(paths) -> bool:
