@@ -46,7 +46,7 @@ class _Shown:
             mark = "ok" if r.get("status") == "ok" else "failed"
             what = (f"rms {r['rms']:.4f} px" if mark == "ok" and r.get("rms") is not None
                     else r.get("reason") or "")
-            before = " (done before)" if p.skipped and r.get("seconds") is None else ""
+            before = " (done before)" if p.resumed else ""
             self.con.print(f"[{p.done}/{p.total}] {r['name']} {mark}{before}: {what}",
                            markup=False, highlight=False)
         if self.live is not None:

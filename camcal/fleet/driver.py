@@ -47,6 +47,8 @@ class Progress:
         Since the batch started.
     record : dict or None
         The record of the job that just finished (None for a periodic update).
+    resumed : bool
+        That record was found done by an earlier run (the job did not run).
     """
 
     total: int
@@ -57,6 +59,7 @@ class Progress:
     slowest: tuple | None
     seconds: float
     record: dict | None = None
+    resumed: bool = False
 
     def line(self) -> str:
         """``"12/40 done (1 failed), 2 running; slowest cam07 31 s"``."""
@@ -201,14 +204,14 @@ class _Run:
         self.done += 1
         self.skipped += skipped
         self.failed += record.get("status") != "ok"
-        self.report(record)
+        self.report(record, skipped)
 
-    def report(self, record) -> None:
+    def report(self, record, resumed: bool = False) -> None:
         if self.progress is None:
             return
         running, slowest = running_jobs(self.root)
         self.progress(Progress(len(self.jobs), self.done, self.failed, running, self.skipped,
-                               slowest, time.perf_counter() - self.t0, record))
+                               slowest, time.perf_counter() - self.t0, record, resumed))
 
 
 def _system_failure(job: Job, spec: str, attempts: int, exc: BaseException) -> dict:

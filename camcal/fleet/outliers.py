@@ -21,10 +21,11 @@ random-effects model of a meta-analysis. For each parameter:
 
 A camera is flagged where that deviation is one chance gives in one fleet of twenty
 (Bonferroni over the ``m`` values tested: two-sided p below ``0.05 / m``), so that a fleet of
-10 000 cameras does not drown in flags. Measured over simulated clean fleets (tests/
-test_batch_outliers.py): ``z`` has unit variance (to 3 % at 40 cameras, 1 % at 200) for
-cameras of any sigma; in the far tail, where ``tau`` is poorly known from few cameras, chance
-flags about twice as often as the nominal rate at 40 cameras and as often at 200.
+10 000 cameras does not drown in flags. Measured over simulated clean fleets whose cameras'
+sigmas differ threefold (tests/test_batch_outliers.py): ``z`` has unit variance (its mean
+square 0.97-0.99 at 40 cameras, for the cameras known best and worst alike), p-values are
+uniform at 200 cameras, and chance flags 5-9 % of clean 40-camera fleets (the far tail is
+where ``tau``, estimated from 40 cameras, is least sure).
 """
 
 from __future__ import annotations
@@ -89,24 +90,29 @@ class Spread(NamedTuple):
     dof: int
 
 
-def _robust_tau2(x: np.ndarray, s: np.ndarray, m: float) -> float:
-    """The ``tau^2`` at which the deviations from ``m`` have a MAD-scale of 1 (bisection)."""
-    def scale(t2):
-        return 1.4826 * float(np.median(np.abs(x - m) / np.sqrt(t2 + s**2)))
+def _root(f, hi: float) -> float:
+    """The ``t >= 0`` where the decreasing ``f`` crosses 0, given ``f(0) > 0`` (Brent's
+    method, after growing ``hi`` until ``f(hi) <= 0``)."""
+    from scipy.optimize import brentq
 
-    if scale(0.0) <= 1.0:
-        return 0.0
-    lo, hi = 0.0, (1.4826 * float(np.median(np.abs(x - m)))) ** 2 + float(np.max(s)) ** 2
-    while scale(hi) > 1.0:
+    while f(hi) > 0:
         hi *= 4.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if scale(mid) > 1.0 else (lo, mid)
-    return 0.5 * (lo + hi)
+    return float(brentq(f, 0.0, hi, xtol=1e-14 * hi, rtol=1e-12))
+
+
+def _robust_tau2(x: np.ndarray, s: np.ndarray, m: float) -> float:
+    """The ``tau^2`` at which the deviations from ``m`` have a MAD-scale of 1."""
+    def excess(t2):
+        return 1.4826 * float(np.median(np.abs(x - m) / np.sqrt(t2 + s**2))) - 1.0
+
+    if excess(0.0) <= 0:
+        return 0.0
+    return _root(excess, (1.4826 * float(np.median(np.abs(x - m)))) ** 2
+                 + float(np.max(s)) ** 2)
 
 
 def _paule_mandel(x: np.ndarray, s: np.ndarray) -> tuple[float, float, float]:
-    """``(mu, tau^2, var(mu))`` of the Paule-Mandel estimator (bisection on ``tau^2``)."""
+    """``(mu, tau^2, var(mu))`` of the Paule-Mandel estimator."""
     k = len(x)
 
     def excess(t2):
@@ -114,15 +120,7 @@ def _paule_mandel(x: np.ndarray, s: np.ndarray) -> tuple[float, float, float]:
         mu = float(np.sum(w * x) / np.sum(w))
         return float(np.sum(w * (x - mu) ** 2)) - (k - 1)
 
-    t2 = 0.0
-    if excess(0.0) > 0:
-        lo, hi = 0.0, float(np.var(x)) + float(np.max(s)) ** 2
-        while excess(hi) > 0:
-            hi *= 4.0
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if excess(mid) > 0 else (lo, mid)
-        t2 = 0.5 * (lo + hi)
+    t2 = 0.0 if excess(0.0) <= 0 else _root(excess, float(np.var(x)) + float(np.max(s)) ** 2)
     w = 1.0 / (s**2 + t2)
     return float(np.sum(w * x) / np.sum(w)), t2, float(1.0 / np.sum(w))
 
