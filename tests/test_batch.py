@@ -505,3 +505,17 @@ def test_jobs_are_objects_too(fleet, tmp_path):
         camcal.batch(["cam0"], out=tmp_path / "res")
     with pytest.raises(InputError, match="same name"):
         camcal.batch([jobs[0], jobs[0]], out=tmp_path / "res")
+
+
+def test_the_summary_as_parquet(done):
+    """Where pyarrow is installed: the same rows and numbers as the CSV."""
+    pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow is not installed: "
+                             "pip install 'camcal[parquet]'")
+    res, summary = done
+    table = pq.read_table(res / "summary.parquet").to_pylist()
+    rows = list(csv.DictReader(open(res / "summary.csv")))
+    assert [r["name"] for r in table] == [r["name"] for r in rows]
+    assert list(table[0]) == list(rows[0]) == summary.columns
+    for t, r in zip(table, rows, strict=True):
+        assert t["fx"] == float(r["fx"]) and t["n_views"] == int(r["n_views"])
+        assert t["std_skew"] is None and r["std_skew"] == ""
