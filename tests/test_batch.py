@@ -519,3 +519,38 @@ def test_the_summary_as_parquet(done):
     for t, r in zip(table, rows, strict=True):
         assert t["fx"] == float(r["fx"]) and t["n_views"] == int(r["n_views"])
         assert t["std_skew"] is None and r["std_skew"] == ""
+
+
+def test_the_readme_manifests_read(tmp_path):
+    """The README's example manifests are valid: the YAML and the CSV."""
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    yaml_block = text.split("# fleet.yaml\n", 1)[1].split("```", 1)[0]
+    (tmp_path / "fleet.yaml").write_text(yaml_block)
+    jobs = read_manifest(tmp_path / "fleet.yaml").jobs
+    assert [j.name for j in jobs] == ["cam001", "cam002", "cam003", "stereo07"]
+    assert [j.kind for j in jobs] == ["camera", "camera", "camera", "rig"]
+    assert jobs[1].request.min_move == 10 and jobs[3].limits.max_rms == 0.8
+    assert jobs[3].limits.min_coverage == 0.3 and jobs[0].request.fix == ("skew", "k3")
+    csv_block = text.split("```csv\n", 1)[1].split("```", 1)[0]
+    (tmp_path / "fleet.csv").write_text("\n".join(ln.strip() for ln in csv_block.splitlines()))
+    a, b = read_manifest(tmp_path / "fleet.csv").jobs
+    assert a.limits.max_rms == 0.5 and b.request.fix == ("skew", "k3", "tangential")
+
+
+def test_at_most_max_pending_tasks_are_with_the_executor(fleet, tmp_path):
+    _, manifest = fleet
+    state = {"now": 0, "most": 0}
+
+    class Counting(ThreadPoolExecutor):
+        def submit(self, fn, *args, **kwargs):
+            state["now"] += 1
+            state["most"] = max(state["most"], state["now"])
+            f = super().submit(fn, *args, **kwargs)
+            f.add_done_callback(lambda _: state.__setitem__("now", state["now"] - 1))
+            return f
+
+    with Counting(4) as ex:
+        summary = camcal.batch(manifest, ex, out=tmp_path / "res", max_pending=2)
+    assert summary.exit_status == 0 and state["most"] <= 2
+    with pytest.raises(InputError, match="max_pending"):
+        camcal.batch(manifest, out=tmp_path / "res", max_pending=0)

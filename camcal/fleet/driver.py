@@ -8,8 +8,11 @@ finish, in whatever order. camcal schedules nothing itself: a job is one call, t
 a long video a few more calls whose results the job's call then takes (:mod:`camcal.fleet.
 chunks`); a job that raises (a worker lost, memory exhausted: no fault of the job, which
 returns its own failures as records, :mod:`camcal.fleet.job`) is submitted again, up to
-``retries`` times. A job whose record says it is done with the same options and inputs is not
-submitted (:mod:`camcal.fleet.resume`): a batch killed half-way resumes where it stopped.
+``retries`` times. At most ``max_pending`` tasks are with the executor at once (backpressure,
+so that a manifest of 100 000 jobs is not one burst to a cluster's scheduler; its workers
+still choose what runs where). A job whose record says it is done with the same options and
+inputs is not submitted (:mod:`camcal.fleet.resume`): a batch killed half-way resumes where
+it stopped.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import json
 import os
 import queue
 import time
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import CancelledError, Executor, ThreadPoolExecutor
 from pathlib import Path
@@ -99,19 +103,36 @@ class _Run:
         self.specs = [resume.spec_hash(j) for j in jobs]
         self.chunks: dict[int, list] = {}
         self.chunk_done: dict[int, set] = {}
-        self.outstanding = 0
+        self.waiting: deque = deque()  # tasks not yet handed to the executor
+        self.in_flight = 0
+        self.outstanding = 0  # waiting or in flight
         self.done = self.failed = self.skipped = 0
         self.t0 = time.perf_counter()
 
     # --- submitting ----------------------------------------------------------------------
-    def submit(self, key, fn: Callable, args: tuple, attempt: int) -> None:
+    def submit(self, key, fn: Callable, args: tuple, attempt: int, first: bool = False) -> None:
+        """Queue a task (``first``: ahead of the others: a retry, a job whose chunks are
+        done) and hand the executor what its window allows."""
         self.outstanding += 1
-        try:
-            fut = self.ex.submit(fn, *args, attempt)
-        except Exception as exc:  # noqa: BLE001 - a broken pool: this task is lost
-            self.q.put((key, attempt, None, exc))
-            return
-        fut.add_done_callback(lambda f: self.q.put((key, attempt, f, None)))
+        item = (key, fn, args, attempt)
+        if first:
+            self.waiting.appendleft(item)
+        else:
+            self.waiting.append(item)
+        self.pump()
+
+    def pump(self) -> None:
+        """At most ``max_pending`` tasks with the executor: a manifest of 100 000 jobs is not
+        sent to a cluster's scheduler in one burst."""
+        while self.waiting and self.in_flight < self.opts["max_pending"]:
+            key, fn, args, attempt = self.waiting.popleft()
+            self.in_flight += 1
+            try:
+                fut = self.ex.submit(fn, *args, attempt)
+            except Exception as exc:  # noqa: BLE001 - a broken pool: this task is lost
+                self.q.put((key, attempt, None, exc))
+                continue
+            fut.add_done_callback(lambda f, k=key, a=attempt: self.q.put((k, a, f, None)))
 
     def task(self, i: int, files=None) -> Task:
         return Task(self.jobs[i], str(self.root), self.specs[i], self.opts["threads"],
@@ -142,15 +163,17 @@ class _Run:
                 self.submit(("chunk", i, k), _chunks.run_chunk, (c, self.opts["threads"]), 0)
         self.after_chunk(i)
 
-    def after_chunk(self, i: int) -> None:
-        plan = self.chunks[i]
-        if len(self.chunk_done[i]) < len(plan):
-            return
+    def chunk_files(self, i: int) -> tuple:
+        """``(camera, its chunk files in frame order)`` of job ``i``."""
         per: dict[str, list] = {}
-        for c in plan:
+        for c in self.chunks[i]:
             per.setdefault(c.camera, []).append(c.path)
-        self.submit(("job", i), run_job, (self.task(i, tuple((n, tuple(f)) for n, f in
-                                                              per.items())),), 0)
+        return tuple((n, tuple(f)) for n, f in per.items())
+
+    def after_chunk(self, i: int) -> None:
+        if len(self.chunk_done[i]) == len(self.chunks[i]):
+            self.submit(("job", i), run_job, (self.task(i, self.chunk_files(i)),), 0,
+                        first=True)
 
     # --- collecting ----------------------------------------------------------------------
     def collect(self) -> None:
@@ -164,6 +187,7 @@ class _Run:
                 last = time.perf_counter()
                 continue
             self.outstanding -= 1
+            self.in_flight -= 1
             if exc is None:
                 try:
                     exc = fut.exception()
@@ -176,6 +200,7 @@ class _Run:
             else:
                 self.chunk_done[key[1]].add(key[2])
                 self.after_chunk(key[1])
+            self.pump()
             if time.perf_counter() - last >= interval:
                 self.report(None)
                 last = time.perf_counter()
@@ -183,17 +208,13 @@ class _Run:
     def retry(self, key, attempt: int, exc: BaseException) -> None:
         i = key[1]
         if attempt < self.opts["retries"]:
-            if key[0] == "job":
+            if key[0] == "job" and i in self.chunks:
+                fn, args = run_job, (self.task(i, self.chunk_files(i)),)
+            elif key[0] == "job":
                 fn, args = self.opts["work"], (self.task(i),)
-                if i in self.chunks:
-                    per: dict[str, list] = {}
-                    for c in self.chunks[i]:
-                        per.setdefault(c.camera, []).append(c.path)
-                    fn, args = run_job, (self.task(i, tuple((n, tuple(f)) for n, f in
-                                                            per.items())),)
             else:
                 fn, args = _chunks.run_chunk, (self.chunks[i][key[2]], self.opts["threads"])
-            self.submit(key, fn, args, attempt + 1)
+            self.submit(key, fn, args, attempt + 1, first=True)
             return
         if self.records[i] is not None:  # another chunk of this job failed before
             return
@@ -247,7 +268,7 @@ def running_jobs(root: Path) -> tuple[int, tuple | None]:
 def batch(jobs, executor: Executor | None = None, *, out="results", force: bool = False,
           threads: int | None = None, retries: int = 2, chunk_frames: int | None = 2000,
           progress: Callable[[Progress], None] | None = None, work: Callable | None = None,
-          interval: float = 1.0):
+          interval: float = 1.0, max_pending: int = 1024):
     """Run every job of a manifest; write each job's results and the fleet's summary.
 
     Parameters
@@ -275,6 +296,11 @@ def batch(jobs, executor: Executor | None = None, *, out="results", force: bool 
     work : callable, optional
         What runs a job: ``work(Task, attempt) -> record`` (default
         :func:`camcal.fleet.job.run_job`); a stand-in measures the batch's own overhead.
+    interval : float
+        Seconds between progress updates while nothing finishes.
+    max_pending : int
+        Tasks handed to the executor at once; the others wait here, so that a huge manifest
+        is not sent to a cluster's scheduler in one burst (1024 keep a thousand workers busy).
 
     Returns
     -------
@@ -292,6 +318,8 @@ def batch(jobs, executor: Executor | None = None, *, out="results", force: bool 
     job_list = _as_jobs(jobs)
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise InputError(f"retries must be a non-negative integer, got {retries!r}")
+    if isinstance(max_pending, bool) or not isinstance(max_pending, int) or max_pending < 1:
+        raise InputError(f"max_pending must be a positive integer, got {max_pending!r}")
     root = Path(out)
     try:
         root.mkdir(parents=True, exist_ok=True)
@@ -302,7 +330,7 @@ def batch(jobs, executor: Executor | None = None, *, out="results", force: bool 
     ex = ThreadPoolExecutor(max_workers=1, thread_name_prefix="camcal-batch") if own \
         else executor
     opts = {"force": force, "threads": threads, "retries": retries, "interval": interval,
-            "chunk_frames": chunk_frames, "work": work or run_job}
+            "chunk_frames": chunk_frames, "work": work or run_job, "max_pending": max_pending}
     run = _Run(job_list, root, ex, opts, progress)
     try:
         for i in range(len(job_list)):

@@ -71,7 +71,7 @@ def run_job(task: Task, attempt: int = 0) -> dict:
     mark = running_mark(root, job.name)
     t0 = time.perf_counter()
     try:
-        files, inputs, error = _inputs(job)
+        inputs, error = _inputs(job)
         old = resume.read_record(root / job.name)
         if not task.force and error is None and old is not None and old.get(
                 "spec") == task.spec and [r[3] for r in old.get("inputs") or []] == [
@@ -87,14 +87,15 @@ def run_job(task: Task, attempt: int = 0) -> dict:
 
 
 def _inputs(job: Job):
-    """The job's input files, their stats and digests, or the error that stops it."""
+    """``[path, size, time ns, SHA-256]`` of each input file, or the error that stops the
+    job."""
     try:
         files = resume.input_files(job)
         stats = resume.input_stats(files)
         digests = resume.input_digests(files)
     except (InputError, OSError) as exc:
-        return None, [], exc
-    return files, [s + [d] for s, d in zip(stats, digests, strict=True)], None
+        return [], exc
+    return [s + [d] for s, d in zip(stats, digests, strict=True)], None
 
 
 def _refreshed(folder: Path, old: dict, inputs: list) -> dict:
@@ -149,11 +150,24 @@ def _run(task: Task, inputs: list, error, t0: float) -> dict:
         record.update(status="failed", exit_status=EXIT_FAILED,
                       reason=f"internal error: {type(exc).__name__}: {_line(exc)}")
     record.update(files=sorted(p.name for p in tmp.iterdir()) + [resume.RECORD],
-                  seconds=time.perf_counter() - t0, host=socket.gethostname())
+                  seconds=time.perf_counter() - t0, host=socket.gethostname(),
+                  pid=os.getpid(), peak_rss_mb=_peak_rss_mb())
     record.setdefault("cameras", {})
     write_json(tmp / resume.RECORD, record)
     resume.replace_folder(tmp, dest)
     return record
+
+
+def _peak_rss_mb() -> float | None:
+    """The worker process's peak resident memory so far, MiB (None where unknown)."""
+    try:
+        import resource
+    except ImportError:  # not on Windows
+        return None
+    import sys
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB; bytes on macOS
+    return round(peak / (1024.0**2 if sys.platform == "darwin" else 1024.0), 1)
 
 
 def _detected(task: Task):

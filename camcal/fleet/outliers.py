@@ -134,7 +134,7 @@ def fleet_spread(x, s) -> Spread:
     x, s : (n,) arrays
         Each camera's value and one sigma (NaN, or a sigma of 0: not compared).
     """
-    from scipy.stats import t as student
+    from scipy.special import stdtr  # Student's t CDF (scipy.stats costs a second to import)
 
     x, s = np.asarray(x, float), np.asarray(s, float)
     ok = np.isfinite(x) & np.isfinite(s) & (s > 0)
@@ -152,7 +152,7 @@ def fleet_spread(x, s) -> Spread:
     mu, t2, var_mu = _paule_mandel(xo[keep], so[keep])
     dof = int(keep.sum()) - 1
     z[ok] = (xo - mu) / np.sqrt(t2 + so**2 + var_mu)
-    p[ok] = 2.0 * student.sf(np.abs(z[ok]), dof)
+    p[ok] = 2.0 * stdtr(dof, -np.abs(z[ok]))
     return Spread(mu, math.sqrt(t2), z, p, dof)
 
 
