@@ -7,9 +7,9 @@ default all). Needs Dask (``pip install 'camcal[dask]'``) for the cluster rows.
 - **throughput**: ``--jobs`` (40) jobs, each a camera of the fleet from ``--images`` (6)
   rendered 640x480 views of a 9x6 board (detection, calibration, report: a ``camcal
   calibrate``), run by ``camcal.batch`` on a Dask ``LocalCluster`` of 1 and of 2 worker
-  processes (one detection thread per job), and in this process (the default: one job at a
-  time, its detection on every core). Jobs per hour, and the speed-up of 2 workers over 1;
-  the jobs per hour one core sustains sizes a cluster.
+  processes (one detection thread per job), alternating, ``--repeat`` times; and once in this
+  process (the default: one job at a time, its detection on every core). Jobs per hour, and
+  the speed-up of 2 workers over 1; the jobs per hour one core sustains sizes a cluster.
 - **overhead**: the same jobs by ``camcal.workflow.run`` in a loop (what ``camcal calibrate``
   does, its JSON written too) against ``camcal.batch`` in this process (one worker thread):
   the batch's own share (hashing the inputs, records, temporary folders, scheduling, the
@@ -20,7 +20,9 @@ default all). Needs Dask (``pip install 'camcal[dask]'``) for the cluster rows.
 - **simulate**: manifests of 1 000, 3 000 and 10 000 jobs (CSV) whose jobs sleep ``--sleep``
   ms and write a record with a camera's parameters, on a LocalCluster of 2 workers x 8
   threads: time per job through the whole path (manifest, hashes, skip checks, submission,
-  collection, summary and fleet page of 10 000 rows), and a rerun where every job is done.
+  collection, summary and fleet page of 10 000 rows), the same through a pool of 16 threads in
+  this process (camcal's own path without Dask's scheduler), and a rerun where every job is
+  done.
 
 Timings on a shared machine are noisy: medians and ratios, and the load is printed.
 """
@@ -87,32 +89,42 @@ def _timed_batch(manifest, out: Path, executor=None, **kw) -> tuple[float, objec
     return time.perf_counter() - t0, s
 
 
-def throughput(cache: Path, n: int, n_images: int) -> dict:
+def throughput(cache: Path, n: int, n_images: int, repeat: int) -> dict:
     from camcal.fleet.executors import dask_executor
 
     manifest = fleet(cache, n, n_images)
     print(f"\n## throughput: {n} jobs of {n_images} images 640x480 (detect, calibrate "
           f"opencv5, report); {load()}\n")
-    print("| executor | threads per job | wall s | jobs/hour | speed-up vs 1 worker |")
-    print("|---|---:|---:|---:|---:|")
-    rows, records = {}, {}
+    walls: dict = {1: [], 2: [], "here": []}
+    records = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for workers in (1, 2):
-            with dask_executor(workers=workers) as ex:
-                ex.submit(len, "warm the workers").result()
-                wall, s = _timed_batch(manifest, Path(tmp) / f"w{workers}", ex, threads=1)
-            assert s.exit_status == 0, s.failed
-            rows[workers] = wall
-            records[workers] = s.records
-        wall_here, s = _timed_batch(manifest, Path(tmp) / "here")
-        assert s.exit_status == 0
-    for workers in (1, 2):
-        print(f"| LocalCluster, {workers} worker(s) | 1 | {rows[workers]:.1f} | "
-              f"{3600 * n / rows[workers]:.0f} | {rows[1] / rows[workers]:.2f} |")
-    print(f"| this process (default: a job at a time) | {os.cpu_count()} | {wall_here:.1f} | "
-          f"{3600 * n / wall_here:.0f} | {rows[1] / wall_here:.2f} |")
+        for k in range(repeat):  # alternating, so that a change of load hits both
+            for workers in (1, 2):
+                with dask_executor(workers=workers) as ex:
+                    ex.submit(len, "warm the workers").result()
+                    wall, s = _timed_batch(manifest, Path(tmp) / f"w{workers}", ex, threads=1)
+                assert s.exit_status == 0, s.failed
+                walls[workers].append(wall)
+                records[workers] = s.records
+            if k == 0:
+                wall, s = _timed_batch(manifest, Path(tmp) / "here")
+                assert s.exit_status == 0
+                walls["here"].append(wall)
+    med = {w: statistics.median(v) for w, v in walls.items()}
+    print("| executor | threads per job | median wall s | runs s | jobs/hour | "
+          "speed-up vs 1 worker |")
+    print("|---|---:|---:|---|---:|---:|")
+    for w, label, threads in ((1, "LocalCluster, 1 worker", 1), (2, "LocalCluster, 2 workers",
+                                                                  1),
+                              ("here", "this process (default: a job at a time)",
+                               os.cpu_count())):
+        print(f"| {label} | {threads} | {med[w]:.1f} | "
+              f"{', '.join(f'{x:.1f}' for x in walls[w])} | {3600 * n / med[w]:.0f} | "
+              f"{med[1] / med[w]:.2f} |")
+    pairs = [a / b for a, b in zip(walls[1], walls[2], strict=True)]
+    print(f"\n2 workers over 1, run by run: {', '.join(f'{x:.2f}' for x in pairs)}")
     job_s = statistics.median(r["seconds"] for r in records[1])
-    print(f"\none core sustains {3600 * n / rows[1]:.0f} jobs/hour of this kind (median job "
+    print(f"one core sustains {3600 * n / med[1]:.0f} jobs/hour of this kind (median job "
           f"{job_s:.2f} s on one worker); size a cluster as jobs per hour / that.")
     return records
 
@@ -262,9 +274,9 @@ def simulate(sizes: list[int], sleep_ms: float) -> None:
 
     print(f"\n## simulated fleets: jobs that sleep {sleep_ms:g} ms, LocalCluster 2 workers x 8 "
           f"threads; {load()}\n")
-    print("| jobs | read manifest s | batch s | per job ms | rerun (all done) s | "
-          "summary + fleet page s |")
-    print("|---:|---:|---:|---:|---:|---:|")
+    print("| jobs | read manifest s | batch on Dask s | per job ms | per job ms, 16 threads "
+          "here (no Dask) | rerun (all done) s | summary + fleet page s |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
     work = functools.partial(sleep_job, ms=sleep_ms)
     with tempfile.TemporaryDirectory() as tmp, \
             distributed.LocalCluster(n_workers=2, threads_per_worker=8, processes=True,
@@ -292,8 +304,12 @@ def simulate(sizes: list[int], sleep_ms: float) -> None:
             t0 = time.perf_counter()
             write_summary(out, s.records)
             t_sum = time.perf_counter() - t0
+            with ThreadPoolExecutor(16) as pool:
+                t0 = time.perf_counter()
+                camcal.batch(jobs, pool, out=Path(tmp) / f"t{n}", work=work)
+                t_pool = time.perf_counter() - t0
             print(f"| {n} | {t_read:.2f} | {t_batch:.1f} | {1000 * t_batch / n:.2f} | "
-                  f"{t_rerun:.1f} | {t_sum:.2f} |")
+                  f"{1000 * t_pool / n:.2f} | {t_rerun:.1f} | {t_sum:.2f} |")
 
 
 def main() -> None:
@@ -313,7 +329,7 @@ def main() -> None:
     print(f"camcal {camcal.__version__}, Python {platform.python_version()}, "
           f"{platform.machine()}, {os.cpu_count()} cores")
     if every or a.throughput:
-        memory(throughput(cache, a.jobs, a.images))
+        memory(throughput(cache, a.jobs, a.images, a.repeat))
     if every or a.overhead:
         overhead(cache, min(a.jobs, 20), a.images, a.repeat)
     if every or a.simulate:

@@ -453,6 +453,10 @@ def rig_videos(tmp_path_factory):
     return d
 
 
+# two jobs calibrating at once in two threads of one process: the warnings one job catches can
+# escape to the other's catcher, or here (the standard library's catcher is process-wide); the
+# records hold the result's own warnings, which do not depend on it
+@pytest.mark.filterwarnings("ignore::camcal.errors.ModelErrorWarning")
 def test_chunks_of_frames_give_the_result_of_an_unsplit_run(rig_videos, tmp_path):
     d = rig_videos
     jobs = [{"name": "rig", "cameras": {"left": "left.mkv", "right": "right.mkv"},

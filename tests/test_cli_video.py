@@ -92,6 +92,20 @@ def test_triage_options_and_all_frames(clip, tmp_path):
     assert max(int(v["source"].rsplit("#", 1)[1]) for v in json.loads(so)["views"]) < 30
 
 
+def test_frames_of_a_video_by_address(clip, tmp_path):
+    """``clip.mkv#N`` as an input: those frames, read by seeking, calibrate as triage's."""
+    kept = triage(clip.path, TARGET).detections
+    out = tmp_path / "cam.yaml"
+    code, so, se = run("calibrate", *(k.source for k in kept), "--target", TARGET, "-o", out)
+    assert code == 0, se
+    np.testing.assert_array_equal(camcal.load_camera(out).params,
+                                  _calibrate(kept, (320, 240)).camera.params)
+    code, so, se = run("calibrate", f"{clip.path}#999", "--target", TARGET)
+    assert code == 2 and "no such frame" in se, se
+    code, so, se = run("calibrate", str(tmp_path / "none.mkv#3"), "--target", TARGET)
+    assert code == 2 and "video" in se and "does not exist" in se, se
+
+
 def test_the_report_reads_a_video_calibration(clip, tmp_path):
     code, so, se = run("calibrate", clip.path, "--target", TARGET, "--json")
     assert code == 0, se

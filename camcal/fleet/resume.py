@@ -56,14 +56,15 @@ def _plain(x):
 
 
 def input_files(job) -> list[str]:
-    """Every file a job reads, in order: its images and videos (patterns and folders
-    expanded), corners files.
+    """Every file a job reads, once each, in order: its images and videos (patterns and
+    folders expanded; a frame's video), corners files.
 
     Raises
     ------
     InputError
         A missing file or folder, a pattern that matches nothing.
     """
+    from camcal.capture.address import parse_address
     from camcal.workflow.sources import expand_images
 
     req = job.request
@@ -79,9 +80,9 @@ def input_files(job) -> list[str]:
             if not os.path.isfile(srcs[0]):
                 raise InputError(f"corners file {srcs[0]} does not exist; check the path")
             out.append(str(srcs[0]))
-        else:
-            out += [str(p) for p in expand_images(srcs)]
-    return out
+        else:  # a frame's address (capture.mp4#12) reads its video
+            out += [parse_address(str(p))[0] for p in expand_images(srcs)]
+    return list(dict.fromkeys(out))
 
 
 def input_stats(files) -> list[list]:

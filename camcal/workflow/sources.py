@@ -41,18 +41,26 @@ def natural_key(text: str):
 def expand_images(patterns: Sequence[str]) -> list[Path]:
     """Paths from the command line or a manifest: images and videos; a folder gives its images
     and videos (natural order: f2.png before f10.png); patterns the shell did not expand are
-    globbed here.
+    globbed here; a frame of a video is its address, ``capture.mp4#123``.
 
     Raises
     ------
     InputError
         A pattern that matches nothing, a missing file, nothing given.
     """
-    from camcal.capture.address import is_video
+    from camcal.capture.address import is_video, parse_address
 
     out: list[Path] = []
+    frames: set[Path] = set()
     for p in patterns:
-        if not Path(p).exists() and any(c in p for c in "*?["):
+        video, frame = parse_address(p)
+        if frame is not None and not Path(p).exists():
+            if not Path(video).is_file():
+                raise InputError(f"video {video} does not exist; check the path (frame "
+                                 f"{frame} of it was asked for)")
+            frames.add(Path(p))
+            out.append(Path(p))
+        elif not Path(p).exists() and any(c in p for c in "*?["):
             hits = sorted(glob.glob(p), key=natural_key)
             if not hits:
                 raise InputError(f"no file matches {p!r}; check the pattern")
@@ -66,7 +74,7 @@ def expand_images(patterns: Sequence[str]) -> list[Path]:
         else:
             out.append(Path(p))
     for p in out:
-        if not p.exists():
+        if p not in frames and not p.exists():
             what = "video" if is_video(p) else "image"
             raise InputError(f"{what} {p} does not exist; check the path")
     if not out:
