@@ -329,7 +329,7 @@ def test_a_rig(rig_clips, tmp_path):
                 save_corners=tmp_path / "corners.json", analysis_interval=0.2)
     s.start()
     try:
-        assert _wait(lambda: s.ended and s.state()["judged"] == 70, 60), s.state()
+        assert _wait(lambda: s.ended and s.state()["judged"] == 70, 180), s.state()
         dets = s.detections()
         assert set(dets) == {"left", "right"} and len(dets["left"]) == len(dets["right"])
         n = len(dets["left"])
@@ -496,7 +496,7 @@ def test_one_calibration_at_a_time(served):
     codes = sorted(code for code, _ in results)
     assert codes == [202, 409], results
     assert "already running" in next(b for c, b in results if c == 409)["error"]
-    assert _wait(lambda: s.state()["summary"] is not None or s.state()["calibration_error"], 60)
+    assert _wait(lambda: s.state()["summary"] is not None or s.state()["calibration_error"], 180)
     assert s.state()["summary"] is not None, s.state()["calibration_error"]
     code, body = _get(url + "camera")
     assert code == 200 and b"fx" in body

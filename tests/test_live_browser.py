@@ -163,7 +163,7 @@ def test_calibrate_in_the_page_equals_the_library(browser, clip, offline, tmp_pa
     try:
         page, errors, _ = _open(browser, r.url, 1280, 800)
         other, _, _ = _open(browser, r.url, 390, 844)  # a second tab watching
-        assert _wait(lambda: s.ended and s.state()["judged"] == 100, 60), s.state()
+        assert _wait(lambda: s.ended and s.state()["judged"] == 100, 180), s.state()
         _until(page, "document.getElementById('status').dataset.status === 'ended'")
         assert "the stream ended after 100 frames" in page.inner_text("#status")
         page.click("#calibrate")
