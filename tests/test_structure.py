@@ -147,3 +147,73 @@ def test_the_batch_and_the_command_run_the_same_workflow():
         bad = sorted(m for m in _arrows(name) if _under(m, "camcal.calibration"))
         assert not bad, f"{name} imports {bad}: it calibrates through camcal.workflow"
     assert "camcal.cli.batch" in MODULES and "camcal.fleet.driver" in MODULES
+
+
+# --- the whole table of layers -----------------------------------------------------------------
+#: Each top-level module or package of camcal and its layer, top to bottom as in
+#: docs/architecture.md. An arrow between two of them must point to a lower layer; within one
+#: package anything goes. The private helpers (``camcal._*``) sit just above ``errors``.
+LAYERS: dict[str, float] = {
+    "cli": 100,
+    "": 90,  # camcal/__init__: the public names
+    "fleet": 80, "live": 80,
+    "workflow": 70,
+    "capture": 60,
+    "calibration": 50,
+    "report": 40,
+    "detection": 32, "io": 30,
+    "stereo": 27, "convert": 26,
+    "undistort": 25, "comparison": 25, "validity": 25, "linear": 25, "optimize": 25,
+    "synth": 25, "rig": 25,
+    "camera": 20,
+    "frames": 15,
+    "geometry": 10,
+    "models": 5, "targets": 5,
+    "grid": 4,
+    "errors": 0,
+}
+
+
+def _top(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else ""
+
+
+def _layer(module: str) -> float:
+    top = _top(module)
+    if top in LAYERS:
+        return LAYERS[top]
+    assert top.startswith("_"), (f"camcal.{top} is in no layer: add it to LAYERS and to "
+                                 "docs/architecture.md")
+    return 1
+
+
+def _layer_faults() -> list[str]:
+    faults = []
+    for name in MODULES:
+        for a in sorted(_arrows(name)):
+            if a not in MODULES or _top(a) == _top(name):
+                continue
+            if a == "camcal" and {w for mod, w in _imports(name, MODULES[name])
+                                  if mod == "camcal"} <= {"__version__"}:
+                continue  # the version alone (camcal/_version.py through the package)
+            if _layer(a) >= _layer(name):
+                faults.append(f"{name} -> {a}")
+    return faults
+
+
+def test_every_arrow_points_down_the_table_of_layers():
+    faults = _layer_faults()
+    assert not faults, "arrows that run up or across the layers: " + ", ".join(faults)
+
+
+def test_the_table_of_layers_could_fail(monkeypatch):
+    """A planted upward arrow (the report importing the workflow) is found."""
+    real = _arrows
+
+    def planted(name):
+        out = real(name)
+        return out | {"camcal.workflow.run"} if name == "camcal.report.html" else out
+
+    monkeypatch.setitem(globals(), "_arrows", planted)
+    assert _layer_faults() == ["camcal.report.html -> camcal.workflow.run"]

@@ -37,11 +37,11 @@ def spec_hash(job) -> str:
     """SHA-256 of what a job is asked to do: its name, request (paths, target, model, options;
     not the detection threads, which do not change the result), limits, whether it writes a
     report, and camcal's version."""
-    import camcal
+    from camcal._version import __version__
 
     req = job.request
     spec = {f: getattr(req, f) for f in req.__dataclass_fields__ if f != "workers"}
-    doc = {"format": FORMAT, "camcal": camcal.__version__, "name": job.name, "request": spec,
+    doc = {"format": FORMAT, "camcal": __version__, "name": job.name, "request": spec,
            "limits": job.limits.to_dict(), "report": job.report}
     text = json.dumps(doc, sort_keys=True, default=_plain, separators=(",", ":"))
     return hashlib.sha256(text.encode("utf-8")).hexdigest()

@@ -87,15 +87,15 @@ def choose(dets, forced: Sequence[int] = ()) -> tuple[list[int], object | None]:
 def calibrate_views(dets, chosen: Sequence[int], model: str = "opencv5"):
     """``camcal.calibrate`` on ``dets[chosen]`` with its defaults (a rig: ``calibrate_rig``);
     returns ``(result, notes)``, every warning's text once."""
-    import camcal
+    from camcal.calibration import calibrate, calibrate_rig
 
     with _quiet() as caught:
         if isinstance(dets, Mapping):
-            res = camcal.calibrate_rig({n: [v[i] for i in chosen] for n, v in dets.items()},
-                                       models=model)
+            res = calibrate_rig({n: [v[i] for i in chosen] for n, v in dets.items()},
+                                models=model)
         else:
             views = [dets[i] for i in chosen]
-            res = camcal.calibrate([d.object_points for d in views],
+            res = calibrate([d.object_points for d in views],
                                    [d.pixels for d in views], views[0].image_size, model=model)
     notes = []
     for text in [str(w.message) for w in caught] + list(res.warnings or ()):
@@ -301,7 +301,7 @@ def summary(dets, target, forced: Sequence[int] = (), model: str = "opencv5",
     DegenerateError, CalibrationError
         The calibration fails (the message says why).
     """
-    import camcal
+    from camcal.io import save_camera, save_rig
 
     t0 = time.perf_counter()
     k = n_views(dets)
@@ -319,9 +319,9 @@ def summary(dets, target, forced: Sequence[int] = (), model: str = "opencv5",
     cam_path = None
     if camera_file is not None:
         if rig:
-            cam_path = Path(camcal.save_rig(res, camera_file, target=target.spec)[0])
+            cam_path = Path(save_rig(res, camera_file, target=target.spec)[0])
         else:
-            cam_path = Path(camcal.save_camera(res, camera_file, target=target.spec))
+            cam_path = Path(save_camera(res, camera_file, target=target.spec))
     rep_path = None
     if report_file is not None:
         with _quiet():
