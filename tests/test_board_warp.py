@@ -273,3 +273,66 @@ def test_the_warp_is_in_the_camera_file_and_on_the_report(tmp_path):
     assert set(cal["board_warp_sigma"]) == {"warp_x", "warp_y"}
     text = res.report(tmp_path / "r.html").read_text()
     assert "board flex" in text and f"{res.board_warp[0]:.4g}"[:5] in text
+
+
+def _corners_file(path, uvs, name="v"):
+    """A corners file of the views (the corners inside the image; views with fewer than 10
+    of them left out)."""
+    from camcal.detection import Detection, save_corners
+
+    dets = []
+    for k, uv in enumerate(uvs):
+        m = np.all((uv >= 0) & (uv <= np.array(SIZE) - 1), axis=1)
+        if m.sum() > 10:
+            dets.append(Detection(source=f"{name}{k:02d}.png", image_size=SIZE,
+                                  ids=np.flatnonzero(m), pixels=uv[m], object_points=OBJ[m],
+                                  ok=True, target="chessboard:10x7:0.03"))
+    save_corners(dets, path)
+    return path
+
+
+def test_the_command_line_fits_the_flex_of_a_camera_and_of_a_rig(tmp_path):
+    """``--board-warp``: the library's warp (the same bits) in --json, the camera file and
+    the table; for a rig, one warp shared by the cameras."""
+    import contextlib
+    import io
+
+    from camcal import cli
+
+    def run(*args):
+        out, err = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = cli.main([str(a) for a in args])
+        return code, out.getvalue(), err.getvalue()
+
+    poses, uvs = bent_views(n=12)
+    corners = _corners_file(tmp_path / "c.json", uvs)
+    ref, _ = quiet(camcal.calibrate, [OBJ] * 12, uvs, SIZE, board_warp=True)
+    code, so, se = run("calibrate", "--corners", corners, "--board-warp", "--json",
+                       "-o", tmp_path / "cam.yaml")
+    assert code == 0, se
+    got = json.loads(so)["result"]
+    assert got["board_warp"] == list(ref.board_warp)
+    import yaml
+
+    cal = yaml.safe_load((tmp_path / "cam.yaml").read_text())["calibration"]
+    assert cal["board_warp"] == list(ref.board_warp)
+    code, so, se = run("calibrate", "--corners", corners, "--board-warp")
+    assert code == 0 and "board flex" in so and f"{ref.board_warp[0]:.4g}" in so, so
+    code, so, se = run("calibrate", "--corners", corners)  # without it: no flex
+    assert code == 0 and "board flex" not in so
+    # a rig of the same views seen twice (the second camera moved): one warp
+    right = camcal.Pose.from_rvec([0.0, 0.03, 0.0], [-0.1, 0.0, 0.0])
+    bent = BoardWarp.of_points([OBJ]).apply(OBJ, WARP)
+    uvr = observe(CAM, bent, [right @ p for p in poses], 0.2, seed=11, allow_outside=True)
+    rc = _corners_file(tmp_path / "r.json", uvr)
+    code, so, se = run("calibrate", "--camera", "left", corners, "--camera", "right", rc,
+                       "--board-warp", "--json")
+    assert code == 0, se
+    rig = json.loads(so)["result"]
+    assert rig["board_warp"] is not None and len(rig["board_warp"]) == 2
+    for v, truth in zip(rig["board_warp"], WARP, strict=True):
+        assert abs(v - truth) < 0.25 * abs(truth)
+    code, so, se = run("calibrate", "--camera", "left", corners, "--camera", "right", rc,
+                       "--board-warp")
+    assert code == 0 and "board flex" in so, so

@@ -59,9 +59,15 @@ def test_a_video_is_triaged_and_calibrated_as_the_library_does(clip, tmp_path):
     assert code == 0, se
     d = json.loads(so)
     kept = triage(clip.path, TARGET).detections
-    assert [v["source"] for v in d["views"]] == [k.source for k in kept]
+    # the informative view selection among triage's frames, in frame order
+    sel = camcal.select_views(kept, (320, 240))
+    chosen = [kept[i] for i in sorted(sel)]
+    assert 2 < len(chosen) <= len(kept)
+    assert [v["source"] for v in d["views"]] == [k.source for k in chosen]
+    assert d["selection"]["sources"] == list(sel.sources)
+    assert d["selection"]["n_candidates"] == len(kept) and d["selection_note"] is None
     assert all(v["source"].startswith(f"{clip.path}#") for v in d["views"])
-    ref = _calibrate(kept, (320, 240))
+    ref = _calibrate(chosen, (320, 240))
     cam = camcal.load_camera(out)
     np.testing.assert_array_equal(cam.params, ref.camera.params)
     truth = clip.camera
@@ -71,6 +77,15 @@ def test_a_video_is_triaged_and_calibrated_as_the_library_does(clip, tmp_path):
     code, so, se = run("calibrate", clip.path, "--target", TARGET)
     assert code == 0, se
     assert "judged 60 frame(s)" in so and f"{len(kept)} kept" in so
+    assert f"selection: kept {len(sel)} of {len(kept)} usable views" in so
+    # --max-views caps the selection: its first views, most informative first
+    code, so, se = run("calibrate", clip.path, "--target", TARGET, "--max-views", "4",
+                       "--json")
+    assert code == 0, se
+    d = json.loads(so)
+    four = camcal.select_views(kept, (320, 240), max_views=4)
+    assert list(four) == list(sel)[:4]
+    assert [v["source"] for v in d["views"]] == [kept[i].source for i in sorted(four)]
 
 
 def test_triage_options_and_all_frames(clip, tmp_path):
@@ -79,13 +94,15 @@ def test_triage_options_and_all_frames(clip, tmp_path):
     assert code == 0, se
     loose = json.loads(so)["views"]
     strict = triage(clip.path, TARGET, TriageOptions(max_blur=100.0, min_move=0.0)).detections
-    assert [v["source"] for v in loose] == [k.source for k in strict]
+    sel = camcal.select_views(strict, (320, 240))
+    assert [v["source"] for v in loose] == [strict[i].source for i in sorted(sel)]
     code, so, se = run("calibrate", clip.path, "--target", TARGET, "--all-frames", "--every",
                        "4", "--json")
     assert code == 0, se
     views = [v["source"] for v in json.loads(so)["views"]]
     every = [d.source for d in camcal.detect(clip.path, TARGET, every=4) if d.ok]
     assert views == every and all(int(s.rsplit("#", 1)[1]) % 4 == 0 for s in views)
+    assert json.loads(so)["selection"] is None
     code, so, se = run("calibrate", clip.path, "--target", TARGET, "--all-frames",
                        "--max-frames", "30", "--json")
     assert code == 0, se
@@ -112,7 +129,16 @@ def test_the_report_reads_a_video_calibration(clip, tmp_path):
     (tmp_path / "result.json").write_text(so)
     code, so, se = run("report", tmp_path / "result.json", "-o", tmp_path / "r.html")
     assert code == 0, se
-    assert "clip.mkv#" in (tmp_path / "r.html").read_text()
+    text = (tmp_path / "r.html").read_text()
+    assert "clip.mkv#" in text and 'id="kept"' in text  # the kept frames, from the JSON
+    # calibrate --report: the kept frames, and where to add views next with its picture
+    code, so, se = run("calibrate", clip.path, "--target", TARGET, "--report",
+                       tmp_path / "c.html")
+    assert code == 0, se
+    text = (tmp_path / "c.html").read_text()
+    assert 'id="kept"' in text and 'id="next"' in text and 'id="guidance"' in text
+    sel = camcal.select_views(triage(clip.path, TARGET).detections, (320, 240))
+    assert all(s.rsplit("/", 1)[-1] in text for s in sel.sources)
 
 
 # --- rigs of videos --------------------------------------------------------------------------
@@ -167,6 +193,21 @@ def test_a_rig_of_videos_paired_by_index_is_the_rig_of_its_frames(rig_frames, tm
     # the rig file names each frame by its address, and the corners files were written
     text = (tmp_path / "rig.yaml").read_text()
     assert "left.mkv#3" in text and (tmp_path / "rig.right.corners.json").is_file()
+    assert by_video["selection"]["n_candidates"] == 12
+    # --max-views: the frames select_views chooses from the paired detections, every camera's
+    # view of each, and the rig file and the corners files hold those frames
+    code, so, se = run("calibrate", "--camera", "left", v["left"], "--camera", "right",
+                       v["right"], "--max-views", "5", "-o", tmp_path / "five.yaml", *common)
+    assert code == 0, se
+    five = json.loads(so)
+    paired = {n: camcal.detect(v[n], TARGET) for n in ("left", "right")}
+    sel = camcal.select_views(paired, model="opencv5", fix=("skew", "k3"), max_views=5)
+    assert [f["frame"] for f in five["frames"]] == sorted(sel)
+    ref = camcal.calibrate_rig({n: [d[i] for i in sorted(sel)] for n, d in paired.items()},
+                               fix=("skew", "k3"))
+    np.testing.assert_array_equal(camcal.load_rig(tmp_path / "five.yaml").cameras["right"].params,
+                                  ref.cameras["right"].params)
+    assert len(camcal.load_corners(tmp_path / "five.right.corners.json")) == 5
 
 
 def test_a_rig_of_videos_paired_by_timestamp(rig_frames, tmp_path):

@@ -64,6 +64,8 @@ class ReadResult:
         The files read.
     command, target, camcal_version : str or None
         As the files record them.
+    selection : dict or None
+        A video's view selection as the JSON records it (the report's "kept frames").
     """
 
     result: RigResult
@@ -75,6 +77,7 @@ class ReadResult:
     command: str | None = None
     target: str | None = None
     camcal_version: str | None = None
+    selection: dict | None = None
 
 
 def load_result(path, corners=None, images=None, command: str | None = None):
@@ -119,6 +122,7 @@ def load_result(path, corners=None, images=None, command: str | None = None):
     data.inputs = rd.inputs
     data.target = data.target or rd.target
     data.result_version = rd.camcal_version
+    data.selection = data.selection or rd.selection
     return data
 
 
@@ -134,6 +138,13 @@ def read_result(path, corners=None) -> ReadResult:
     """
     path = Path(path)
     d = _read_mapping(path)
+    rd = _read(path, d, corners)
+    if isinstance(d.get("selection"), dict):  # a video's, in camcal calibrate --json
+        rd.selection = d["selection"]
+    return rd
+
+
+def _read(path: Path, d: dict, corners) -> ReadResult:
     if isinstance(d.get("result"), dict):
         return _from_json(path, d, corners)
     if isinstance(d.get("camera"), dict) and "views" in d:
@@ -268,6 +279,7 @@ def _from_json(path: Path, d: dict, corners) -> ReadResult:
                     camcal_version=_str(d["result"].get("camcal_version")))
     rig_file = d.get("rig_file") if isinstance(d.get("rig_file"), dict) else None
     rd.target = _str((rig_file or d.get("camera") or {}).get("target"))
+
     sources = _json_sources(d, rig_file, names, len(res.rig_from_board))
     files = _corner_paths(corners, names, path)
     named = d.get("corners_file")

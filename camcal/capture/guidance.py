@@ -225,6 +225,8 @@ class Guidance:
             img = img.astype(np.uint8)
             canvas = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img.copy()
         scale = max(1, round(max(w, h) / 640))
+        # the image's border, so that a white canvas shows where the image ends
+        cv2.rectangle(canvas, (0, 0), (w - 1, h - 1), (90, 90, 90), scale)
         for o in self.existing.get(name, []):
             cv2.polylines(canvas, [_int(o)], True, (170, 170, 170), scale, cv2.LINE_AA)
         colours = [(40, 40, 220), (30, 140, 240), (40, 170, 40), (200, 120, 30), (160, 60, 160)]

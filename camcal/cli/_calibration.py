@@ -28,7 +28,7 @@ class Plan:
     ----------
     options : dict
         Keyword options of :func:`camcal.calibrate` and :func:`camcal.calibrate_rig` alike:
-        ``fix``, ``robust``, ``reject``, ``cross_validate``, ``profile``.
+        ``fix``, ``robust``, ``reject``, ``cross_validate``, ``profile``, ``board_warp``.
     report : Path or None
         The HTML report to write.
     """
@@ -57,6 +57,7 @@ def plan(args) -> Plan:
         "reject": not args.no_reject,
         "cross_validate": args.cross_validate,
         "profile": args.profile,
+        "board_warp": args.board_warp,
     }
     return Plan(options, _check_output(args.report, "report"))
 
@@ -67,6 +68,7 @@ def request(args, p: Plan, **sources) -> Request:
     return Request(**sources, target=args.target, model=args.model, **p.options,
                    allow_unpaired=args.allow_unpaired, every=args.every,
                    max_frames=args.max_frames, all_frames=args.all_frames,
+                   max_views=args.max_views,
                    max_blur=args.max_blur, min_move=args.min_move,
                    max_offset=args.max_offset, workers=args.workers)
 

@@ -448,3 +448,16 @@ def _make_folder(folder: Path) -> None:
             folder.mkdir(parents=True)
         except OSError as exc:
             raise InputError(f"cannot create {folder}: {exc.strerror or exc}") from None
+
+
+def _warp_line(res) -> str | None:
+    """The board's flex of a result fitted with ``board_warp`` (None without): each
+    component +- one sigma, in the target's unit."""
+    warp = getattr(res, "board_warp", None)
+    if warp is None:
+        return None
+    std = dict(getattr(res, "board_warp_std", None) or {})
+    parts = [f"{n} {v:.4g} +- {std.get(n, float('nan')):.2g}"
+             for n, v in zip(("warp_x", "warp_y"), warp, strict=True)]
+    return ("board flex (the centre out of the plane of the edges, target units): "
+            + ", ".join(parts))

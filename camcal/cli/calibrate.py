@@ -23,6 +23,7 @@ from camcal.cli._common import (
     _positive_int,
     _print_failures,
     _source_name,
+    _warp_line,
     _workers_option,
 )
 from camcal.cli.detect import _pixels
@@ -81,6 +82,9 @@ def _print_result(con, res, ok, notes, fails) -> None:
     )
     con.print(_param_table(res.camera, res.std, std_views=res.std_views or None,
                            intervals=res.profile_interval or None))
+    warp = _warp_line(res)
+    if warp:
+        con.print(warp)
     if res.model_ranking:
         con.print("model chosen by held-out reprojection error: " + ", ".join(
             f"{m['model']} {m['held_out_rms']:.4f} px" for m in res.model_ranking
@@ -156,6 +160,7 @@ def _print_text(oc) -> None:
     con = _info_console(oc.outputs.path(oc.outputs.camera))
     if oc.gathered.triage is not None:
         _print_triage(con, oc.gathered.triage)
+    _print_selection(con, oc)
     _print_result(con, oc.result, oc.views, oc.notes, _failures(dets))
     for w in detection_warnings(dets)[:10]:
         for text in w["warnings"]:
@@ -178,6 +183,15 @@ def _print_triage(con, res) -> None:
               f"{s.kept} kept" + (f"; rejected: {why}" if why else ""))
 
 
+def _print_selection(con, oc) -> None:
+    """A video's view selection: what was kept and why (or why there was none)."""
+    if oc.selection is not None:
+        for line in oc.selection.lines():
+            con.print(f"selection: {line}")
+    elif oc.selection_note:
+        con.print(f"[yellow]note:[/] {oc.selection_note}")
+
+
 def add_parser(sub) -> None:
     """Declare the ``calibrate`` command."""
     raw = RAW
@@ -189,8 +203,11 @@ def add_parser(sub) -> None:
         description="Detect the target (or read a corners file), calibrate, print parameters "
         "+- one sigma, RMS and the worst views and corners, and write the camera file. A video "
         "is triaged as by camcal detect (frames without the board, blurred ones and near "
-        "repeats of a kept pose are rejected; --all-frames detects every frame); a rig's "
-        "videos are paired frame by frame, or by timestamp with --max-offset.",
+        "repeats of a kept pose are rejected) and calibrated from the kept frames that add most "
+        "to the calibration (camcal.select_views: by the worst-case projection uncertainty; "
+        "--max-views caps them, --all-frames detects and calibrates from every frame); a "
+        "rig's videos are paired frame by frame, or by timestamp with --max-offset, and their "
+        "frames selected alike.",
         epilog="examples:\n"
         "  camcal calibrate left*.jpg --target chessboard:9x6:0.03 --model opencv5 --fix k3 "
         "-o left.yaml\n"
@@ -227,7 +244,11 @@ def add_parser(sub) -> None:
     d.add_argument("--max-frames", type=_positive_int, default=None, metavar="N",
                    help="look at the first N images or frames (after --every)")
     d.add_argument("--all-frames", action="store_true",
-                   help="videos: detect in every frame, without triage")
+                   help="videos: detect in every frame and calibrate from every detection, "
+                   "without triage or view selection")
+    d.add_argument("--max-views", type=_positive_int, default=None, metavar="N",
+                   help="videos: calibrate from at most N selected views (default: until a "
+                   "view adds less than 1%% to the worst-case projection uncertainty)")
     d.add_argument("--max-blur", type=_pixels, default=None, metavar="PX",
                    help="videos: largest motion blur of a kept frame, pixels (default 3)")
     d.add_argument("--min-move", type=_pixels, default=None, metavar="PX",
@@ -284,6 +305,13 @@ def _add_calibration_options(d) -> None:
         help="also compute the profile-likelihood +-2 sigma interval of every intrinsic (honest "
         "where the linearised sigma is not, as for the rational model's coefficients; "
         "about 5-12x the time of the calibration: 0.1-1.3 s at 25 views)",
+    )
+    d.add_argument(
+        "--board-warp",
+        action="store_true",
+        help="also fit the board's flex (mrcal's two-parameter warp: the board's centre "
+        "standing out of the plane of its edges along x and y, in the target's unit, with "
+        "its sigma); for a printed board on a plate that is not quite flat",
     )
     d.add_argument(
         "--no-reject",

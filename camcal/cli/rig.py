@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from camcal.cli._calibration import Plan, hooks, outputs, request
-from camcal.cli._common import EXIT_OK, _check_output, _console, _param_table
+from camcal.cli._common import EXIT_OK, _check_output, _console, _param_table, _warp_line
 from camcal.errors import InputError
 from camcal.workflow.sources import frame_number, match_frames
 
@@ -80,6 +80,9 @@ def _print_rig(con, res, numbers, notes) -> None:
         std = res.std.get(n) or {}
         con.print(_param_table(res.cameras[n], std, title=f"camera {n} "
                                f"(rms {res.per_camera_rms[n]:.4f} px)"))
+    warp = _warp_line(res)
+    if warp:
+        con.print(warp)
     t = Table(title=f"camera poses relative to {names[0]}", show_edge=False,
               header_style="bold")
     for col in ("camera", "baseline", "rotation deg (rx, ry, rz) +- 1 sigma",

@@ -62,7 +62,10 @@ KEYS: dict[str, str] = {
     "reject": "reject outliers (default true)",
     "every": "look at every N-th image or frame",
     "max_frames": "look at the first N images or frames",
-    "all_frames": "videos: detect every frame, without triage",
+    "all_frames": "videos: detect every frame and calibrate from every detection, without "
+                  "triage or view selection",
+    "max_views": "videos: calibrate from at most this many selected views",
+    "board_warp": "also fit the board's flex (warp_x, warp_y in the target's unit)",
     "max_blur": "videos: largest motion blur of a kept frame, pixels",
     "min_move": "videos: how far the corners must move for a new frame to be kept, pixels",
     "max_offset": "a rig of videos: pair frames by timestamp, at most this many seconds apart",
@@ -238,11 +241,12 @@ def _job(name: str, e: dict, base: Path, where: str) -> Job:
         model = _model(e.get("model", "opencv5"), where, sources)
         fix = [] if _bool(e.get("estimate_skew", False), where, "estimate_skew") else ["skew"]
         fix += [f for f in _list(e.get("fix") or [], where, "fix") if f not in fix]
-        flags = {k: _bool(e[k], where, k) for k in ("reject", "all_frames", "allow_unpaired")
+        flags = {k: _bool(e[k], where, k) for k in ("reject", "all_frames", "allow_unpaired",
+                                                        "board_warp")
                  if k in e}
-        numbers = {k: _number(e[k], where, k, integer=k in ("every", "max_frames"),
-                              positive=k in ("every", "max_frames"))
-                   for k in ("every", "max_frames", "max_blur", "min_move", "max_offset")
+        counts = ("every", "max_frames", "max_views")
+        numbers = {k: _number(e[k], where, k, integer=k in counts, positive=k in counts)
+                   for k in (*counts, "max_blur", "min_move", "max_offset")
                    if k in e}
         robust = None if e.get("robust") in (None, "", "none") else _str(e["robust"], where,
                                                                           "robust")

@@ -65,6 +65,8 @@ th,td{padding:.22em .6em;border-bottom:1px solid var(--line);text-align:right;
 white-space:nowrap}
 th{background:var(--soft);font-weight:600}
 td.l,th.l{text-align:left}
+table.guidance td:nth-child(2){white-space:normal;min-width:12em}
+table.guidance th{white-space:normal}
 tr.dropped td{color:var(--bad)}
 tr.fixed td{color:var(--muted)}
 code,.mono{font-family:ui-monospace,SFMono-Regular,Menlo,Consolas,monospace;font-size:.88em}

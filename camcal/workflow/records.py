@@ -87,8 +87,12 @@ def result_record(res, ok, notes, out, fmt, target) -> dict:
 
 
 def _common(oc) -> dict:
-    """The keys one camera's record and a rig's share: the whole result and the command."""
-    return {"result": oc.result.to_dict(), "command": oc.outputs.command}
+    """The keys one camera's record and a rig's share: the whole result, the command, and a
+    video's view selection (None for images and corners files, and with all_frames)."""
+    sel = getattr(oc, "selection", None)
+    return {"result": oc.result.to_dict(), "command": oc.outputs.command,
+            "selection": None if sel is None else sel.to_dict(),
+            "selection_note": getattr(oc, "selection_note", None)}
 
 
 def camera_json(oc) -> dict:

@@ -41,14 +41,18 @@ class Request:
         Parameters or groups held fixed (skew included unless it is estimated).
     robust : str or None
         ``"huber"``, ``"cauchy"`` or None.
-    reject, cross_validate, profile : bool
-        As :func:`camcal.calibrate`'s.
+    reject, cross_validate, profile, board_warp : bool
+        As :func:`camcal.calibrate`'s (``board_warp``: fit the board's flex).
     allow_unpaired : bool
         A rig of images: skip frames not every camera has.
     every, max_frames : int, int or None
         Look at every N-th image or frame, at most ``max_frames`` of them.
     all_frames : bool
-        A video: detect in every frame instead of triaging.
+        A video: detect in every frame and calibrate from every detection, without triage or
+        view selection.
+    max_views : int or None
+        A video: calibrate from at most this many views of the informative view selection
+        (:func:`camcal.select_views`; default: until a view adds less than 1 %).
     max_blur, min_move : float or None
         A video's triage (:class:`camcal.capture.TriageOptions`): the largest motion blur of
         a kept frame, and how far the corners must move from every kept frame for a new one
@@ -70,10 +74,12 @@ class Request:
     reject: bool = True
     cross_validate: bool = False
     profile: bool = False
+    board_warp: bool = False
     allow_unpaired: bool = False
     every: int = 1
     max_frames: int | None = None
     all_frames: bool = False
+    max_views: int | None = None
     max_blur: float | None = None
     min_move: float | None = None
     max_offset: float | None = None
@@ -100,6 +106,10 @@ class Request:
                                  "corners file")
         if self.robust not in (None, "huber", "cauchy"):
             raise InputError(f"robust must be huber, cauchy or None, got {self.robust!r}")
+        if self.max_views is not None and (isinstance(self.max_views, bool) or not isinstance(
+                self.max_views, int) or self.max_views < 2):
+            raise InputError(f"max_views must be an integer of at least 2, got "
+                             f"{self.max_views!r}")
         if self.max_offset is not None and not (
                 isinstance(self.max_offset, int | float) and not isinstance(self.max_offset, bool)
                 and math.isfinite(self.max_offset) and self.max_offset >= 0):
@@ -115,7 +125,8 @@ class Request:
     def options(self) -> dict:
         """The options of :func:`camcal.calibrate` and :func:`camcal.calibrate_rig` alike."""
         return {"fix": self.fix, "robust": self.robust, "reject": self.reject,
-                "cross_validate": self.cross_validate, "profile": self.profile}
+                "cross_validate": self.cross_validate, "profile": self.profile,
+                "board_warp": self.board_warp}
 
     def command(self, output: str | None = None, report: str | None = None,
                 json: bool = False) -> str:
@@ -144,12 +155,14 @@ class Request:
             words += ["--robust", self.robust]
         flags = (("--no-reject", not self.reject), ("--cross-validate", self.cross_validate),
                  ("--profile", self.profile), ("--allow-unpaired", self.allow_unpaired),
-                 ("--all-frames", self.all_frames))
+                 ("--all-frames", self.all_frames), ("--board-warp", self.board_warp))
         words += [f for f, on in flags if on]
         if self.every != 1:
             words += ["--every", str(self.every)]
         if self.max_frames is not None:
             words += ["--max-frames", str(self.max_frames)]
+        if self.max_views is not None:
+            words += ["--max-views", str(self.max_views)]
         for option, v in (("--max-blur", self.max_blur), ("--min-move", self.min_move)):
             if v is not None:
                 words += [option, repr(float(v))]

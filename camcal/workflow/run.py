@@ -18,7 +18,7 @@ write the same camera file from the same inputs.
 from __future__ import annotations
 
 import warnings
-from dataclasses import field
+from dataclasses import field, replace
 from pathlib import Path
 
 from camcal._dataclass import dataclass
@@ -65,6 +65,12 @@ class Outcome:
         A rig: each camera's corners file, as the rig file names them (given or written).
     written : list of (Path, str)
         Every file written and what it is, in order.
+    selection : ViewSelection or None
+        A video's informative view selection (:func:`camcal.select_views`), which chose
+        ``views`` among the frames triage kept.
+    selection_note : str or None
+        Why a video's views were not selected (the selection failed: every kept frame was
+        calibrated from).
     """
 
     request: Request
@@ -79,6 +85,8 @@ class Outcome:
     output_notes: list = field(default_factory=list)
     corners: dict = field(default_factory=dict)
     written: list = field(default_factory=list)
+    selection: object = None
+    selection_note: str | None = None
 
 
 def calibrate_quietly(fn, *args, **kwargs):
@@ -175,11 +183,13 @@ def _run_camera(req: Request, out: Outputs, detect, triage, detected) -> Outcome
     g = gather_camera(req, detect, triage, detected)
     ok, size = found_views(g.detections)
     stop_if_board_larger(g.detections, req.workers)
-    if g.video:
-        ok = views_to_calibrate(ok, size, model)
+    sel = why = None
+    if g.video and not req.all_frames:
+        ok, sel, why = views_to_calibrate(ok, size, model, fix=req.fix,
+                                          max_views=req.max_views)
     res, notes = calibrate_views(ok, size, model, **req.options)
     check_result(res)
-    oc = Outcome(req, out, g, res, notes, ok, size)
+    oc = Outcome(req, out, g, res, notes, ok, size, selection=sel, selection_note=why)
     _write_camera(oc)
     return oc
 
@@ -214,8 +224,25 @@ def _write_report(oc: Outcome, corners) -> None:
         from camcal.report import write_report
 
         p = out.path(out.report)
-        write_report(oc.result, p, corners=corners, command=out.command)
+        write_report(oc.result, p, corners=corners, command=out.command,
+                     selection=oc.selection, guidance=_guidance(oc))
         oc.written.append((p, "report"))
+
+
+def _guidance(oc: Outcome):
+    """The report's "where to add views next" (:func:`camcal.guide` on the result; about a
+    quarter of a second), or None where it cannot be given (no target spec, a result the
+    guidance cannot linearise: then the report says the section is missing)."""
+    from camcal.capture import guide
+
+    if not oc.gathered.target:
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return guide(oc.result, oc.gathered.target)
+    except CalibrationError:
+        return None
 
 
 def rig_models(value, names: list[str], option: str = "--model"):
@@ -249,9 +276,21 @@ def _run_rig(req: Request, out: Outputs, detect, detected) -> Outcome:
 
     g = gather_rig(req, detect, detected)
     model = rig_models(req.model, list(g.views))
+    sel = why = None
+    if g.video and not req.all_frames:
+        # a rig of videos: the frames are selected, each with every camera that sees it (a
+        # frame seen by two cameras counts for the extrinsics); the corners files and the rig
+        # file then hold the selected frames
+        views, sel, why = views_to_calibrate(g.views, None, model, fix=req.fix,
+                                             max_views=req.max_views)
+        if sel is not None:
+            keep = sorted(int(i) for i in sel)
+            g = replace(g, detections=views, views=views,
+                        numbers=[g.numbers[i] for i in keep])
     res, notes = calibrate_quietly(calibrate_rig, g.views, None, models=model, **req.options)
     check_result(res)
-    oc = Outcome(req, out, g, res, notes, g.views, format=out.format)
+    oc = Outcome(req, out, g, res, notes, g.views, format=out.format, selection=sel,
+                 selection_note=why)
     _write_rig(oc)
     return oc
 

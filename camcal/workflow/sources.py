@@ -174,15 +174,54 @@ def found_views(dets):
     return ok, next(iter(by_size))
 
 
-def views_to_calibrate(ok: list, image_size, model: str) -> list:
-    """The views of a video to calibrate from, among the frames triage kept.
+def views_to_calibrate(ok: list, image_size, model: str, *, fix=None,
+                       max_views: int | None = None):
+    """The views of a video to calibrate from, among the frames triage kept: the informative
+    view selection (:func:`camcal.select_views`, criterion ``"projection"``), in frame order.
 
-    Now every kept frame. This is the one place where the informative view selection
-    (``camcal.select_views``) is to choose them by default; images and corners files are
-    calibrated from as given and do not pass here.
+    Images and corners files are calibrated from as given and do not pass here; nor does a
+    video with ``all_frames``.
+
+    Parameters
+    ----------
+    ok : list of Detection
+        The kept frames that found the target. For a rig, a dict camera name -> list per
+        frame (aligned), as :func:`camcal.calibrate_rig` takes them.
+    image_size : (width, height), or None for a rig
+    model : str or dict name -> str
+        The calibration's model (``"auto"`` selects for ``opencv5``).
+    fix : sequence of str, optional
+        What the calibration holds.
+    max_views : int, optional
+
+    Returns
+    -------
+    views : list (or dict of lists, a rig)
+        The selected views in frame order; every view of ``ok`` when the selection cannot be
+        made (then ``note`` says why and the calibration judges the views).
+    selection : ViewSelection or None
+    note : str or None
     """
-    del image_size, model  # what the view selection will need
-    return list(ok)
+    from camcal.capture import select_views
+    from camcal.errors import CalibrationError
+
+    rig = isinstance(ok, dict)
+    n = len(next(iter(ok.values()))) if rig else len(ok)
+    if rig:
+        models = {c: ("opencv5" if m == "auto" else m)
+                  for c, m in (model.items() if isinstance(model, dict)
+                               else ((c, model) for c in ok))}
+    else:
+        models = "opencv5" if model == "auto" else model
+    try:
+        sel = select_views(ok, None if rig else image_size, model=models, max_views=max_views,
+                           fix=fix)
+    except CalibrationError as exc:
+        return ok, None, (f"no view selection ({exc}); calibrating from all {n} kept frames")
+    keep = sorted(int(i) for i in sel)
+    if rig:
+        return {c: [dets[i] for i in keep] for c, dets in ok.items()}, sel, None
+    return [ok[i] for i in keep], sel, None
 
 
 def match_frames(per_camera: dict, allow_unpaired: bool = False):
