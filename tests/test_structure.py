@@ -217,3 +217,50 @@ def test_the_table_of_layers_could_fail(monkeypatch):
 
     monkeypatch.setitem(globals(), "_arrows", planted)
     assert _layer_faults() == ["camcal.report.html -> camcal.workflow.run"]
+
+
+# --- function size -----------------------------------------------------------------------------
+def _functions():
+    """``(module, qualified name, code lines without the docstring, parameters without self,
+    public)`` of every function and method."""
+    out = []
+    for name, path in MODULES.items():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+
+        def visit(node, prefix, public_scope, name=name):
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, ast.ClassDef):
+                    visit(child, f"{prefix}{child.name}.",
+                          public_scope and not child.name.startswith("_"))
+                elif isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
+                    body = child.body
+                    if (body and isinstance(body[0], ast.Expr)
+                            and isinstance(body[0].value, ast.Constant)
+                            and isinstance(body[0].value.value, str)):
+                        body = body[1:]
+                    lines = body[-1].end_lineno - body[0].lineno + 1 if body else 0
+                    a = child.args
+                    params = [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
+                    if params and params[0] in ("self", "cls"):
+                        params = params[1:]
+                    public = public_scope and (not child.name.startswith("_")
+                                               or child.name == "__init__")
+                    out.append((name, prefix + child.name, lines, len(params), public))
+                    visit(child, f"{prefix}{child.name}.<locals>.", False)
+
+        visit(tree, "", True)
+    return out
+
+
+FUNCTIONS = _functions()
+
+
+def test_no_function_is_80_lines_long():
+    long = sorted((n, f"{m}.{q}") for m, q, n, _, _ in FUNCTIONS if n >= 80)
+    assert not long, f"functions of 80 lines or more (docstrings aside): {long}"
+
+
+def test_only_public_keyword_conveniences_take_more_than_8_parameters():
+    many = sorted((k, f"{m}.{q}") for m, q, _, k, public in FUNCTIONS if k > 8 and not public)
+    assert not many, f"private functions of more than 8 parameters: {many}"
+    assert any(k > 8 for *_, k, public in FUNCTIONS if public)  # the test sees them

@@ -239,24 +239,7 @@ def add_parser(sub) -> None:
         action="store_true",
         help="with --camera: skip frames that not every camera has instead of failing",
     )
-    d.add_argument("--every", type=_positive_int, default=1, metavar="N",
-                   help="look at every N-th image or frame only (default: all)")
-    d.add_argument("--max-frames", type=_positive_int, default=None, metavar="N",
-                   help="look at the first N images or frames (after --every)")
-    d.add_argument("--all-frames", action="store_true",
-                   help="videos: detect in every frame and calibrate from every detection, "
-                   "without triage or view selection")
-    d.add_argument("--max-views", type=_positive_int, default=None, metavar="N",
-                   help="videos: calibrate from at most N selected views (default: until a "
-                   "view adds less than 1%% to the worst-case projection uncertainty)")
-    d.add_argument("--max-blur", type=_pixels, default=None, metavar="PX",
-                   help="videos: largest motion blur of a kept frame, pixels (default 3)")
-    d.add_argument("--min-move", type=_pixels, default=None, metavar="PX",
-                   help="videos: how far the corners must move from every kept frame for a "
-                   "new one to be kept, pixels (default 5%% of the image diagonal)")
-    d.add_argument("--max-offset", type=_seconds, default=None, metavar="SECONDS",
-                   help="with --camera and videos: pair frames by timestamp, at most SECONDS "
-                   "apart (free-running cameras; default: by frame index)")
+    _add_frame_options(d)
     d.add_argument("--target", help=_TARGET_HELP)
     d.add_argument(
         "--model",
@@ -337,3 +320,25 @@ def _add_calibration_options(d) -> None:
         default=None,
         help="robust loss (default none)",
     )
+
+
+def _add_frame_options(d) -> None:
+    """The options that thin the images or frames and tune a video's triage and selection."""
+    d.add_argument("--every", type=_positive_int, default=1, metavar="N",
+                   help="look at every N-th image or frame only (default: all)")
+    d.add_argument("--max-frames", type=_positive_int, default=None, metavar="N",
+                   help="look at the first N images or frames (after --every)")
+    d.add_argument("--all-frames", action="store_true",
+                   help="videos: detect in every frame and calibrate from every detection, "
+                   "without triage or view selection")
+    d.add_argument("--max-views", type=_positive_int, default=None, metavar="N",
+                   help="videos: calibrate from at most N selected views (default: until a "
+                   "view adds less than 1%% to the worst-case projection uncertainty)")
+    d.add_argument("--max-blur", type=_pixels, default=None, metavar="PX",
+                   help="videos: largest motion blur of a kept frame, pixels (default 3)")
+    d.add_argument("--min-move", type=_pixels, default=None, metavar="PX",
+                   help="videos: how far the corners must move from every kept frame for a "
+                   "new one to be kept, pixels (default 5%% of the image diagonal)")
+    d.add_argument("--max-offset", type=_seconds, default=None, metavar="SECONDS",
+                   help="with --camera and videos: pair frames by timestamp, at most SECONDS "
+                   "apart (free-running cameras; default: by frame index)")

@@ -837,10 +837,37 @@ def _class_edges(cap: int) -> np.ndarray:
     return edges
 
 
-def _run(method, img, c0, frames, win, cap, margin_px, sel, pair=False):
+@dataclass(frozen=True)
+class _Sampling:
+    """How the windows are sampled: their geometry ``win``, the cap on their half-size
+    ``cap`` (pixels) and the margin ``margin_px`` kept from their edges."""
+
+    win: object
+    cap: float
+    margin_px: float
+
+
+@dataclass(frozen=True)
+class _Pass:
+    """The first refinement of the corners ``sel`` (indices) from ``start``: the corners
+    ``ref``, which converged (``conv``), each corner's square size in the image
+    (``square_px``, every corner), and for the symmetry method those of the high-passed image
+    (``hp``, ``hp_conv``)."""
+
+    sel: np.ndarray
+    start: np.ndarray
+    ref: np.ndarray
+    conv: np.ndarray
+    square_px: np.ndarray
+    hp: np.ndarray | None = None
+    hp_conv: np.ndarray | None = None
+
+
+def _run(method, img, c0, frames, sampling: _Sampling, sel, pair=False):
     """One refinement of the corners ``sel`` (indices) from ``c0`` (their starts): ``(pixels,
     converged)``; with ``pair`` (symmetry only) also those of the high-passed image, started at
     the image's, ``(pixels, converged, pixels_hp, converged_hp)``."""
+    win, cap, margin_px = sampling.win, sampling.cap, sampling.margin_px
     if method == "subpix":
         hw = _subpix_half_windows(frames, win, cap, sel)
         return _subpix(img, c0, hw)
@@ -931,18 +958,19 @@ def refine(
     sel = np.flatnonzero(fin)
     start = pixels if every else pixels[sel]
     pair = method == "symmetry"
-    ref, conv, *hp = _run(method, img, start, frames, win, max_window, margin_px, sel, pair)
+    sampling = _Sampling(win, max_window, margin_px)
+    ref, conv, *hp = _run(method, img, start, frames, sampling, sel, pair)
     if every:
         out = ref.copy()
     else:
         out = np.full((n, 2), np.nan)
         out[sel] = ref
-    square_px = frames.scale * win.pitch
-    first = _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, img.shape,
-                   grid if whole else None, win.radius)
+    first_pass = _Pass(sel, start, ref, conv, frames.scale * win.pitch, *hp)
+    first = _check(out, first_pass, obj, nb, max_move, img.shape, grid if whole else None,
+                   win.radius)
     if not first:
         if pair:
-            out = _unbias(out, ref, conv, *hp, sel, first, square_px, obj, win.pitch)
+            out = _unbias(out, first_pass, first, obj, win.pitch)
         return out, notes
     if nb is None:
         nb = neighbours(obj, win.radius)
@@ -959,7 +987,7 @@ def refine(
         begin = out.copy()
         begin[retry] = start
         fr2 = local_frames(begin, obj, nb)
-        ref2, conv2 = _run(method, img, start, fr2, win, max_window, margin_px, retry)
+        ref2, conv2 = _run(method, img, start, fr2, sampling, retry)
         why2 = _verdicts(ref2, start, conv2, fr2.scale[retry] * win.pitch, start, max_move,
                          img.shape)
         for k, i in enumerate(retry):
@@ -974,19 +1002,21 @@ def refine(
                               "of its neighbours were refined to restart it from their prediction"))
     notes.sort()
     if pair:
-        out = _unbias(out, ref, conv, *hp, sel, first, square_px, obj, win.pitch)
+        out = _unbias(out, first_pass, first, obj, win.pitch)
     return out, notes
 
 
 _POOL = 3.0  # squares: the neighbourhood over which _unbias averages its correction
 
 
-def _unbias(out, ref, conv, hp, hp_conv, sel, rejected, square_px, obj, pitch):
-    """The refined corners ``out`` less the flare offset of the first pass (module
+def _unbias(out, first: _Pass, rejected, obj, pitch):
+    """The refined corners ``out`` less the flare offset of the ``first`` pass (module
     docstring): its symmetry corners ``ref`` of the corners ``sel`` less those of the
     high-passed image ``hp``, where both converged, the corner was not ``rejected`` and the
     offset is below 2 px and 0.15 squares, pooled over the board by :func:`_robust_pool`
     (corners restarted after a rejection get their neighbours')."""
+    ref, conv, hp, hp_conv = first.ref, first.conv, first.hp, first.hp_conv
+    sel, square_px = first.sel, first.square_px
     n = out.shape[0]
     every = sel.size == n
     d = ref - hp if every else np.zeros((n, 2))
@@ -1178,10 +1208,10 @@ def _grid_predict(pixels: np.ndarray, grid: tuple[int, int]) -> np.ndarray:
     return (0.5 * (px + py)).reshape(-1, 2)
 
 
-def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid=None,
-           radius=None) -> dict:
-    """``{index: reason}`` of the refined corners ``sel`` not to accept; those are set to NaN
-    in ``out``. ``nb`` may be None (then ``neighbours(obj, radius)`` when needed).
+def _check(out, first: _Pass, obj, nb, max_move, shape, grid=None, radius=None) -> dict:
+    """``{index: reason}`` of the corners ``first.sel`` refined by the ``first`` pass not to
+    accept; those are set to NaN in ``out``. ``nb`` may be None (then ``neighbours(obj,
+    radius)`` when needed).
 
     A corner that settled on the wrong feature (or stayed on a blank start) disagrees with
     where its neighbours put it; one wrong neighbour among several moves a prediction by a
@@ -1189,6 +1219,8 @@ def _check(out, ref, start, conv, square_px, sel, obj, nb, max_move, shape, grid
     can hide each other: so the check is repeated without the corners it rejected until it
     rejects no more.
     """
+    ref, start, conv, square_px, sel = (first.ref, first.start, first.conv, first.square_px,
+                                        first.sel)
     why = _verdicts(ref, start, conv, square_px[sel], None, max_move, shape)
     bad = {int(sel[k]): w for k, w in enumerate(why) if w} if any(why) else {}
     if bad:

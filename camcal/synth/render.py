@@ -325,10 +325,12 @@ def _scaled_box(box, axis, scale, w, h):
             int(np.clip(np.floor(ys.min()) - 2, 0, h)), int(np.clip(np.ceil(ys.max()) + 2, 0, h)))
 
 
-def _area_image(camera, pose, t, margin, S, lv, size, box, chunk_rows, warp):
-    """The box-filtered (area-averaged) pattern over every pixel, float32 on the 0-255 scale;
+def _area_image(scene, S, lv, size, box, chunk_rows, warp):
+    """The box-filtered (area-averaged) pattern over every pixel, float32 on the 0-255 scale,
+    of ``scene`` = ``(camera, pose, target, margin)`` (what :func:`_labels_at` takes);
     ``warp`` = ``(axis, s)`` shows at pixel ``u`` what the camera sees at ``axis + s (u -
     axis)`` (a band's magnification), None for none."""
+    camera, pose, t, margin = scene
     w, h = size
     # Overlap of one row between chunks so the edge test sees across chunk borders.
     offs = ((np.arange(S) + 0.5) / S - 0.5).astype(np.float64)
@@ -445,7 +447,7 @@ def render(
                 axis = _optical_axis(camera)
             warp = (axis, 1.0 / (1.0 + band.magnification))
             part_box = _scaled_box(box, axis, 1.0 + band.magnification, w, h)
-        part = _area_image(camera, pose, t, margin, S, lv, (w, h), part_box, chunk_rows, warp)
+        part = _area_image((camera, pose, t, margin), S, lv, (w, h), part_box, chunk_rows, warp)
         sigma = float(np.hypot(blur_px, band.blur_px))
         if sigma > 0:
             part = cv2.GaussianBlur(part, (0, 0), sigmaX=sigma, sigmaY=sigma,

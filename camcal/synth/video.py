@@ -225,13 +225,15 @@ def board_video(path, camera: Camera, target="chessboard:9x6:0.03", n_frames: in
     w, h = camera.image_size
     with VideoWriter(path, fps, (w, h), colour=False, fourcc=fourcc) as out:
         for k, p in enumerate(poses):
-            out.write(_frame(camera, t, p, k, pixels, blur[k], noise, seed, supersample,
-                             rng))
+            out.write(_frame(camera, t, p, k, pixels, blur[k], (noise, seed, supersample), rng))
     return VideoTruth(camera, t.spec, poses, pixels, present, full, blur, np.array(held),
                       float(fps), os.fspath(path))
 
 
-def _frame(camera, t, pose, k, pixels, blur, noise, seed, supersample, rng) -> np.ndarray:
+def _frame(camera, t, pose, k, pixels, blur, look, rng) -> np.ndarray:
+    """Frame ``k``: the board at ``pose`` (None: clutter without it) rendered with ``look`` =
+    ``(noise, seed, supersample)``, motion-blurred by ``blur`` px along its image motion."""
+    noise, seed, supersample = look
     w, h = camera.image_size
     if pose is None:
         img = np.full((h, w), 110.0, np.float32)
