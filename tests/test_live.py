@@ -82,6 +82,14 @@ def _wait(pred, timeout=60.0, step=0.05):
     return False
 
 
+def _why(s) -> str:
+    """What a session that did not finish shows: whether it ended, how far it got, its
+    threads' errors."""
+    st = s.state()
+    keys = ("judged", "seen", "boards", "kept", "fps", "error", "errors", "calibration_error")
+    return f"ended={s.ended} " + ", ".join(f"{k}={st[k]!r}" for k in keys if k in st)
+
+
 @pytest.fixture(scope="module")
 def replayed(clip, tmp_path_factory):
     """A session over the clip as fast as triage takes it, run to the end of the stream."""
@@ -90,7 +98,7 @@ def replayed(clip, tmp_path_factory):
                 report=out / "camera.html", save_corners=out / "corners.json",
                 analysis_interval=0.2)
     s.start()
-    assert _wait(lambda: s.ended and s.state()["judged"] == 100), s.state()
+    assert _wait(lambda: s.ended and s.state()["judged"] == 100, 180), _why(s)
     yield s, out
     s.stop()
 
@@ -329,7 +337,7 @@ def test_a_rig(rig_clips, tmp_path):
                 save_corners=tmp_path / "corners.json", analysis_interval=0.2)
     s.start()
     try:
-        assert _wait(lambda: s.ended and s.state()["judged"] == 70, 180), s.state()
+        assert _wait(lambda: s.ended and s.state()["judged"] == 70, 180), _why(s)
         dets = s.detections()
         assert set(dets) == {"left", "right"} and len(dets["left"]) == len(dets["right"])
         n = len(dets["left"])
@@ -373,6 +381,37 @@ def test_a_paced_source_drops_frames_for_triage():
     got = [f.number for f in feed]
     assert got == list(range(100 - TRIAGE_QUEUE + 1, 100))  # the oldest made room for the end
     assert feed.dropped == 100 - TRIAGE_QUEUE + 1
+
+
+def test_a_replay_as_fast_as_possible_loses_no_frame_at_its_end():
+    """The end of a blocking feed waits behind the last frame when triage is behind (it used
+    to drop the oldest frame to make room, so a loaded machine judged 99 of 100 frames)."""
+    stop = threading.Event()
+    feed = _Feed(TRIAGE_QUEUE, block=True, stop=stop)
+    got = []
+
+    def producer():
+        for k in range(3 * TRIAGE_QUEUE):
+            feed.put(Frame(k, k / 30, None, k))
+        feed.end()
+
+    t = threading.Thread(target=producer)
+    t.start()
+    _wait(lambda: feed.q.full(), 10)
+    time.sleep(0.2)  # the producer now waits with the queue full, the end still to come
+    for f in feed:
+        got.append(f.number)
+        time.sleep(0.002)  # a slow triage
+    t.join(10)
+    assert got == list(range(3 * TRIAGE_QUEUE)) and feed.dropped == 0
+    # stopping: the end marker does not wait for a triage that has stopped reading
+    stop2 = threading.Event()
+    full = _Feed(TRIAGE_QUEUE, block=True, stop=stop2)
+    for k in range(TRIAGE_QUEUE):
+        full.put(Frame(k, k / 30, None, k))
+    stop2.set()
+    full.end()
+    assert [f.number for f in full] == list(range(1, TRIAGE_QUEUE))
 
 
 # --- the server, in a thread of this process ------------------------------------------------

@@ -143,7 +143,16 @@ class _Feed(FrameSource):
                     pass
 
     def end(self) -> None:
-        block, self.block = self.block, False  # the end marker never waits
+        if self.block:  # every frame is judged: the end marker waits behind the last one
+            while not self.stop.is_set():
+                try:
+                    self.q.put(_END, timeout=0.1)
+                    return
+                except queue.Full:
+                    continue
+        # a paced source (or a session stopping) never waits: the marker takes the place of
+        # the oldest frame if it must, so that triage always sees the end
+        block, self.block = self.block, False
         self.put(_END)
         self.block = block
 
