@@ -411,7 +411,7 @@ def test_dask_is_optional_and_says_how_to_install_it(fleet, tmp_path, monkeypatc
 
 
 def test_progress_names_the_running_and_the_slowest(fleet, tmp_path):
-    from camcal.fleet.job import _unmark, running_mark
+    from camcal.fleet.resume import running_mark, unmark
 
     _, manifest = fleet
     seen = []
@@ -419,7 +419,7 @@ def test_progress_names_the_running_and_the_slowest(fleet, tmp_path):
     def slow(task, attempt=0):
         mark = running_mark(Path(task.root), task.job.name)
         time.sleep(0.3 if task.job.name != "cam2" else 0.9)
-        _unmark(mark)
+        unmark(mark)
         return run_job(task, attempt)
 
     with ThreadPoolExecutor(3) as ex:

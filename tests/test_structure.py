@@ -264,3 +264,47 @@ def test_only_public_keyword_conveniences_take_more_than_8_parameters():
     many = sorted((k, f"{m}.{q}") for m, q, _, k, public in FUNCTIONS if k > 8 and not public)
     assert not many, f"private functions of more than 8 parameters: {many}"
     assert any(k > 8 for *_, k, public in FUNCTIONS if public)  # the test sees them
+
+
+def _cycle(graph: dict) -> list | None:
+    """A cycle of ``graph`` (module -> modules it imports) as a path, or None."""
+    state: dict[str, int] = {}
+    for root in graph:
+        if root in state:
+            continue
+        stack = [(root, iter(graph[root]))]
+        path = [root]
+        state[root] = 1
+        while stack:
+            node, it = stack[-1]
+            nxt = next(it, None)
+            if nxt is None:
+                state[node] = 2
+                stack.pop()
+                path.pop()
+            elif state.get(nxt) == 1:
+                return path[path.index(nxt):] + [nxt]
+            elif nxt not in state:
+                state[nxt] = 1
+                stack.append((nxt, iter(graph[nxt])))
+                path.append(nxt)
+    return None
+
+
+def test_no_import_cycle_anywhere():
+    """Between any two modules, a package's __init__ and its own modules aside (it lists
+    them; they may take its names)."""
+    graph = {}
+    for m in MODULES:
+        out = set()
+        for a in _arrows(m):
+            if a not in MODULES or a == m:
+                continue
+            if MODULES[a].name == "__init__.py" and _under(m, a):
+                continue  # a module taking a name its own package lists
+            if MODULES[m].name == "__init__.py" and _under(a, m):
+                continue
+            out.add(a)
+        graph[m] = sorted(out)
+    assert _cycle(graph) is None, "import cycle: " + " -> ".join(_cycle(graph))
+    assert _cycle({"a": ["b"], "b": ["c"], "c": ["a"]}) == ["a", "b", "c", "a"]

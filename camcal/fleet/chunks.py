@@ -113,12 +113,11 @@ def run_chunk(chunk: Chunk, threads: int | None = None, attempt: int = 0) -> str
     """Detect the target in a chunk's frames and write them to ``chunk.path`` (a bad video's
     error is written instead, for the job to report); returns the path."""
     del attempt  # a retry is a new call (see camcal.fleet.job.run_job)
-    from camcal.fleet.job import _unmark, running_mark
 
     path = Path(chunk.path)
     if path.is_file():  # done before the batch was stopped
         return chunk.path
-    mark = running_mark(path.parents[2], chunk.key)
+    mark = resume.running_mark(path.parents[2], chunk.key)
     try:
         doc = {"format": _FORMAT}
         try:
@@ -131,7 +130,7 @@ def run_chunk(chunk: Chunk, threads: int | None = None, attempt: int = 0) -> str
         atomic_write_bytes(path, pickle.dumps(doc, protocol=pickle.HIGHEST_PROTOCOL))
         return chunk.path
     finally:
-        _unmark(mark)
+        resume.unmark(mark)
 
 
 def _detect(chunk: Chunk, threads: int | None) -> list:

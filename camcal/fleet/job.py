@@ -68,7 +68,7 @@ def run_job(task: Task, attempt: int = 0) -> dict:
     """
     del attempt  # it makes each retry a new call for executors that cache results (Dask)
     root, job = Path(task.root), task.job
-    mark = running_mark(root, job.name)
+    mark = resume.running_mark(root, job.name)
     t0 = time.perf_counter()
     try:
         inputs, error = _inputs(job)
@@ -83,7 +83,7 @@ def run_job(task: Task, attempt: int = 0) -> dict:
         discard(root, job.name)
         return record
     finally:
-        _unmark(mark)
+        resume.unmark(mark)
 
 
 def _inputs(job: Job):
@@ -256,25 +256,3 @@ def limits_failed(limits, cameras: dict) -> str:
             out.append(f"{who}coverage {c['coverage']:.2f} below min_coverage "
                        f"{limits.min_coverage:g} (the corners reach too little of the image)")
     return ("limit not met: " + "; ".join(out)) if out else ""
-
-
-def running_mark(root: Path, key: str) -> Path | None:
-    """Say that ``key`` (a job, or ``job@chunk``) runs here: its start time, host and process,
-    for the batch's progress (a file, so that any executor's workers can say it)."""
-    folder = Path(root) / resume.RUNNING
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        p = folder / key
-        p.write_text(json.dumps({"start": time.time(), "host": socket.gethostname(),
-                                 "pid": os.getpid()}))
-        return p
-    except OSError:  # progress only: never a reason to fail a job
-        return None
-
-
-def _unmark(p: Path | None) -> None:
-    if p is not None:
-        try:
-            p.unlink()
-        except OSError:
-            pass

@@ -16,13 +16,15 @@ import hashlib
 import json
 import os
 import shutil
+import socket
+import time
 import uuid
 from pathlib import Path
 
 from camcal.errors import InputError
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "input_files", "input_digests", "input_stats",
-           "is_current", "read_record", "replace_folder", "spec_hash"]
+           "is_current", "read_record", "replace_folder", "spec_hash", "running_mark", "unmark"]
 
 FORMAT = "camcal-batch-job"
 FORMAT_VERSION = 1
@@ -157,3 +159,26 @@ def clean(root: Path) -> None:
     for p in root.glob(".*"):
         if p.is_dir() and (_TMP in p.name or _OLD in p.name):
             shutil.rmtree(p, ignore_errors=True)
+
+
+def running_mark(root: Path, key: str) -> Path | None:
+    """Say that ``key`` (a job, or ``job@chunk``) runs here: its start time, host and process,
+    for the batch's progress (a file, so that any executor's workers can say it)."""
+    folder = Path(root) / RUNNING
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        p = folder / key
+        p.write_text(json.dumps({"start": time.time(), "host": socket.gethostname(),
+                                 "pid": os.getpid()}))
+        return p
+    except OSError:  # progress only: never a reason to fail a job
+        return None
+
+
+def unmark(p: Path | None) -> None:
+    """Remove the mark :func:`running_mark` wrote (None: nothing)."""
+    if p is not None:
+        try:
+            p.unlink()
+        except OSError:
+            pass
