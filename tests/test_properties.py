@@ -172,3 +172,47 @@ def test_rig(scene, option):
     if not isinstance(res, CalibrationError):
         assert np.isfinite(res.rms)
         assert set(res.std) == {"left", "right"}
+
+
+# --- the scene of the report: cross-validation raised on 7 of its 20 seeds ------------------
+ISSUE_SIZE = (1280, 960)
+ISSUE_CAM = camcal.Camera("opencv8", K=[[1000, 0, 645], [0, 1002, 478], [0, 0, 1]],
+                          dist=[-0.28, 0.09, 1e-3, -5e-4, 0.0, 0.5, -0.2, 0.1],
+                          image_size=ISSUE_SIZE)
+ISSUE_BOARD = board_points(10, 7, 0.03)
+
+
+def _issue_views(seed: int):
+    """25 views of a 10x7 board (30 mm): board centres drawn within +-0.6 and +-0.45 of the
+    depth (so that views reach the image corners), tilted up to 45 degrees, 0.3 px noise; each
+    view keeps its corners inside the image."""
+    from camcal.geometry import so3
+
+    rng = np.random.default_rng(seed)
+    centre = ISSUE_BOARD.mean(axis=0)
+    objs, uvs = [], []
+    while len(objs) < 25:
+        z = rng.uniform(0.45, 0.8)
+        at = np.array([rng.uniform(-0.6, 0.6) * z, rng.uniform(-0.45, 0.45) * z, z])
+        axis = np.array([*rng.normal(size=2), 0.0])
+        R = so3.rotvec_to_matrix(np.radians(rng.uniform(0, 45)) * axis / np.linalg.norm(axis))
+        R = R @ so3.rotvec_to_matrix(np.array([0, 0, rng.uniform(-0.5, 0.5)]))
+        pose = camcal.Pose(R, at - R @ centre)
+        uv = observe(ISSUE_CAM, ISSUE_BOARD, [pose], 0.3, seed=seed * 1000 + len(objs),
+                     allow_outside=True)[0]
+        inside = np.all(np.isfinite(uv), axis=1) & np.all(
+            (uv >= 0) & (uv <= np.array(ISSUE_SIZE) - 1), axis=1)
+        if inside.sum() >= 20:
+            objs.append(ISSUE_BOARD[inside])
+            uvs.append(uv[inside])
+    return objs, uvs
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_cross_validation_on_the_reported_scene(seed):
+    """An opencv8 lens fitted with opencv5, cross-validated: a result with its halves'
+    ratio (the model error it is for shows), or camcal's own error; never LAPACK's."""
+    objs, uvs = _issue_views(seed)
+    res = _run(lambda: camcal.calibrate(objs, uvs, ISSUE_SIZE, model="opencv5",
+                                        cross_validate=True))
+    _check(res)

@@ -156,10 +156,14 @@ def undetermined_combinations(information: np.ndarray, names, rcond: float = 1e-
     S = np.asarray(information, dtype=np.float64)
     if S.shape[0] == 0:
         return []
-    d = np.sqrt(np.diag(S))
-    if np.any(~np.isfinite(d)) or np.any(d <= 0):
-        zero = [n for n, di in zip(names, d, strict=True) if not (di > 0)]
-        return [(f"{n} (no observation depends on it)", 0.0) for n in zero]
+    diag = np.diag(S)
+    if not np.all(np.isfinite(diag) & (diag > 0)):
+        # zero: nothing observes the parameter; negative or not finite: the reduced normal
+        # equations of a nearly singular problem lost their definiteness to rounding
+        return [(f"{n} (no observation depends on it)" if dg == 0 else
+                 f"{n} (not determined: its reduced normal equations are not positive)", 0.0)
+                for n, dg in zip(names, diag, strict=True) if not (dg > 0)]
+    d = np.sqrt(diag)
     C = S / np.outer(d, d)
     lam, vec = np.linalg.eigh(C)
     out = []

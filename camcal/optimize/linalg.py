@@ -23,7 +23,12 @@ _COND = 1e14
 
 
 def _scale(A: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.maximum(np.diag(A), 1e-300))
+    # A diagonal that is not positive - a parameter nothing observes (its row is zero), or a
+    # Schur complement of a nearly singular problem that rounding left indefinite (seen on
+    # the rational model's half-fits, diagonals of -1e12 beside +1e12) - gets the unit
+    # scale: dividing by ~0 overflowed, and the solve is no better defined for it.
+    d = np.diag(A)
+    return np.sqrt(np.where(d > 0, d, 1.0))
 
 
 def _outer(d: np.ndarray) -> np.ndarray:
