@@ -341,8 +341,9 @@ def pipeline(cache: Path) -> None:
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "camcal.cli", "calibrate", path, "--target",
                         "chessboard:9x6:0.03"], env=env, capture_output=True, text=True)
-    print(f"\n`camcal calibrate board_640x480.mp4` as it is today (every frame detected, no "
-          f"selection): {time.perf_counter() - t0:.1f} s, exit {r.returncode}", flush=True)
+    print(f"\n`camcal calibrate board_640x480.mp4` (triage and view selection, the default), "
+          f"the whole command in a fresh process: {time.perf_counter() - t0:.1f} s, exit "
+          f"{r.returncode}", flush=True)
 
 
 # --- capture guidance: simulated users --------------------------------------------------------

@@ -203,7 +203,7 @@ def main(argv=None) -> None:
     startup(max(args.repeats, 10))
     left = sorted(args.images.glob("left*.jpg"))
     if len(left) == 13:
-        end_to_end(left, args.repeats, "13 OpenCV left samples, 640x480", 1.0)
+        end_to_end(left, args.repeats, "13 OpenCV left samples, 640x480", 1.25)
     else:
         print(f"\n(no OpenCV samples at {args.images}: {len(left)} left*.jpg; pass --images)")
     if not args.skip_12mp:
