@@ -460,11 +460,13 @@ def rig_videos(tmp_path_factory):
 def test_chunks_of_frames_give_the_result_of_an_unsplit_run(rig_videos, tmp_path):
     d = rig_videos
     jobs = [{"name": "rig", "cameras": {"left": "left.mkv", "right": "right.mkv"},
-             "target": "chessboard:9x6:0.03", "fix": ["k3"]},
+             "target": "chessboard:9x6:0.03", "fix": ["k3"], "all_frames": True},
             {"name": "one", "images": "left.mkv", "target": "chessboard:9x6:0.03",
              "all_frames": True},
             {"name": "cut", "cameras": {"left": "left.mkv", "right": "cut.mkv"},
-             "target": "chessboard:9x6:0.03"}]
+             "target": "chessboard:9x6:0.03", "all_frames": True},
+            {"name": "triaged", "cameras": {"left": "left.mkv", "right": "right.mkv"},
+             "target": "chessboard:9x6:0.03", "fix": ["k3"]}]
     write_yaml(d / "m.yaml", jobs, {"report": False})
     whole = camcal.batch(d / "m.yaml", out=tmp_path / "whole", chunk_frames=None)
     submitted = []
@@ -478,9 +480,9 @@ def test_chunks_of_frames_give_the_result_of_an_unsplit_run(rig_videos, tmp_path
         split = camcal.batch(d / "m.yaml", ex, out=tmp_path / "split", chunk_frames=4)
     # 14 frames in 4 chunks per camera: the rig's two videos, the one video, the cut rig's two
     assert submitted.count("run_chunk") == 4 * 2 + 4 + 4 * 2
-    for name in ("rig", "one"):
+    for name in ("rig", "one", "triaged"):  # a triaged rig is not split: the same too
         a, b = (tmp_path / w / name for w in ("whole", "split"))
-        f = "rig.yaml" if name == "rig" else "camera.yaml"
+        f = "camera.yaml" if name == "one" else "rig.yaml"
         assert same_but_date(a / f, b / f), name
     assert whole.records[2]["status"] == "failed" and "cut.mkv" in whole.records[2]["reason"]
     assert split.records[2]["reason"] == whole.records[2]["reason"]

@@ -18,7 +18,7 @@ from _shared_data import dataset
 
 import camcal
 from camcal import cli
-from camcal.capture import TriageOptions, triage
+from camcal.capture import TriageOptions, triage, triage_rig
 from camcal.synth import board_video, images_to_video, random_poses, render
 
 TARGET = "chessboard:9x6:0.03"
@@ -180,7 +180,7 @@ def test_a_rig_of_videos_paired_by_index_is_the_rig_of_its_frames(rig_frames, tm
     folder, v = rig_frames
     common = ("--target", TARGET, "--fix", "k3", "--json")
     code, so, se = run("calibrate", "--camera", "left", v["left"], "--camera", "right",
-                       v["right"], "-o", tmp_path / "rig.yaml", *common)
+                       v["right"], "--all-frames", "-o", tmp_path / "rig.yaml", *common)
     assert code == 0, se
     by_video = json.loads(so)
     code, so, se = run("calibrate", "--camera", "left", folder / "left*.png", "--camera",
@@ -190,31 +190,76 @@ def test_a_rig_of_videos_paired_by_index_is_the_rig_of_its_frames(rig_frames, tm
     assert _rig_params(by_video) == _rig_params(by_images)  # the same bits
     assert [f["frame"] for f in by_video["frames"]] == list(range(12))
     assert by_video["cameras"]["right"]["baseline"] == pytest.approx(0.06, rel=0.02)
+    assert by_video["selection"] is None  # --all-frames: every detection
     # the rig file names each frame by its address, and the corners files were written
     text = (tmp_path / "rig.yaml").read_text()
     assert "left.mkv#3" in text and (tmp_path / "rig.right.corners.json").is_file()
-    assert by_video["selection"]["n_candidates"] == 12
-    # --max-views: the frames select_views chooses from the paired detections, every camera's
-    # view of each, and the rig file and the corners files hold those frames
+
+
+def test_a_rig_of_videos_is_triaged_and_its_frames_selected(rig_frames, tmp_path):
+    """By default a rig's videos are triaged (triage_rig) and the kept moments selected
+    (select_views, every camera's view of each): the frames, the rig file and the corners
+    files hold the selection; --max-views caps it."""
+    folder, v = rig_frames
+    common = ("--target", TARGET, "--fix", "k3", "--json")
+    kept = triage_rig({n: str(v[n]) for n in ("left", "right")}, TARGET).views
+    numbers = [d.frame for d in kept["left"]]
+    for cap in (None, 5):
+        extra = () if cap is None else ("--max-views", str(cap))
+        out = tmp_path / f"rig{cap}.yaml"
+        code, so, se = run("calibrate", "--camera", "left", v["left"], "--camera", "right",
+                           v["right"], *extra, "-o", out, *common)
+        assert code == 0, se
+        got = json.loads(so)
+        sel = camcal.select_views(kept, model="opencv5", fix=("skew", "k3"), max_views=cap)
+        assert got["selection"]["n_candidates"] == len(numbers)
+        assert [f["frame"] for f in got["frames"]] == [numbers[i] for i in sorted(sel)]
+        ref = camcal.calibrate_rig({n: [d[i] for i in sorted(sel)] for n, d in kept.items()},
+                                   fix=("skew", "k3"))
+        np.testing.assert_array_equal(camcal.load_rig(out).cameras["right"].params,
+                                      ref.cameras["right"].params)
+        assert len(camcal.load_corners(out.with_name(f"{out.stem}.right.corners.json"))) \
+            == len(sel)
     code, so, se = run("calibrate", "--camera", "left", v["left"], "--camera", "right",
-                       v["right"], "--max-views", "5", "-o", tmp_path / "five.yaml", *common)
-    assert code == 0, se
-    five = json.loads(so)
-    paired = {n: camcal.detect(v[n], TARGET) for n in ("left", "right")}
-    sel = camcal.select_views(paired, model="opencv5", fix=("skew", "k3"), max_views=5)
-    assert [f["frame"] for f in five["frames"]] == sorted(sel)
-    ref = camcal.calibrate_rig({n: [d[i] for i in sorted(sel)] for n, d in paired.items()},
-                               fix=("skew", "k3"))
-    np.testing.assert_array_equal(camcal.load_rig(tmp_path / "five.yaml").cameras["right"].params,
-                                  ref.cameras["right"].params)
-    assert len(camcal.load_corners(tmp_path / "five.right.corners.json")) == 5
+                       v["right"], "--target", TARGET, "--fix", "k3")
+    assert code == 0 and "judged 12 frame(s)" in so and "selection: kept" in so, so
+
+
+def test_triage_of_a_rig_leaves_out_blurred_views_and_repeated_moments(rig_frames, tmp_path):
+    """A right camera's frame smeared by motion: its view of that moment is left out, the
+    left one kept; the pair held still for three more frames: those moments are repeats."""
+    folder, v = rig_frames
+    imgs = {n: [cv2.imread(str(folder / f"{n}{k:02d}.png"), cv2.IMREAD_GRAYSCALE)
+                for k in range(12)] for n in ("left", "right")}
+    from camcal.synth import motion_kernel
+
+    imgs["right"][5] = cv2.filter2D(imgs["right"][5], -1, motion_kernel(9.0, 30.0))
+    for n in imgs:
+        imgs[n] += [imgs[n][0]] * 3
+    paths = {n: tmp_path / f"{n}.mkv" for n in imgs}
+    for n in imgs:
+        images_to_video(imgs[n], paths[n], hold=1, fps=10.0)
+    r = triage_rig({n: str(p) for n, p in paths.items()}, TARGET)
+    status = [{n: x.status for n, x in m.items()} for m in r.verdicts]
+    assert status[5]["right"] == "blurred" and status[5]["left"] == "kept"
+    assert "motion blur" in r.verdicts[5]["right"].reason
+    assert all(status[k] == {"left": "duplicate", "right": "duplicate"} for k in (12, 13, 14))
+    assert r.stats.rejected.get("duplicate") == 3 and r.stats.frames == 15
+    numbers = [d.frame for d in r.views["left"]]
+    k5 = numbers.index(5)
+    assert r.views["left"][k5].ok and not r.views["right"][k5].ok
+    assert "blur" in r.views["right"][k5].reason
+    # the kept views are the full detections of their frames
+    one = camcal.detect(str(paths["left"]), TARGET)
+    for d in r.views["left"]:
+        np.testing.assert_array_equal(d.pixels, one[d.frame].pixels)
 
 
 def test_a_rig_of_videos_paired_by_timestamp(rig_frames, tmp_path):
     folder, v = rig_frames
     common = ("--target", TARGET, "--fix", "k3", "--json")
     code, so, se = run("calibrate", "--camera", "left", v["left"], "--camera", "right",
-                       v["right20"], "--max-offset", "0.001", *common)
+                       v["right20"], "--max-offset", "0.001", "--all-frames", *common)
     assert code == 0, se
     by_time = json.loads(so)
     code, so, se = run("calibrate", "--camera", "left", folder / "left*.png", "--camera",

@@ -19,11 +19,13 @@ import importlib
 from camcal.capture.blur import MAX_BLUR_PX
 from camcal.capture.pairing import detect_rig, pair_frames, pair_sources
 from camcal.capture.triage import (
+    RigTriageResult,
     TriageOptions,
     TriageResult,
     TriageStats,
     Verdict,
     triage,
+    triage_rig,
     triage_stream,
 )
 from camcal.frames.address import VIDEO_EXTENSIONS, frame_address, is_video, parse_address
@@ -60,6 +62,7 @@ def __getattr__(name: str):
 
 __all__ = [
     "MAX_BLUR_PX",
+    "RigTriageResult",
     "VIDEO_EXTENSIONS",
     "Frame",
     "FrameSource",
@@ -78,6 +81,7 @@ __all__ = [
     "expand_paths",
     "frame_address",
     "guide",
+    "triage_rig",
     "is_video",
     "open_source",
     "pair_frames",

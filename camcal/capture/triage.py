@@ -67,11 +67,13 @@ __all__ = [
     "BLURRED",
     "DUPLICATE",
     "UNREADABLE",
+    "RigTriageResult",
     "TriageOptions",
     "TriageResult",
     "TriageStats",
     "Verdict",
     "triage",
+    "triage_rig",
     "triage_stream",
 ]
 
@@ -455,3 +457,181 @@ def triage(source, target, options: TriageOptions | None = None, *,
                          f"({', '.join(f'{w}x{h}' for w, h in sorted(sizes))}); one camera's "
                          "frames have one size - triage each camera's capture on its own")
     return TriageResult(dets, verdicts, stats, sizes.pop() if sizes else None)
+
+
+# --- a rig's captures --------------------------------------------------------------------------
+class RigTriageResult(NamedTuple):
+    """What :func:`triage_rig` found.
+
+    Attributes
+    ----------
+    views : dict name -> list of Detection
+        One entry per kept moment, aligned across the cameras (what
+        :func:`camcal.calibrate_rig` takes); a camera that did not see the board sharply at
+        that moment has a Detection with ``ok=False`` and the reason.
+    verdicts : list of dict name -> Verdict
+        Per moment judged, each camera's verdict (a kept moment's cameras all say
+        ``"kept"`` or why their view was left out).
+    stats : TriageStats
+        Over moments: a moment has a board when any camera found one.
+    """
+
+    views: dict
+    verdicts: list
+    stats: TriageStats
+
+
+class _RigJudge:
+    """Stages 2-4 of the module docstring for the moments of a rig, in frame order: each
+    camera's board is judged for blur against that camera's sharpest board; a moment is a
+    repeat when every camera that sees the board sharply sees it within ``min_move`` of a
+    kept moment; a kept moment is detected in full in every camera."""
+
+    def __init__(self, names, t, opt: TriageOptions, bit_depth, stats: TriageStats):
+        self.t, self.opt, self.bit_depth, self.stats = t, opt, bit_depth, stats
+        self.judges = {n: _Judge(t, opt, bit_depth, TriageStats()) for n in names}
+
+    def __call__(self, quick: dict) -> dict:
+        s = self.stats
+        s.frames += 1
+        sharp, out = self._sharp(quick)
+        if sharp or any(v.status not in (NO_BOARD, UNREADABLE) for v in out.values()):
+            s.boards += 1
+        if not sharp:
+            status = BLURRED if any(v.status == BLURRED for v in out.values()) else NO_BOARD
+            s.rejected[status] = s.rejected.get(status, 0) + 1
+            return out
+        repeats = self._repeats(sharp)
+        if repeats is not None:  # every sharp view repeats a kept one
+            out.update(repeats)
+            s.rejected[DUPLICATE] = s.rejected.get(DUPLICATE, 0) + 1
+            return out
+        out.update(self._keep(quick, sharp, out))
+        s.kept += 1
+        return out
+
+    def _sharp(self, quick: dict) -> tuple[dict, dict]:
+        """The cameras whose board is sharp (``name -> (quick, width, blur)``), and the
+        verdicts of the others."""
+        sharp, out = {}, {}
+        for n, q in quick.items():
+            f = q.frame
+            if q.status != KEPT:
+                out[n] = Verdict(f.number, f.source, q.status, q.reason, timestamp=f.timestamp)
+                continue
+            j = self.judges[n]
+            w, blur = q.width, float("nan")
+            if math.isfinite(w):
+                j.base = min(j.base, w)
+                blur = blur_beyond(w, j.base)
+                if blur > self.opt.max_blur:
+                    out[n] = Verdict(f.number, f.source, BLURRED,
+                                     f"motion blur {blur:.1f} px (edges {w:.1f} px wide, the "
+                                     f"sharpest board {j.base:.1f} px; the limit is "
+                                     f"{self.opt.max_blur:g} px)", w, blur,
+                                     timestamp=f.timestamp)
+                    continue
+            sharp[n] = (q, w, blur)
+        return sharp, out
+
+    def _repeats(self, sharp: dict) -> dict | None:
+        """The duplicate verdicts when every sharp view lies within ``min_move`` of one of
+        its camera's kept views; None when one of them is new."""
+        out = {}
+        for n, (q, w, blur) in sharp.items():
+            f = q.frame
+            min_move = self.opt.min_move
+            if min_move is None:
+                min_move = 0.05 * math.hypot(f.image.shape[1], f.image.shape[0])
+            j = self.judges[n]
+            near, dist = j._nearest(q)
+            if near is None or dist >= min_move:
+                return None
+            kept = j.kept_sources[near]
+            out[n] = Verdict(f.number, f.source, DUPLICATE,
+                             f"nearly the pose of kept frame {_name(kept)} (corners {dist:.1f} "
+                             f"px away; a new view moves them {min_move:.0f} px)", w, blur,
+                             kept, timestamp=f.timestamp)
+        return out
+
+    def _keep(self, quick: dict, sharp: dict, out: dict) -> dict:
+        """A kept moment: every sharp camera's full detection; a camera whose quick search
+        found no board is searched once in full too (a part of the board, a steep view)."""
+        from camcal.detection.video import _one
+
+        kept = {}
+        for n, q in quick.items():
+            f = q.frame
+            if n in sharp:
+                _, w, blur = sharp[n]
+                d = q.detection if q.detection is not None else _one(f, self.t, self.opt.finder,
+                                                                     self.bit_depth)
+                if d.ok:
+                    j = self.judges[n]
+                    j.kept_corners.append(q.corners)
+                    j.kept_ids.append(q.ids)
+                    j.kept_sources.append(f.source)
+                kept[n] = Verdict(f.number, f.source, KEPT if d.ok else NO_BOARD,
+                                  "" if d.ok else d.reason, w, blur, None, d,
+                                  timestamp=f.timestamp)
+            elif out[n].status == NO_BOARD and f.image is not None:
+                d = _one(f, self.t, self.opt.finder, self.bit_depth)
+                if d.ok:
+                    kept[n] = Verdict(f.number, f.source, KEPT, "", detection=d,
+                                      timestamp=f.timestamp)
+        return kept
+
+
+def triage_rig(sources: dict, target, options: TriageOptions | None = None,
+               max_offset: float | None = None, *, workers: int | None = None,
+               bit_depth: int | None = None) -> RigTriageResult:
+    """Triage the paired frames of a rig's captures, as :func:`triage` does one camera's.
+
+    Each moment (frames paired by number, or by timestamp within ``max_offset`` seconds:
+    :func:`camcal.capture.pair_sources`) passes the quick stages in every camera. A camera
+    whose board is motion-blurred beyond ``options.max_blur`` is left out of that moment; a
+    moment whose sharp views all repeat kept ones (within ``min_move``) is a duplicate; a
+    moment kept is detected in full in every camera (the detections of
+    :func:`camcal.capture.detect_rig` for those frames). Frames are dropped once judged.
+
+    Returns
+    -------
+    RigTriageResult
+
+    Raises
+    ------
+    InputError
+        As :func:`camcal.capture.pair_sources` and :func:`triage_stream`.
+    """
+    from camcal.capture.pairing import pair_sources
+
+    t = parse(target)
+    opt = options or TriageOptions()
+    if not isinstance(opt, TriageOptions):
+        raise InputError("options must be a camcal.capture.TriageOptions")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
+        raise InputError(f"workers must be a positive integer, got {workers!r}")
+    names = [str(n) for n in sources]
+    stats = TriageStats()
+    judge = _RigJudge(names, t, opt, bit_depth, stats)
+    views: dict = {n: [] for n in names}
+    verdicts = []
+    t0 = time.perf_counter()
+
+    def quick(group: dict) -> dict:
+        return {str(n): _quick(f, t, opt, bit_depth) for n, f in group.items()}
+
+    for q in ordered_map(quick, pair_sources(sources, max_offset), int(workers)):
+        v = judge(q)
+        stats.seconds = time.perf_counter() - t0
+        verdicts.append(v)
+        if all(x.status != KEPT for x in v.values()):
+            continue
+        for n in names:
+            x = v[n]
+            views[n].append(x.detection if x.detection is not None else Detection(
+                x.source, None, ok=False, reason=x.reason or x.status, target=t.spec,
+                frame=q[n].frame.frame))
+    return RigTriageResult(views, verdicts, stats)

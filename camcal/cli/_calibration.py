@@ -92,3 +92,20 @@ def hooks(args, console=None) -> dict:
                        **kw)
 
     return {"detect": detect, "triage": triage}
+
+
+def _print_triage(con, res) -> None:
+    """What triage of a video judged: frames, boards, kept, and why the others went."""
+    s = res.stats
+    why = ", ".join(f"{n} {k}" for k, n in sorted(s.rejected.items(), key=lambda kv: -kv[1]))
+    con.print(f"judged {s.frames} frame(s) in {s.seconds:.1f} s: {s.boards} with the board, "
+              f"{s.kept} kept" + (f"; rejected: {why}" if why else ""))
+
+
+def _print_selection(con, oc) -> None:
+    """A video's view selection: what was kept and why (or why there was none)."""
+    if oc.selection is not None:
+        for line in oc.selection.lines():
+            con.print(f"selection: {line}")
+    elif oc.selection_note:
+        con.print(f"[yellow]note:[/] {oc.selection_note}")

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from camcal import io, models
-from camcal.cli._calibration import hooks, outputs, plan, request
+from camcal.cli._calibration import _print_selection, _print_triage, hooks, outputs, plan, request
 from camcal.cli._common import (
     _TARGET_HELP,
     EXIT_OK,
@@ -175,23 +175,6 @@ def _print_text(oc) -> None:
         con.print(f"wrote the report {oc.outputs.report}")
 
 
-def _print_triage(con, res) -> None:
-    """What triage of a video judged: frames, boards, kept, and why the others went."""
-    s = res.stats
-    why = ", ".join(f"{n} {k}" for k, n in sorted(s.rejected.items(), key=lambda kv: -kv[1]))
-    con.print(f"judged {s.frames} frame(s) in {s.seconds:.1f} s: {s.boards} with the board, "
-              f"{s.kept} kept" + (f"; rejected: {why}" if why else ""))
-
-
-def _print_selection(con, oc) -> None:
-    """A video's view selection: what was kept and why (or why there was none)."""
-    if oc.selection is not None:
-        for line in oc.selection.lines():
-            con.print(f"selection: {line}")
-    elif oc.selection_note:
-        con.print(f"[yellow]note:[/] {oc.selection_note}")
-
-
 def add_parser(sub) -> None:
     """Declare the ``calibrate`` command."""
     raw = RAW
@@ -207,7 +190,8 @@ def add_parser(sub) -> None:
         "to the calibration (camcal.select_views: by the worst-case projection uncertainty; "
         "--max-views caps them, --all-frames detects and calibrates from every frame); a "
         "rig's videos are paired frame by frame, or by timestamp with --max-offset, and their "
-        "frames selected alike.",
+        "moments triaged and selected alike (a camera's blurred view is left out of its "
+        "moment).",
         epilog="examples:\n"
         "  camcal calibrate left*.jpg --target chessboard:9x6:0.03 --model opencv5 --fix k3 "
         "-o left.yaml\n"

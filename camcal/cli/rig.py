@@ -58,8 +58,14 @@ def run_rig(args, p: Plan) -> int:
 
         print(json.dumps(workflow.to_json(oc), indent=2))
         return EXIT_OK
-    _print_rig(_console(), oc.result, oc.gathered.numbers, oc.notes)
     con = _console()
+    if oc.gathered.triage is not None or oc.selection is not None or oc.selection_note:
+        from camcal.cli._calibration import _print_selection, _print_triage
+
+        if oc.gathered.triage is not None:
+            _print_triage(con, oc.gathered.triage)
+        _print_selection(con, oc)
+    _print_rig(con, oc.result, oc.gathered.numbers, oc.notes)
     for f, what in oc.written:
         if what == "corners file":
             con.print(f"wrote {f} (the detections, for camcal report and recalibration)")

@@ -1,7 +1,7 @@
 """Detection of a long video spread over the workers: its frames in chunks.
 
-Where a job's detection is one independent detection per frame - a rig of videos paired by
-frame index (each camera's every frame), or one camera's video with ``all_frames`` - the
+Where a job's detection is one independent detection per frame - with ``all_frames``, one
+camera's video or a rig of videos paired by frame index (each camera's every frame) - the
 frames are cut into chunks of ``chunk_frames`` and each chunk is a task of its own, so that one
 100-camera capture is not one worker's work. A chunk decodes its video from the start (the
 frames before it are read, not detected: decoding is cheap beside detection, and reading in
@@ -12,8 +12,9 @@ not), detects its frames with :func:`camcal.detection.video.detect_frames` (what
 unsplit run would have found. A chunk already written (a batch killed mid-job) is not detected
 again.
 
-A video triaged (the default for one camera) is not split: triage judges a frame against the
-frames kept before it, and runs at video speed. Pairing by timestamp is not split either.
+A video triaged (the default, for one camera and for a rig) is not split: triage judges a
+frame against the frames kept before it, and runs at video speed. Pairing by timestamp is not
+split either.
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ def _videos(req) -> dict | None:
     from camcal.frames.address import is_video
 
     if req.is_rig:
-        if req.max_offset is not None:
+        if req.max_offset is not None or not req.all_frames:
             return None
         if all(len(s) == 1 and is_video(s[0]) for _, s in req.cameras):
             return {n: s[0] for n, s in req.cameras}

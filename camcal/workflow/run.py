@@ -132,7 +132,8 @@ def run(request: Request, outputs: Outputs | None = None, *, detect=None, triage
         command line's progress bars); see :mod:`camcal.workflow.sources`.
     detected : list, or dict name -> list, optional
         The detections of every frame of the video(s), found elsewhere (a batch's chunks of
-        frames); only for a video with ``all_frames`` or a rig of videos paired by index.
+        frames); only with ``all_frames``: one camera's video, or a rig of videos paired by
+        index.
 
     Returns
     -------

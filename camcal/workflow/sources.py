@@ -454,21 +454,37 @@ def gather_rig(req, detect: Detect | None = None, detected: dict | None = None) 
 
 
 def _gather_videos(req, sources: dict, detected: dict | None) -> Gathered:
-    """A rig of videos: frames paired by index, or by timestamp within ``max_offset``."""
+    """A rig of videos: frames paired by index, or by timestamp within ``max_offset``, and
+    triaged as one camera's video is (:func:`camcal.capture.triage_rig`) unless
+    ``all_frames``."""
     if not req.target:
         raise InputError("--target SPEC is needed with videos, e.g. "
                          "--target chessboard:9x6:0.025")
     parse_target(req.target)
+    triaged = None
     if detected is not None:
         from camcal.capture import pair_frames
 
         views = pair_frames({n: list(d) for n, d in detected.items()})
     else:
-        from camcal.capture import detect_rig, open_source
+        from camcal.capture import detect_rig, open_source, triage_rig
 
         opened = {n: open_source(s[0], every=req.every, max_frames=req.max_frames)
                   for n, s in sources.items()}
-        views = detect_rig(opened, req.target, req.max_offset, workers=req.workers)
+        if req.all_frames:
+            views = detect_rig(opened, req.target, req.max_offset, workers=req.workers)
+        else:  # as one camera's video: blurred views and repeated moments are left out
+            triaged = triage_rig(opened, req.target, triage_options(req), req.max_offset,
+                                 workers=req.workers)
+            views = triaged.views
+            if not next(iter(views.values())):
+                s = triaged.stats
+                why = ", ".join(f"{n} {k}" for k, n in sorted(s.rejected.items(),
+                                                              key=lambda kv: -kv[1]))
+                raise DetectionError(
+                    f"no moment to keep in {', '.join(x[0] for x in sources.values())}: "
+                    f"{s.frames} paired frame(s) judged" + (f" ({why})" if why else "")
+                    + "; check the --target spec (inner corners for a chessboard)")
     lead = next(iter(views.values()))
     if not lead:
         raise InputError(f"no frame is paired across the cameras' videos "
@@ -479,4 +495,5 @@ def _gather_videos(req, sources: dict, detected: dict | None) -> Gathered:
                              f"{', '.join(s[0] for s in sources.values())}; check the --target "
                              "spec (inner corners for a chessboard)")
     numbers = [d.frame for d in lead]
-    return Gathered(req.target, views, views, numbers, dict.fromkeys(views), video=True)
+    return Gathered(req.target, views, views, numbers, dict.fromkeys(views), triage=triaged,
+                    video=True)
