@@ -21,3 +21,12 @@ def pytest_runtest_makereport(item, call):
     if str(DATASETS) in reason:
         report.outcome = "failed"
         report.longrepr = f"{reason} - and CAMCAL_REQUIRE_DATA=1 requires the real data"
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Headless Chromium for a module's page tests (``_browser``: the module skips without it)."""
+    from _browser import launch
+
+    with launch() as b:
+        yield b

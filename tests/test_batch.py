@@ -8,9 +8,7 @@ a few render images. Helpers here are shared by the other test_batch_* files."""
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import io as _io
 import json
 import os
 import time
@@ -21,9 +19,9 @@ import cv2
 import numpy as np
 import pytest
 import yaml
+from _helpers import run as run_cli
 
 import camcal
-from camcal import cli
 from camcal.detection import Detection, save_corners
 from camcal.errors import InputError
 from camcal.fleet import Job, read_manifest, resume
@@ -75,13 +73,6 @@ def write_yaml(path: Path, jobs: list[dict], defaults: dict | None = None) -> Pa
         doc["defaults"] = defaults
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
-
-
-def run_cli(*args) -> tuple[int, str, str]:
-    out, err = _io.StringIO(), _io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main([str(a) for a in args])
-    return code, out.getvalue(), err.getvalue()
 
 
 def same_but_date(a: Path, b: Path) -> bool:
@@ -436,7 +427,8 @@ def test_progress_names_the_running_and_the_slowest(fleet, tmp_path):
 @pytest.fixture(scope="module")
 def rig_videos(tmp_path_factory):
     """A stereo pair's two lossless videos of 14 moments, and a cut copy of the right one."""
-    from test_cli_video import RIGHT_FROM_LEFT, _camera
+    from _helpers import video_camera as _camera
+    from test_cli_video import RIGHT_FROM_LEFT
 
     d = tmp_path_factory.mktemp("rigvid")
     cam = _camera()

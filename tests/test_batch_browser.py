@@ -6,33 +6,13 @@ phone's width and prints. Skips only without /usr/bin/chromium."""
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-CHROMIUM = Path(os.environ.get("CAMCAL_CHROMIUM", "/usr/bin/chromium"))
-if not CHROMIUM.exists():
-    pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install -y chromium chromium-driver)",
-                allow_module_level=True)
-
-from playwright.sync_api import sync_playwright  # noqa: E402 - after the skip above
+from _browser import open_page as _open  # skips the module without Chromium
 from test_batch import corners_file, truth, write_yaml  # noqa: E402
 
 import camcal  # noqa: E402
 from camcal.fleet.summary import write_summary  # noqa: E402
-
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--no-first-run"]
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
-        yield b
-        b.close()
 
 
 @pytest.fixture(scope="module")
@@ -47,17 +27,6 @@ def fleet_page(tmp_path_factory):
     summary = camcal.batch(write_yaml(d / "m.yaml", jobs, {"fix": ["k3"], "report": False}),
                            out=d / "res")
     return summary, d / "res" / "fleet.html"
-
-
-def _open(browser, path: Path, width: int = 1200):
-    page = browser.new_page(viewport={"width": width, "height": 900})
-    errors, requests = [], []
-    page.on("console", lambda m: errors.append(f"{m.type}: {m.text}")
-            if m.type in ("error", "warning") else None)
-    page.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
-    page.on("request", lambda r: requests.append(r.url))
-    page.goto(path.resolve().as_uri(), wait_until="load")
-    return page, errors, requests
 
 
 def _figures(page) -> list[dict]:

@@ -80,7 +80,7 @@ def forty(tmp_path_factory):
     jobs.append({"name": "synrig", "cameras": {"left": "rig_left.json",
                                                "right": "rig_right.json"},
                  "fix": ["k3"], "allow_unpaired": True})
-    from test_cli_video import _camera
+    from _helpers import video_camera as _camera
 
     board_video(d / "clip.mkv", _camera(), "chessboard:9x6:0.03", n_frames=40, seed=6)
     jobs.append({"name": "video", "images": "clip.mkv", "target": "chessboard:9x6:0.03"})

@@ -294,16 +294,7 @@ def _corners_file(path, uvs, name="v"):
 def test_the_command_line_fits_the_flex_of_a_camera_and_of_a_rig(tmp_path):
     """``--board-warp``: the library's warp (the same bits) in --json, the camera file and
     the table; for a rig, one warp shared by the cameras."""
-    import contextlib
-    import io
-
-    from camcal import cli
-
-    def run(*args):
-        out, err = io.StringIO(), io.StringIO()
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            code = cli.main([str(a) for a in args])
-        return code, out.getvalue(), err.getvalue()
+    from _helpers import run
 
     poses, uvs = bent_views(n=12)
     corners = _corners_file(tmp_path / "c.json", uvs)

@@ -12,19 +12,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from _helpers import run
 
 import camcal
 from camcal import cli
 from camcal.errors import DegenerateError
 
 SPEC = cli.demo.DEMO_TARGET
-
-
-def run(*args: str) -> tuple[int, str, str]:
-    out, err = _io.StringIO(), _io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main([str(a) for a in args])
-    return code, out.getvalue(), err.getvalue()
 
 
 @pytest.fixture(scope="module")

@@ -2,25 +2,16 @@
 
 from __future__ import annotations
 
-import contextlib
-import io as _io
 import json
 
 import numpy as np
 import pytest
+from _helpers import run
 
 import camcal
-from camcal import cli
 from camcal.comparison import compare
 
 SIZE = (640, 480)
-
-
-def run(*args) -> tuple[int, str, str]:
-    out, err = _io.StringIO(), _io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main([str(a) for a in args])
-    return code, out.getvalue(), err.getvalue()
 
 
 @pytest.fixture(scope="module")

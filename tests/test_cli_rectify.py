@@ -2,28 +2,19 @@
 
 from __future__ import annotations
 
-import contextlib
-import io as _io
-
 import cv2
 import numpy as np
 import pytest
+from _helpers import run
 
 import camcal
-from camcal import cli, synth
+from camcal import synth
 from camcal.cli.rectify import frame_number, pair_by_number
 from camcal.errors import InputError
 from camcal.stereo import rectify_images, stereo_rectify
 
 SIZE = (640, 480)
 TARGET = "chessboard:9x6:0.03"
-
-
-def run(*args) -> tuple[int, str, str]:
-    out, err = _io.StringIO(), _io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main([str(a) for a in args])
-    return code, out.getvalue(), err.getvalue()
 
 
 def make_rig(model="opencv5", params=None):

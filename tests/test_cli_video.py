@@ -6,36 +6,21 @@ naming the file and frame, nothing written), and the 13 real left images as a ha
 
 from __future__ import annotations
 
-import contextlib
-import io as _io
 import json
 import warnings
 
 import cv2
 import numpy as np
 import pytest
+from _helpers import run
+from _helpers import video_camera as _camera
 from _shared_data import dataset
 
 import camcal
-from camcal import cli
 from camcal.capture import TriageOptions, triage, triage_rig
 from camcal.synth import board_video, images_to_video, random_poses, render
 
 TARGET = "chessboard:9x6:0.03"
-
-
-def run(*args) -> tuple[int, str, str]:
-    out, err = _io.StringIO(), _io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main([str(a) for a in args])
-    return code, out.getvalue(), err.getvalue()
-
-
-def _camera(w=320, h=240):
-    f = 0.9 * w
-    return camcal.Camera("opencv5", K=np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2],
-                                                [0, 0, 1.0]]),
-                         dist=np.array([-0.1, 0.02, 0, 0, 0]), image_size=(w, h))
 
 
 @pytest.fixture(scope="module")

@@ -3,20 +3,10 @@ skipped without them)."""
 
 from __future__ import annotations
 
-import contextlib
-import io as _io
 import json
 
+from _helpers import run
 from _shared_data import dataset
-
-from camcal import cli
-
-
-def run(*args: str) -> tuple[int, str, str]:
-    out, err = _io.StringIO(), _io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main([str(a) for a in args])
-    return code, out.getvalue(), err.getvalue()
 
 
 def _left_images():

@@ -6,8 +6,6 @@ with exit code 2. The page in a real browser is tests/test_live_browser.py."""
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import io as _io
 import json
 import os
 import signal
@@ -26,8 +24,10 @@ import pytest
 
 pytest.importorskip("aiohttp", reason="camcal live's server needs the live extra (aiohttp)")
 
+from _helpers import run
+from _helpers import video_camera as _camera
+
 import camcal  # noqa: E402
-from camcal import cli  # noqa: E402
 from camcal.capture import Frame, select_views, triage  # noqa: E402
 from camcal.detection import load_corners  # noqa: E402
 from camcal.live import open_replay  # noqa: E402
@@ -36,13 +36,6 @@ from camcal.live.session import TRIAGE_QUEUE, Session, _Feed  # noqa: E402
 from camcal.synth import board_video  # noqa: E402
 
 TARGET = "chessboard:9x6:0.03"
-
-
-def _camera(w=320, h=240):
-    f = 0.9 * w
-    return camcal.Camera("opencv5", K=np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2],
-                                                [0, 0, 1.0]]),
-                         dist=np.array([-0.1, 0.02, 0, 0, 0]), image_size=(w, h))
 
 
 def make_clip(folder):
@@ -566,11 +559,6 @@ def test_the_page_and_its_files_come_from_the_package(served):
 
 
 # --- the command line -----------------------------------------------------------------------
-def run(*args) -> tuple[int, str, str]:
-    out, err = _io.StringIO(), _io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main([str(a) for a in args])
-    return code, out.getvalue(), err.getvalue()
 
 
 def _one_line(err: str) -> str:

@@ -13,22 +13,16 @@ page must show its RMS. Skips only when ``/usr/bin/chromium`` is absent (``apt-g
 from __future__ import annotations
 
 import json
-import os
 import threading
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from _browser import open_page as _open  # skips the module without Chromium
 
-CHROMIUM = Path(os.environ.get("CAMCAL_CHROMIUM", "/usr/bin/chromium"))
-if not CHROMIUM.exists():
-    pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install -y chromium chromium-driver)",
-                allow_module_level=True)
 pytest.importorskip("aiohttp", reason="camcal live's server needs the live extra (aiohttp)")
 
-from playwright.sync_api import sync_playwright  # noqa: E402 - after the skips above
 from test_live import (  # noqa: E402
     TARGET,
     _camera,
@@ -44,9 +38,6 @@ from camcal.capture import Frame  # noqa: E402
 from camcal.live import Captured, LiveSource, open_replay  # noqa: E402
 from camcal.live.session import Session  # noqa: E402
 
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--no-first-run"]
-
 
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory):
@@ -56,25 +47,6 @@ def clip(tmp_path_factory):
 @pytest.fixture(scope="module")
 def offline(clip):
     return library_pipeline(clip.path)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
-        yield b
-        b.close()
-
-
-def _open(browser, url: str, width: int, height: int = 900):
-    page = browser.new_page(viewport={"width": width, "height": height})
-    errors, requests = [], []
-    page.on("console", lambda m: errors.append(f"{m.type}: {m.text}")
-            if m.type in ("error", "warning") else None)
-    page.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
-    page.on("request", lambda r: requests.append(r.url))
-    page.goto(url, wait_until="load")
-    return page, errors, requests
 
 
 def _data(page, sel: str) -> dict:

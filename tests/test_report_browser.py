@@ -8,41 +8,13 @@ fit a phone's width and print. Skips only when ``/usr/bin/chromium`` is absent (
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
-
-CHROMIUM = Path(os.environ.get("CAMCAL_CHROMIUM", "/usr/bin/chromium"))
-if not CHROMIUM.exists():
-    pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install -y chromium chromium-driver)",
-                allow_module_level=True)
-
-from playwright.sync_api import sync_playwright  # noqa: E402 - after the skip above
+from _browser import open_page as _open  # skips the module without Chromium
 from test_report import make_rig, make_scene  # noqa: E402
 
 from camcal.report import write_report  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM),
-                              args=["--no-sandbox", "--disable-gpu"])
-        yield b
-        b.close()
-
-
-def _open(browser, path: Path, width: int = 1200):
-    """Load ``path``; returns the page, its console errors and every request it made."""
-    page = browser.new_page(viewport={"width": width, "height": 900})
-    errors, requests = [], []
-    page.on("console", lambda m: errors.append(f"{m.type}: {m.text}")
-            if m.type in ("error", "warning") else None)
-    page.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
-    page.on("request", lambda r: requests.append(r.url))
-    page.goto(path.resolve().as_uri(), wait_until="load")
-    return page, errors, requests
 
 
 def _check_page(browser, path: Path, params: dict, shot: Path) -> dict:

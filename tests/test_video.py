@@ -4,17 +4,16 @@ sample images as a video, and the detect / undistort / rectify commands on video
 
 from __future__ import annotations
 
-import contextlib
-import io as _io
 import json
 
 import cv2
 import numpy as np
 import pytest
+from _helpers import run
+from _helpers import video_camera as _camera
 from _shared_data import dataset
 
 import camcal
-from camcal import cli
 from camcal.capture import TriageOptions, open_source, triage
 from camcal.detection import load_corners, save_corners
 from camcal.detection.images import read_gray
@@ -23,25 +22,11 @@ from camcal.synth import board_video, images_to_video
 TARGET = "chessboard:9x6:0.03"
 
 
-def _camera(w=320, h=240):
-    f = 0.9 * w
-    return camcal.Camera("opencv5", K=np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2],
-                                                [0, 0, 1.0]]),
-                         dist=np.array([-0.1, 0.02, 0, 0, 0]), image_size=(w, h))
-
-
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory):
     """80 frames at 320x240, lossless: moving, held, empty and blurred stretches."""
     path = tmp_path_factory.mktemp("video") / "clip.mkv"
     return board_video(path, _camera(), TARGET, n_frames=80, seed=1)
-
-
-def run(*args) -> tuple[int, str, str]:
-    out, err = _io.StringIO(), _io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main([str(a) for a in args])
-    return code, out.getvalue(), err.getvalue()
 
 
 def test_the_clip_has_every_kind_of_frame(clip):
