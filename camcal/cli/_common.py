@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -403,6 +404,28 @@ def _positive_int(text: str) -> int:
     if n < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
     return n
+
+
+def _non_negative(unit: str):
+    """An argparse type: a finite number >= 0 of ``unit`` ("pixels", "seconds")."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number of {unit}, got {text!r}") \
+                from None
+        if not (math.isfinite(v) and v >= 0):
+            raise argparse.ArgumentTypeError(f"expected a non-negative number of {unit}, got "
+                                             f"{text!r}")
+        return v
+
+    parse.__name__ = unit  # what argparse names in "invalid <type> value"
+    return parse
+
+
+_pixels = _non_negative("pixels")
+_seconds = _non_negative("seconds")
 
 
 def _workers_option(p: argparse.ArgumentParser) -> None:

@@ -20,13 +20,14 @@ from camcal.cli._common import (
     _grammar,
     _info_console,
     _param_table,
+    _pixels,
     _positive_int,
     _print_failures,
+    _seconds,
     _source_name,
     _warp_line,
     _workers_option,
 )
-from camcal.cli.detect import _pixels
 from camcal.errors import InputError
 
 
@@ -244,18 +245,6 @@ def add_parser(sub) -> None:
     d.set_defaults(func=run)
 
 
-def _seconds(text: str) -> float:
-    import argparse
-    import math
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"expected a non-negative number of seconds, got "
-                                         f"{text!r}")
-    return v
 
 
 def _add_calibration_options(d) -> None:

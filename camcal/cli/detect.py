@@ -14,6 +14,7 @@ from camcal.cli._common import (
     _grammar,
     _has_video,
     _parse_target,
+    _pixels,
     _positive_int,
     _print_failures,
     _save_corners,
@@ -93,18 +94,6 @@ def _print_warnings(con, dets, workers) -> None:
         con.print(f"[yellow]warning:[/] {check.message}")
 
 
-def _pixels(text: str) -> float:
-    import argparse
-    import math
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of pixels, got {text!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"expected a non-negative number of pixels, got "
-                                         f"{text!r}")
-    return v
 
 
 def add_parser(sub) -> None:
