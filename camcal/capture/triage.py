@@ -298,37 +298,55 @@ class _Judge:
         f = q.frame
         if q.status != KEPT:
             return Verdict(f.number, f.source, q.status, q.reason)
-        w = q.width
-        if math.isfinite(w):
-            self.base = min(self.base, w)
-            blur = blur_beyond(w, self.base)
-            if blur > self.opt.max_blur:
-                return Verdict(f.number, f.source, BLURRED,
-                               f"motion blur {blur:.1f} px (edges {w:.1f} px wide, the sharpest "
-                               f"board {self.base:.1f} px; the limit is {self.opt.max_blur:g} px)",
-                               w, blur)
-        else:
-            blur = float("nan")
-        size = f.image.shape[1], f.image.shape[0]
-        min_move = self.opt.min_move
-        if min_move is None:
-            min_move = 0.05 * math.hypot(*size)
-        near, dist = self._nearest(q)
-        if near is not None and dist < min_move:
-            kept = self.kept_sources[near]
-            return Verdict(f.number, f.source, DUPLICATE,
-                           f"nearly the pose of kept frame {_name(kept)} (corners {dist:.1f} px "
-                           f"away; a new view moves them {min_move:.0f} px)", w, blur, kept)
+        rejected, blur = self.blurred(q)
+        if rejected is not None:
+            return rejected
+        rejected = self.repeated(q, blur)
+        if rejected is not None:
+            return rejected
         d = q.detection
         if d is None:
             d = detect_one(f.image, self.t, f.source, self.opt.finder, bit_depth=self.bit_depth)
             d.frame = f.frame
         if not d.ok:
-            return Verdict(f.number, f.source, NO_BOARD, d.reason, w, blur)
+            return Verdict(f.number, f.source, NO_BOARD, d.reason, q.width, blur)
+        self.remember(q)
+        return Verdict(f.number, f.source, KEPT, "", q.width, blur, None, d)
+
+    def blurred(self, q: _Quick) -> tuple[Verdict | None, float]:
+        """The board's motion blur beyond the sharpest board so far (which ``q`` may become),
+        and the verdict that rejects it when it exceeds ``max_blur`` (else None)."""
+        f, w = q.frame, q.width
+        if not math.isfinite(w):
+            return None, float("nan")
+        self.base = min(self.base, w)
+        blur = blur_beyond(w, self.base)
+        if blur <= self.opt.max_blur:
+            return None, blur
+        return Verdict(f.number, f.source, BLURRED,
+                       f"motion blur {blur:.1f} px (edges {w:.1f} px wide, the sharpest board "
+                       f"{self.base:.1f} px; the limit is {self.opt.max_blur:g} px)", w,
+                       blur), blur
+
+    def repeated(self, q: _Quick, blur: float) -> Verdict | None:
+        """The verdict that rejects ``q`` as nearly the pose of a kept frame, or None."""
+        f = q.frame
+        min_move = self.opt.min_move
+        if min_move is None:
+            min_move = 0.05 * math.hypot(f.image.shape[1], f.image.shape[0])
+        near, dist = self._nearest(q)
+        if near is None or dist >= min_move:
+            return None
+        kept = self.kept_sources[near]
+        return Verdict(f.number, f.source, DUPLICATE,
+                       f"nearly the pose of kept frame {_name(kept)} (corners {dist:.1f} px "
+                       f"away; a new view moves them {min_move:.0f} px)", q.width, blur, kept)
+
+    def remember(self, q: _Quick) -> None:
+        """``q``'s board is kept: later frames are judged against it."""
         self.kept_corners.append(q.corners)
         self.kept_ids.append(q.ids)
-        self.kept_sources.append(f.source)
-        return Verdict(f.number, f.source, KEPT, "", w, blur, None, d)
+        self.kept_sources.append(q.frame.source)
 
     def _nearest(self, q: _Quick) -> tuple[int | None, float]:
         if not self.kept_corners:
@@ -511,47 +529,30 @@ class _RigJudge:
         return out
 
     def _sharp(self, quick: dict) -> tuple[dict, dict]:
-        """The cameras whose board is sharp (``name -> (quick, width, blur)``), and the
-        verdicts of the others."""
+        """The cameras whose board is sharp (``name -> (quick, blur)``), and the verdicts of
+        the others."""
         sharp, out = {}, {}
         for n, q in quick.items():
             f = q.frame
             if q.status != KEPT:
                 out[n] = Verdict(f.number, f.source, q.status, q.reason, timestamp=f.timestamp)
                 continue
-            j = self.judges[n]
-            w, blur = q.width, float("nan")
-            if math.isfinite(w):
-                j.base = min(j.base, w)
-                blur = blur_beyond(w, j.base)
-                if blur > self.opt.max_blur:
-                    out[n] = Verdict(f.number, f.source, BLURRED,
-                                     f"motion blur {blur:.1f} px (edges {w:.1f} px wide, the "
-                                     f"sharpest board {j.base:.1f} px; the limit is "
-                                     f"{self.opt.max_blur:g} px)", w, blur,
-                                     timestamp=f.timestamp)
-                    continue
-            sharp[n] = (q, w, blur)
+            rejected, blur = self.judges[n].blurred(q)
+            if rejected is not None:
+                out[n] = rejected._replace(timestamp=f.timestamp)
+            else:
+                sharp[n] = (q, blur)
         return sharp, out
 
     def _repeats(self, sharp: dict) -> dict | None:
-        """The duplicate verdicts when every sharp view lies within ``min_move`` of one of
-        its camera's kept views; None when one of them is new."""
+        """The duplicate verdicts when every sharp view repeats one of its camera's kept
+        views; None when one of them is new."""
         out = {}
-        for n, (q, w, blur) in sharp.items():
-            f = q.frame
-            min_move = self.opt.min_move
-            if min_move is None:
-                min_move = 0.05 * math.hypot(f.image.shape[1], f.image.shape[0])
-            j = self.judges[n]
-            near, dist = j._nearest(q)
-            if near is None or dist >= min_move:
+        for n, (q, blur) in sharp.items():
+            v = self.judges[n].repeated(q, blur)
+            if v is None:
                 return None
-            kept = j.kept_sources[near]
-            out[n] = Verdict(f.number, f.source, DUPLICATE,
-                             f"nearly the pose of kept frame {_name(kept)} (corners {dist:.1f} "
-                             f"px away; a new view moves them {min_move:.0f} px)", w, blur,
-                             kept, timestamp=f.timestamp)
+            out[n] = v._replace(timestamp=q.frame.timestamp)
         return out
 
     def _keep(self, quick: dict, sharp: dict, out: dict) -> dict:
@@ -563,16 +564,13 @@ class _RigJudge:
         for n, q in quick.items():
             f = q.frame
             if n in sharp:
-                _, w, blur = sharp[n]
+                blur = sharp[n][1]
                 d = q.detection if q.detection is not None else _one(f, self.t, self.opt.finder,
                                                                      self.bit_depth)
                 if d.ok:
-                    j = self.judges[n]
-                    j.kept_corners.append(q.corners)
-                    j.kept_ids.append(q.ids)
-                    j.kept_sources.append(f.source)
+                    self.judges[n].remember(q)
                 kept[n] = Verdict(f.number, f.source, KEPT if d.ok else NO_BOARD,
-                                  "" if d.ok else d.reason, w, blur, None, d,
+                                  "" if d.ok else d.reason, q.width, blur, None, d,
                                   timestamp=f.timestamp)
             elif out[n].status == NO_BOARD and f.image is not None:
                 d = _one(f, self.t, self.opt.finder, self.bit_depth)

@@ -89,10 +89,9 @@ def result_record(res, ok, notes, out, fmt, target) -> dict:
 def _common(oc) -> dict:
     """The keys one camera's record and a rig's share: the whole result, the command, and a
     video's view selection (None for images and corners files, and with all_frames)."""
-    sel = getattr(oc, "selection", None)
     return {"result": oc.result.to_dict(), "command": oc.outputs.command,
-            "selection": None if sel is None else sel.to_dict(),
-            "selection_note": getattr(oc, "selection_note", None)}
+            "selection": None if oc.selection is None else oc.selection.to_dict(),
+            "selection_note": oc.selection_note}
 
 
 def camera_json(oc) -> dict:
