@@ -207,12 +207,11 @@ def views_to_calibrate(ok: list, image_size, model: str, *, fix=None,
 
     rig = isinstance(ok, dict)
     n = len(next(iter(ok.values()))) if rig else len(ok)
-    if rig:
-        models = {c: ("opencv5" if m == "auto" else m)
-                  for c, m in (model.items() if isinstance(model, dict)
-                               else ((c, model) for c in ok))}
-    else:
-        models = "opencv5" if model == "auto" else model
+
+    def lens(m):  # "auto" chooses after the selection: select for the common model
+        return "opencv5" if m == "auto" else m
+
+    models = {c: lens(m) for c, m in model.items()} if isinstance(model, dict) else lens(model)
     try:
         sel = select_views(ok, None if rig else image_size, model=models, max_views=max_views,
                            fix=fix)
