@@ -124,13 +124,29 @@ class _Feed(FrameSource):
 
     def put(self, item) -> None:
         if self.block:
-            while not self.stop.is_set():
-                try:
-                    self.q.put(item, timeout=0.1)
-                    return
-                except queue.Full:
-                    continue
-            return
+            self._wait_put(item)  # a session that stops meanwhile does not need it
+        else:
+            self._put_dropping(item)
+
+    def end(self) -> None:
+        # a blocking feed judges every frame: the end marker waits behind the last one; a paced
+        # source (or a session stopping) never waits: the marker takes the place of the oldest
+        # frame if it must, so that triage always sees the end
+        if not (self.block and self._wait_put(_END)):
+            self._put_dropping(_END)
+
+    def _wait_put(self, item) -> bool:
+        """Put ``item`` as soon as there is room; False when the session stops first."""
+        while not self.stop.is_set():
+            try:
+                self.q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def _put_dropping(self, item) -> None:
+        """Put ``item`` now, dropping the oldest frame (counted) when the queue is full."""
         while True:
             try:
                 self.q.put_nowait(item)
@@ -141,20 +157,6 @@ class _Feed(FrameSource):
                     self.dropped += 1
                 except queue.Empty:
                     pass
-
-    def end(self) -> None:
-        if self.block:  # every frame is judged: the end marker waits behind the last one
-            while not self.stop.is_set():
-                try:
-                    self.q.put(_END, timeout=0.1)
-                    return
-                except queue.Full:
-                    continue
-        # a paced source (or a session stopping) never waits: the marker takes the place of
-        # the oldest frame if it must, so that triage always sees the end
-        block, self.block = self.block, False
-        self.put(_END)
-        self.block = block
 
     def __iter__(self):
         while True:
