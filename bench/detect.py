@@ -451,6 +451,25 @@ def bench_psf(n_views: int = 12):
         _print_radial(f"renders 640x480, {n_views} views, {name}: radial error (method - truth) "
                       "by distance from the axis (px), and RMS", _radial_rows(
                           found, [r.pixels for r in rs], K[:2, 2]))
+    # A strong flare on a board of small squares (a held-out real set of another lens has
+    # this trend): the plain symmetry +0.4-0.6 px beyond 250 px.
+    K = np.array([[540.0, 0, 318.0], [0, 540.0, 242.0], [0, 0, 1]])
+    cam = camcal.Camera("opencv5", K=K, dist=[-0.35, 0.15, 0, 0, 0], image_size=(640, 480))
+    t = parse("chessboard:13x12:0.02")
+    poses = random_poses(cam, t, 20, seed=3, tilt_deg=(10, 40), fill=(0.5, 0.8))
+    rs = [render(cam, t, p, blur_px=0.8, noise=1.5, seed=k,
+                 bands=[Band(0.7), Band(0.3, 0.015, 2.5)]) for k, p in enumerate(poses)]
+    found = _by_method([r.image for r in rs], t)
+    _print_radial("renders 640x480, 13x12 board of 20 mm, 20 views, strong flare: three tenths "
+                  "of the light magnified 1.5 % and defocused 2.5 px: radial error (method - "
+                  "truth), and RMS", _radial_rows(found, [r.pixels for r in rs], K[:2, 2]))
+    print("  opencv5 with k3 fixed from each method's corners (truth: fx 540, k1 -0.35, k2 "
+          "0.15)")
+    for name, corners in found.items():
+        r = camcal.calibrate([t.object_points] * len(rs), corners, (640, 480), model="opencv5",
+                             fix=("skew", "k3"))
+        print(f"  {name:<22} fx {r.camera.K[0, 0]:7.2f}  k1 {r.camera.dist[0]:+.4f} "
+              f"(sigma {r.std['k1']:.5f})  k2 {r.camera.dist[1]:+.4f}  RMS {r.rms:.3f}")
     paths = _real_images()
     if len(paths) != 26:
         print("\nreal images: ../shared/datasets/opencv_stereo_left_right not found, skipped")

@@ -179,6 +179,38 @@ def test_the_default_is_unbiased_under_an_off_axis_flare():
     assert np.sqrt(np.mean(err**2)) < 0.05, np.sqrt(np.mean(err**2))
 
 
+def _strong_flare_views(ks):
+    """Renders of a 13x12 board of 20 mm at 640x480 under a strong flare (three tenths of the
+    light magnified 1.5 % and defocused 2.5 px): the plain symmetry is pulled out by 0.4-0.6 px
+    beyond 250 px from the axis, as on a held-out real set of another lens."""
+    from camcal.synth.render import Band
+
+    K = np.array([[540.0, 0, 318.0], [0, 540.0, 242.0], [0, 0, 1]])
+    cam = camcal.Camera("opencv5", K=K, dist=[-0.35, 0.15, 0, 0, 0], image_size=(640, 480))
+    t = parse("chessboard:13x12:0.02")
+    poses = random_poses(cam, t, 20, seed=3, tilt_deg=(10, 40), fill=(0.5, 0.8))
+    return K, t, [render(cam, t, poses[k], blur_px=0.8, noise=1.5, seed=k,
+                         bands=[Band(0.7), Band(0.3, 0.015, 2.5)]) for k in ks]
+
+
+def test_the_flare_correction_holds_where_the_flare_is_strong():
+    """Under a strong flare the high-passed corners far from the axis start 0.6 px from their
+    fixed point; two damped steps did not settle them, so they were left out and the outer
+    corners kept the whole flare (+0.61 px at 300-400 px, as the plain symmetry) while the
+    inner ones were corrected: a trend that bent k1. They are now followed to convergence."""
+    K, t, rs = _strong_flare_views([1])
+    r = rs[0]
+    out = r.pixels - K[:2, 2]
+    dist = np.linalg.norm(out, axis=1)
+    far = dist > 250
+    assert far.sum() >= 30
+    for method, lo, hi in (("symmetry-plain", 0.4, 1.0), ("symmetry", -0.08, 0.08)):
+        d = camcal.detect([r.image], t, workers=1, options=FinderOptions(refine=method))[0]
+        assert d.ok and d.n == t.n_points
+        radial = np.sum((d.pixels - r.pixels) * out, axis=1) / dist
+        assert lo < radial[far].mean() < hi, (method, radial[far].mean())
+
+
 def test_the_flare_correction_ignores_a_corner_that_settled_elsewhere():
     """The pooled offsets follow a smooth field over the board; one high-passed corner that
     settled 2 px away (another feature) moves neither its own correction nor its

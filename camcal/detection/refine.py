@@ -54,8 +54,11 @@ within three squares, at the corner, without offsets far from their neighbourhoo
 which follows a flare that grows across the image, shrunk by the share of the averaged
 offsets' spread that their own noise explains (:func:`_shrunk`: about nothing is left of
 them on a clean image, all of a flare's). The high-passed refinement starts at the plain
-corner and takes two damped Gauss-Newton steps. On the flare renders the default is +0.017
-to +0.033 px off the truth at every radius; on the sample images +0.005 px from cornerSubPix
+corner and takes two damped Gauss-Newton steps (up to four where a strong flare moved it).
+On the flare renders the default is +0.017 to +0.038 px off the truth at every radius, and
+under a strong flare (three tenths of the light magnified 1.5 % and defocused 2.5 px, a 13x12
+board of 20 mm squares, where the plain symmetry is +0.16 px off near the axis and +0.61 px
+at 300-400 px) +0.011 to +0.032 px; on the sample images +0.005 px from cornerSubPix
 5x5 within 100 px and +0.046 px at 250-300 px (left), +0.008 and +0.008 (right); on clean
 renders 0.023 px RMS at 640x480 (plain 0.022) and 0.015 px at 1280x960 (plain 0.014); it
 costs about 1 ms per 9x6 board. ``python bench/detect.py --psf`` prints the comparison. A
@@ -622,8 +625,12 @@ class _HighPass:
 
 # The high-passed refinement starts at the image's corners, a few hundredths of a pixel away:
 # two damped steps reach its fixed point (the first overshoots, the second comes back), and a
-# corner whose second step is below a tenth of a pixel counts as settled.
+# corner whose second step is below a tenth of a pixel counts as settled. Under a strong flare
+# the start is up to 0.6 px away far from the axis: those corners go on, up to four steps
+# (with two they were left out, and kept the whole flare while the inner ones were
+# corrected: a trend across the image that a calibration takes for distortion).
 _HP_STEPS = 2
+_HP_MAX_STEPS = 4
 _HP_SETTLE = 0.1
 _HP_SIGMA = 0.7  # px: the high-pass of _unbias (see the module docstring)
 _HP_RADIUS = 3  # taps on each side of the Gaussian (4.3 sigma)
@@ -658,7 +665,7 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
     """
     source = _HighPass(img, c0, R) if highpass else None
     if highpass:
-        max_iter = min(max_iter, _HP_STEPS)
+        max_iter = min(max_iter, _HP_MAX_STEPS)
     c = c0.astype(np.float64)  # a copy
     m = c.shape[0]
     conv = np.zeros(m, bool)
@@ -673,7 +680,7 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
         prev = np.zeros((m, 2))
         damp = np.ones(m)
     ia = np.arange(m)  # the corners still iterating, in order
-    for _ in range(max_iter):
+    for it in range(max_iter):
         k = ia.size
         if k == 0:
             break
@@ -724,6 +731,10 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
             step[ia] = st
             conv[ia] = good & small
         ia = ia[good & ~small]
+        if highpass and it + 1 == _HP_STEPS and ia.size:
+            settled = step[ia] < _HP_SETTLE
+            conv[ia[settled]] = True
+            ia = ia[~settled]
     # Bilinear interpolation makes the cost piecewise smooth: a corner still taking steps of
     # a hundredth of a pixel after max_iter has settled as well as the image allows.
     if ia.size:
