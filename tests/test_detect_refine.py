@@ -211,6 +211,23 @@ def test_the_flare_correction_holds_where_the_flare_is_strong():
         assert lo < radial[far].mean() < hi, (method, radial[far].mean())
 
 
+def test_corners_on_the_edge_are_checked_when_their_neighbours_are_rejected():
+    """On the bottom row of this view (the board cut by the image's border) the coarse starts
+    are 6-9 px off; three corners side by side ended 10 px off the truth and were kept: the
+    middle one, its two neighbours on the row rejected, had only three known neighbours, all
+    on the row above, so nothing could check it, and the other two were restarted from a
+    prediction that used it. Predicted from the points within three squares it is rejected
+    like the others, and all three are recovered."""
+    _, t, rs = _strong_flare_views([9])
+    r = rs[0]
+    for method in ("symmetry", "symmetry-plain"):
+        d = camcal.detect([r.image], t, workers=1, options=FinderOptions(refine=method))[0]
+        assert d.ok
+        err = np.linalg.norm(d.pixels - r.pixels[d.ids], axis=1)
+        assert err.max() < 1.0, (method, np.flatnonzero(err > 1.0))
+        assert d.n == t.n_points
+
+
 def test_the_flare_correction_ignores_a_corner_that_settled_elsewhere():
     """The pooled offsets follow a smooth field over the board; one high-passed corner that
     settled 2 px away (another feature) moves neither its own correction nor its

@@ -397,6 +397,22 @@ def predict_from_neighbours(pixels: np.ndarray, obj: np.ndarray, nb: np.ndarray,
     return out
 
 
+def _predict(pixels: np.ndarray, obj: np.ndarray, nb: np.ndarray, radius: float,
+             affine: bool = False) -> np.ndarray:
+    """:func:`predict_from_neighbours`, and from the points within twice ``radius`` (``nb``'s
+    radius) where the near ones cannot predict: a corner on the board's edge whose two
+    neighbours along the edge were rejected keeps three known ones, all on the next line, and
+    without this its own position, wrong or right, went unchecked (three wrong corners side
+    by side on the bottom row of a view under a flare, each ten pixels off, were kept: the
+    one nobody could check was the start the other two were restarted from)."""
+    pred = predict_from_neighbours(pixels, obj, nb, affine)
+    fill = ~finite_rows(pred)
+    if fill.any():
+        wide = predict_from_neighbours(pixels, obj, neighbours(obj, 2.0 * radius), affine)
+        pred[fill] = wide[fill]
+    return pred
+
+
 # --- the window: which pixel offsets around a corner are usable -------------------------------
 
 
@@ -990,7 +1006,7 @@ def refine(
     todo = np.array(sorted(first), dtype=np.int64)
     out[todo] = np.nan
     for _ in range(3):
-        start = predict_from_neighbours(out, obj, nb)[todo]
+        start = _predict(out, obj, nb, win.radius)[todo]
         can = np.all(np.isfinite(start), axis=1)
         if not np.any(can):
             break
@@ -1246,7 +1262,7 @@ def _check(out, first: _Pass, obj, nb, max_move, shape, grid=None, radius=None) 
         else:
             if nb is None:
                 nb = neighbours(obj, radius)
-            pred = predict_from_neighbours(out, obj, nb, affine=True)[sel[keep]]
+            pred = _predict(out, obj, nb, radius, affine=True)[sel[keep]]
             d = out[sel[keep]] - pred
             sq = square_px[sel[keep]]
         off = norms(d)
