@@ -9,6 +9,8 @@ from camera 0, which defines the rig frame.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from camcal._stats import median
@@ -20,18 +22,53 @@ __all__ = ["connect_cameras", "frame_poses", "spanning_tree"]
 
 def _rotation_median(Rs: np.ndarray, iterations: int = 8) -> np.ndarray:
     """Geodesic L1 mean of rotations ``(n, 3, 3)`` by Weiszfeld iterations (Hartley et al.,
-    "Rotation averaging", IJCV 2013, algorithm 3), started at the chordal mean."""
+    "Rotation averaging", IJCV 2013, algorithm 3), started at the chordal mean.
+
+    The iterations run on unit quaternions: the tangent vectors ``log(R_i R^T)`` at the
+    current mean are those of ``q_i conj(q)``, one (n, 4) x (4, 4) product and a few
+    element-wise operations instead of n matrix logarithms (a rig's extrinsic start took a
+    millisecond in these eight iterations)."""
     U, _, Vt = np.linalg.svd(Rs.sum(axis=0))
     R = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0]) @ Vt
+    q = so3.matrix_to_quaternion(Rs)  # (n, 4), w >= 0
+    m = tuple(float(v) for v in so3.matrix_to_quaternion(R))
+    moved = False
     for _ in range(iterations):
-        v = so3.log(Rs @ R.T)  # (n, 3) tangent vectors at R
-        d = np.linalg.norm(v, axis=1)
-        w = 1.0 / np.maximum(d, 1e-12)
+        rel = q @ _times_conjugate(m)  # q_i conj(m): the rotations R_i R^T
+        rel *= np.where(rel[:, :1] < 0, -1.0, 1.0)  # the same rotation with w >= 0
+        s = np.sqrt(np.sum(rel[:, 1:] ** 2, axis=1))
+        theta = 2.0 * np.arctan2(s, rel[:, 0])  # the geodesic distance to the mean
+        # log: (x, y, z) theta / s, exact near the mean by its limit 2 / w
+        k = np.where(s < 1e-8, 2.0 / np.maximum(rel[:, 0], 1e-300), theta / np.maximum(s, 1e-300))
+        v = rel[:, 1:] * k[:, None]
+        w = 1.0 / np.maximum(theta, 1e-12)
         step = (w[:, None] * v).sum(axis=0) / w.sum()
-        if np.linalg.norm(step) < 1e-9:  # far below what the joint refinement starts from
+        if math.sqrt(float(step @ step)) < 1e-9:  # far below what the joint refinement starts from
             break
-        R = so3.exp(step) @ R
-    return R
+        m = _quaternion_product(_exp_quaternion(step), m)
+        moved = True
+    return so3.quaternion_to_matrix(np.array(m)) if moved else R
+
+
+def _times_conjugate(m) -> np.ndarray:
+    """The (4, 4) matrix ``A`` with ``p A = p conj(m)`` for row quaternions ``p`` (w, x, y, z)."""
+    w, x, y, z = m[0], -m[1], -m[2], -m[3]  # conj(m)
+    return np.array([[w, x, y, z], [-x, w, -z, y], [-y, z, w, -x], [-z, -y, x, w]])
+
+
+def _quaternion_product(a, b) -> tuple:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def _exp_quaternion(r: np.ndarray) -> tuple:
+    """The unit quaternion of a (small) rotation vector ``r`` (3,)."""
+    x, y, z = (float(v) for v in r)
+    theta = math.sqrt(x * x + y * y + z * z)
+    k = 0.5 - theta * theta / 48.0 if theta < 1e-6 else math.sin(0.5 * theta) / theta
+    return (math.cos(0.5 * theta), k * x, k * y, k * z)
 
 
 def _geometric_median(P: np.ndarray, iterations: int = 50) -> np.ndarray:
