@@ -249,6 +249,58 @@ def test_the_flare_correction_ignores_a_corner_that_settled_elsewhere():
                                                                   t.square)[used])
 
 
+def _explicit_pooled_fit(d, good, obj, pitch):
+    """The pooled fit point by point: each point's good neighbours within _POOL squares (itself
+    included), an affine least-squares fit by numpy.linalg.lstsq evaluated at the point; their
+    mean where fewer than three or collinear, zero where none."""
+    xy = obj[:, :2] / pitch
+    out = np.zeros_like(d)
+    for i in range(len(d)):
+        near = good & (np.linalg.norm(xy - xy[i], axis=1) <= rf._POOL * (1 + 1e-9))
+        if not near.any():
+            continue
+        s = xy[near] - xy[i]
+        A = np.column_stack([np.ones(len(s)), s])
+        if near.sum() >= 3 and np.linalg.matrix_rank(A) == 3:
+            out[i] = np.linalg.lstsq(A, d[near], rcond=None)[0][0]
+        else:
+            out[i] = d[near].mean(axis=0)
+    return out
+
+
+@pytest.mark.parametrize("spec", ["chessboard:9x6:0.025", "chessboard:13x12:0.02",
+                                  "charuco:5x4:0.03:0.022:DICT_4X4_50"])
+def test_the_pooled_flare_offsets_are_the_explicit_affine_fits(spec):
+    """The closed-form pool weights (every point at once) against one least-squares fit per
+    point, for a whole board, boards with most or few corners good (fits that fall back to
+    the mean) and a partial board (a subset of the points, as ChArUco detections are)."""
+    t = parse(spec)
+    obj, pitch = t.object_points, t.square
+    rng = np.random.default_rng(7)
+    m = obj.shape[0]
+    d = rng.normal(0.0, 0.1, (m, 2))
+    W = rf._pool_weights(obj, pitch)
+    np.testing.assert_allclose(W @ d, _explicit_pooled_fit(d, np.ones(m, bool), obj, pitch),
+                               atol=1e-12)
+    for frac in (0.9, 0.3, 0.08):
+        good = rng.random(m) < frac
+        np.testing.assert_allclose(rf._pooled_fits(d, good, obj, pitch),
+                                   _explicit_pooled_fit(d, good, obj, pitch), atol=1e-12)
+        # the leverage: the fit's response to the point's own offset
+        unit = np.zeros((m, 2))
+        lever = rf._pooled_fits_self(good, obj, pitch)
+        for i in np.flatnonzero(good)[:5]:
+            unit[:] = 0.0
+            unit[i, 0] = 1.0
+            assert lever[i] == pytest.approx(_explicit_pooled_fit(unit, good, obj, pitch)[i, 0],
+                                             abs=1e-12)
+    keep = rng.random(m) < 0.6
+    sub = obj[keep]
+    np.testing.assert_allclose(rf._pool_weights(sub, pitch) @ d[keep],
+                               _explicit_pooled_fit(d[keep], np.ones(sub.shape[0], bool), sub,
+                                                    pitch), atol=1e-12)
+
+
 def test_the_flare_correction_shrinks_what_is_noise():
     """Offsets that are pure noise (no flare) are shrunk to almost nothing; offsets far above
     their noise are kept."""

@@ -1127,60 +1127,67 @@ def _pooled(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float):
 
 
 def _pooled_fits(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
-    m = d.shape[0]
-    nb = neighbours(obj, _POOL * pitch)
-    idx = np.concatenate([np.arange(m)[:, None], nb], axis=1)
-    safe = np.maximum(idx, 0)
-    valid = (idx >= 0) & good[safe]
-    src = (obj[safe, :2] - obj[:, None, :2]) / pitch
-    dst = np.where(valid[..., None], d[safe], 0.0)
-    cnt = valid.sum(axis=1)
-    out = dst.sum(axis=1) / np.maximum(cnt, 1)[:, None]
-    fit = cnt >= 3
-    if np.any(fit):
-        H = _fit_affine(src[fit], dst[fit], valid[fit])
-        at = H[:, :2, 2]  # the affine map at offset 0
-        ok = np.all(np.isfinite(at), axis=1)
-        rows = np.flatnonzero(fit)[ok]
-        out[rows] = at[ok]
-    return out
+    """``(m, 2)``: per point, the affine least-squares fit of ``d`` over the ``good`` points
+    within :data:`_POOL` squares of it, at the point (:func:`_pool_hat`)."""
+    safe, h = _pool_hat(good, obj, pitch)
+    return np.einsum("mk,mkj->mj", h, d[safe])
 
 
 def _pooled_fits_self(good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
     """``(m,)``: in :func:`_pooled_fits`, the weight of each point's own offset in its fit."""
-    m = good.shape[0]
+    return _pool_hat(good, obj, pitch)[1][:, 0].copy()
+
+
+def _pool_hat(good: np.ndarray, obj: np.ndarray, pitch: float):
+    """The weights of :func:`_pooled_fits`, which is linear in the offsets: ``(safe, h)``, both
+    ``(m, k)``, with point ``i``'s fit ``sum_k h[i, k] d[safe[i, k]]`` (column 0 is the point
+    itself; ``h`` is zero where a neighbour is absent or not good).
+
+    The affine fit ``d ~ a + A s`` over the board offsets ``s_k`` (in squares) from the point,
+    with weights ``w_k``, takes at ``s = 0`` the value ``a = md - A ms``; as ``A = B^T C^-1``
+    (``C`` the sources' covariance, ``B`` their cross-covariance with ``d``) and the centred
+    sources sum to zero, ``a = sum_k w_k d_k (1 / n - (s_k - ms)^T C^-1 ms)``. Where fewer
+    than three points are good or they are collinear, the fit is their mean (``w_k / n``);
+    with none, zero. In closed form for every point at once: the weights of the whole board
+    cost what one fit did (they were found from one fit per unit vector, quadratic in the
+    number of points: 0.2 s for a 13x12 chessboard, for every new set of detected points)."""
+    m = obj.shape[0]
     nb = neighbours(obj, _POOL * pitch)
     idx = np.concatenate([np.arange(m)[:, None], nb], axis=1)
     safe = np.maximum(idx, 0)
-    valid = (idx >= 0) & good[safe]
+    w = ((idx >= 0) & good[safe]).astype(np.float64)
     src = (obj[safe, :2] - obj[:, None, :2]) / pitch
-    dst = np.zeros(idx.shape + (2,))
-    dst[:, 0, 0] = valid[:, 0]  # 1 at the point itself (column 0), where it is used
-    cnt = valid.sum(axis=1)
-    out = dst[:, :, 0].sum(axis=1) / np.maximum(cnt, 1)
-    fit = cnt >= 3
-    if np.any(fit):
-        H = _fit_affine(src[fit], dst[fit], valid[fit])
-        at = H[:, 0, 2]
-        ok = np.isfinite(at)
-        out[np.flatnonzero(fit)[ok]] = at[ok]
-    return out
+    cnt = w.sum(axis=1)
+    n = np.maximum(cnt, 1.0)
+    ms = np.einsum("mk,mkj->mj", w, src) / n[:, None]
+    c = src - ms[:, None]
+    C = np.einsum("mk,mki,mkj->mij", w, c, c)
+    det = C[:, 0, 0] * C[:, 1, 1] - C[:, 0, 1] * C[:, 1, 0]
+    fit = (cnt >= 3) & (np.abs(det) > 1e-12 * (C[:, 0, 0] + C[:, 1, 1]) ** 2)
+    # C^-1 ms by the adjugate (1 where the fit is the mean, whose term is dropped below)
+    dt = np.where(fit, det, 1.0)
+    q = np.stack([C[:, 1, 1] * ms[:, 0] - C[:, 0, 1] * ms[:, 1],
+                  C[:, 0, 0] * ms[:, 1] - C[:, 1, 0] * ms[:, 0]], -1) / dt[:, None]
+    lever = np.where(fit[:, None], np.einsum("mkj,mj->mk", c, q), 0.0)
+    h = w * (1.0 / n[:, None] - lever)
+    return safe, h
 
 
 _POOL_WEIGHTS: dict = {}
 
 
 def _pool_weights(obj: np.ndarray, pitch: float) -> np.ndarray:
-    """``(m, m)``: :func:`_pooled_fits` with every point good as one linear map (it is linear
-    in ``d``), from its value on the unit vectors; cached per board layout."""
+    """``(m, m)``: :func:`_pooled_fits` with every point good as one linear map, from
+    :func:`_pool_hat`; cached per board layout."""
     key = (obj.shape, obj.tobytes(), float(pitch))
     hit = _POOL_WEIGHTS.get(key)
     if hit is None:
         m = obj.shape[0]
-        eye = np.eye(m)
-        hit = np.concatenate([_pooled_fits(np.stack([eye[:, j], np.zeros(m)], -1),
-                                           np.ones(m, bool), obj, pitch)[:, :1]
-                              for j in range(m)], axis=1)
+        safe, h = _pool_hat(np.ones(m, bool), obj, pitch)
+        hit = np.zeros((m, m))
+        # absent neighbours point at 0 with weight 0; no point is listed twice in a row
+        np.add.at(hit, (np.repeat(np.arange(m), safe.shape[1]), safe.reshape(-1)),
+                  h.reshape(-1))
         if len(_POOL_WEIGHTS) > 16:
             _POOL_WEIGHTS.clear()
         hit.setflags(write=False)
