@@ -71,7 +71,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from camcal._rows import finite_rows
+from camcal._rows import finite_rows, norms
 from camcal._stats import median
 from camcal.detection._serial import hold, native
 from camcal.detection.images import Grey
@@ -83,6 +83,7 @@ from camcal.detection.refine import (
     _fit_homographies,
     _windows,
     homography_design,
+    neighbours,
     refine,
 )
 from camcal.targets import AprilGrid, Charuco, Chessboard, CircleGrid, Target
@@ -840,30 +841,116 @@ def _id_notes(notes, ids) -> tuple:
 def drop_inconsistent(pixels, obj, radius, tol_px=0.75, min_neighbours=6):
     """NaN out points that disagree with their neighbours.
 
-    Each point is predicted by a homography (least median of squares, so a wrong neighbour
-    does not spoil it) fitted to the other points within ``radius`` on the board. A point
-    farther from its prediction than ``max(tol_px, 4 x the median miss over the image)``
-    converged onto the wrong feature; the median term absorbs what a homography cannot
-    model over the patch (strong lens distortion, a fisheye).
+    Each point is predicted by a homography fitted to the other points within ``radius`` on
+    the board, robustly (:func:`_robust_predictions`), so that a wrong neighbour does not
+    spoil it. A point farther from its prediction than ``max(tol_px, 4 x the median miss over
+    the image)`` converged onto the wrong feature; the median term absorbs what a homography
+    cannot model over the patch (strong lens distortion, a fisheye). A point found off is
+    judged again from its neighbours that were not, and kept if it agrees with them. All
+    points are fitted at once (per point, as ``cv2.findHomography`` with ``LMEDS`` did one
+    call at a time, this check was three quarters of a ChArUco or AprilGrid detection's
+    time); on views with wrong corners planted it finds more of them than those calls and
+    drops fewer right ones (tests/test_drop_inconsistent.py). ``pixels`` ``(n, 2)``
+    (NaN rows: not detected), ``obj`` ``(n, 3)``, ``radius`` in board units; returns a copy
+    of ``pixels``.
     """
     out = pixels.copy()
-    fin = np.all(np.isfinite(pixels), axis=1)
-    d_obj = np.linalg.norm(obj[:, None, :2] - obj[None, :, :2], axis=-1)
-    miss = np.full(pixels.shape[0], np.nan)
-    for i in np.flatnonzero(fin):  # one small fit per point, not per pixel
-        nb = fin & (d_obj[i] <= radius)
-        nb[i] = False
-        if np.count_nonzero(nb) < min_neighbours:
-            continue
-        H, _ = cv2.findHomography(obj[nb, :2], pixels[nb], cv2.LMEDS)
-        if H is None:
-            continue
-        q = H @ np.array([obj[i, 0], obj[i, 1], 1.0])
-        miss[i] = np.inf if abs(q[2]) < 1e-12 else np.linalg.norm(q[:2] / q[2] - pixels[i])
-    if np.any(np.isfinite(miss)):
-        tol = max(tol_px, 4.0 * median(miss[np.isfinite(miss)]))
-        out[~(np.isnan(miss) | (miss <= tol))] = np.nan
+    fin = finite_rows(pixels)
+    nb = neighbours(obj, radius)
+    safe, present = np.maximum(nb, 0), nb >= 0
+    need = max(min_neighbours, 6)
+    miss = _misses(pixels, obj, safe, present & fin[safe], fin, need)
+    if not np.any(np.isfinite(miss)):
+        return out
+    tol = max(tol_px, 4.0 * median(miss[np.isfinite(miss)]))
+    off = np.isfinite(miss) & (miss > tol)
+    for _ in range(3):
+        # A second opinion on each point found off, from its neighbours that were not (five
+        # suffice: a point on the board's edge has few): a right point whose neighbourhood
+        # held a wrong one is kept, and may clear a neighbour of its own in the next round.
+        if not off.any():
+            break
+        again = _misses(pixels, obj, safe, present & (fin & ~off)[safe], off, 5)
+        cleared = again <= tol
+        if not cleared.any():
+            break
+        off &= ~cleared
+    out[off] = np.nan
     return out
+
+
+def _misses(pixels, obj, safe, valid, judged, need) -> np.ndarray:
+    """``(n,)``: each ``judged`` point's distance to its prediction from its ``valid``
+    neighbours ``safe`` (:func:`_robust_predictions`); NaN where it has fewer than ``need``
+    or no fit is supported."""
+    valid = valid & judged[:, None]
+    rows = np.flatnonzero(valid.sum(axis=1) >= need)
+    miss = np.full(pixels.shape[0], np.nan)
+    for a in range(0, rows.size, 512):  # bounded memory: 33 fits of 512 points at a time
+        r = rows[a : a + 512]
+        miss[r] = norms(_robust_predictions(pixels, obj, r, safe[r], valid[r]) - pixels[r])
+    return miss
+
+
+# Random four-neighbour samples per point in _robust_predictions (OpenCV's LMEDS draws 55 for
+# the 45 % of outliers it assumes at 99.5 % confidence); the least-squares fit on all
+# neighbours is one more candidate, the best where none is wrong.
+_ROBUST_SAMPLES = 32
+_ROBUST_SEED = 0x5EED  # the same samples for every image: a detection depends on its image only
+
+
+def _lower_median(r: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Per row of ``r`` (``(..., k)``, absent values ``inf``), the ``(n - 1) // 2``-th
+    smallest of its ``n`` present values (``n`` broadcast over the leading axes)."""
+    srt = np.sort(r, axis=-1)
+    at = np.broadcast_to(((n - 1) // 2)[..., None], srt.shape[:-1] + (1,))
+    return np.take_along_axis(srt, at, axis=-1)[..., 0]
+
+
+def _robust_predictions(pixels, obj, rows, safe, valid) -> np.ndarray:
+    """``(m, 2)``: where each point ``rows[i]`` is predicted by its neighbours ``safe[i]``
+    (those with ``valid``, at least six), for all points at once.
+
+    Least median of squares, judged on the neighbours a candidate was not fitted to: among
+    homographies through random samples of four neighbours (and the least-squares one on all
+    of them), the one whose held-out neighbours have the least lower median miss ``med``
+    (with six neighbours, a sample's own four fit exactly and a median over all of them would
+    be zero for every sample, wrong neighbour or not). Its inliers are the neighbours within
+    ``2.5 x 1.4826 (1 + 5 / (n - 4)) med`` (OpenCV's rule for LMEDS); the prediction is the
+    least-squares fit to them, and NaN where fewer than five are inliers (a fit that only its
+    own sample supports judges nothing).
+    """
+    m, k = safe.shape
+    src = obj[safe, :2] - obj[rows, None, :2]  # board offsets from the point: it sits at 0
+    dst = np.where(valid[..., None], pixels[safe], 0.0)
+    cnt = valid.sum(axis=1)
+    keys = np.random.default_rng(_ROBUST_SEED).random((_ROBUST_SAMPLES, m, k))
+    keys[:, ~valid] = 2.0  # absent neighbours sort last
+    pick = np.argsort(keys, axis=2)[:, :, :4]  # four distinct neighbours per sample
+    at = np.arange(m)[None, :, None]
+    n4 = _ROBUST_SAMPLES * m
+    H4 = _fit_homographies(src[at, pick].reshape(n4, 4, 2), dst[at, pick].reshape(n4, 4, 2),
+                           np.ones((n4, 4), bool), check=False)
+    H = np.concatenate([H4.reshape(_ROBUST_SAMPLES, m, 3, 3),
+                        _fit_homographies(src, dst, valid, check=False)[None]])
+    c = H.shape[0]
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        r = norms(_apply(H.reshape(c * m, 3, 3), np.broadcast_to(src, (c, m, k, 2))
+                         .reshape(c * m, k, 2)).reshape(c, m, k, 2) - dst)
+    r = np.where(valid & np.isfinite(r), r, np.inf)
+    held = r.copy()
+    np.put_along_axis(held[:-1], pick, np.inf, axis=2)  # a sample's own four are not judged
+    n_held = np.concatenate([np.broadcast_to(cnt - 4, (c - 1, m)), cnt[None]])
+    med = _lower_median(held, n_held)
+    best = np.argmin(med, axis=0)
+    i = np.arange(m)
+    rb, mb = r[best, i], med[best, i]
+    inl = valid & (rb <= 2.5 * 1.4826 * (1.0 + 5.0 / (cnt - 4.0))[:, None] * mb[:, None])
+    Hf = _fit_homographies(src, dst, inl, check=False)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pred = Hf[:, :2, 2] / Hf[:, 2, 2:3]  # the homography at offset 0
+    pred[(inl.sum(axis=1) < 5) | ~np.isfinite(mb)] = np.nan
+    return pred
 
 
 # --- AprilGrid --------------------------------------------------------------------------
