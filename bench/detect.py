@@ -26,6 +26,8 @@ Sections (all by default; ``--quick`` runs fewer views and skips 4000x3000 no-bo
   misses, or the reverse (the hard sets at 640x480 and 1280x960, the sample images);
 * ``--refine``: the three sub-pixel refinements of ``camcal.detection.refine`` through the whole
   pipeline, per board type (chessboard, ChArUco, AprilGrid) and hard set;
+* ``--coded``: ChArUco and AprilGrid renders, camcal's detection time against OpenCV's own
+  detector (``--repeat N`` rounds);
 * ``--pools``: the parallel executors considered for ``camcal.detect`` (threads, and process
   pools started by fork, forkserver and spawn) on the same images.
 
@@ -46,7 +48,7 @@ minimum is the steadiest estimate of what the code costs (the default, one run, 
 figures of issue 12 were taken with).
 
 Run:  python bench/detect.py [--views 20] [--quick] [--repeat N] [--refine] [--pools] [--psf]
-      [--speed [--rounds 7]] [--baseline DIR]
+      [--speed [--rounds 7]] [--baseline DIR] [--coded]
 """
 
 from __future__ import annotations
@@ -615,6 +617,55 @@ def bench_pools(n: int = 20):
         print(f"{method:<18} {times[0]:6.2f} / {times[1]:6.2f}")
 
 
+def bench_coded(n_views: int = 8, rounds: int = 3):
+    """ChArUco and AprilGrid boards (renders at 1280x960, as ``--refine``): ``camcal.detect``
+    on one worker, the first pass (new point sets and layouts) and the fastest of ``rounds``,
+    against OpenCV's own detector at full resolution (``CharucoDetector.detectBoard``;
+    ``ArucoDetector.detectMarkers`` for the tags, which OpenCV has no grid for): ms per image,
+    corners found, and camcal's corner RMS against the rendered truth."""
+    from camcal.detection.finders import _april_detector, _charuco_detector
+
+    cam = make_camera(1280, 960)
+    print(f"\ncoded targets, {n_views} renders each at 1280x960: ms per image (one worker)")
+    print(f"{'target':<40} {'camcal 1st':>10} {'camcal':>8} {'OpenCV':>8} {'corners':>8} "
+          f"{'cv pts':>7} {'RMS px':>7}")
+    for spec in ("charuco:11x8:0.015:0.011:DICT_5X5_100",
+                 "charuco:24x17:0.01:0.0075:DICT_5X5_250", "aprilgrid:6x6:0.088:0.3"):
+        t = parse(spec)
+        poses = random_poses(cam, t, n_views, seed=3)
+        rs = [render(cam, t, p, blur_px=0.7, noise=2.0, seed=k) for k, p in enumerate(poses)]
+        ims = [r.image for r in rs]
+        if t.kind == "charuco":
+            det = _charuco_detector(t.spec)
+
+            def cv_run(im, det=det):
+                corners, ids, _, _ = det.detectBoard(im)
+                return 0 if ids is None else len(ids)
+        else:
+            det = _april_detector()
+
+            def cv_run(im, det=det):
+                corners, ids, _ = det.detectMarkers(im)
+                return 0 if ids is None else 4 * len(ids)
+        t0 = time.perf_counter()
+        ds = camcal.detect(ims, t, workers=1)
+        first = time.perf_counter() - t0
+        ours, theirs = np.inf, np.inf
+        for _ in range(max(1, rounds)):
+            t0 = time.perf_counter()
+            camcal.detect(ims, t, workers=1)
+            ours = min(ours, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            n_cv = sum(cv_run(im) for im in ims)
+            theirs = min(theirs, time.perf_counter() - t0)
+        e = np.concatenate([np.linalg.norm(d.pixels - r.pixels[d.ids], axis=1)
+                            for d, r in zip(ds, rs, strict=True) if d.ok])
+        e = e[np.isfinite(e)]
+        n = len(ims)
+        print(f"{spec:<40} {1e3 * first / n:>10.1f} {1e3 * ours / n:>8.1f} "
+              f"{1e3 * theirs / n:>8.1f} {e.size:>8} {n_cv:>7} {np.sqrt(np.mean(e**2)):>7.4f}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--views", type=int, default=20)
@@ -630,6 +681,8 @@ def main():
                     help="the speed on the 13 left sample images only (against OpenCV, and two "
                          "workers against one)")
     ap.add_argument("--rounds", type=int, default=7, help="rounds of --speed")
+    ap.add_argument("--coded", action="store_true",
+                    help="ChArUco and AprilGrid detection speed against OpenCV's only")
     ap.add_argument("--psf", action="store_true",
                     help="the refinements under an off-axis flare and on the real images only")
     a = ap.parse_args()
@@ -644,6 +697,9 @@ def main():
         return
     if a.speed:
         bench_real_speed(a.rounds)
+        return
+    if a.coded:
+        bench_coded(rounds=max(1, a.repeat))
         return
     if a.refine or a.pools or a.psf:
         if a.refine:
