@@ -907,6 +907,51 @@ def _lower_median(r: np.ndarray, n: np.ndarray) -> np.ndarray:
     return np.take_along_axis(srt, at, axis=-1)[..., 0]
 
 
+def _square_to_quad(q: np.ndarray) -> np.ndarray:
+    """``(..., 3, 3)``: the projective maps of the unit square's corners (0, 0), (1, 0),
+    (1, 1), (0, 1) to the four points ``q`` (``(..., 4, 2)``), in closed form (Heckbert,
+    "Fundamentals of texture mapping", 1989); not finite where three of them are collinear."""
+    x, y = q[..., 0], q[..., 1]
+    sx = x[..., 0] - x[..., 1] + x[..., 2] - x[..., 3]
+    sy = y[..., 0] - y[..., 1] + y[..., 2] - y[..., 3]
+    dx1, dx2 = x[..., 1] - x[..., 2], x[..., 3] - x[..., 2]
+    dy1, dy2 = y[..., 1] - y[..., 2], y[..., 3] - y[..., 2]
+    den = dx1 * dy2 - dx2 * dy1
+    g = (sx * dy2 - dx2 * sy) / den
+    h = (dx1 * sy - sx * dy1) / den
+    H = np.empty(q.shape[:-2] + (3, 3))
+    H[..., 0, 0] = x[..., 1] - x[..., 0] + g * x[..., 1]
+    H[..., 0, 1] = x[..., 3] - x[..., 0] + h * x[..., 3]
+    H[..., 0, 2] = x[..., 0]
+    H[..., 1, 0] = y[..., 1] - y[..., 0] + g * y[..., 1]
+    H[..., 1, 1] = y[..., 3] - y[..., 0] + h * y[..., 3]
+    H[..., 1, 2] = y[..., 0]
+    H[..., 2, 0] = g
+    H[..., 2, 1] = h
+    H[..., 2, 2] = 1.0
+    return H
+
+
+def _adjugate3(M: np.ndarray) -> np.ndarray:
+    """``(..., 3, 3)``: the adjugate (the inverse times the determinant: the same projective
+    map as the inverse, without the division)."""
+    a, b, c = M[..., 0, 0], M[..., 0, 1], M[..., 0, 2]
+    d, e, f = M[..., 1, 0], M[..., 1, 1], M[..., 1, 2]
+    g, h, i = M[..., 2, 0], M[..., 2, 1], M[..., 2, 2]
+    out = np.empty_like(M)
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = e * i - f * h, c * h - b * i, b * f - c * e
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = f * g - d * i, a * i - c * g, c * d - a * f
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = d * h - e * g, b * g - a * h, a * e - b * d
+    return out
+
+
+def _four_point_homographies(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """``(..., 3, 3)``: the homographies taking each four points ``src`` to ``dst`` (both
+    ``(..., 4, 2)``), through the unit square; not finite where three are collinear."""
+    H = _square_to_quad(dst) @ _adjugate3(_square_to_quad(src))
+    return H / H[..., 2:3, 2:3]
+
+
 def _robust_predictions(pixels, obj, rows, safe, valid) -> np.ndarray:
     """``(m, 2)``: where each point ``rows[i]`` is predicted by its neighbours ``safe[i]``
     (those with ``valid``, at least six), for all points at once.
@@ -928,9 +973,8 @@ def _robust_predictions(pixels, obj, rows, safe, valid) -> np.ndarray:
     keys[:, ~valid] = 2.0  # absent neighbours sort last
     pick = np.argsort(keys, axis=2)[:, :, :4]  # four distinct neighbours per sample
     at = np.arange(m)[None, :, None]
-    n4 = _ROBUST_SAMPLES * m
-    H4 = _fit_homographies(src[at, pick].reshape(n4, 4, 2), dst[at, pick].reshape(n4, 4, 2),
-                           np.ones((n4, 4), bool), check=False)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        H4 = _four_point_homographies(src[at, pick], dst[at, pick])
     H = np.concatenate([H4.reshape(_ROBUST_SAMPLES, m, 3, 3),
                         _fit_homographies(src, dst, valid, check=False)[None]])
     c = H.shape[0]
