@@ -130,3 +130,23 @@ def test_at_least_as_good_as_opencvs_lmeds_point_by_point():
     assert score["ours"][0] >= score["opencv"][0], score
     assert score["ours"][1] <= score["opencv"][1], score
     assert score["ours"][0] > 0.9 * (4 * (1 + 4 + 12) * 2), score
+
+
+def test_four_point_homographies_match_opencv():
+    """The closed-form homographies through the unit square take the four points exactly to
+    their images, agree with cv2.findHomography on them (which rounds the points to float32),
+    and are not finite for three collinear points."""
+    from camcal.detection.finders import _four_point_homographies
+
+    rng = np.random.default_rng(4)
+    src = rng.uniform(-0.04, 0.04, (50, 4, 2))
+    dst = src * 900.0 + rng.normal(0.0, 5.0, (50, 4, 2)) + [640.0, 480.0]
+    H = _four_point_homographies(src, dst)
+    q = np.concatenate([src, np.ones((50, 4, 1))], -1) @ np.transpose(H, (0, 2, 1))
+    np.testing.assert_allclose(q[..., :2] / q[..., 2:], dst, atol=1e-8)
+    for k in range(50):
+        ref, _ = cv2.findHomography(src[k], dst[k], 0)
+        np.testing.assert_allclose(H[k], ref, rtol=1e-5, atol=1e-7 * np.abs(ref).max())
+    line = np.array([[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.0]]])
+    with np.errstate(all="ignore"):
+        assert not np.isfinite(_four_point_homographies(line, line * 3.0 + 1.0)).all()
