@@ -139,14 +139,24 @@ def test_four_point_homographies_match_opencv():
     from camcal.detection.finders import _four_point_homographies
 
     rng = np.random.default_rng(4)
-    src = rng.uniform(-0.04, 0.04, (50, 4, 2))
-    dst = src * 900.0 + rng.normal(0.0, 5.0, (50, 4, 2)) + [640.0, 480.0]
+    # quadrilaterals about a square of 4 cm (OpenCV rounds the points to float32: near
+    # degenerate ones would measure its rounding, not this formula)
+    square = np.array([[-0.02, -0.02], [0.02, -0.02], [0.02, 0.02], [-0.02, 0.02]])
+    src = square + rng.uniform(-0.006, 0.006, (50, 4, 2))
+    # a tilted board's view, each corner off it by up to a pixel (the four points set the map)
+    Hv = np.array([[900.0, 40.0, 640.0], [-30.0, 880.0, 480.0], [2.0, -1.5, 1.0]])
+    p = np.concatenate([src, np.ones((50, 4, 1))], -1) @ Hv.T
+    dst = p[..., :2] / p[..., 2:] + rng.normal(0.0, 0.5, (50, 4, 2))
     H = _four_point_homographies(src, dst)
     q = np.concatenate([src, np.ones((50, 4, 1))], -1) @ np.transpose(H, (0, 2, 1))
     np.testing.assert_allclose(q[..., :2] / q[..., 2:], dst, atol=1e-8)
+    grid = np.stack(np.meshgrid(np.linspace(-0.02, 0.02, 5), np.linspace(-0.02, 0.02, 5)),
+                    -1).reshape(-1, 2)
     for k in range(50):
         ref, _ = cv2.findHomography(src[k], dst[k], 0)
-        np.testing.assert_allclose(H[k], ref, rtol=1e-5, atol=1e-7 * np.abs(ref).max())
+        ours = cv2.perspectiveTransform(grid[None], H[k])[0]
+        theirs = cv2.perspectiveTransform(grid[None], ref)[0]
+        assert np.abs(ours - theirs).max() < 2e-3  # px: OpenCV works on float32 points
     line = np.array([[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.0]]])
     with np.errstate(all="ignore"):
         assert not np.isfinite(_four_point_homographies(line, line * 3.0 + 1.0)).all()
