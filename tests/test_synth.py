@@ -271,3 +271,26 @@ def test_spectral_bands_magnify_about_the_optical_axis_and_add_up():
                 [Band(1.0, -0.6)], ["x"]):
         with pytest.raises(InputError, match="bands"):
             camcal.synth.render(cam, t, pose, bands=bad)
+
+
+@pytest.mark.parametrize("spec", ["aprilgrid:6x6:0.05:0.3", "charuco:11x8:0.02:0.015:DICT_5X5_100"])
+def test_wide_field_poses_show_the_printed_face(spec):
+    """The fisheye hard set's pose generator turns each target's printed face to the camera
+    (an AprilGrid's z axis comes out of its face, a ChArUco board's goes into it): OpenCV
+    decodes the markers of the render as it is, and none of its mirror image."""
+    from camcal.synth.hard import _fisheye_poses
+
+    t = parse(spec)
+    f = 640 / (np.pi / 2)
+    cam = camcal.Camera("fisheye", K=[[f, 0, 639.5], [0, f, 479.5], [0, 0, 1]],
+                        dist=[0.0] * 4, image_size=(1280, 960))
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11 if t.kind == "aprilgrid"
+                                          else cv2.aruco.DICT_5X5_100)
+    p = cv2.aruco.DetectorParameters()
+    p.markerBorderBits = 2 if t.kind == "aprilgrid" else 1
+    det = cv2.aruco.ArucoDetector(d, p)
+    for pose in _fisheye_poses(cam, t, 3, np.random.default_rng(4)):
+        im = render(cam, t, pose, blur_px=0.8, noise=2.0, seed=0).image
+        seen, mirrored = (0 if (ids := det.detectMarkers(x)[1]) is None else len(ids)
+                          for x in (im, cv2.flip(im, 1)))
+        assert seen >= 20 and mirrored == 0

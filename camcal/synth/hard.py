@@ -151,11 +151,13 @@ def _border_poses(camera, t, n, rng):
 
 def _fisheye_poses(camera, t, n, rng, off_axis=(0.0, 65.0), size_deg=(45.0, 75.0)):
     """Boards anywhere in a wide field of view: centred ``off_axis`` degrees from the optical
-    axis, facing the camera within 40 degrees, subtending ``size_deg`` across the diagonal."""
+    axis, their printed face towards the camera within 40 degrees, subtending ``size_deg``
+    across the diagonal."""
     X = t.object_points
     w, h = camera.image_size
     centre = 0.5 * (X.min(axis=0) + X.max(axis=0))
     half_diag = 0.5 * float(np.linalg.norm(X.max(axis=0) - X.min(axis=0)))
+    front = np.asarray(t.front_view, dtype=np.float64)
     poses = []
     for _ in range(300 * n):
         if len(poses) == n:
@@ -166,7 +168,8 @@ def _fisheye_poses(camera, t, n, rng, off_axis=(0.0, 65.0), size_deg=(45.0, 75.0
         z = so3.rotvec_to_matrix(_perpendicular(d, rng) * np.deg2rad(rng.uniform(0, 40))) @ d
         x = np.cross(_perpendicular(z, rng), z)
         x /= np.linalg.norm(x)
-        R = np.stack([x, np.cross(z, x), z], axis=1)
+        # about the target's own front view (an AprilGrid's z axis comes out of its face)
+        R = np.stack([x, np.cross(z, x), z], axis=1) @ front
         dist = half_diag / np.tan(0.5 * np.deg2rad(rng.uniform(*size_deg)))
         pose = Pose(R, d * dist - R @ centre)
         if np.any(pose.apply(X)[:, 2] <= 0.05 * dist):
