@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from camcal._rows import norms
 from camcal._stats import median
 from camcal.errors import DegenerateError
 from camcal.geometry import so3
@@ -25,50 +26,47 @@ def _rotation_median(Rs: np.ndarray, iterations: int = 8) -> np.ndarray:
     "Rotation averaging", IJCV 2013, algorithm 3), started at the chordal mean.
 
     The iterations run on unit quaternions: the tangent vectors ``log(R_i R^T)`` at the
-    current mean are those of ``q_i conj(q)``, one (n, 4) x (4, 4) product and a few
-    element-wise operations instead of n matrix logarithms (a rig's extrinsic start took a
-    millisecond in these eight iterations)."""
+    current mean are those of ``q_i conj(q)``, one (n, 4) x (4, 4) product instead of n
+    matrix products and logarithms (a rig's extrinsic start took a millisecond in these eight
+    iterations)."""
     U, _, Vt = np.linalg.svd(Rs.sum(axis=0))
     R = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0]) @ Vt
-    q = so3.matrix_to_quaternion(Rs)  # (n, 4), w >= 0
-    m = tuple(float(v) for v in so3.matrix_to_quaternion(R))
+    q = so3.matrix_to_quaternion(Rs)  # (n, 4)
+    m = so3.matrix_to_quaternion(R)
     moved = False
     for _ in range(iterations):
-        rel = q @ _times_conjugate(m)  # q_i conj(m): the rotations R_i R^T
-        rel *= np.where(rel[:, :1] < 0, -1.0, 1.0)  # the same rotation with w >= 0
-        s = np.sqrt(np.sum(rel[:, 1:] ** 2, axis=1))
-        theta = 2.0 * np.arctan2(s, rel[:, 0])  # the geodesic distance to the mean
-        # log: (x, y, z) theta / s, exact near the mean by its limit 2 / w
-        k = np.where(s < 1e-8, 2.0 / np.maximum(rel[:, 0], 1e-300), theta / np.maximum(s, 1e-300))
-        v = rel[:, 1:] * k[:, None]
-        w = 1.0 / np.maximum(theta, 1e-12)
+        v = so3.unit_quaternion_to_rotvec(q @ _times_conjugate(m))  # (n, 3) tangents
+        w = 1.0 / np.maximum(norms(v), 1e-12)
         step = (w[:, None] * v).sum(axis=0) / w.sum()
         if math.sqrt(float(step @ step)) < 1e-9:  # far below what the joint refinement starts from
             break
-        m = _quaternion_product(_exp_quaternion(step), m)
+        m = _product(_exp_quaternion(step), m)  # exp(step) R
         moved = True
-    return so3.quaternion_to_matrix(np.array(m)) if moved else R
+    return so3.quaternion_to_matrix(m) if moved else R
 
 
-def _times_conjugate(m) -> np.ndarray:
+def _times_conjugate(m: np.ndarray) -> np.ndarray:
     """The (4, 4) matrix ``A`` with ``p A = p conj(m)`` for row quaternions ``p`` (w, x, y, z)."""
     w, x, y, z = m[0], -m[1], -m[2], -m[3]  # conj(m)
     return np.array([[w, x, y, z], [-x, w, -z, y], [-y, z, w, -x], [-z, -y, x, w]])
 
 
-def _quaternion_product(a, b) -> tuple:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
-
-
 def _exp_quaternion(r: np.ndarray) -> tuple:
-    """The unit quaternion of a (small) rotation vector ``r`` (3,)."""
+    """:func:`camcal.geometry.so3.rotvec_to_quaternion` of one rotation vector ``(3,)`` in
+    Python floats (the array function's overhead is most of its cost for one vector, and the
+    median calls it at every iteration)."""
     x, y, z = (float(v) for v in r)
     theta = math.sqrt(x * x + y * y + z * z)
     k = 0.5 - theta * theta / 48.0 if theta < 1e-6 else math.sin(0.5 * theta) / theta
     return (math.cos(0.5 * theta), k * x, k * y, k * z)
+
+
+def _product(a, b) -> np.ndarray:
+    """The quaternion product ``a b`` (w, x, y, z): the rotation ``b``, then ``a``."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
 
 
 def _geometric_median(P: np.ndarray, iterations: int = 50) -> np.ndarray:

@@ -24,6 +24,7 @@ __all__ = [
     "quaternion_to_matrix",
     "matrix_to_quaternion",
     "rotvec_to_quaternion",
+    "unit_quaternion_to_rotvec",
     "quaternion_to_rotvec",
     "left_jacobian",
 ]
@@ -321,7 +322,12 @@ def rotvec_to_quaternion(rvec: np.ndarray) -> np.ndarray:
 def quaternion_to_rotvec(q: np.ndarray) -> np.ndarray:
     """Rotation vector ``(..., 3)`` of a quaternion ``(w, x, y, z)`` ``(..., 4)``; InputError
     for a zero or non-finite quaternion."""
-    q = _unit_quaternion(q)
+    return unit_quaternion_to_rotvec(_unit_quaternion(q))
+
+
+def unit_quaternion_to_rotvec(q: np.ndarray) -> np.ndarray:
+    """:func:`quaternion_to_rotvec` of quaternions already of unit norm (not checked: for
+    loops that keep them so)."""
     q = np.where(q[..., :1] < 0, -q, q)
     v = q[..., 1:]
     s = np.linalg.norm(v, axis=-1)
