@@ -244,9 +244,13 @@ def test_the_flare_correction_ignores_a_corner_that_settled_elsewhere():
     fit, lever, used = rf._robust_pool(bad, good, t.object_points, t.square)
     assert np.abs(fit - field).max() < 1e-9
     assert np.flatnonzero(~used).tolist() == [45]
-    # the leverages of the fits without point 45 are those of the explicit fits
-    np.testing.assert_allclose(lever[used], rf._pooled_fits_self(used, t.object_points,
-                                                                  t.square)[used])
+    # the leverages of the fits without point 45: each fit's response to its own offset, as
+    # the explicit least-squares fits give it
+    for i in np.flatnonzero(used)[::7]:
+        unit = np.zeros_like(field)
+        unit[i, 0] = 1.0
+        assert lever[i] == pytest.approx(
+            _explicit_pooled_fit(unit, used, t.object_points, t.square)[i, 0], abs=1e-12)
 
 
 def _explicit_pooled_fit(d, good, obj, pitch):
@@ -284,11 +288,10 @@ def test_the_pooled_flare_offsets_are_the_explicit_affine_fits(spec):
                                atol=1e-12)
     for frac in (0.9, 0.3, 0.08):
         good = rng.random(m) < frac
-        np.testing.assert_allclose(rf._pooled_fits(d, good, obj, pitch),
-                                   _explicit_pooled_fit(d, good, obj, pitch), atol=1e-12)
+        fit, lever = rf._pooled(d, good, obj, pitch)
+        np.testing.assert_allclose(fit, _explicit_pooled_fit(d, good, obj, pitch), atol=1e-12)
         # the leverage: the fit's response to the point's own offset
         unit = np.zeros((m, 2))
-        lever = rf._pooled_fits_self(good, obj, pitch)
         for i in np.flatnonzero(good)[:5]:
             unit[:] = 0.0
             unit[i, 0] = 1.0

@@ -1119,27 +1119,17 @@ def _pooled(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float):
     """``(m, 2)``: per point, the affine least-squares fit of ``d`` over the ``good`` points
     within :data:`_POOL` squares of it on the board, at the point (the mean where those are
     too few or collinear, zero where there are none); and ``(m,)``, the weight of the point's
-    own ``d`` in it (its leverage)."""
+    own ``d`` in it (its leverage). Both from :func:`_pool_hat`, cached as one matrix when
+    every point is good."""
     if good.all():
         W = _pool_weights(obj, pitch)
         return W @ d, np.diagonal(W)
-    return _pooled_fits(d, good, obj, pitch), _pooled_fits_self(good, obj, pitch)
-
-
-def _pooled_fits(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
-    """``(m, 2)``: per point, the affine least-squares fit of ``d`` over the ``good`` points
-    within :data:`_POOL` squares of it, at the point (:func:`_pool_hat`)."""
     safe, h = _pool_hat(good, obj, pitch)
-    return np.einsum("mk,mkj->mj", h, d[safe])
-
-
-def _pooled_fits_self(good: np.ndarray, obj: np.ndarray, pitch: float) -> np.ndarray:
-    """``(m,)``: in :func:`_pooled_fits`, the weight of each point's own offset in its fit."""
-    return _pool_hat(good, obj, pitch)[1][:, 0].copy()
+    return np.einsum("mk,mkj->mj", h, d[safe]), h[:, 0]
 
 
 def _pool_hat(good: np.ndarray, obj: np.ndarray, pitch: float):
-    """The weights of :func:`_pooled_fits`, which is linear in the offsets: ``(safe, h)``, both
+    """The weights of :func:`_pooled`'s fits, which are linear in the offsets: ``(safe, h)``, both
     ``(m, k)``, with point ``i``'s fit ``sum_k h[i, k] d[safe[i, k]]`` (column 0 is the point
     itself; ``h`` is zero where a neighbour is absent or not good).
 
@@ -1177,7 +1167,7 @@ _POOL_WEIGHTS: dict = {}
 
 
 def _pool_weights(obj: np.ndarray, pitch: float) -> np.ndarray:
-    """``(m, m)``: :func:`_pooled_fits` with every point good as one linear map, from
+    """``(m, m)``: :func:`_pooled`'s fits with every point good as one linear map, from
     :func:`_pool_hat`; cached per board layout."""
     key = (obj.shape, obj.tobytes(), float(pitch))
     hit = _POOL_WEIGHTS.get(key)
