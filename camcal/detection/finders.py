@@ -858,8 +858,7 @@ def drop_inconsistent(pixels, obj, radius, tol_px=0.75, min_neighbours=6):
     fin = finite_rows(pixels)
     nb = neighbours(obj, radius)
     safe, present = np.maximum(nb, 0), nb >= 0
-    need = max(min_neighbours, 6)
-    miss = _misses(pixels, obj, safe, present & fin[safe], fin, need)
+    miss = _misses(pixels, obj, safe, present & fin[safe], fin, min_neighbours)
     if not np.any(np.isfinite(miss)):
         return out
     tol = max(tol_px, 4.0 * median(miss[np.isfinite(miss)]))
@@ -884,7 +883,8 @@ def _misses(pixels, obj, safe, valid, judged, need) -> np.ndarray:
     neighbours ``safe`` (:func:`_robust_predictions`); NaN where it has fewer than ``need``
     or no fit is supported."""
     valid = valid & judged[:, None]
-    rows = np.flatnonzero(valid.sum(axis=1) >= need)
+    # five at least: four for a sample and one to judge it
+    rows = np.flatnonzero(valid.sum(axis=1) >= max(need, 5))
     miss = np.full(pixels.shape[0], np.nan)
     for a in range(0, rows.size, 512):  # bounded memory: 33 fits of 512 points at a time
         r = rows[a : a + 512]
@@ -954,7 +954,7 @@ def _four_point_homographies(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
 
 def _robust_predictions(pixels, obj, rows, safe, valid) -> np.ndarray:
     """``(m, 2)``: where each point ``rows[i]`` is predicted by its neighbours ``safe[i]``
-    (those with ``valid``, at least six), for all points at once.
+    (those with ``valid``, at least five), for all points at once.
 
     Least median of squares, judged on the neighbours a candidate was not fitted to: among
     homographies through random samples of four neighbours (and the least-squares one on all
@@ -973,12 +973,12 @@ def _robust_predictions(pixels, obj, rows, safe, valid) -> np.ndarray:
     keys[:, ~valid] = 2.0  # absent neighbours sort last
     pick = np.argsort(keys, axis=2)[:, :, :4]  # four distinct neighbours per sample
     at = np.arange(m)[None, :, None]
+    c = _ROBUST_SAMPLES + 1
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        H4 = _four_point_homographies(src[at, pick], dst[at, pick])
-    H = np.concatenate([H4.reshape(_ROBUST_SAMPLES, m, 3, 3),
-                        _fit_homographies(src, dst, valid, check=False)[None]])
-    c = H.shape[0]
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        # (a sample with three collinear neighbours has no finite homography: its misses are
+        # inf below and it is never the best)
+        H = np.concatenate([_four_point_homographies(src[at, pick], dst[at, pick]),
+                            _fit_homographies(src, dst, valid, check=False)[None]])
         r = norms(_apply(H.reshape(c * m, 3, 3), np.broadcast_to(src, (c, m, k, 2))
                          .reshape(c * m, k, 2)).reshape(c, m, k, 2) - dst)
     r = np.where(valid & np.isfinite(r), r, np.inf)
