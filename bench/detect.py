@@ -390,12 +390,12 @@ _PSF_METHODS = ("symmetry-plain", "symmetry", "saddle", "subpix")
 def _radial_rows(found, ref, centre):
     """Per method: the mean radial component (about ``centre``) of its corners minus ``ref``
     (the truth or another method's) per radius bin of ``_RADII``, and the RMS distance."""
+    from camcal.synth.flare import radial_error
+
     out = {}
     for name, corners in found.items():
         d = np.concatenate(corners) - np.concatenate(ref)
-        rvec = np.concatenate(ref) - centre
-        r = np.linalg.norm(rvec, axis=1)
-        radial = np.sum(d * rvec, axis=1) / r
+        radial, r = radial_error(np.concatenate(corners), np.concatenate(ref), centre)
         cells = []
         for lo, hi in zip(_RADII[:-1], _RADII[1:], strict=True):
             sel = (r >= lo) & (r < hi)
@@ -437,34 +437,25 @@ def _by_method(images, t):
 def bench_psf(n_views: int = 12):
     """Issue 26: the refinements under an off-axis flare (camcal.synth.render's bands), by
     rendered truth, and their radial trend against cornerSubPix on OpenCV's sample images."""
-    from camcal.synth.render import Band
+    from camcal.synth.flare import flare_set
 
-    K = np.array([[535.0, 0, 342.0], [0, 535.0, 234.0], [0, 0, 1]])
-    cam = camcal.Camera("opencv5", K=K, dist=[-0.28, 0.1, 0, 0, 0], image_size=(640, 480))
-    t = parse("chessboard:9x6:0.03")
-    poses = random_poses(cam, t, n_views, seed=7, tilt_deg=(10, 45), fill=(0.45, 0.75))
-    flare = [Band(0.8), Band(0.2, 0.008, 1.8)]
-    for name, bands in (("clean (blur 0.8 px, noise 1.5)", None),
+    for name, flare in (("clean (blur 0.8 px, noise 1.5)", False),
                         ("flare: a fifth of the light magnified 0.8 % and defocused 1.8 px",
-                         flare)):
-        rs = [render(cam, t, p, blur_px=0.8, noise=1.5, seed=k, bands=bands)
-              for k, p in enumerate(poses)]
-        found = _by_method([r.image for r in rs], t)
+                         True)):
+        hs = flare_set("moderate", n_views, flare=flare)
+        found = _by_method([r.image for r in hs.renderings], hs.target)
         _print_radial(f"renders 640x480, {n_views} views, {name}: radial error (method - truth) "
                       "by distance from the axis (px), and RMS", _radial_rows(
-                          found, [r.pixels for r in rs], K[:2, 2]))
+                          found, [r.pixels for r in hs.renderings], hs.camera.K[:2, 2]))
     # A strong flare on a board of small squares (a held-out real set of another lens has
     # this trend): the plain symmetry +0.4-0.6 px beyond 250 px.
-    K = np.array([[540.0, 0, 318.0], [0, 540.0, 242.0], [0, 0, 1]])
-    cam = camcal.Camera("opencv5", K=K, dist=[-0.35, 0.15, 0, 0, 0], image_size=(640, 480))
-    t = parse("chessboard:13x12:0.02")
-    poses = random_poses(cam, t, 20, seed=3, tilt_deg=(10, 40), fill=(0.5, 0.8))
-    rs = [render(cam, t, p, blur_px=0.8, noise=1.5, seed=k,
-                 bands=[Band(0.7), Band(0.3, 0.015, 2.5)]) for k, p in enumerate(poses)]
+    hs = flare_set("strong", 20)
+    t, rs = hs.target, hs.renderings
     found = _by_method([r.image for r in rs], t)
     _print_radial("renders 640x480, 13x12 board of 20 mm, 20 views, strong flare: three tenths "
                   "of the light magnified 1.5 % and defocused 2.5 px: radial error (method - "
-                  "truth), and RMS", _radial_rows(found, [r.pixels for r in rs], K[:2, 2]))
+                  "truth), and RMS", _radial_rows(found, [r.pixels for r in rs],
+                                                  hs.camera.K[:2, 2]))
     print("  opencv5 with k3 fixed from each method's corners (truth: fx 540, k1 -0.35, k2 "
           "0.15)")
     for name, corners in found.items():

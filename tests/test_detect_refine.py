@@ -8,6 +8,7 @@ from camcal.detection import FinderOptions
 from camcal.detection import refine as rf
 from camcal.detection.finders import _april_window, _charuco_window, _chessboard_window
 from camcal.synth import random_poses, render
+from camcal.synth.flare import flare_set, radial_error
 from camcal.targets import parse
 
 
@@ -151,23 +152,17 @@ def test_the_default_is_unbiased_under_an_off_axis_flare():
     point-symmetry of the image itself is pulled outwards by 0.15-0.3 px beyond 200 px from
     the axis; the default, corrected by the symmetry of the high-passed image, stays within
     0.05 px there and within 0.05 px RMS overall."""
-    from camcal.synth.render import Band
-
-    K = np.array([[535.0, 0, 342.0], [0, 535.0, 234.0], [0, 0, 1]])
-    cam = camcal.Camera("opencv5", K=K, dist=[-0.28, 0.1, 0, 0, 0], image_size=(640, 480))
-    t = parse("chessboard:9x6:0.03")
-    poses = random_poses(cam, t, 6, seed=7, tilt_deg=(10, 45), fill=(0.45, 0.75))
-    rs = [render(cam, t, p, blur_px=0.8, noise=1.5, seed=k,
-                 bands=[Band(0.8), Band(0.2, 0.008, 1.8)]) for k, p in enumerate(poses)]
+    hs = flare_set("moderate", 6)
+    rs, t = hs.renderings, hs.target
 
     def radial(method):
         dets = camcal.detect([r.image for r in rs], t, workers=1,
                              options=FinderOptions(refine=method))
         assert all(d.ok and d.n == t.n_points for d in dets)
-        err = np.concatenate([d.pixels - r.pixels for d, r in zip(dets, rs, strict=True)])
-        out = np.concatenate([r.pixels for r in rs]) - K[:2, 2]
-        dist = np.linalg.norm(out, axis=1)
-        return np.sum(err * out, axis=1) / dist, dist, np.linalg.norm(err, axis=1)
+        found = np.concatenate([d.pixels for d in dets])
+        truth = np.concatenate([r.pixels for r in rs])
+        return (*radial_error(found, truth, hs.camera.K[:2, 2]),
+                np.linalg.norm(found - truth, axis=1))
 
     plain, dist, _ = radial("symmetry-plain")
     far = dist > 200
@@ -179,35 +174,19 @@ def test_the_default_is_unbiased_under_an_off_axis_flare():
     assert np.sqrt(np.mean(err**2)) < 0.05, np.sqrt(np.mean(err**2))
 
 
-def _strong_flare_views(ks):
-    """Renders of a 13x12 board of 20 mm at 640x480 under a strong flare (three tenths of the
-    light magnified 1.5 % and defocused 2.5 px): the plain symmetry is pulled out by 0.4-0.6 px
-    beyond 250 px from the axis, as on a held-out real set of another lens."""
-    from camcal.synth.render import Band
-
-    K = np.array([[540.0, 0, 318.0], [0, 540.0, 242.0], [0, 0, 1]])
-    cam = camcal.Camera("opencv5", K=K, dist=[-0.35, 0.15, 0, 0, 0], image_size=(640, 480))
-    t = parse("chessboard:13x12:0.02")
-    poses = random_poses(cam, t, 20, seed=3, tilt_deg=(10, 40), fill=(0.5, 0.8))
-    return K, t, [render(cam, t, poses[k], blur_px=0.8, noise=1.5, seed=k,
-                         bands=[Band(0.7), Band(0.3, 0.015, 2.5)]) for k in ks]
-
-
 def test_the_flare_correction_holds_where_the_flare_is_strong():
     """Under a strong flare the high-passed corners far from the axis start 0.6 px from their
     fixed point; two damped steps did not settle them, so they were left out and the outer
     corners kept the whole flare (+0.61 px at 300-400 px, as the plain symmetry) while the
     inner ones were corrected: a trend that bent k1. They are now followed to convergence."""
-    K, t, rs = _strong_flare_views([1])
-    r = rs[0]
-    out = r.pixels - K[:2, 2]
-    dist = np.linalg.norm(out, axis=1)
-    far = dist > 250
-    assert far.sum() >= 30
+    hs = flare_set("strong", 20, views=[1])
+    t, r = hs.target, hs.renderings[0]
     for method, lo, hi in (("symmetry-plain", 0.4, 1.0), ("symmetry", -0.08, 0.08)):
         d = camcal.detect([r.image], t, workers=1, options=FinderOptions(refine=method))[0]
         assert d.ok and d.n == t.n_points
-        radial = np.sum((d.pixels - r.pixels) * out, axis=1) / dist
+        radial, dist = radial_error(d.pixels, r.pixels, hs.camera.K[:2, 2])
+        far = dist > 250
+        assert far.sum() >= 30
         assert lo < radial[far].mean() < hi, (method, radial[far].mean())
 
 
@@ -218,8 +197,8 @@ def test_corners_on_the_edge_are_checked_when_their_neighbours_are_rejected():
     on the row above, so nothing could check it, and the other two were restarted from a
     prediction that used it. Predicted from the points within three squares it is rejected
     like the others, and all three are recovered."""
-    _, t, rs = _strong_flare_views([9])
-    r = rs[0]
+    hs = flare_set("strong", 20, views=[9])
+    t, r = hs.target, hs.renderings[0]
     for method in ("symmetry", "symmetry-plain"):
         d = camcal.detect([r.image], t, workers=1, options=FinderOptions(refine=method))[0]
         assert d.ok

@@ -294,3 +294,19 @@ def test_wide_field_poses_show_the_printed_face(spec):
         seen, mirrored = (0 if (ids := det.detectMarkers(x)[1]) is None else len(ids)
                           for x in (im, cv2.flip(im, 1)))
         assert seen >= 20 and mirrored == 0
+
+
+def test_flare_sets_render_the_views_asked_for():
+    """A flare set's chosen views are those of the whole set, image for image; without the
+    flare the same poses render otherwise; an unknown strength is named."""
+    from camcal.synth import flare_set
+
+    whole = flare_set("strong", 4)
+    part = flare_set("strong", 4, views=[2])
+    assert part.poses[0] is not None and np.array_equal(part.renderings[0].image,
+                                                        whole.renderings[2].image)
+    clean = flare_set("strong", 4, views=[2], flare=False)
+    np.testing.assert_allclose(clean.renderings[0].pixels, part.renderings[0].pixels)
+    assert not np.array_equal(clean.renderings[0].image, part.renderings[0].image)
+    with pytest.raises(InputError, match="moderate"):
+        flare_set("huge", 3)
