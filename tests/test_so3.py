@@ -39,6 +39,17 @@ def test_matrix_matches_cv2_rodrigues(angle):
 
 
 @pytest.mark.parametrize("angle", ANGLES)
+def test_exp_times_is_rodrigues_times_the_matrix(angle):
+    """The solver's step ``exp(r) @ R``, batched, on both sides of the series' switch (every
+    angle below it, and one of them above)."""
+    n = axes(10, 2)
+    R = np.stack([cv2.Rodrigues(v)[0] for v in axes(10, 3) * 1.3])
+    for r in (n * angle, np.vstack([n[:9] * angle, [[0.0, 0.2, 0.0]]])):
+        want = np.stack([cv2.Rodrigues(v)[0] @ Ri for v, Ri in zip(r, R, strict=True)])
+        np.testing.assert_allclose(so3.exp_times(r, R), want, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("angle", ANGLES)
 def test_rotvec_exact_at_all_angles(angle):
     """matrix_to_rotvec(rotvec_to_matrix(r)) == r, including near 0 and pi."""
     for n in axes(10, 1):

@@ -47,7 +47,7 @@ __all__ = ["LMResult", "solve", "retract_poses"]
 
 def retract_poses(R: np.ndarray, t: np.ndarray, d: np.ndarray):
     """Apply pose steps ``d`` ``(V, 6)``: ``R <- exp(dw) R``, ``t <- t + dt``."""
-    return so3.exp(d[:, :3]) @ R, t + d[:, 3:]
+    return so3.exp_times(d[:, :3], R), t + d[:, 3:]
 
 
 @dataclass(eq=False)  # arrays: no field-wise ==
