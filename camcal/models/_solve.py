@@ -156,6 +156,26 @@ def _newton_2d_block(fun, tx, ty, x0, y0, x_out, y_out, ok_out):
             bad |= lam < 1e-6
             dx *= lam
             dy *= lam
+        finished = done | bad
+        if finished.any():
+            # A converged point's final step only removes rounding (the error left after a
+            # Newton step of relative size 1e-12 is of order 1e-24): it is taken and recorded
+            # without evaluating the map there, and the points that finished leave the batch
+            # before the next evaluation (at the end of a solve: none is left).
+            where = np.flatnonzero(done) if idx is None else idx[done]
+            x_out[where] = xa[done] - dx[done]
+            y_out[where] = ya[done] - dy[done]
+            ok_out[where] = True
+            keep = ~finished
+            idx = np.flatnonzero(keep) if idx is None else idx[keep]
+            xa, ya, txa, tya = xa[keep], ya[keep], txa[keep], tya[keep]
+            a, b, c, d = a[keep], b[keep], c[keep], d[keep]
+            rx, ry, res = rx[keep], ry[keep], res[keep]
+            dx, dy = dx[keep], dy[keep]
+            if lam is not None:
+                lam = lam[keep]
+            if xa.size == 0:
+                break
         xn = xa - dx
         yn = ya - dy
         Fx_n, Fy_n, a_n, b_n, c_n, d_n = fun(xn, yn)
@@ -179,17 +199,3 @@ def _newton_2d_block(fun, tx, ty, x0, y0, x_out, y_out, ok_out):
             res = np.where(accept, res_n, res)
             lam = np.ones(xa.size) if lam is None else lam
             lam = np.where(accept, np.minimum(1.0, 2.0 * lam), 0.5 * lam)
-        finished = done | bad
-        if finished.any():
-            # A converged point's final step only removed rounding; record it.
-            where = np.flatnonzero(done) if idx is None else idx[done]
-            x_out[where] = xa[done]
-            y_out[where] = ya[done]
-            ok_out[where] = True
-            keep = ~finished
-            idx = np.flatnonzero(keep) if idx is None else idx[keep]
-            xa, ya, txa, tya = xa[keep], ya[keep], txa[keep], tya[keep]
-            a, b, c, d = a[keep], b[keep], c[keep], d[keep]
-            rx, ry, res = rx[keep], ry[keep], res[keep]
-            if lam is not None:
-                lam = lam[keep]
