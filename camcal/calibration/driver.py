@@ -30,6 +30,7 @@ from dataclasses import replace
 import numpy as np
 
 from camcal import _warn
+from camcal._alloc import keep_freed_memory
 from camcal._threads import blas_threads
 from camcal.calibration.assemble import Messages, rig_result
 from camcal.calibration.extras import add_cross_validation, add_uncertainty_extras
@@ -260,6 +261,7 @@ def run(cams: list[CameraViews], specs: list[CameraSpec], opts: CalibrationOptio
 
     The stages of the module docstring; every warning is issued at the end.
     """
+    keep_freed_memory()  # the solver's temporaries reused, not faulted in anew (camcal._alloc)
     with blas_threads(opts.blas_threads):
         if len(cams) > 1:
             # the camera graph must be connected: checked on which frames each camera sees,
