@@ -18,6 +18,9 @@ from camcal.geometry.pose import Pose
 
 __all__ = ["Rig"]
 
+_EYE = np.eye(3)
+_RIG_FRAME_TOL = 1e-9 + 1e-5 * _EYE
+
 
 class Rig:
     """Cameras by name plus each camera's pose in the rig frame.
@@ -58,7 +61,10 @@ class Rig:
                 raise InputError(f"cam_from_rig[{n!r}] is a {type(cam_from_rig[n]).__name__}, "
                                  "not a Pose")
         first = cam_from_rig[names[0]]
-        if not (np.allclose(first.R, np.eye(3), atol=1e-9) and np.allclose(first.t, 0, atol=1e-9)):
+        # np.allclose's test (atol 1e-9, rtol 1e-5 of the identity's entries), without its
+        # argument handling (a calibration builds its rig once per call)
+        if not (np.all(np.abs(first.R - _EYE) <= _RIG_FRAME_TOL) and (
+                np.abs(first.t).max() <= 1e-9)):
             raise InputError(
                 f"the first camera ({names[0]!r}) defines the rig frame, so its cam_from_rig must "
                 "be the identity; express the other poses relative to it (b_from_a = "

@@ -335,10 +335,11 @@ class _Solve:
         # (read-only views of the diagonals: every use below makes a new array)
         d_shared = np.diag(ne.U)
         d_pose = np.diagonal(ne.V, axis1=1, axis2=2)
-        rnorm = np.sqrt((r * r).sum() if self.plain else (w[:, None] * r * r).sum())
-        cos_s = np.abs(ne.g_shared) / np.maximum(np.sqrt(d_shared) * rnorm, 1e-300)
-        cos_p = np.abs(ne.g_pose) / np.maximum(np.sqrt(d_pose) * rnorm, 1e-300)
-        if max(cos_s.max(initial=0.0), cos_p.max(initial=0.0)) <= self.tol.gtol:
+        rr = float((r * r).sum() if self.plain else (w[:, None] * r * r).sum())
+        # |g| <= gtol |J_col| |r| for every column, in squares (no square roots); a NaN fails it
+        bound = self.tol.gtol * self.tol.gtol * rr
+        gs, gp = ne.g_shared, ne.g_pose
+        if bool((gs * gs <= bound * d_shared).all()) and bool((gp * gp <= bound * d_pose).all()):
             return None
         # Marquardt's scaling by the diagonal, floored so a weakly observed direction still
         # gets damped.
@@ -415,8 +416,7 @@ class _Solve:
             if rho > 0:
                 return self._accept(dz, dv, pred, rho,
                                     (z_new, R_new, t_new, new_cost, r_new, J_new))
-            if pred <= 1e-3 * ftol * self.cost or self.problem.relative_step(
-                    self.z, self.t, dz, dv) <= self.tol.xtol:
+            if pred <= 1e-3 * ftol * self.cost or self._small_step(dz, dv):
                 # The model predicts essentially nothing: at the optimum to machine precision.
                 return "step"
             self.mu *= self.nu
@@ -424,9 +424,17 @@ class _Solve:
             if self.mu > 1e16:
                 return "stalled"
 
+    def _small_step(self, dz, dv) -> bool:
+        """Whether the problem's relative step is at most ``xtol``. The poses' rotation steps
+        (radians) are among the components it takes the largest of: while any of them is
+        larger, the answer is no without the rest."""
+        if dv.size and float(np.abs(dv[:, :3]).max()) > self.tol.xtol:
+            return False
+        return self.problem.relative_step(self.z, self.t, dz, dv) <= self.tol.xtol
+
     def _accept(self, dz, dv, pred, rho, new) -> str:
         reduction = self.cost - new[3]
-        small_step = self.problem.relative_step(self.z, self.t, dz, dv) <= self.tol.xtol
+        small_step = self._small_step(dz, dv)
         self.z, self.R, self.t, self.cost, self.r, self.J = new
         self.stale = False
         self.ne = None  # the next normal equations are at the new point
