@@ -13,6 +13,7 @@ libraries once per process (about 5 ms); where the environment already asks for 
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 
 __all__ = ["blas_threads"]
@@ -23,7 +24,14 @@ _ENV = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS")
 
 def _already(limit: int) -> bool:
     """The environment already limits the BLAS to ``limit`` threads (read at its load)."""
-    return limit == 1 and (os.cpu_count() == 1 or any(os.environ.get(v) == "1" for v in _ENV))
+    return limit == 1 and (_one_cpu() or any(os.environ.get(v) == "1" for v in _ENV))
+
+
+@functools.lru_cache(maxsize=1)
+def _one_cpu() -> bool:
+    # os.cpu_count reads the system's CPU list each time (tens of microseconds, on every
+    # calibration); the machine does not change within a process
+    return os.cpu_count() == 1
 
 
 @contextlib.contextmanager
