@@ -104,8 +104,9 @@ class _Forward(NamedTuple):
 def _forward(cam: Camera, v: np.ndarray) -> _Forward:
     # The tests need m and d m / d p only: the lens model's kernel gives both, without the
     # pixel and parameter Jacobians of Camera.project_jacobians (a third of this module's
-    # time on a 12 x 9 grid) that would be scaled by K only to be scaled back.
-    out = cam.lens._project_xyz(v[:, 0], v[:, 1], v[:, 2], cam.dist, True)
+    # time on a 12 x 9 grid) that would be scaled by K only to be scaled back, and ("xy")
+    # without the coefficient Jacobian where the model can skip it.
+    out = cam.lens._project_xyz(v[:, 0], v[:, 1], v[:, 2], cam.dist, "xy")
     return _Forward(out[0], out[1], out[2], out[4])
 
 

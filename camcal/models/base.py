@@ -354,6 +354,8 @@ class Model:
         ``valid`` is the complete domain flag (a model with no value at some ``Z > 0`` clears
         it there); rows outside the domain may hold anything and callers overwrite them with
         NaN. ``all_valid`` is ``valid.all()``, returned so callers can skip the masking.
+        With ``jacobian="xy"`` a model may return None for ``J_d`` (callers that need only the
+        point Jacobian, as the validity tests).
         """
         raise NotImplementedError
 
