@@ -209,9 +209,11 @@ class RigProblem:
             if self.ext_offsets[c] is not None:
                 cols += list(range(self.ext_offsets[c], self.ext_offsets[c] + 6))
             self.cols.append(np.array(cols, dtype=np.intp))
-        # where each camera's blocks go in U and W (fixed by the layout)
-        self._scatter = [(np.ix_(cols, cols), (fr[:, None], cols[None, :]))
-                         for cols, fr in zip(self.cols, self.sub_frames, strict=True)]
+        # where each camera's blocks go in U and W (fixed by the layout; a single camera's
+        # normal equations are its own problem's, with nothing to scatter)
+        self._scatter = [] if C == 1 else [
+            (np.ix_(cols, cols), (fr[:, None], cols[None, :]))
+            for cols, fr in zip(self.cols, self.sub_frames, strict=True)]
         self.block_normal_equations = (self.subs[0].block_normal_equations if C == 1
                                        else self._normal_equations)
         self._priors = self._regularization()

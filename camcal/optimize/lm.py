@@ -353,7 +353,8 @@ class _Solve:
         dz, how = scaled_solve(Sred, rhs)
         if how != EXACT:
             self.lstsq_steps += 1
-        dv = np.einsum("vij,vj->vi", Vinv, ne.g_pose - np.einsum("vsj,s->vj", ne.W, dz))
+        # (matrix products, a third of einsum's cost on these small blocks)
+        dv = np.matmul(Vinv, (ne.g_pose - np.matmul(dz, ne.W))[..., None])[..., 0]
         pred = 0.5 * (dz @ (ne.g_shared + mu * d_shared * dz)
                       + np.sum(dv * (ne.g_pose + mu * d_pose * dv)))
         return dz, dv, pred
