@@ -129,7 +129,10 @@ def rig_result(summ: Summary, cams: list[CameraViews], starts: list[CameraStart]
         msgs.general += [who + n for n in starts[c].init.notes]
     msgs.general += _not_converged(summ)
     msgs.general += summ.unc.fallbacks
-    vinv = np.linalg.inv(res.normal_equations.V)  # the same for every camera's projection
+    # the same for every camera's projection (inverted once, by the covariance's reduction)
+    vinv = summ.unc.pose_inverse
+    if vinv is None:
+        vinv = np.linalg.inv(res.normal_equations.V)
     results = {}
     for c, cv in enumerate(cams):
         results[cv.name] = _camera_result(summ, c, cv, starts[c], "" if single else cv.name,

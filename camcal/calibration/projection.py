@@ -169,7 +169,8 @@ class ProjectionModel:
         return out
 
 
-def frame_sums(Vinv: np.ndarray, W: np.ndarray, frame_t: np.ndarray, at_inf: bool):
+def frame_sums(Vinv: np.ndarray, W: np.ndarray, frame_t: np.ndarray, at_inf: bool,
+               VW: np.ndarray | None = None):
     """``(B (9, S), Z (9, 9))``: ``B = [sum_f V_f^-1 W_f^T; sum_f D'_f V_f^-1 W_f^T]`` and
     ``Z = [[sum V_f^-1, (sum D'_f V_f^-1)^T], [sum D'_f V_f^-1, sum D'_f V_f^-1 D'_f^T]]``
     with ``D'_f = [[t_f]_x, 0] / F`` the frame-dependent part (zero at infinity).
@@ -178,9 +179,12 @@ def frame_sums(Vinv: np.ndarray, W: np.ndarray, frame_t: np.ndarray, at_inf: boo
     ----------
     Vinv : (F, 6, 6) inverse pose blocks, W : (F, S, 6) shared-pose blocks
     frame_t : (F, 3) translations of rig_from_board
+    VW : (F, 6, S) array, optional
+        ``V_f^-1 W_f^T``, when the caller has it (both sums of a projection model share it).
     """
     F = frame_t.shape[0]
-    VW = np.matmul(Vinv, W.transpose(0, 2, 1))  # (F, 6, S)
+    if VW is None:
+        VW = np.matmul(Vinv, W.transpose(0, 2, 1))  # (F, 6, S)
     S = VW.shape[2]
     B = np.zeros((9, S))
     Z = np.zeros((9, 9))
@@ -219,8 +223,9 @@ def projection_model(summ, c: int, vinv: np.ndarray | None = None) -> Projection
     unc = summ.unc
     if vinv is None:
         vinv = np.linalg.inv(ne.V)
-    sums = {"inf": frame_sums(vinv, ne.W, sol.t, True),
-            "finite": frame_sums(vinv, ne.W, sol.t, False)}
+    VW = np.matmul(vinv, ne.W.transpose(0, 2, 1))
+    sums = {"inf": frame_sums(vinv, ne.W, sol.t, True, VW),
+            "finite": frame_sums(vinv, ne.W, sol.t, False, VW)}
     intr = np.arange(prob.intr_offsets[c], prob.intr_offsets[c + 1])
     e = prob.ext_offsets[c]
     ext = None if e is None else np.arange(e, e + 6)

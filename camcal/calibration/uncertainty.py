@@ -55,6 +55,9 @@ class Uncertainty:
     dof : int
     fallbacks : list of str
         Where a computation fell back to a weaker one (recorded in the result and warned).
+    pose_inverse : (F, 6, 6) array or None
+        The inverses of the solver's undamped pose blocks at the solution
+        (:class:`camcal.optimize.MarginalCovariance`), for the projection uncertainty.
     """
 
     classical: np.ndarray
@@ -63,9 +66,10 @@ class Uncertainty:
     sigma: float
     dof: int
     fallbacks: list = field(default_factory=list)
+    pose_inverse: np.ndarray | None = field(default=None, repr=False)
 
 
-def _frame_scores(problem, result: LMResult, S_info: np.ndarray) -> np.ndarray:
+def _frame_scores(problem, result: LMResult, S_info: np.ndarray, Vinv=None) -> np.ndarray:
     """Leverage-corrected scores ``s_f = Jt_f^T (I - H_ff)^-1 r_f`` per frame ``(F, S)``.
 
     ``H_ff = Jt S^-1 Jt^T + J_p V_f^-1 J_p^T``; its second term is the projector onto the
@@ -97,7 +101,9 @@ def _frame_scores(problem, result: LMResult, S_info: np.ndarray) -> np.ndarray:
     # Eliminating the frame's pose, [Jt, J_p] = [J_z, J_p] [[I, 0], [-B_f, I]] with
     # B_f = V_f^-1 W_f^T: Jt^T Jt = U_f - W_f B_f (as V_f B_f = W_f^T) and
     # Jt^T r = J_z^T r - B_f^T J_p^T r, where J_p^T r = -g_pose.
-    B = np.linalg.solve(ne.V, ne.W.transpose(0, 2, 1))  # (F, 6, S)
+    # (F, 6, S); by the inverses the marginal covariance formed, where it has them
+    Wt = ne.W.transpose(0, 2, 1)
+    B = np.linalg.solve(ne.V, Wt) if Vinv is None else np.matmul(Vinv, Wt)
     Gt = U - np.matmul(ne.W, B)
     bt = gz + np.einsum("fjs,fj->fs", B, ne.g_pose)
     Sfull = S_info
@@ -165,7 +171,7 @@ def covariances(problem, result: LMResult) -> Uncertainty:
     if S.shape[0] and not np.all(np.isfinite(classical)):
         classical = mc.sigma**2 * Sinv
     if S.shape[0] and G > 1:
-        s, corrected = _frame_scores(problem, result, S)
+        s, corrected = _frame_scores(problem, result, S, _own_inverse(mc, result))
         if not corrected:
             fallbacks.append("the view-robust covariance has no small-sample (leverage) "
                              "correction: a view alone determines part of the intrinsics; "
@@ -177,7 +183,14 @@ def covariances(problem, result: LMResult) -> Uncertainty:
     if result.lstsq_steps:
         fallbacks.append(f"{result.lstsq_steps} solver iteration(s) met a singular damped "
                          "system and took its least-squares step")
-    return Uncertainty(classical, 0.5 * (views + views.T), S, mc.sigma, mc.dof, fallbacks)
+    return Uncertainty(classical, 0.5 * (views + views.T), S, mc.sigma, mc.dof, fallbacks,
+                       _own_inverse(mc, result))
+
+
+def _own_inverse(mc, result: LMResult):
+    """The marginal covariance's pose-block inverses where they are of the result's own normal
+    equations (else None: the caller inverts what it uses)."""
+    return mc.pose_inverse if result.normal_equations is not None else None
 
 
 def _singular_frame_message(problem, result) -> str:

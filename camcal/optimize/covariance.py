@@ -43,6 +43,10 @@ class MarginalCovariance:
     inverse : str
         How ``S`` was inverted (:mod:`camcal.optimize.linalg`: ``"exact"``, or ``"nan"`` where
         it is singular).
+    pose_inverse : (V, 6, 6) array or None
+        The inverses of the undamped pose blocks ``V_v`` that the reduction eliminated (of the
+        result's own normal equations where it has them): what the view-robust covariance and
+        the projection uncertainty need again, so they are inverted once.
     """
 
     covariance: np.ndarray
@@ -50,6 +54,7 @@ class MarginalCovariance:
     sigma: float
     dof: int
     inverse: str = "exact"
+    pose_inverse: np.ndarray | None = None
 
 
 def marginal_covariance(problem: LeastSquaresProblem, result: LMResult) -> MarginalCovariance:
@@ -84,7 +89,7 @@ def marginal_covariance(problem: LeastSquaresProblem, result: LMResult) -> Margi
         J = np.where(used[:, None, None], J, 0.0)
         ne = normal_equations_local(problem, r, J, w)
     try:
-        S, _, _ = schur_reduce(ne)
+        S, _, Vinv = schur_reduce(ne)
     except np.linalg.LinAlgError:
         raise _singular_pose(problem, ne, used, w) from None
     n_free = problem.n_shared + 6 * problem.n_views
@@ -102,7 +107,7 @@ def marginal_covariance(problem: LeastSquaresProblem, result: LMResult) -> Margi
     sigma = float(np.sqrt(rss / dof)) if dof > 0 else float("nan")
     # NaN where S is singular: the caller decides what an undetermined direction gets
     cov, how = scaled_inverse(S, singular="nan", check_condition=False, factor=sigma**2)
-    return MarginalCovariance(cov, S, sigma, dof, how)
+    return MarginalCovariance(cov, S, sigma, dof, how, Vinv)
 
 
 def _singular_pose(problem, ne, used, w) -> DegenerateError:
