@@ -199,8 +199,16 @@ class RigProblem:
         # cameras whose cam_from_rig is exactly the identity and not a parameter (camera 0)
         self._is_rig_frame = [self.ext_offsets[c] is None and np.array_equal(
             self.cam_R0[c], np.eye(3)) and not np.any(self.cam_t0[c]) for c in range(C)]
-        # columns of z each camera's rows depend on: its intrinsics, the warp, its extrinsics
-        # (the order of its block in linearize_local)
+        self._block_columns(C)
+        self.block_normal_equations = (self.subs[0].block_normal_equations if C == 1
+                                       else self._normal_equations)
+        self._priors = self._regularization()
+
+    def _block_columns(self, C: int) -> None:
+        """``cols``: the columns of ``z`` each camera's rows depend on (its intrinsics, the
+        warp, its extrinsics: the order of its block in linearize_local), and ``_scatter``:
+        where each camera's blocks go in ``U`` and ``W`` (fixed by the layout; a single
+        camera's normal equations are its own problem's, with nothing to scatter)."""
         self.cols = []
         for c in range(C):
             cols = list(range(self.intr_offsets[c], self.intr_offsets[c + 1]))
@@ -209,14 +217,9 @@ class RigProblem:
             if self.ext_offsets[c] is not None:
                 cols += list(range(self.ext_offsets[c], self.ext_offsets[c] + 6))
             self.cols.append(np.array(cols, dtype=np.intp))
-        # where each camera's blocks go in U and W (fixed by the layout; a single camera's
-        # normal equations are its own problem's, with nothing to scatter)
         self._scatter = [] if C == 1 else [
             (np.ix_(cols, cols), (fr[:, None], cols[None, :]))
             for cols, fr in zip(self.cols, self.sub_frames, strict=True)]
-        self.block_normal_equations = (self.subs[0].block_normal_equations if C == 1
-                                       else self._normal_equations)
-        self._priors = self._regularization()
 
     def _layout(self, gframe: np.ndarray) -> None:
         """The per-frame layout of the sorted observations (``view``, ``slot``, ``n_max``,
