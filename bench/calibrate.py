@@ -10,7 +10,9 @@ Both sides get the defaults a user would call: ``camcal.calibrate(obj, img, size
 opencv5, skew fixed; closed-form start, refinement, outlier check, covariance) and
 ``cv2.calibrateCamera(obj, img, size, None, None)`` (k1, k2, p1, p2, k3, zero skew); the same
 float64 data, already in each library's input layout. Single-threaded numpy (BLAS) and OpenCV
-(``cv2.setNumThreads(1)``) unless ``--threads`` says otherwise.
+(``cv2.setNumThreads(1)``) unless ``--threads`` says otherwise. The first calibration raises
+glibc's allocator thresholds for the process (``camcal._alloc``); OpenCV's calls, in the same
+process, run with them too (``CAMCAL_MALLOC=default`` keeps the system's for both).
 
 With ``--baseline DIR`` (a checkout of another camcal version, e.g. 0.1.0 made by
 ``git worktree add DIR v0.1.0-commit``) it instead times that version's ``camcal.calibrate``
