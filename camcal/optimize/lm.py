@@ -427,8 +427,9 @@ class _Solve:
 
     def _small_step(self, dz, dv) -> bool:
         """Whether the problem's relative step is at most ``xtol``. The poses' rotation steps
-        (radians) are among the components it takes the largest of: while any of them is
-        larger, the answer is no without the rest."""
+        (radians) are among the components it takes the largest of (``solve``'s xtol rule):
+        while any of them is larger, the answer is no without the rest. (A problem whose
+        relative step left them out could only be stopped later by this, never earlier.)"""
         if dv.size and float(np.abs(dv[:, :3]).max()) > self.tol.xtol:
             return False
         return self.problem.relative_step(self.z, self.t, dz, dv) <= self.tol.xtol
