@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from camcal._rows import norms, sq_norms
+from camcal._rows import norms
 from camcal.errors import InputError
 
 __all__ = [
@@ -225,6 +225,7 @@ def left_jacobian(rvec: np.ndarray) -> np.ndarray:
 
 
 exp = rotvec_to_matrix
+log = matrix_to_rotvec
 
 
 # hat(r) of (V, 3) rotation vectors as one product: the flat (V, 9) matrices are r @ _HAT
@@ -239,21 +240,14 @@ def exp_times(rvec: np.ndarray, R: np.ndarray) -> np.ndarray:
 
     The solver applies a pose step to every view at every iteration; this is
     ``rotvec_to_matrix(rvec) @ R`` (to rounding) in a third fewer array operations:
-    ``R + a K R + b K (K R)`` with ``K = hat(rvec)``, and when every angle is below
-    ``_SMALL`` (a converging solver's steps) ``a`` and ``b`` from their series in ``theta^2``
-    alone, without the square root.
+    ``R + a K R + b K (K R)`` with ``K = hat(rvec)`` (the coefficients of
+    :func:`_coefficients`), without forming the rotation matrices.
     """
     r = np.asarray(rvec, dtype=np.float64)
-    t2 = sq_norms(r)
-    if t2.max(initial=0.0) < _SMALL * _SMALL:
-        a = 1.0 + t2 * (-1.0 / 6.0 + t2 * (1.0 / 120.0 - t2 * (1.0 / 5040.0)))
-        b = 0.5 + t2 * (-1.0 / 24.0 + t2 * (1.0 / 720.0 - t2 * (1.0 / 40320.0)))
-    else:
-        a, b, _, _ = _coefficients(np.sqrt(t2), 2)
+    a, b, _, _ = _coefficients(norms(r), 2)
     K = (r @ _HAT).reshape(-1, 3, 3)
     KR = K @ R
     return R + a[:, None, None] * KR + b[:, None, None] * (K @ KR)
-log = matrix_to_rotvec
 
 
 def _unit_quaternion(q) -> np.ndarray:
