@@ -138,6 +138,8 @@ def _newton_2d_block(fun, tx, ty, x0, y0, x_out, y_out, ok_out):
     Fx, Fy, a, b, c, d = fun(xa, ya)
     rx, ry = Fx - txa, Fy - tya
     res = rx * rx + ry * ry
+    # (the map's own evaluations included: a point where it divides by zero or leaves its
+    # domain comes back NaN and is flagged, not warned about)
     with np.errstate(divide="ignore", invalid="ignore"):
         for _ in range(_MAX_ITER):
             if xa.size == 0:
@@ -148,41 +150,36 @@ def _newton_2d_block(fun, tx, ty, x0, y0, x_out, y_out, ok_out):
             dy = (a * ry - c * rx) * inv
             step = np.abs(dx) + np.abs(dy)
             small = step <= _STEP_TOL * (1.0 + np.abs(xa) + np.abs(ya))
+            done = (small | (res == 0)) & (det > 0)
+            # Converged onto an orientation-reversing solution (beyond a fold): give up.
+            bad = ~np.isfinite(step) | (small & (det <= 0))
             if lam is not None:
+                # 20 halvings without progress: a local minimum of |F - t| (a fold), not
+                # a root.
+                bad |= lam < 1e-6
                 dx *= lam
                 dy *= lam
-            # (the usual iteration: no point has converged, none has failed; the full test
-            # below only when one may have)
-            if small.any() or lam is not None or not (
-                    np.isfinite(step).all() and res.all()):
-                done = (small | (res == 0)) & (det > 0)
-                # Converged onto an orientation-reversing solution (beyond a fold): give up.
-                bad = ~np.isfinite(step) | (small & (det <= 0))
+            finished = done | bad
+            if finished.any():
+                # A converged point's final step only removes rounding (the error left
+                # after a Newton step of relative size 1e-12 is of order 1e-24): it is
+                # taken and recorded without evaluating the map there, and the points
+                # that finished leave the batch before the next evaluation (at the end of
+                # a solve: none is left).
+                where = np.flatnonzero(done) if idx is None else idx[done]
+                x_out[where] = xa[done] - dx[done]
+                y_out[where] = ya[done] - dy[done]
+                ok_out[where] = True
+                keep = ~finished
+                idx = np.flatnonzero(keep) if idx is None else idx[keep]
+                xa, ya, txa, tya = xa[keep], ya[keep], txa[keep], tya[keep]
+                a, b, c, d = a[keep], b[keep], c[keep], d[keep]
+                rx, ry, res = rx[keep], ry[keep], res[keep]
+                dx, dy = dx[keep], dy[keep]
                 if lam is not None:
-                    # 20 halvings without progress: a local minimum of |F - t| (a fold), not
-                    # a root.
-                    bad |= lam < 1e-6
-                finished = done | bad
-                if finished.any():
-                    # A converged point's final step only removes rounding (the error left
-                    # after a Newton step of relative size 1e-12 is of order 1e-24): it is
-                    # taken and recorded without evaluating the map there, and the points
-                    # that finished leave the batch before the next evaluation (at the end of
-                    # a solve: none is left).
-                    where = np.flatnonzero(done) if idx is None else idx[done]
-                    x_out[where] = xa[done] - dx[done]
-                    y_out[where] = ya[done] - dy[done]
-                    ok_out[where] = True
-                    keep = ~finished
-                    idx = np.flatnonzero(keep) if idx is None else idx[keep]
-                    xa, ya, txa, tya = xa[keep], ya[keep], txa[keep], tya[keep]
-                    a, b, c, d = a[keep], b[keep], c[keep], d[keep]
-                    rx, ry, res = rx[keep], ry[keep], res[keep]
-                    dx, dy = dx[keep], dy[keep]
-                    if lam is not None:
-                        lam = lam[keep]
-                    if xa.size == 0:
-                        break
+                    lam = lam[keep]
+                if xa.size == 0:
+                    break
             xn = xa - dx
             yn = ya - dy
             Fx_n, Fy_n, a_n, b_n, c_n, d_n = fun(xn, yn)
