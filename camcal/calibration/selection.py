@@ -175,8 +175,7 @@ def fit_subset(sol: Solution, loss: Loss, max_iterations: int = 50) -> HalfFit:
     cams, projs, und = [], [], []
     for c, cb in enumerate(out.cameras):
         cams.append(Camera(cb.lens, params=cb.params, image_size=cb.image_size))
-        projs.append(projection_model(holder, c, mc.pose_inverse
-                                      if out.result.normal_equations is not None else None))
+        projs.append(projection_model(holder, c, mc.pose_inverse))
         o0, o1 = prob.intr_offsets[c], prob.intr_offsets[c + 1]
         u = (undetermined_combinations(mc.information[o0:o1, o0:o1], prob.labels[c])
              if o1 > o0 else [])

@@ -171,7 +171,7 @@ def covariances(problem, result: LMResult) -> Uncertainty:
     if S.shape[0] and not np.all(np.isfinite(classical)):
         classical = mc.sigma**2 * Sinv
     if S.shape[0] and G > 1:
-        s, corrected = _frame_scores(problem, result, S, _own_inverse(mc, result))
+        s, corrected = _frame_scores(problem, result, S, mc.pose_inverse)
         if not corrected:
             fallbacks.append("the view-robust covariance has no small-sample (leverage) "
                              "correction: a view alone determines part of the intrinsics; "
@@ -184,13 +184,7 @@ def covariances(problem, result: LMResult) -> Uncertainty:
         fallbacks.append(f"{result.lstsq_steps} solver iteration(s) met a singular damped "
                          "system and took its least-squares step")
     return Uncertainty(classical, 0.5 * (views + views.T), S, mc.sigma, mc.dof, fallbacks,
-                       _own_inverse(mc, result))
-
-
-def _own_inverse(mc, result: LMResult):
-    """The marginal covariance's pose-block inverses where they are of the result's own normal
-    equations (else None: the caller inverts what it uses)."""
-    return mc.pose_inverse if result.normal_equations is not None else None
+                       mc.pose_inverse)
 
 
 def _singular_frame_message(problem, result) -> str:

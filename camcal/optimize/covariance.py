@@ -44,9 +44,10 @@ class MarginalCovariance:
         How ``S`` was inverted (:mod:`camcal.optimize.linalg`: ``"exact"``, or ``"nan"`` where
         it is singular).
     pose_inverse : (V, 6, 6) array or None
-        The inverses of the undamped pose blocks ``V_v`` that the reduction eliminated (of the
-        result's own normal equations where it has them): what the view-robust covariance and
-        the projection uncertainty need again, so they are inverted once.
+        The inverses of the undamped pose blocks ``V_v`` of the result's own normal equations,
+        which the reduction eliminated: what the view-robust covariance and the projection
+        uncertainty need again, so they are inverted once (None where the result has no normal
+        equations and they were formed here).
     """
 
     covariance: np.ndarray
@@ -107,7 +108,9 @@ def marginal_covariance(problem: LeastSquaresProblem, result: LMResult) -> Margi
     sigma = float(np.sqrt(rss / dof)) if dof > 0 else float("nan")
     # NaN where S is singular: the caller decides what an undetermined direction gets
     cov, how = scaled_inverse(S, singular="nan", check_condition=False, factor=sigma**2)
-    return MarginalCovariance(cov, S, sigma, dof, how, Vinv)
+    # the pose-block inverses are the result's own only where ne is its own
+    return MarginalCovariance(cov, S, sigma, dof, how,
+                              Vinv if ne is result.normal_equations else None)
 
 
 def _singular_pose(problem, ne, used, w) -> DegenerateError:
