@@ -122,6 +122,8 @@ _MESSAGES = {
 # Relative cost reduction of an accepted step below which the solve counts as settled: the next
 # step may then be judged by its predicted reduction alone (see solve).
 _SETTLED = 1e-4
+# |rho - 1| below which an accepted step's reduction counts as predicted (see _accept)
+_PREDICTED = 0.1
 
 
 def _trial_cost(r, valid, used, all_used: bool, loss: Loss) -> float:
@@ -443,7 +445,11 @@ class _Solve:
         self.mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
         self.nu = 2.0
         ftol = self.tol.ftol
-        self.settled = reduction <= _SETTLED * self.cost and rho > 0.5
+        # the quadratic model is trusted for the next step's verdict when this step changed
+        # the cost by little, or by what it predicted: a loose solve (a rig camera's own fit)
+        # then ends with one linearisation fewer after a large but well-predicted step
+        self.settled = rho > 0.5 and (reduction <= _SETTLED * self.cost
+                                      or abs(rho - 1.0) < _PREDICTED)
         if reduction <= ftol * self.cost and pred <= ftol * self.cost:
             return "cost"
         return "step" if small_step else "max_iterations"
