@@ -52,3 +52,26 @@ def test_connect_cameras_recovers_the_relative_pose_from_noisy_frames():
     err = Rotation.from_matrix(out["right"][0] @ right_R.T).magnitude()
     assert err < 0.004, err
     assert np.linalg.norm(out["right"][1] - right_t) < 0.01
+
+
+def test_the_geometric_median_is_the_minimiser_of_the_summed_distances():
+    """Newton's method with Weiszfeld's step as its fallback finds the point that minimises
+    the summed distances (SciPy's optimiser from the same points), for a cluster with two far
+    outliers, for points on a line (a singular Hessian off the line's middle) and when the
+    median is one of the points (five of seven points coincide)."""
+    from camcal.calibration.extrinsics import _geometric_median
+
+    rng = np.random.default_rng(11)
+    cluster = np.vstack([rng.normal(scale=1e-3, size=(10, 3)) + [0.1, -0.02, 0.6],
+                         [[0.5, 0.4, 0.1], [-0.3, 0.2, 0.9]]])
+    line = np.outer(np.array([0.0, 0.1, 0.15, 0.4, 1.0]), [1.0, 2.0, -1.0])
+    at_point = np.vstack([np.tile([0.2, 0.3, 0.4], (5, 1)), [[1.0, 0, 0], [0, 1.0, 0]]])
+    for P in (cluster, line, at_point):
+        def cost(x, P=P):
+            return float(np.linalg.norm(P - x, axis=1).sum())
+
+        m = _geometric_median(P)
+        best = minimize(cost, P.mean(axis=0), method="Nelder-Mead",
+                        options={"xatol": 1e-12, "fatol": 1e-15, "maxiter": 20000})
+        assert cost(m) <= best.fun + 1e-12
+        assert np.linalg.norm(m - best.x) < 1e-6

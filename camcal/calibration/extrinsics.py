@@ -1,8 +1,8 @@
 """Stage 2b of calibration, for a rig: the cameras' relative poses from the frames they share.
 
 Each camera's own fit gives its board poses; two cameras that see the same frame give one
-estimate of their relative pose. The estimates are averaged robustly (Weiszfeld iterations of
-the geodesic rotation median and of the geometric median of the translations) and chained along
+estimate of their relative pose. The estimates are averaged robustly (the geodesic median of
+the rotations and the geometric median of the translations) and chained along
 the maximum spanning tree of the camera graph (edges weighted by the number of shared frames)
 from camera 0, which defines the rig frame.
 """
@@ -13,7 +13,6 @@ import math
 
 import numpy as np
 
-from camcal._rows import norms
 from camcal._stats import median
 from camcal.errors import DegenerateError
 from camcal.geometry import so3
@@ -21,28 +20,28 @@ from camcal.geometry import so3
 __all__ = ["connect_cameras", "frame_poses", "spanning_tree"]
 
 
-def _rotation_median(Rs: np.ndarray, iterations: int = 8) -> np.ndarray:
-    """Geodesic L1 mean of rotations ``(n, 3, 3)`` by Weiszfeld iterations (Hartley et al.,
-    "Rotation averaging", IJCV 2013, algorithm 3), started at the chordal mean.
+def _rotation_median(Rs: np.ndarray, iterations: int = 4) -> np.ndarray:
+    """Geodesic L1 mean of rotations ``(n, 3, 3)`` (Hartley et al., "Rotation averaging",
+    IJCV 2013, algorithm 3), started at the mean of their quaternions.
 
-    The iterations run on unit quaternions: the tangent vectors ``log(R_i R^T)`` at the
-    current mean are those of ``q_i conj(q)``, one (n, 4) x (4, 4) product instead of n
-    matrix products and logarithms (a rig's extrinsic start took a millisecond in these eight
-    iterations)."""
-    U, _, Vt = np.linalg.svd(Rs.sum(axis=0))
-    R = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0]) @ Vt
+    Hartley's Weiszfeld step is taken in the tangent space at the current mean. Here the
+    tangent vectors ``log(R_i R^T)`` (those of ``q_i conj(q)`` on unit quaternions) are formed
+    once per centring and their geometric median is solved there (:func:`_median_3d`); the
+    mean then moves to it and the vectors are formed again. At the geodesic median that step is
+    zero, and each centring shrinks it by a factor of the rotations' spread, so two or three
+    centrings (``iterations`` at most) reach it."""
     q = so3.matrix_to_quaternion(Rs)  # (n, 4)
-    m = so3.matrix_to_quaternion(R)
-    moved = False
+    # the start: the quaternions' mean, each taken on the hemisphere of the first (q and -q are
+    # one rotation); only the iterations' speed depends on it, not where they end
+    m = (q * np.where(q @ q[0] < 0.0, -1.0, 1.0)[:, None]).sum(axis=0)
+    m /= math.sqrt(float(m @ m))
     for _ in range(iterations):
         v = so3.unit_quaternion_to_rotvec(q @ _times_conjugate(m))  # (n, 3) tangents
-        w = 1.0 / np.maximum(norms(v), 1e-12)
-        step = (w[:, None] * v).sum(axis=0) / w.sum()
+        step = _median_3d(v, np.zeros(3), 1e-10)
         if math.sqrt(float(step @ step)) < 1e-9:  # far below what the joint refinement starts from
             break
         m = _product(_exp_quaternion(step), m)  # exp(step) R
-        moved = True
-    return so3.quaternion_to_matrix(m) if moved else R
+    return so3.quaternion_to_matrix(m)
 
 
 def _times_conjugate(m: np.ndarray) -> np.ndarray:
@@ -53,8 +52,7 @@ def _times_conjugate(m: np.ndarray) -> np.ndarray:
 
 def _exp_quaternion(r: np.ndarray) -> tuple:
     """:func:`camcal.geometry.so3.rotvec_to_quaternion` of one rotation vector ``(3,)`` in
-    Python floats (the array function's overhead is most of its cost for one vector, and the
-    median calls it at every iteration)."""
+    Python floats (the array function's overhead is most of its cost for one vector)."""
     x, y, z = (float(v) for v in r)
     theta = math.sqrt(x * x + y * y + z * z)
     k = 0.5 - theta * theta / 48.0 if theta < 1e-6 else math.sin(0.5 * theta) / theta
@@ -69,18 +67,46 @@ def _product(a, b) -> np.ndarray:
                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
 
 
-def _geometric_median(P: np.ndarray, iterations: int = 50) -> np.ndarray:
-    """Geometric median of points ``(n, 3)`` by Weiszfeld iterations, to 1e-6 relative (a
-    micrometre a metre away): far below what the joint refinement starts from (Weiszfeld
-    converges linearly, so a tighter stop only costs iterations)."""
-    x = median(P, axis=0)
+def _median_3d(P: np.ndarray, x: np.ndarray, tol: float, iterations: int = 50) -> np.ndarray:
+    """Geometric median of points ``P (n, 3)`` from ``x (3,)``, until a step is below ``tol``
+    (absolute): Newton's method on the summed distances, which converges in a few steps where
+    Weiszfeld's iteration converges linearly (tens of steps for a few frames, each a handful of
+    array operations whose call overhead is the whole cost). A Newton step that does not lower
+    the sum (far from the median, or next to a point, where the Hessian is nearly singular) is
+    replaced by Weiszfeld's step."""
+    eye = np.eye(3)
+    D, d, f = _distances(x, P)
     for _ in range(iterations):
-        d = np.maximum(np.linalg.norm(P - x, axis=1), 1e-12)
-        x_new = (P / d[:, None]).sum(axis=0) / (1.0 / d).sum()
-        if np.linalg.norm(x_new - x) < 1e-6 * (1.0 + np.linalg.norm(x)):
-            return x_new
-        x = x_new
+        w = 1.0 / d
+        U = D * w[:, None]  # unit vectors from the points to x
+        H = float(w.sum()) * eye - (U * w[:, None]).T @ U
+        try:
+            x_new = x - np.linalg.solve(H, U.sum(axis=0))
+        except np.linalg.LinAlgError:
+            x_new = (w @ P) / w.sum()
+        D_new, d_new, f_new = _distances(x_new, P)
+        if not f_new <= f:
+            x_new = (w @ P) / w.sum()  # Weiszfeld's step from x
+            D_new, d_new, f_new = _distances(x_new, P)
+        step = x_new - x
+        x, D, d, f = x_new, D_new, d_new, f_new
+        if float(step @ step) < tol * tol:
+            break
     return x
+
+
+def _distances(x: np.ndarray, P: np.ndarray):
+    """``x - P (n, 3)``, the distances ``(n,)`` (at least 1e-12) and their sum."""
+    D = x - P
+    d = np.maximum(np.sqrt(np.einsum("ij,ij->i", D, D)), 1e-12)
+    return D, d, float(d.sum())
+
+
+def _geometric_median(P: np.ndarray, iterations: int = 50) -> np.ndarray:
+    """Geometric median of points ``(n, 3)`` from their componentwise median, to 1e-9
+    relative (:func:`_median_3d`)."""
+    x = median(P, axis=0)
+    return _median_3d(P, x, 1e-9 * (1.0 + math.sqrt(float(x @ x))), iterations)
 
 
 def spanning_tree(names, seen: dict) -> list:
