@@ -374,17 +374,23 @@ def local_frames(pixels: np.ndarray, obj: np.ndarray, nb: np.ndarray) -> LocalFr
 
 
 def predict_from_neighbours(pixels: np.ndarray, obj: np.ndarray, nb: np.ndarray,
-                            affine: bool = False) -> np.ndarray:
+                            affine: bool = False, rows: np.ndarray | None = None) -> np.ndarray:
     """``(n, 2)`` position of each point predicted from its neighbours alone: by a homography
     where five or more are known (perspective), else by an affine map (three or four: four
     neighbours of a corner on the board's edge have three on one line, which leaves a
     homography undetermined), or always affine when ``affine``; NaN where fewer than three.
+    With ``rows`` (indices), ``(len(rows), 2)``: those points only (each fit is its own
+    point's, so they are the same as the whole board's rows).
     """
-    n = pixels.shape[0]
+    if rows is not None:
+        nb, at = nb[rows], obj[rows]
+    else:
+        at = obj
+    n = nb.shape[0]
     fin = finite_rows(pixels)
     safe = np.maximum(nb, 0)
     valid = (nb >= 0) & fin[safe]
-    src = obj[safe, :2] - obj[:, None, :2]
+    src = obj[safe, :2] - at[:, None, :2]
     dst = np.where(valid[..., None], pixels[safe], 0.0)
     cnt = valid.sum(axis=1)
     out = np.full((n, 2), np.nan)
@@ -398,18 +404,20 @@ def predict_from_neighbours(pixels: np.ndarray, obj: np.ndarray, nb: np.ndarray,
 
 
 def _predict(pixels: np.ndarray, obj: np.ndarray, nb: np.ndarray, radius: float,
-             affine: bool = False) -> np.ndarray:
+             affine: bool = False, rows: np.ndarray | None = None) -> np.ndarray:
     """:func:`predict_from_neighbours`, and from the points within twice ``radius`` (``nb``'s
     radius) where the near ones cannot predict: a corner on the board's edge whose two
     neighbours along the edge were rejected keeps three known ones, all on the next line, and
     without this its own position, wrong or right, went unchecked (three wrong corners side
     by side on the bottom row of a view under a flare, each ten pixels off, were kept: the
-    one nobody could check was the start the other two were restarted from)."""
-    pred = predict_from_neighbours(pixels, obj, nb, affine)
+    one nobody could check was the start the other two were restarted from). ``rows``: as
+    :func:`predict_from_neighbours`'s (the few corners to restart need only their own)."""
+    pred = predict_from_neighbours(pixels, obj, nb, affine, rows)
     fill = ~finite_rows(pred)
     if fill.any():
-        wide = predict_from_neighbours(pixels, obj, neighbours(obj, 2.0 * radius), affine)
-        pred[fill] = wide[fill]
+        at = np.flatnonzero(fill) if rows is None else np.asarray(rows)[fill]
+        pred[fill] = predict_from_neighbours(pixels, obj, neighbours(obj, 2.0 * radius), affine,
+                                             at)
     return pred
 
 
@@ -1006,7 +1014,9 @@ def refine(
     todo = np.array(sorted(first), dtype=np.int64)
     out[todo] = np.nan
     for _ in range(3):
-        start = _predict(out, obj, nb, win.radius)[todo]
+        if todo.size == 0:
+            break
+        start = _predict(out, obj, nb, win.radius, rows=todo)
         can = np.all(np.isfinite(start), axis=1)
         if not np.any(can):
             break
@@ -1259,7 +1269,7 @@ def _check(out, first: _Pass, obj, nb, max_move, shape, grid=None, radius=None) 
         else:
             if nb is None:
                 nb = neighbours(obj, radius)
-            pred = _predict(out, obj, nb, radius, affine=True)[sel[keep]]
+            pred = _predict(out, obj, nb, radius, affine=True, rows=sel[keep])
             d = out[sel[keep]] - pred
             sq = square_px[sel[keep]]
         off = norms(d)
