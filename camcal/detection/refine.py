@@ -907,31 +907,42 @@ def _run(method, img, c0, frames, sampling: _Sampling, sel, pair=False):
         hw = _subpix_half_windows(frames, win, cap, sel)
         return _subpix(img, c0, hw)
     fit = _saddle if method == "saddle" else _symmetry
-    out, conv = _batches(fit, img, c0, frames, win, cap, margin_px, sel)
+    plan = _plan(frames, win, cap, margin_px, sel)
+    out, conv = _batches(fit, img, c0, plan, frames, sel)
     if not pair:
         return out, conv
     # from the image's corners: the high-passed ones are a few hundredths of a pixel away
-    hp, hp_conv = _batches(_symmetry, img, out, frames, win, cap, margin_px, sel,
-                           highpass=True)
+    hp, hp_conv = _batches(_symmetry, img, out, plan, frames, sel, highpass=True)
     return out, conv, hp, hp_conv
 
 
-def _batches(fit, img, c0, frames, win, cap, margin_px, sel, **kw):
-    """``fit`` (:func:`_symmetry` or :func:`_saddle`) of the corners ``sel`` in a few
-    vectorised batches, one per window size class."""
+def _plan(frames, win, cap, margin_px, sel) -> list:
+    """The vectorised batches of the corners ``sel``, one per window size class: ``(R, k,
+    mask)`` with ``k`` the batch's positions in ``sel`` (None: all of them) and ``mask`` its
+    :func:`_window_mask` (both passes of the default refinement share them)."""
     radius = _classes(_radius_px(frames, win, cap, sel), cap)
     classes = sorted(set(radius.tolist()))
-    extra = (lambda k: (frames.scale[sel[k]],)) if fit is _saddle else (lambda k: ())
     if len(classes) == 1:  # the usual case: one batch, no index copies
         R = int(classes[0])
-        mask = _window_mask(frames, win, R, margin_px, sel)
+        return [(R, None, _window_mask(frames, win, R, margin_px, sel))]
+    plan = []
+    for R in classes:
+        k = np.flatnonzero(radius == R)
+        plan.append((int(R), k, _window_mask(frames, win, int(R), margin_px, sel[k])))
+    return plan
+
+
+def _batches(fit, img, c0, plan, frames, sel, **kw):
+    """``fit`` (:func:`_symmetry` or :func:`_saddle`) of the corners ``sel`` from ``c0`` in the
+    batches of ``plan`` (:func:`_plan`)."""
+    extra = (lambda k: (frames.scale[sel[k]],)) if fit is _saddle else (lambda k: ())
+    if plan[0][1] is None:
+        R, _, mask = plan[0]
         return fit(img, c0, mask, R, *extra(slice(None)), **kw)
     out = c0.astype(np.float64).copy()
     conv = np.zeros(len(sel), bool)
-    for R in classes:
-        k = np.flatnonzero(radius == R)
-        mask = _window_mask(frames, win, int(R), margin_px, sel[k])
-        out[k], conv[k] = fit(img, c0[k], mask, int(R), *extra(k), **kw)
+    for R, k, mask in plan:
+        out[k], conv[k] = fit(img, c0[k], mask, R, *extra(k), **kw)
     return out, conv
 
 
