@@ -610,7 +610,8 @@ class _HighPass:
         # The patches stacked into one column: a row of the blur near a patch's top or bottom
         # mixes in its neighbour's rows, but only in the k rows dropped below.
         g = _hp_taps()
-        blur = cv2.sepFilter2D(P, cv2.CV_32F, g, g, borderType=cv2.BORDER_REPLICATE)
+        with native():  # a tenth of a millisecond per 9x6 board: another image's numpy part runs
+            blur = cv2.sepFilter2D(P, cv2.CV_32F, g, g, borderType=cv2.BORDER_REPLICATE)
         F = Q - 2 * k
         hp = np.subtract(P, blur, out=blur).reshape(m, Q, Q)[:, k : k + F, k : k + F]
         p = np.ascontiguousarray(hp)
