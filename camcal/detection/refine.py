@@ -481,11 +481,14 @@ def _full_weights(m: int, R: int) -> np.ndarray:
 
 
 def _half_weights(mask: np.ndarray, R: int) -> np.ndarray:
-    """``(m, (R + 1)(2R + 1))`` float32: the mask's upper half of the grid, its middle row at
-    half weight (read-only)."""
-    w = mask[:, : R + 1].astype(np.float32)
+    """``(m, (R + 1)(2R + 2))`` float32: the mask's upper half of the grid, its middle row at
+    half weight, each row padded with a zero to the row length of :func:`_interpolate_flat`'s
+    samples (read-only)."""
+    m, n = mask.shape[0], 2 * R + 1
+    w = np.zeros((m, R + 1, n + 1), np.float32)
+    w[:, :, :n] = mask[:, : R + 1]
     w[:, R] *= 0.5
-    w = w.reshape(mask.shape[0], -1)
+    w = w.reshape(m, -1)
     w.setflags(write=False)
     return w
 
@@ -526,11 +529,13 @@ def _windows(img: np.ndarray, k: int) -> np.ndarray:
     return np.lib.stride_tricks.as_strided(img, shape, strides, writeable=False)
 
 
-def _samples(img: np.ndarray, c: np.ndarray, R: int, windows: np.ndarray | None = None):
+def _samples(img: np.ndarray, c: np.ndarray, R: int, windows: np.ndarray | None = None,
+             flat: bool = False):
     """Bilinear values (float32) on the grid ``c + d``, ``d`` in ``[-R, R]^2`` whole pixels,
     ``(m, 2R+1, 2R+1)``, and their validity (None when every sample is inside the image); all
     samples of a corner share its sub-pixel phase. ``windows``: ``_windows(img, 2R + 2)``, when
-    the caller has it."""
+    the caller has it. With ``flat``, the values as :func:`_interpolate_flat` gives them
+    (the validity as before)."""
     h, w = img.shape
     S = 2 * R + 2
     base = np.floor(c).astype(np.int64)
@@ -544,7 +549,7 @@ def _samples(img: np.ndarray, c: np.ndarray, R: int, windows: np.ndarray | None 
         off = np.arange(S)
         ys, xs = corner[:, 1, None] + off, corner[:, 0, None] + off
         P = img[np.clip(ys, 0, h - 1)[:, :, None], np.clip(xs, 0, w - 1)[:, None, :]]
-    value = _interpolate(P, f)
+    value = (_interpolate_flat if flat else _interpolate)(P, f)
     if inside:
         return value, None
     return value, _inside(ys, xs, h, w)
@@ -554,8 +559,15 @@ def _interpolate(P: np.ndarray, f: np.ndarray) -> np.ndarray:
     """Bilinear values (float32) at the sub-pixel phases ``f`` (``(m, 2)``, x then y) of the
     ``(m, S, S)`` pixel patches ``P``: ``(m, S - 1, S - 1)``."""
     m, S = P.shape[0], P.shape[1]
-    n = S - 1
-    P = P.astype(np.float32).reshape(-1)
+    return _interpolate_flat(P, f).reshape(m, S, S)[:, : S - 1, : S - 1]
+
+
+def _interpolate_flat(P: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """:func:`_interpolate`'s values as ``(m, S S)``, contiguous: row ``i`` of a patch's values
+    at ``[S i, S i + S - 1)``, each row followed by one finite value that is not a sample."""
+    m, S = P.shape[0], P.shape[1]
+    # (a gather of a uint8 image, or already a new float32 array: not copied again)
+    P = P.astype(np.float32, copy=False).reshape(-1)
     # Separable: along x, then along y, each as whole-batch passes over the flat patches
     # (element k + 1 is the right neighbour of k, k + S the one below; the values that mix
     # the end of one row or patch with the next fall in the last row and column, which are
@@ -572,7 +584,7 @@ def _interpolate(P: np.ndarray, f: np.ndarray) -> np.ndarray:
     vm = v.reshape(m, -1)
     vm *= f[:, 1, None]
     v += q
-    return v.reshape(m, S, S)[:, :n, :n]
+    return vm
 
 
 def _inside(ys: np.ndarray, xs: np.ndarray, h: int, w: int) -> np.ndarray:
@@ -625,7 +637,7 @@ class _HighPass:
         self.hi = self.base + reach
         self.R, self.shape = R, (h, w)
 
-    def samples(self, c: np.ndarray, ia: np.ndarray, R: int):
+    def samples(self, c: np.ndarray, ia: np.ndarray, R: int, flat: bool = False):
         """As :func:`_samples` for the corners ``ia`` at ``c`` (``R`` as built); a corner
         that moved beyond the patch's reach gets no valid sample."""
         h, w = self.shape
@@ -637,7 +649,8 @@ class _HighPass:
         if moved.any():
             base = np.minimum(np.maximum(base, lo), hi)
         corner = base - lo  # within [0, 2 reach] of each patch's blocks
-        value = _interpolate(self.blocks[ia, corner[:, 1], corner[:, 0]], f)
+        value = (_interpolate_flat if flat else _interpolate)(
+            self.blocks[ia, corner[:, 1], corner[:, 0]], f)
         top = base - R
         if not moved.any() and top.min() >= 0 and top[:, 0].max() <= w - S and (
                 top[:, 1].max() <= h - S):
@@ -697,7 +710,6 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
     # r is odd and grad M even in d: the upper half of the grid (the middle row at half weight)
     # holds every mirrored pair once.
     n = 2 * R + 1
-    K = (R + 1) * n
     base_w = _full_weights(m, R) if mask is _full_mask(m, R) else _half_weights(mask, R)
     step = np.full(m, np.inf)
     windows = None if highpass else _windows(img, n + 1)
@@ -711,29 +723,11 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
             break
         every = k == m
         if source is None:
-            v, valid = _samples(img, c if every else c[ia], R, windows)
+            v, valid = _samples(img, c if every else c[ia], R, windows, flat=True)
         else:
-            v, valid = source.samples(c if every else c[ia], ia, R)
-        vf = v[:, ::-1, ::-1]
-        # Twice the symmetric part, on the rows the upper half's differences reach; its
-        # central differences are 2 grad M. The differences run along the flat rows of M
-        # (contiguous passes); those that straddle two rows land on the first and last
-        # columns, where the x-derivative is zero.
-        M = (v[:, : R + 2] + vf[:, : R + 2]).reshape(k, -1)
-        J = np.empty((k, 2, K), np.float32)
-        np.subtract(M[:, 2:K], M[:, : K - 2], out=J[:, 0, 1 : K - 1])
-        jx = J[:, 0].reshape(k, R + 1, n)
-        jx[:, :, 0] = 0.0
-        jx[:, :, -1] = 0.0
-        np.subtract(M[:, 2 * n :], M[:, : K - n], out=J[:, 1, n:])
-        J[:, 1, :n] = 0.0
+            v, valid = source.samples(c if every else c[ia], ia, R, flat=True)
         wgt = base_w if every else base_w[ia]
-        if valid is not None:
-            wgt = wgt * (valid & valid[:, ::-1, ::-1])[:, : R + 1].reshape(k, -1)
-        r = (v[:, : R + 1] - vf[:, : R + 1]).reshape(k, -1, 1)
-        Jw = J * wgt[:, None, :]
-        A = np.matmul(Jw, np.transpose(J, (0, 2, 1))).astype(np.float64)
-        b = np.matmul(Jw, r)[..., 0].astype(np.float64)
+        A, b = _normal_equations(v, valid, wgt, R)
         axx, axy, ayy = A[:, 0, 0], A[:, 0, 1], A[:, 1, 1]
         # dr/dc = 2 grad M = (central difference of 2M) / 2: the step is -2 A^-1 b, by
         # Cramer's rule on both axes at once: (ayy bx - axy by, axx by - axy bx) / det.
@@ -765,6 +759,45 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
     if ia.size:
         conv[ia] |= step[ia] < (_HP_SETTLE if highpass else 0.01)
     return c, conv
+
+
+def _normal_equations(v, valid, wgt, R):
+    """The Gauss-Newton system of :func:`_symmetry` for ``k`` corners: ``(A, b)``, ``(k, 2, 2)``
+    and ``(k, 2)`` float64, from the flat samples ``v`` (``(k, (2R + 2)^2)``, as
+    :func:`_interpolate_flat` gives them), their validity ``valid`` (``(k, 2R + 1, 2R + 1)`` or
+    None) and the weights ``wgt`` of the upper half (``(k, (R + 1)(2R + 2))``, as
+    :func:`_half_weights`)."""
+    k, n = v.shape[0], 2 * R + 1
+    S = n + 1  # the row length of the flat samples
+    K = (R + 1) * S
+    L = K + S
+    end = (S + 1) * (n - 1)  # the flat index of the last sample: d = (R, R)
+    # The samples at -d: the flat rows reversed from the last sample (row i, column j ->
+    # row n - 1 - i, column n - 1 - j); the values between the rows fall on the padding
+    # column, of weight zero. Whole flat rows per corner: contiguous passes, where slices
+    # of (2R + 1)-sample rows cost three times as much.
+    vf = v[:, end::-1]
+    # Twice the symmetric part, on the rows the upper half's differences reach; its
+    # central differences are 2 grad M. The differences run along the flat rows of M; those
+    # of the first and last column reach the padding and are set to zero, as is the padding
+    # column itself (whose last entry the differences do not write).
+    M = v[:, :L] + vf[:, :L]
+    J = np.empty((k, 2, K), np.float32)
+    np.subtract(M[:, 2:K], M[:, : K - 2], out=J[:, 0, 1 : K - 1])
+    jx = J[:, 0].reshape(k, R + 1, S)
+    jx[:, :, 0] = 0.0
+    jx[:, :, n - 1 :] = 0.0
+    np.subtract(M[:, 2 * S :], M[:, : K - S], out=J[:, 1, S:])
+    J[:, 1, :S] = 0.0
+    if valid is not None:
+        both = np.zeros((k, R + 1, S), np.float32)
+        both[:, :, :n] = (valid & valid[:, ::-1, ::-1])[:, : R + 1]
+        wgt = wgt * both.reshape(k, -1)
+    r = (v[:, :K] - vf[:, :K]).reshape(k, -1, 1)
+    Jw = J * wgt[:, None, :]
+    A = np.matmul(Jw, np.transpose(J, (0, 2, 1))).astype(np.float64)
+    b = np.matmul(Jw, r)[..., 0].astype(np.float64)
+    return A, b
 
 
 def _damped(d, ia, prev, damp):
