@@ -475,22 +475,28 @@ def _full_mask(m: int, R: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=8)
-def _full_weights(m: int, R: int) -> np.ndarray:
-    """:func:`_symmetry`'s weights of the upper half of the grid for :func:`_full_mask`."""
-    return _half_weights(_full_mask(m, R), R)
+def _full_weights(m: int, R: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_symmetry`'s weights (:func:`_flat_weights`) for :func:`_full_mask`."""
+    return _flat_weights(_full_mask(m, R), R)
 
 
-def _half_weights(mask: np.ndarray, R: int) -> np.ndarray:
-    """``(m, (R + 1)(2R + 2))`` float32: the mask's upper half of the grid, its middle row at
-    half weight, each row padded with a zero to the row length of :func:`_interpolate_flat`'s
-    samples (read-only)."""
+def _flat_weights(mask: np.ndarray, R: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(wx, wy)``, ``(m, (2R + 2)^2)`` float32 each (read-only), laid out as
+    :func:`_interpolate_flat`'s samples: the mask's upper half of the grid, its middle row at
+    half weight, zero on the padding column and the lower half; ``wx``, the weight of the
+    x-gradient, also zero on the first and last column (whose central differences would
+    reach beyond the grid)."""
     m, n = mask.shape[0], 2 * R + 1
-    w = np.zeros((m, R + 1, n + 1), np.float32)
-    w[:, :, :n] = mask[:, : R + 1]
-    w[:, R] *= 0.5
-    w = w.reshape(m, -1)
-    w.setflags(write=False)
-    return w
+    wy = np.zeros((m, n + 1, n + 1), np.float32)
+    wy[:, : R + 1, :n] = mask[:, : R + 1]
+    wy[:, R] *= 0.5
+    wx = wy.copy()
+    wx[:, :, 0] = 0.0
+    wx[:, :, n - 1] = 0.0
+    wx, wy = wx.reshape(m, -1), wy.reshape(m, -1)
+    wx.setflags(write=False)
+    wy.setflags(write=False)
+    return wx, wy
 
 
 def _board_offsets(inv: np.ndarray, R: int):
@@ -710,7 +716,7 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
     # r is odd and grad M even in d: the upper half of the grid (the middle row at half weight)
     # holds every mirrored pair once.
     n = 2 * R + 1
-    base_w = _full_weights(m, R) if mask is _full_mask(m, R) else _half_weights(mask, R)
+    base_w = _full_weights(m, R) if mask is _full_mask(m, R) else _flat_weights(mask, R)
     step = np.full(m, np.inf)
     windows = None if highpass else _windows(img, n + 1)
     if highpass:
@@ -726,16 +732,17 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
             v, valid = _samples(img, c if every else c[ia], R, windows, flat=True)
         else:
             v, valid = source.samples(c if every else c[ia], ia, R, flat=True)
-        wgt = base_w if every else base_w[ia]
-        A, b = _normal_equations(v, valid, wgt, R)
-        axx, axy, ayy = A[:, 0, 0], A[:, 0, 1], A[:, 1, 1]
+        wgt = base_w if every else (base_w[0][ia], base_w[1][ia])
+        axx, axy, ayy, bx, by = _normal_equations(v, valid, wgt, R)
         # dr/dc = 2 grad M = (central difference of 2M) / 2: the step is -2 A^-1 b, by
-        # Cramer's rule on both axes at once: (ayy bx - axy by, axx by - axy bx) / det.
+        # Cramer's rule: (ayy bx - axy by, axx by - axy bx) / det.
         det = axx * ayy - axy * axy
         good = det > 1e-9 * (axx + ayy) ** 2 + 1e-300
-        num = A[:, (1, 0), (1, 0)] * b - axy[:, None] * b[:, ::-1]
         # (dividing by 1 where the system is singular, whose step is zero)
-        d = np.where(good[:, None], -2.0 * num / np.where(good, det, 1.0)[:, None], 0.0)
+        scale = np.where(good, -2.0 / np.where(good, det, 1.0), 0.0)
+        d = np.empty((k, 2))
+        np.multiply(ayy * bx - axy * by, scale, out=d[:, 0])
+        np.multiply(axx * by - axy * bx, scale, out=d[:, 1])
         if highpass:
             d = _damped(d, ia, prev, damp)
         st = np.hypot(d[:, 0], d[:, 1])
@@ -762,42 +769,50 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
 
 
 def _normal_equations(v, valid, wgt, R):
-    """The Gauss-Newton system of :func:`_symmetry` for ``k`` corners: ``(A, b)``, ``(k, 2, 2)``
-    and ``(k, 2)`` float64, from the flat samples ``v`` (``(k, (2R + 2)^2)``, as
-    :func:`_interpolate_flat` gives them), their validity ``valid`` (``(k, 2R + 1, 2R + 1)`` or
-    None) and the weights ``wgt`` of the upper half (``(k, (R + 1)(2R + 2))``, as
-    :func:`_half_weights`)."""
+    """The Gauss-Newton system of :func:`_symmetry` for ``k`` corners: its five distinct sums
+    ``(axx, axy, ayy, bx, by)``, ``(k,)`` float64 each (``A = [[axx, axy], [axy, ayy]]``, ``b =
+    (bx, by)``), from the flat samples ``v`` (``(k, (2R + 2)^2)``, as :func:`_interpolate_flat`
+    gives them), their validity ``valid`` (``(k, 2R + 1, 2R + 1)`` or None) and the weights
+    ``wgt`` (:func:`_flat_weights`: ``(wx, wy)``, ``(k, (2R + 2)^2)`` float32 each)."""
     k, n = v.shape[0], 2 * R + 1
     S = n + 1  # the row length of the flat samples
-    K = (R + 1) * S
+    T = S * S
+    K = (R + 1) * S  # the upper half of the grid
     L = K + S
     end = (S + 1) * (n - 1)  # the flat index of the last sample: d = (R, R)
-    # The samples at -d: the flat rows reversed from the last sample (row i, column j ->
-    # row n - 1 - i, column n - 1 - j); the values between the rows fall on the padding
-    # column, of weight zero. Whole flat rows per corner: contiguous passes, where slices
-    # of (2R + 1)-sample rows cost three times as much.
-    vf = v[:, end::-1]
-    # Twice the symmetric part, on the rows the upper half's differences reach; its
-    # central differences are 2 grad M. The differences run along the flat rows of M; those
-    # of the first and last column reach the padding and are set to zero, as is the padding
-    # column itself (whose last entry the differences do not write).
-    M = v[:, :L] + vf[:, :L]
-    J = np.empty((k, 2, K), np.float32)
-    np.subtract(M[:, 2:K], M[:, : K - 2], out=J[:, 0, 1 : K - 1])
-    jx = J[:, 0].reshape(k, R + 1, S)
-    jx[:, :, 0] = 0.0
-    jx[:, :, n - 1 :] = 0.0
-    np.subtract(M[:, 2 * S :], M[:, : K - S], out=J[:, 1, S:])
-    J[:, 1, :S] = 0.0
+    wx, wy = wgt
     if valid is not None:
-        both = np.zeros((k, R + 1, S), np.float32)
-        both[:, :, :n] = (valid & valid[:, ::-1, ::-1])[:, : R + 1]
-        wgt = wgt * both.reshape(k, -1)
-    r = (v[:, :K] - vf[:, :K]).reshape(k, -1, 1)
-    Jw = J * wgt[:, None, :]
-    A = np.matmul(Jw, np.transpose(J, (0, 2, 1))).astype(np.float64)
-    b = np.matmul(Jw, r)[..., 0].astype(np.float64)
-    return A, b
+        both = np.zeros((k, T), np.float32)
+        both.reshape(k, S, S)[:, : R + 1, :n] = (valid & valid[:, ::-1, ::-1])[:, : R + 1]
+        wx, wy = wx * both, wy * both
+    # The samples at -d: the flat rows reversed from the last sample (row i, column j -> row
+    # n - 1 - i, column n - 1 - j); the values between the rows fall on the padding column,
+    # of weight zero. Copied once into whole flat rows, so that every pass below runs over
+    # the whole batch as one contiguous array: numpy buffers its passes over 2-d slices and
+    # broadcasts, at two to three times the cost.
+    U = np.empty((k, T), np.float32)
+    U[:, :L] = v[:, end : end - L : -1]
+    U[:, L:] = 0.0
+    x, u = v.reshape(-1), U.reshape(-1)
+    # Twice the symmetric part; its central differences are 2 grad M. Those that run into
+    # the next row, patch or the padding column are finite and have weight zero in ``wx``
+    # (the first and last column) or are set to zero here (the first row of ``jy``).
+    M = x + u
+    jx = np.empty(k * T, np.float32)
+    np.subtract(M[2:], M[:-2], out=jx[1:-1])
+    jx[0] = jx[-1] = 0.0
+    jy = np.empty(k * T, np.float32)
+    np.subtract(M[2 * S :], M[: -2 * S], out=jy[S:-S])
+    jy[-S:] = 0.0
+    jy.reshape(k, T)[:, :S] = 0.0
+    r = np.subtract(x, u, out=u)
+    gx = np.multiply(wx.reshape(-1), jx, out=M)
+    gy = wy.reshape(-1) * jy
+    # the sums over the upper half only (the lower half holds the mirrored pairs again)
+    X, Y, Rr = (a.reshape(k, T)[:, :K] for a in (jx, jy, r))
+    GX, GY = gx.reshape(k, T)[:, :K], gy.reshape(k, T)[:, :K]
+    return tuple(np.vecdot(a, b).astype(np.float64)
+                 for a, b in ((GX, X), (GX, Y), (GY, Y), (GX, Rr), (GY, Rr)))
 
 
 def _damped(d, ia, prev, damp):
