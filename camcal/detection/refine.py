@@ -481,13 +481,13 @@ def _full_weights(m: int, R: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _flat_weights(mask: np.ndarray, R: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(wx, wy)``, ``(m, (2R + 2)^2)`` float32 each (read-only), laid out as
-    :func:`_interpolate_flat`'s samples: the mask's upper half of the grid, its middle row at
-    half weight, zero on the padding column and the lower half; ``wx``, the weight of the
-    x-gradient, also zero on the first and last column (whose central differences would
-    reach beyond the grid)."""
+    """``(wx, wy)``, ``(m, (R + 2)(2R + 2))`` float32 each (read-only), laid out as the first
+    ``R + 2`` rows of :func:`_interpolate_flat`'s samples: the mask's upper half of the grid,
+    its middle row at half weight, zero on the padding column and the row below; ``wx``, the
+    weight of the x-gradient, also zero on the first and last column (whose central
+    differences would reach beyond the grid)."""
     m, n = mask.shape[0], 2 * R + 1
-    wy = np.zeros((m, n + 1, n + 1), np.float32)
+    wy = np.zeros((m, R + 2, n + 1), np.float32)
     wy[:, : R + 1, :n] = mask[:, : R + 1]
     wy[:, R] *= 0.5
     wx = wy.copy()
@@ -773,46 +773,48 @@ def _normal_equations(v, valid, wgt, R):
     ``(axx, axy, ayy, bx, by)``, ``(k,)`` float64 each (``A = [[axx, axy], [axy, ayy]]``, ``b =
     (bx, by)``), from the flat samples ``v`` (``(k, (2R + 2)^2)``, as :func:`_interpolate_flat`
     gives them), their validity ``valid`` (``(k, 2R + 1, 2R + 1)`` or None) and the weights
-    ``wgt`` (:func:`_flat_weights`: ``(wx, wy)``, ``(k, (2R + 2)^2)`` float32 each)."""
+    ``wgt`` (:func:`_flat_weights`: ``(wx, wy)``, ``(k, (R + 2)(2R + 2))`` float32 each)."""
     k, n = v.shape[0], 2 * R + 1
     S = n + 1  # the row length of the flat samples
-    T = S * S
     K = (R + 1) * S  # the upper half of the grid
-    L = K + S
+    L = K + S  # and the row below it, which its y-differences reach
     end = (S + 1) * (n - 1)  # the flat index of the last sample: d = (R, R)
     wx, wy = wgt
     if valid is not None:
-        both = np.zeros((k, T), np.float32)
-        both.reshape(k, S, S)[:, : R + 1, :n] = (valid & valid[:, ::-1, ::-1])[:, : R + 1]
+        both = np.zeros((k, L), np.float32)
+        both.reshape(k, R + 2, S)[:, : R + 1, :n] = (valid & valid[:, ::-1, ::-1])[:, : R + 1]
         wx, wy = wx * both, wy * both
-    # The samples at -d: the flat rows reversed from the last sample (row i, column j -> row
-    # n - 1 - i, column n - 1 - j); the values between the rows fall on the padding column,
-    # of weight zero. Copied once into whole flat rows, so that every pass below runs over
-    # the whole batch as one contiguous array: numpy buffers its passes over 2-d slices and
-    # broadcasts, at two to three times the cost.
-    U = np.empty((k, T), np.float32)
-    U[:, :L] = v[:, end : end - L : -1]
-    U[:, L:] = 0.0
-    x, u = v.reshape(-1), U.reshape(-1)
+    # The first L samples of each corner and those at -d (the flat rows reversed from the last
+    # sample: row i, column j -> row n - 1 - i, column n - 1 - j; the values between the rows
+    # fall on the padding column, of weight zero), each copied once into contiguous rows of
+    # L, so that every pass below runs over the whole batch as one 1-d array: numpy buffers
+    # its passes over 2-d slices and broadcasts, at two to three times the cost.
+    x = np.empty((k, L), np.float32)
+    x[:] = v[:, :L]
+    u = np.empty((k, L), np.float32)
+    u[:] = v[:, end : end - L : -1]
+    x, u = x.reshape(-1), u.reshape(-1)
     # Twice the symmetric part; its central differences are 2 grad M. Those that run into
-    # the next row, patch or the padding column are finite and have weight zero in ``wx``
-    # (the first and last column) or are set to zero here (the first row of ``jy``).
+    # the next row or patch or onto the padding column are finite and have weight zero in
+    # ``wx`` (the first and last column) or are set to zero here (the first row of ``jy``).
     M = x + u
-    jx = np.empty(k * T, np.float32)
+    jx = np.empty(k * L, np.float32)
     np.subtract(M[2:], M[:-2], out=jx[1:-1])
     jx[0] = jx[-1] = 0.0
-    jy = np.empty(k * T, np.float32)
+    jy = np.empty(k * L, np.float32)
     np.subtract(M[2 * S :], M[: -2 * S], out=jy[S:-S])
     jy[-S:] = 0.0
-    jy.reshape(k, T)[:, :S] = 0.0
+    jy.reshape(k, L)[:, :S] = 0.0
     r = np.subtract(x, u, out=u)
-    gx = np.multiply(wx.reshape(-1), jx, out=M)
-    gy = wy.reshape(-1) * jy
-    # the sums over the upper half only (the lower half holds the mirrored pairs again)
-    X, Y, Rr = (a.reshape(k, T)[:, :K] for a in (jx, jy, r))
-    GX, GY = gx.reshape(k, T)[:, :K], gy.reshape(k, T)[:, :K]
-    return tuple(np.vecdot(a, b).astype(np.float64)
-                 for a, b in ((GX, X), (GX, Y), (GY, Y), (GX, Rr), (GY, Rr)))
+    # The sums over the upper half; the weighted gradients overwrite M and then jx, once done
+    # with (fewer buffers of the batch's size: with more, glibc returned the heap's top to
+    # the system and faulted its pages in again every iteration).
+    X, Y, Rr = (a.reshape(k, L)[:, :K] for a in (jx, jy, r))
+    GX = np.multiply(wx.reshape(-1), jx, out=M).reshape(k, L)[:, :K]
+    axx, axy, bx = np.vecdot(GX, X), np.vecdot(GX, Y), np.vecdot(GX, Rr)
+    GY = np.multiply(wy.reshape(-1), jy, out=jx).reshape(k, L)[:, :K]
+    ayy, by = np.vecdot(GY, Y), np.vecdot(GY, Rr)
+    return tuple(a.astype(np.float64) for a in (axx, axy, ayy, bx, by))
 
 
 def _damped(d, ia, prev, damp):
