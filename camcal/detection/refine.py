@@ -1121,8 +1121,9 @@ def _unbias(out, first: _Pass, rejected, obj, pitch):
     d = ref - hp if every else np.zeros((n, 2))
     if not every:
         d[sel] = ref - hp
+    ds, sq = (d, square_px) if every else (d[sel], square_px[sel])
     with np.errstate(invalid="ignore"):
-        ok = conv & hp_conv & (norms(d[sel]) <= np.minimum(2.0, 0.15 * square_px[sel]))
+        ok = conv & hp_conv & (norms(ds) <= np.minimum(2.0, 0.15 * sq))
     good = ok if every else np.zeros(n, bool)
     if not every:
         good[sel] = ok
@@ -1149,12 +1150,16 @@ def _shrunk(fit, lever, used, d):
     CLI demo it doubled the error of the focal lengths and principal point when applied in
     full. Where there is a flare its offsets stand far above that noise and the factor is
     about 1; where there is none it is about 0."""
-    if not used.any():
+    if used.all():  # (the same sums as over the copies below)
+        du, fu, lu = d, fit, lever
+    elif used.any():
+        du, fu, lu = d[used], fit[used], lever[used]
+    else:
         return fit
-    r = d[used] - fit[used]
-    sigma2 = float(np.sum(r * r)) / max(2.0 * float(np.sum(1.0 - lever[used])), 1e-12)
-    total = float(np.sum(fit[used] ** 2))
-    noise = 2.0 * sigma2 * float(np.sum(lever[used]))
+    r = du - fu
+    sigma2 = float((r * r).sum()) / max(2.0 * float((1.0 - lu).sum()), 1e-12)
+    total = float((fu * fu).sum())
+    noise = 2.0 * sigma2 * float(lu.sum())
     factor = max(0.0, 1.0 - noise / total) if total > 0 else 0.0
     return fit * factor
 
@@ -1164,8 +1169,12 @@ def _robust_pool(d, good, obj, pitch):
     corner that settled on another feature): more than 0.1 px and five times the median such
     distance. Returns the pooled offsets, their leverages and the points used."""
     miss = norms(d - _local_medians(d, good, obj, _POOL * pitch))
+    # (the good points' distances are finite: each is in its own neighbourhood)
+    mg = np.sort(miss[good])
+    h = mg.size // 2
+    typical = float(mg[h]) if mg.size % 2 else float(0.5 * (mg[h - 1] + mg[h]))
     with np.errstate(invalid="ignore"):
-        astray = good & (miss > max(0.1, 5.0 * median(miss[good])))
+        astray = good & (miss > max(0.1, 5.0 * typical))
     used = good & ~astray
     fit, lever = _pooled(d, used, obj, pitch)
     return fit, lever, used
@@ -1174,17 +1183,48 @@ def _robust_pool(d, good, obj, pitch):
 def _local_medians(d, good, obj, radius):
     """``(m, 2)``: per point, the median of each component of ``d`` over the ``good`` points
     within ``radius`` on the board, itself included (NaN where there are none)."""
-    m = d.shape[0]
-    idx = np.concatenate([np.arange(m)[:, None], neighbours(obj, radius)], axis=1)
-    safe = np.maximum(idx, 0)
-    valid = (idx >= 0) & good[safe]
-    vals = np.where(valid[..., None], d[safe], np.nan)  # (m, k, 2)
-    srt = np.sort(vals, axis=1)  # NaN last
+    safe, present = _pool_index(obj, radius)
+    m, k = safe.shape
+    valid = present & good[safe]
+    # Both components' neighbourhoods as the rows of one (2 m, k) array, gathered from the
+    # flat components with a NaN slot after each for the points not there, and sorted along
+    # its contiguous rows (NaN last): gathers and sorts over other axes, or with a
+    # broadcast mask, cost several times as much.
+    ext = np.empty((2, m + 1))
+    ext[:, :m] = d.T
+    ext[:, m] = np.nan
+    at = np.where(valid, safe, m)
+    vals = ext.reshape(-1)[np.concatenate([at, at + (m + 1)])]
+    vals.sort(axis=1)
     cnt = valid.sum(axis=1)
     lo = np.maximum(cnt - 1, 0) // 2
-    hi = cnt // 2
-    rows = np.arange(m)
-    return 0.5 * (srt[rows, lo] + srt[rows, np.minimum(hi, idx.shape[1] - 1)])
+    hi = np.minimum(cnt // 2, k - 1)
+    start = np.arange(0, 2 * m * k, k)
+    flat = vals.reshape(-1)
+    lo = flat[start + np.concatenate([lo, lo])]
+    hi = flat[start + np.concatenate([hi, hi])]
+    return (0.5 * (lo + hi)).reshape(2, m).T
+
+
+_POOL_INDEX: dict = {}
+
+
+def _pool_index(obj: np.ndarray, radius: float):
+    """``(safe, present)``, ``(m, k)`` each (read-only): per point, itself and its
+    :func:`neighbours` within ``radius`` (absent ones as index 0), and which are there.
+    Cached per board layout."""
+    key = (obj.shape, obj.tobytes(), float(radius))
+    hit = _POOL_INDEX.get(key)
+    if hit is None:
+        m = obj.shape[0]
+        idx = np.concatenate([np.arange(m)[:, None], neighbours(obj, radius)], axis=1)
+        hit = (np.maximum(idx, 0), idx >= 0)
+        for a in hit:
+            a.setflags(write=False)
+        if len(_POOL_INDEX) > 64:
+            _POOL_INDEX.clear()
+        _POOL_INDEX[key] = hit
+    return hit
 
 
 def _pooled(d: np.ndarray, good: np.ndarray, obj: np.ndarray, pitch: float):
