@@ -739,14 +739,16 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
         det = axx * ayy - axy * axy
         good = det > 1e-9 * (axx + ayy) ** 2 + 1e-300
         # (dividing by 1 where the system is singular, whose step is zero)
-        scale = np.where(good, -2.0 / np.where(good, det, 1.0), 0.0)
+        scale = np.divide(-2.0, det, out=np.zeros(k), where=good)
         d = np.empty((k, 2))
         np.multiply(ayy * bx - axy * by, scale, out=d[:, 0])
         np.multiply(axx * by - axy * bx, scale, out=d[:, 1])
         if highpass:
             d = _damped(d, ia, prev, damp)
         st = np.hypot(d[:, 0], d[:, 1])
-        d *= np.minimum(1.0, 1.0 / np.maximum(st, 1e-300))[:, None]  # at most 1 px per step
+        big = st > 1.0  # at most 1 px per step
+        if big.any():
+            d[big] *= (1.0 / st[big])[:, None]
         small = st < tol
         if every:
             c += d
@@ -770,10 +772,11 @@ def _symmetry(img, c0, mask, R, max_iter=10, tol=5e-2, highpass=False):
 
 def _normal_equations(v, valid, wgt, R):
     """The Gauss-Newton system of :func:`_symmetry` for ``k`` corners: its five distinct sums
-    ``(axx, axy, ayy, bx, by)``, ``(k,)`` float64 each (``A = [[axx, axy], [axy, ayy]]``, ``b =
-    (bx, by)``), from the flat samples ``v`` (``(k, (2R + 2)^2)``, as :func:`_interpolate_flat`
-    gives them), their validity ``valid`` (``(k, 2R + 1, 2R + 1)`` or None) and the weights
-    ``wgt`` (:func:`_flat_weights`: ``(wx, wy)``, ``(k, (R + 2)(2R + 2))`` float32 each)."""
+    ``(axx, axy, ayy, bx, by)`` as the rows of one ``(5, k)`` float64 array (``A = [[axx, axy],
+    [axy, ayy]]``, ``b = (bx, by)``), from the flat samples ``v`` (``(k, (2R + 2)^2)``, as
+    :func:`_interpolate_flat` gives them), their validity ``valid`` (``(k, 2R + 1, 2R + 1)`` or
+    None) and the weights ``wgt`` (:func:`_flat_weights`: ``(wx, wy)``, ``(k, (R + 2)(2R + 2))``
+    float32 each)."""
     k, n = v.shape[0], 2 * R + 1
     S = n + 1  # the row length of the flat samples
     K = (R + 1) * S  # the upper half of the grid
@@ -810,11 +813,15 @@ def _normal_equations(v, valid, wgt, R):
     # with (fewer buffers of the batch's size: with more, glibc returned the heap's top to
     # the system and faulted its pages in again every iteration).
     X, Y, Rr = (a.reshape(k, L)[:, :K] for a in (jx, jy, r))
+    out = np.empty((5, k), np.float32)
     GX = np.multiply(wx.reshape(-1), jx, out=M).reshape(k, L)[:, :K]
-    axx, axy, bx = np.vecdot(GX, X), np.vecdot(GX, Y), np.vecdot(GX, Rr)
+    np.vecdot(GX, X, out=out[0])
+    np.vecdot(GX, Y, out=out[1])
+    np.vecdot(GX, Rr, out=out[3])
     GY = np.multiply(wy.reshape(-1), jy, out=jx).reshape(k, L)[:, :K]
-    ayy, by = np.vecdot(GY, Y), np.vecdot(GY, Rr)
-    return tuple(a.astype(np.float64) for a in (axx, axy, ayy, bx, by))
+    np.vecdot(GY, Y, out=out[2])
+    np.vecdot(GY, Rr, out=out[4])
+    return out.astype(np.float64)
 
 
 def _damped(d, ia, prev, damp):
