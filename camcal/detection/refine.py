@@ -624,15 +624,19 @@ class _HighPass:
             ys = np.clip(lo[:, 1, None] + off, 0, h - 1)
             xs = np.clip(lo[:, 0, None] + off, 0, w - 1)
             P = img[ys[:, :, None], xs[:, None, :]]
+        # (in float32 here: OpenCV's blur of uint8 patches narrower than 32 px differs from
+        # that of their float32 values in the last bit)
         P = P.astype(np.float32).reshape(m * Q, Q)
         # The patches stacked into one column: a row of the blur near a patch's top or bottom
-        # mixes in its neighbour's rows, but only in the k rows dropped below.
+        # mixes in its neighbour's rows, but only in the k rows dropped below. The blur and the
+        # difference are OpenCV's: about a tenth of a millisecond per 9x6 board in which
+        # another image's numpy part runs.
         g = _hp_taps()
-        with native():  # a tenth of a millisecond per 9x6 board: another image's numpy part runs
+        with native():
             blur = cv2.sepFilter2D(P, cv2.CV_32F, g, g, borderType=cv2.BORDER_REPLICATE)
+            hp = cv2.subtract(P, blur, dtype=cv2.CV_32F)
         F = Q - 2 * k
-        hp = np.subtract(P, blur, out=blur).reshape(m, Q, Q)[:, k : k + F, k : k + F]
-        p = np.ascontiguousarray(hp)
+        p = hp.reshape(m, Q, Q)[:, k : k + F, k : k + F]
         # every (2R + 2)^2 block of every patch, as a view: a sample is one gather of blocks
         S = 2 * R + 2
         s0, s1, s2 = p.strides
