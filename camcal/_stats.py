@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["median", "nanmedian", "unique_indices", "isin_indices"]
+__all__ = ["median", "small_median", "nanmedian", "unique_indices", "isin_indices"]
 
 
 def median(a, axis: int | None = None):
@@ -36,6 +36,20 @@ def median(a, axis: int | None = None):
         m = 0.5 * (np.take(part, k - 1, axis=axis) + np.take(part, k, axis=axis))
     m = np.where(np.isnan(a).any(axis=axis), np.nan, m)
     return float(m) if m.ndim == 0 else m
+
+
+def small_median(a) -> float:
+    """:func:`median` of all values of ``a`` by one sort (NaN if any is NaN or none): for the
+    few values of a detection's checks, where the partitions and the NaN test per element of
+    :func:`median` cost more than sorting them."""
+    a = np.asarray(a)
+    if a.size == 0:
+        return float("nan")
+    s = np.sort(a.reshape(-1))  # NaN sort last
+    if np.isnan(s[-1]):
+        return float("nan")
+    k = s.size // 2
+    return float(s[k] if s.size % 2 else 0.5 * (s[k - 1] + s[k]))
 
 
 def nanmedian(a, axis: int = -1) -> np.ndarray:

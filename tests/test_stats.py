@@ -6,7 +6,7 @@ import warnings
 import numpy as np
 import pytest
 
-from camcal._stats import median, nanmedian
+from camcal._stats import median, nanmedian, small_median
 
 
 @pytest.mark.parametrize("shape", [(1,), (2,), (7,), (8,), (5, 6), (4, 3, 5)])
@@ -25,6 +25,18 @@ def test_median_nan_and_empty():
     assert np.isnan(median(a))
     assert np.isnan(median(np.zeros(0)))
     assert isinstance(median([3, 1, 2]), float) and median([3, 1, 2]) == 2.0
+
+
+def test_small_median_matches_numpy():
+    """One sort gives np.median's value for odd and even counts, float32 and integers; NaN
+    where a value is NaN or there are none."""
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 5, 8, 54):
+        for a in (rng.normal(size=n), rng.normal(size=n).astype(np.float32),
+                  rng.integers(0, 9, size=(n, 1))):
+            assert small_median(a) == pytest.approx(float(np.median(a)), rel=1e-7, abs=1e-7)
+    assert np.isnan(small_median(np.array([1.0, np.nan, 2.0])))
+    assert np.isnan(small_median(np.zeros(0)))
 
 
 def test_nanmedian_matches_numpy():

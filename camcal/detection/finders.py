@@ -72,7 +72,7 @@ import cv2
 import numpy as np
 
 from camcal._rows import finite_rows, norms
-from camcal._stats import median
+from camcal._stats import median, small_median
 from camcal.detection._serial import hold, native
 from camcal.detection.images import Grey
 from camcal.detection.refine import (
@@ -265,7 +265,7 @@ def sharpness(gray: np.ndarray, pixels: np.ndarray, r: int = 4) -> float:
     else:
         slope = np.hypot(*_gradient(patch.astype(np.float64))).max(axis=(1, 2))
     keep = contrast > 8
-    return _sorted_median(slope[keep] / contrast[keep]) if keep.any() else float("nan")
+    return small_median(slope[keep] / contrast[keep]) if keep.any() else float("nan")
 
 
 @lru_cache(maxsize=4)
@@ -562,24 +562,13 @@ def _is_chessboard(g: np.ndarray, min_contrast: float = 10.0) -> float:
     along the board's edge, whose cells are not alternately black and white. Returns the
     contrast between the classes, or 0 when it is not a chessboard."""
     even = _parity(g.shape)
-    a, b = _sorted_median(g[even]), _sorted_median(g[~even])
+    a, b = small_median(g[even]), small_median(g[~even])
     if not abs(a - b) >= min_contrast:  # NaN (no cells of a class, or NaN greys): not one
         return 0.0
     mid = 0.5 * (a + b)
     d = g - mid
     right = np.where(even, d * (a - mid) > 0, d * (b - mid) > 0)
     return abs(a - b) if right.sum() / right.size >= 0.9 else 0.0
-
-
-def _sorted_median(a: np.ndarray) -> float:
-    """The median of a few values, as camcal._stats.median (NaN if any is NaN or none)."""
-    if a.size == 0:
-        return float("nan")
-    s = np.sort(a.reshape(-1))  # NaN sort last
-    if np.isnan(s[-1]):
-        return float("nan")
-    k = s.size // 2
-    return float(s[k] if s.size % 2 else 0.5 * (s[k - 1] + s[k]))
 
 
 @lru_cache(maxsize=16)

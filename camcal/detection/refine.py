@@ -92,7 +92,7 @@ import numpy as np
 
 from camcal._dataclass import dataclass
 from camcal._rows import finite_rows, norms
-from camcal._stats import median
+from camcal._stats import median, small_median
 from camcal.detection._serial import native
 
 __all__ = [
@@ -1180,12 +1180,8 @@ def _robust_pool(d, good, obj, pitch):
     corner that settled on another feature): more than 0.1 px and five times the median such
     distance. Returns the pooled offsets, their leverages and the points used."""
     miss = norms(d - _local_medians(d, good, obj, _POOL * pitch))
-    # (the good points' distances are finite: each is in its own neighbourhood)
-    mg = np.sort(miss[good])
-    h = mg.size // 2
-    typical = float(mg[h]) if mg.size % 2 else float(0.5 * (mg[h - 1] + mg[h]))
     with np.errstate(invalid="ignore"):
-        astray = good & (miss > max(0.1, 5.0 * typical))
+        astray = good & (miss > max(0.1, 5.0 * small_median(miss[good])))
     used = good & ~astray
     fit, lever = _pooled(d, used, obj, pitch)
     return fit, lever, used
