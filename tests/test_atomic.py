@@ -39,6 +39,12 @@ def _writers(scene):
     }
 
 
+def _undated(text: bytes) -> bytes:
+    """A file without its ``date:`` stamp (to the second: two writes a second apart differ
+    there and nowhere else)."""
+    return b"".join(ln for ln in text.splitlines(keepends=True) if not ln.startswith(b"date: "))
+
+
 _NAMES = {"camera": "cam.yaml", "corners": "corners.json", "rig": "rig.yaml",
           "report": "report.html"}
 
@@ -106,7 +112,7 @@ def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(scene, tmp_pa
     assert sorted(x.name for x in tmp_path.iterdir()) == [p.name]
     write(p)  # and the writer works again once the disk does (a report carries its time)
     after = p.read_bytes()
-    assert after == before if writer != "report" else (
+    assert _undated(after) == _undated(before) if writer != "report" else (
         after[:1000] == before[:1000] and abs(len(after) - len(before)) < 100)
 
 
